@@ -1,0 +1,97 @@
+"""The interface contract: topics, message types, units, time stamps, tick order.
+
+This module is the single definition used by the offline bag writer, the nodes, the
+recorder and the analysis. Units on every topic are SI (REP 103): metres, seconds, volts.
+
+Time: tick k = 0..N-1 carries the stamp t_k = t0 + k * round(1e9 / rate) in integer
+nanoseconds (t0 = 1 s by default, since a zero stamp reads as "no time yet" under
+use_sim_time). A bag's log time for a message is its header stamp. The maths is indexed by k
+and never reads a stamp back.
+
+One tick: measurement y_k and setpoint r_k -> contour error (and, cross-coupled, the
+correction c_k) -> each axis command u_k from r_k - y_k (+ c_k component) -> u_k held over
+[t_k, t_{k+1}) gives y_{k+1}.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+AXES: tuple[str, str, str] = ("x", "y", "z")
+FRAME_ID = "machine"
+DEFAULT_T0_NS = 1_000_000_000
+
+
+@dataclass(frozen=True)
+class Topic:
+    name: str
+    msgtype: str  # ROS 2 type name, e.g. 'mill_msgs/msg/Setpoint'
+    per_tick: bool = True  # one message per control tick
+
+
+SETPOINT = Topic("/mill/setpoint", "mill_msgs/msg/Setpoint")
+JOINT_STATES = Topic("/joint_states", "sensor_msgs/msg/JointState")
+COMMANDS = {a: Topic(f"/mill/{a}/command", "mill_msgs/msg/AxisCommand") for a in AXES}
+CONTOUR_ERROR = Topic("/mill/contour_error", "mill_msgs/msg/ContourError")
+CC_CORRECTION = Topic("/mill/cc_correction", "geometry_msgs/msg/Vector3Stamped")
+DISTURBANCE = Topic("/mill/disturbance", "geometry_msgs/msg/Vector3Stamped")
+TRUE_POSITION = Topic("/mill/true_position", "geometry_msgs/msg/PointStamped")
+FAULT = Topic("/mill/fault", "mill_msgs/msg/Fault", per_tick=False)
+ESTOP = Topic("/mill/estop", "std_msgs/msg/Bool", per_tick=False)
+CLOCK = Topic("/clock", "rosgraph_msgs/msg/Clock")
+# The scenario itself, stored once in every bag (YAML text).
+SCENARIO = Topic("/mill/scenario", "std_msgs/msg/String", per_tick=False)
+
+
+def tick_topics(cross_coupled: bool, simulated: bool = True) -> list[Topic]:
+    """The topics that carry exactly one message per tick in a run."""
+    topics = [JOINT_STATES, SETPOINT, CONTOUR_ERROR]
+    if cross_coupled:
+        topics.append(CC_CORRECTION)
+    topics += [COMMANDS[a] for a in AXES]
+    if simulated:
+        topics += [DISTURBANCE, TRUE_POSITION]
+    return topics
+
+
+MILL_MSG_TYPES = ("Setpoint", "AxisCommand", "ContourError", "Fault")
+
+
+def period_ns(rate_hz: float) -> int:
+    """The tick period in integer nanoseconds."""
+    if not rate_hz > 0:
+        raise ValueError(f"rate must be > 0 Hz, got {rate_hz}")
+    return round(1e9 / rate_hz)
+
+
+def stamp_ns(k: int, rate_hz: float, t0_ns: int = DEFAULT_T0_NS) -> int:
+    """t_k in integer nanoseconds."""
+    return t0_ns + k * period_ns(rate_hz)
+
+
+def split_stamp(t_ns: int) -> tuple[int, int]:
+    """(sec, nanosec) of a builtin_interfaces/Time."""
+    return t_ns // 1_000_000_000, t_ns % 1_000_000_000
+
+
+def msg_dir() -> Path:
+    """Directory holding mill_msgs' .msg files (installed share/, or the source tree)."""
+    candidates = []
+    for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
+        if prefix:
+            candidates.append(Path(prefix) / "share" / "mill_msgs" / "msg")
+    candidates.append(Path(sys.prefix) / "share" / "mill_msgs" / "msg")
+    candidates.append(Path(__file__).resolve().parents[2] / "mill_msgs" / "msg")
+    for c in candidates:
+        if (c / "Setpoint.msg").is_file():
+            return c
+    raise FileNotFoundError("mill_msgs message definitions not found (is mill_msgs built?)")
+
+
+def msg_definitions() -> dict[str, str]:
+    """{'mill_msgs/msg/Setpoint': text, ...} for the project's message types."""
+    d = msg_dir()
+    return {f"mill_msgs/msg/{n}": (d / f"{n}.msg").read_text() for n in MILL_MSG_TYPES}

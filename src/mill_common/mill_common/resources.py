@@ -1,0 +1,31 @@
+"""Locating the data files (models, controllers, scenarios) that packages ship."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from mill_common.config import ConfigError
+
+
+def shipped_file(package: str, subdir: str, name: str, what: str, suffix: str = ".yaml") -> Path:
+    """Resolve a shipped file by name, or return `name` itself when it is a path.
+
+    Looks in the package's source tree (`src/<package>/<subdir>/`) and in its installed
+    share directory (`<prefix>/share/<package>/<subdir>/`).
+    """
+    if name.endswith((".yaml", ".yml")) or "/" in name:
+        p = Path(name)
+        if not p.is_file():
+            raise ConfigError(f"{what} file not found: {name}")
+        return p
+    roots = [
+        Path(__file__).resolve().parents[2] / package / subdir,
+        Path(sys.prefix) / "share" / package / subdir,
+    ]
+    for root in roots:
+        p = root / f"{name}{suffix}"
+        if p.is_file():
+            return p
+    known = sorted({q.stem for r in roots if r.is_dir() for q in r.glob(f"*{suffix}")})
+    raise ConfigError(f"unknown {what} {name!r} (shipped: {', '.join(known) or 'none'})")

@@ -1,0 +1,115 @@
+"""Position disturbances added at the plant output (metres).
+
+A disturbance is a sum of terms (sinusoid, step, seeded band-limited noise), each on a set
+of axes. Its value at tick k is a pure function of (seed, axis, k): noise is a sum of
+sinusoids whose frequencies and phases come from a generator seeded with (seed, axis, term),
+so any process that builds the same table gets the same bits.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from mill_common.config import ConfigError, Section
+from mill_common.contract import AXES
+
+__all__ = ["Sinusoid", "Step", "Noise", "DisturbanceTable", "parse_disturbances"]
+
+_NOISE_COMPONENTS = 64
+
+
+@dataclass(frozen=True)
+class Sinusoid:
+    amplitude_m: float
+    frequency_rad_s: float
+    phase_rad: float
+    axes: tuple[str, ...]
+
+    def values(self, t: np.ndarray, seed: int, axis: int, term: int) -> np.ndarray:
+        return self.amplitude_m * np.sin(self.frequency_rad_s * t + self.phase_rad)
+
+
+@dataclass(frozen=True)
+class Step:
+    amplitude_m: float
+    time_s: float
+    axes: tuple[str, ...]
+
+    def values(self, t: np.ndarray, seed: int, axis: int, term: int) -> np.ndarray:
+        return np.where(t >= self.time_s, self.amplitude_m, 0.0)
+
+
+@dataclass(frozen=True)
+class Noise:
+    """Band-limited noise: equal-power sinusoids uniform in (0, bandwidth], given RMS."""
+
+    rms_m: float
+    bandwidth_hz: float
+    axes: tuple[str, ...]
+
+    def values(self, t: np.ndarray, seed: int, axis: int, term: int) -> np.ndarray:
+        rng = np.random.default_rng([seed, axis, term])
+        f = rng.uniform(0.0, self.bandwidth_hz, _NOISE_COMPONENTS)
+        ph = rng.uniform(0.0, 2 * math.pi, _NOISE_COMPONENTS)
+        amp = self.rms_m * math.sqrt(2.0 / _NOISE_COMPONENTS)
+        return amp * np.sin(2 * math.pi * f[None, :] * t[:, None] + ph[None, :]).sum(axis=1)
+
+
+Term = Sinusoid | Step | Noise
+
+
+class DisturbanceTable:
+    """Per-tick disturbance values for ticks 0..n-1 (metres), zero beyond."""
+
+    def __init__(self, terms: list[Term], rate_hz: float, n_ticks: int, seed: int) -> None:
+        self.terms = list(terms)
+        t = np.arange(n_ticks, dtype=float) / rate_hz
+        table = np.zeros((n_ticks, 3))
+        for j, term in enumerate(self.terms):
+            for i, a in enumerate(AXES):
+                if a in term.axes:
+                    table[:, i] += term.values(t, seed, i, j)
+        self.array = table
+        self._rows = [tuple(float(v) for v in row) for row in table]
+        self._zero = (0.0, 0.0, 0.0)
+
+    def at(self, k: int) -> tuple[float, float, float]:
+        """The disturbance of tick k (m) per axis."""
+        return self._rows[k] if 0 <= k < len(self._rows) else self._zero
+
+
+def _axes(sec: Section) -> tuple[str, ...]:
+    raw = sec.raw("axes", default=list(AXES))
+    if isinstance(raw, str):
+        raw = list(raw)
+    if not isinstance(raw, list) or not raw or any(a not in AXES for a in raw):
+        raise ConfigError(f"{sec.where}.axes: expected a list of axes from x, y, z, got {raw!r}")
+    return tuple(raw)
+
+
+def parse_disturbances(sections: list[Section]) -> list[Term]:
+    """Disturbance terms from scenario entries (`type: sinusoid|step|noise`)."""
+    terms: list[Term] = []
+    for sec in sections:
+        kind = sec.string("type", choices=("sinusoid", "step", "noise"))
+        if kind == "sinusoid":
+            term: Term = Sinusoid(
+                sec.quantity("amplitude", "length"),
+                sec.quantity("frequency", "frequency", positive=True),
+                sec.quantity("phase", "angle", default=0.0),
+                _axes(sec))
+        elif kind == "step":
+            term = Step(sec.quantity("amplitude", "length"),
+                        sec.quantity("time", "time", default=0.0), _axes(sec))
+        else:
+            rms = sec.quantity("rms", "length")
+            if rms < 0:
+                raise ConfigError(f"{sec.where}.rms: must be >= 0")
+            term = Noise(rms, sec.quantity("bandwidth", "frequency", positive=True) / (2 * math.pi),
+                         _axes(sec))
+        sec.finish()
+        terms.append(term)
+    return terms

@@ -1,0 +1,86 @@
+"""The machine model file: per-axis transfer functions, command limits, encoders, travel.
+
+Files give the transfer function's units (`input_unit: V`, `output_unit: um|mm|m`) and
+scalars with unit suffixes; everything is converted to SI at load (m/V, V, m).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from mill_common.config import UNITS, ConfigError, Section, load_yaml
+from mill_common.contract import AXES
+from mill_common.lti import ModalSystem, modal_from_tf
+from mill_common.resources import shipped_file
+
+__all__ = ["AxisModel", "MachineModel", "load_machine_model", "machine_model_path"]
+
+DEFAULT_MODEL = "machine_default"
+
+
+@dataclass(frozen=True)
+class AxisModel:
+    """One axis: G(s) = num(s)/den(s) from command (V) to position (m)."""
+
+    name: str
+    num: tuple[float, ...]  # m/V, descending powers of s
+    den: tuple[float, ...]
+    command_limit_v: float
+    encoder_resolution_m: float  # 0 disables quantisation
+    travel_min_m: float
+    travel_max_m: float
+
+    def continuous(self) -> ModalSystem:
+        """Continuous modal realisation (m/V)."""
+        return modal_from_tf(self.num, self.den)
+
+    def discrete(self, rate_hz: float) -> ModalSystem:
+        """Exact zero-order-hold discretisation at the control rate."""
+        return self.continuous().discretize(1.0 / rate_hz, "zoh")
+
+
+@dataclass(frozen=True)
+class MachineModel:
+    description: str
+    axes: dict[str, AxisModel]
+    source: str  # file the model came from
+
+
+def machine_model_path(name: str | None = None) -> Path:
+    """A shipped model name (default `machine_default`) or a file path."""
+    return shipped_file("mill_plant", "config", name or DEFAULT_MODEL, "machine model")
+
+
+def _axis(sec: Section, name: str) -> AxisModel:
+    sec.string("input_unit", choices=("V",))
+    out_unit = sec.string("output_unit", choices=("m", "mm", "um"))
+    scale = UNITS["length"][out_unit]
+    num = sec.numbers("num", min_length=1)
+    den = sec.numbers("den", min_length=1)
+    if den[0] == 0:
+        raise ConfigError(f"{sec.where}.den: leading coefficient must be non-zero")
+    if len(num) > len(den):
+        raise ConfigError(f"{sec.where}: improper transfer function (num longer than den)")
+    limit = sec.quantity("command_limit", "voltage", positive=True)
+    res = sec.quantity("encoder_resolution", "length", default=0.0)
+    if res < 0:
+        raise ConfigError(f"{sec.where}.encoder_resolution: must be >= 0")
+    lo = sec.quantity("travel_min", "length")
+    hi = sec.quantity("travel_max", "length")
+    if not lo < hi:
+        raise ConfigError(f"{sec.where}: travel_min must be below travel_max")
+    sec.finish()
+    return AxisModel(name, tuple(c * scale for c in num), tuple(den), limit, res, lo, hi)
+
+
+def load_machine_model(path: str | Path | None = None) -> MachineModel:
+    """Load and validate a machine model file (default: the shipped thesis machine)."""
+    p = machine_model_path(str(path) if path is not None else None)
+    top, _ = load_yaml(p, "machine model")
+    desc = top.string("description", default="")
+    axes_sec = top.section("axes")
+    axes = {a: _axis(axes_sec.section(a), a) for a in AXES}
+    axes_sec.finish()
+    top.finish()
+    return MachineModel(desc, axes, str(p))

@@ -1,0 +1,86 @@
+"""The simulated machine: three axis plants, disturbance, encoder quantisation.
+
+Per tick k: `measure(k)` gives the true output y_k (before disturbance), the disturbance
+d_k and the encoder reading q(y_k + d_k); `apply(u_k)` holds the (clamped) commands over
+[t_k, t_k+1) and advances the plant states to k+1 (exact ZOH). With `delay_ticks=1` the
+plant applies u_{k-1} instead (u_-1 = 0), as a real-time loop with one sample of delay.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from mill_common.contract import AXES
+from mill_plant.disturbance import DisturbanceTable
+from mill_plant.model import AxisModel, MachineModel
+
+__all__ = ["AxisPlant", "MachineSim", "Measurement", "quantize"]
+
+
+def quantize(y_m: float, resolution_m: float) -> float:
+    """Encoder reading: the nearest count (round half up), in metres; 0 = no quantisation."""
+    if resolution_m <= 0.0:
+        return y_m
+    return math.floor(y_m / resolution_m + 0.5) * resolution_m
+
+
+def clamp(u: float, limit: float) -> float:
+    """u limited to [-limit, limit]."""
+    return -limit if u < -limit else (limit if u > limit else u)
+
+
+class AxisPlant:
+    """One axis: discrete ZOH model stepped with Python floats (V in, m out)."""
+
+    def __init__(self, model: AxisModel, rate_hz: float) -> None:
+        self.model = model
+        self.system = model.discrete(rate_hz)
+        self._stepper = self.system.stepper()
+        self.limit = model.command_limit_v
+
+    def output(self) -> float:
+        """True position y_k (m); the ZOH model of a strictly proper plant has no feedthrough."""
+        return self._stepper.output(0.0)
+
+    def apply(self, u_v: float) -> float:
+        """Hold u over one period (clamped to the command limit); returns the applied u."""
+        u = clamp(u_v, self.limit)
+        self._stepper.update(u)
+        return u
+
+    def reset(self) -> None:
+        self._stepper.reset()
+
+
+@dataclass(frozen=True)
+class Measurement:
+    true: tuple[float, float, float]  # plant output, m
+    disturbance: tuple[float, float, float]  # m
+    measured: tuple[float, float, float]  # encoder reading of true + disturbance, m
+
+
+class MachineSim:
+    """The three axes with disturbance and encoders, advanced one tick at a time."""
+
+    def __init__(self, model: MachineModel, rate_hz: float, disturbance: DisturbanceTable,
+                 delay_ticks: int = 0) -> None:
+        if delay_ticks not in (0, 1):
+            raise ValueError("delay_ticks must be 0 or 1")
+        self.axes = [AxisPlant(model.axes[a], rate_hz) for a in AXES]
+        self.disturbance = disturbance
+        self.delay_ticks = delay_ticks
+        self._held = (0.0, 0.0, 0.0)
+        self._res = [model.axes[a].encoder_resolution_m for a in AXES]
+
+    def measure(self, k: int) -> Measurement:
+        true = tuple(p.output() for p in self.axes)
+        d = self.disturbance.at(k)
+        meas = tuple(quantize(y + di, r) for y, di, r in zip(true, d, self._res))
+        return Measurement(true, d, meas)  # type: ignore[arg-type]
+
+    def apply(self, commands: tuple[float, float, float]) -> tuple[float, float, float]:
+        """Apply this tick's commands (or the previous tick's, with one tick of delay)."""
+        if self.delay_ticks:
+            commands, self._held = self._held, tuple(commands)
+        return tuple(p.apply(u) for p, u in zip(self.axes, commands))  # type: ignore[return-value]

@@ -1,0 +1,329 @@
+"""Path primitives parametrised by arc length s [m]; positions in metres."""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+_PERP_TOL = 1e-9  # relative tolerance for "start - center is perpendicular to normal"
+
+
+def _vec3(value: Any, name: str) -> np.ndarray:
+    """Convert to a finite float (3,) array or raise ValueError."""
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a 3-vector of numbers, got {value!r}") from None
+    if arr.shape != (3,):
+        raise ValueError(f"{name} must be a 3-vector, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite, got {arr.tolist()}")
+    return arr.copy()
+
+
+def _points(points: np.ndarray) -> np.ndarray:
+    q = np.asarray(points, dtype=float)
+    if q.ndim == 1:
+        q = q.reshape(1, 3)
+    if q.ndim != 2 or q.shape[1] != 3:
+        raise ValueError(f"points must have shape (N, 3), got {q.shape}")
+    return q
+
+
+class Path(ABC):
+    """A geometric curve p(s), s in [0, length] [m]."""
+
+    length: float
+
+    @abstractmethod
+    def evaluate(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Return (p [m], dp/ds [unit], d2p/ds2 [1/m]), each (N, 3), at s [m] clamped."""
+
+    @abstractmethod
+    def distance(self, points: np.ndarray) -> np.ndarray:
+        """Return the exact Euclidean distance [m] of each (N, 3) point to the curve."""
+
+    def segments(self) -> list[Path]:
+        """Pieces traversed with an exact stop between them (a primitive returns [self])."""
+        return [self]
+
+    def _s(self, s: np.ndarray) -> np.ndarray:
+        return np.clip(np.asarray(s, dtype=float).reshape(-1), 0.0, self.length)
+
+
+class Line(Path):
+    """Straight segment from ``start`` to ``end`` [m]."""
+
+    def __init__(self, start: Sequence[float], end: Sequence[float]) -> None:
+        self.start = _vec3(start, "line: start")
+        self.end = _vec3(end, "line: end")
+        delta = self.end - self.start
+        self.length = float(np.linalg.norm(delta))
+        if not self.length > 0.0:
+            raise ValueError("line: start and end must differ (zero-length line)")
+        self.direction = delta / self.length
+
+    def evaluate(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        s = self._s(s)
+        frac = (s / self.length)[:, None]
+        p = self.start + frac * (self.end - self.start)
+        p[s >= self.length] = self.end
+        dp = np.broadcast_to(self.direction, p.shape).copy()
+        return p, dp, np.zeros_like(p)
+
+    def distance(self, points: np.ndarray) -> np.ndarray:
+        q = _points(points)
+        along = np.clip((q - self.start) @ self.direction, 0.0, self.length)
+        closest = self.start + along[:, None] * self.direction
+        return np.linalg.norm(q - closest, axis=1)
+
+    def __repr__(self) -> str:
+        return f"Line(start={self.start.tolist()}, end={self.end.tolist()})"
+
+
+class Arc(Path):
+    """Circular arc from ``start`` around ``center`` in the plane with normal ``normal``.
+
+    Positive ``sweep_deg`` turns counter-clockwise by the right-hand rule about ``normal``;
+    0 < |sweep_deg| <= 360. With e1 = (start - center)/R and e2 = n x e1:
+    p(s) = center + R (cos(theta) e1 + sin(theta) e2), theta = sign(sweep) s / R.
+    """
+
+    def __init__(
+        self,
+        center: Sequence[float],
+        start: Sequence[float],
+        normal: Sequence[float],
+        sweep_deg: float,
+    ) -> None:
+        self.center = _vec3(center, "arc: center")
+        self.start = _vec3(start, "arc: start")
+        n = _vec3(normal, "arc: normal")
+        sweep_deg = float(sweep_deg)
+        n_norm = float(np.linalg.norm(n))
+        if not n_norm > 0.0:
+            raise ValueError("arc: normal must be non-zero")
+        if not math.isfinite(sweep_deg) or sweep_deg == 0.0 or abs(sweep_deg) > 360.0:
+            raise ValueError(f"arc: sweep_deg must be non-zero, |sweep| <= 360, got {sweep_deg}")
+        radial = self.start - self.center
+        self.radius = float(np.linalg.norm(radial))
+        if not self.radius > 0.0:
+            raise ValueError("arc: start must differ from center (zero radius)")
+        self.normal = n / n_norm
+        e1 = radial / self.radius
+        if abs(float(e1 @ self.normal)) > _PERP_TOL:
+            raise ValueError("arc: start - center must be perpendicular to normal")
+        e1 = e1 - (e1 @ self.normal) * self.normal
+        self.e1 = e1 / np.linalg.norm(e1)
+        self.e2 = np.cross(self.normal, self.e1)
+        self.sweep_deg = sweep_deg
+        self.sweep = math.radians(sweep_deg)
+        self.sign = 1.0 if sweep_deg > 0 else -1.0
+        self.length = self.radius * abs(self.sweep)
+        if abs(sweep_deg) == 360.0:
+            self.end = self.start.copy()
+        else:
+            radial_end = math.cos(self.sweep) * self.e1 + math.sin(self.sweep) * self.e2
+            self.end = self.center + self.radius * radial_end
+
+    def evaluate(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        s = self._s(s)
+        theta = self.sign * s / self.radius
+        c, sn = np.cos(theta)[:, None], np.sin(theta)[:, None]
+        radial = c * self.e1 + sn * self.e2
+        p = self.center + self.radius * radial
+        p[s <= 0.0] = self.start
+        p[s >= self.length] = self.end
+        dp = self.sign * (-sn * self.e1 + c * self.e2)
+        ddp = -radial / self.radius
+        return p, dp, ddp
+
+    def distance(self, points: np.ndarray) -> np.ndarray:
+        w = _points(points) - self.center
+        h = w @ self.normal
+        x, y = w @ self.e1, w @ self.e2
+        rho = np.hypot(x, y)
+        phi = np.mod(self.sign * np.arctan2(y, x), 2.0 * math.pi)
+        on_span = (phi <= abs(self.sweep)) | (abs(self.sweep_deg) >= 360.0)
+        d_circle = np.hypot(h, rho - self.radius)
+        d_ends = np.minimum(
+            np.linalg.norm(w + self.center - self.start, axis=1),
+            np.linalg.norm(w + self.center - self.end, axis=1),
+        )
+        return np.where(on_span, d_circle, d_ends)
+
+    def __repr__(self) -> str:
+        return (
+            f"Arc(center={self.center.tolist()}, start={self.start.tolist()}, "
+            f"normal={self.normal.tolist()}, sweep_deg={self.sweep_deg})"
+        )
+
+
+def _rotation(axis: str, angle_rad: float) -> np.ndarray:
+    c, s = math.cos(angle_rad), math.sin(angle_rad)
+    if axis == "x":
+        return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+    if axis == "y":
+        return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+    raise ValueError(f"inclined_circle: axis must be 'x' or 'y', got {axis!r}")
+
+
+class InclinedCircle(Arc):
+    """Full circle of ``diameter`` [m] that starts and ends at ``start``, tilted about an axis.
+
+    Untilted (in the XY plane): centre c = start + (R, 0, 0) and
+    p(theta) = c + R (-cos(theta), -sin(theta), 0), theta in [0, 2 pi], i.e. counter-clockwise
+    seen from +Z, starting at ``start`` and initially moving in -Y. The whole circle is then
+    rotated by ``inclination_deg`` (right-hand rule) about the line through ``start`` parallel
+    to ``axis`` ('x' or 'y').
+    """
+
+    def __init__(
+        self,
+        diameter: float,
+        inclination_deg: float,
+        axis: str = "x",
+        start: Sequence[float] = (0.0, 0.0, 0.0),
+    ) -> None:
+        diameter = float(diameter)
+        inclination_deg = float(inclination_deg)
+        if not math.isfinite(diameter) or diameter <= 0.0:
+            raise ValueError(f"inclined_circle: diameter must be finite and > 0, got {diameter}")
+        if not math.isfinite(inclination_deg):
+            raise ValueError("inclined_circle: inclination_deg must be finite")
+        rot = _rotation(axis, math.radians(inclination_deg))
+        start_v = _vec3(start, "inclined_circle: start")
+        self.diameter = diameter
+        self.inclination_deg = inclination_deg
+        self.axis = axis
+        center = start_v + rot @ np.array([0.5 * diameter, 0.0, 0.0])
+        super().__init__(center, start_v, rot @ np.array([0.0, 0.0, 1.0]), 360.0)
+
+    def __repr__(self) -> str:
+        return (
+            f"InclinedCircle(diameter={self.diameter}, inclination_deg={self.inclination_deg}, "
+            f"axis={self.axis!r}, start={self.start.tolist()})"
+        )
+
+
+class Polyline(Path):
+    """Straight segments between consecutive points [m], exact stop at every corner."""
+
+    def __init__(self, points: Sequence[Sequence[float]]) -> None:
+        pts = np.asarray(points, dtype=float)
+        if pts.ndim != 2 or pts.shape[1] != 3 or pts.shape[0] < 2:
+            raise ValueError(f"polyline: points must have shape (N>=2, 3), got {pts.shape}")
+        if not np.all(np.isfinite(pts)):
+            raise ValueError("polyline: points must be finite")
+        self.points = pts.copy()
+        self.lines: list[Line] = []
+        for i in range(len(pts) - 1):
+            if np.array_equal(pts[i], pts[i + 1]):
+                raise ValueError(f"polyline: zero-length segment between points {i} and {i + 1}")
+            self.lines.append(Line(pts[i], pts[i + 1]))
+        self._starts = np.concatenate([[0.0], np.cumsum([ln.length for ln in self.lines])])
+        self.length = float(self._starts[-1])
+
+    def evaluate(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """At a corner exactly, the tangent is that of the segment about to be traversed."""
+        s = self._s(s)
+        idx = np.clip(np.searchsorted(self._starts, s, side="right") - 1, 0, len(self.lines) - 1)
+        p = np.empty((s.size, 3))
+        dp = np.empty((s.size, 3))
+        for i, line in enumerate(self.lines):
+            mask = idx == i
+            if np.any(mask):
+                p[mask], dp[mask], _ = line.evaluate(s[mask] - self._starts[i])
+        return p, dp, np.zeros_like(p)
+
+    def distance(self, points: np.ndarray) -> np.ndarray:
+        return np.min([line.distance(points) for line in self.lines], axis=0)
+
+    def segments(self) -> list[Path]:
+        return list(self.lines)
+
+    def __repr__(self) -> str:
+        return f"Polyline(points={self.points.tolist()})"
+
+
+_PLANES = {"xy": (0, 1), "yz": (1, 2), "xz": (0, 2)}
+
+
+def Square(side: float, start: Sequence[float] = (0.0, 0.0, 0.0), plane: str = "xy") -> Polyline:
+    """Closed square Polyline of ``side`` [m]: start -> +u -> +u+v -> +v -> start.
+
+    ``plane`` is 'xy', 'yz' or 'xz' (u is the first axis letter, v the second).
+    """
+    side = float(side)
+    if not math.isfinite(side) or side <= 0.0:
+        raise ValueError(f"square: side must be finite and > 0, got {side}")
+    if plane not in _PLANES:
+        raise ValueError(f"square: plane must be one of {sorted(_PLANES)}, got {plane!r}")
+    p0 = _vec3(start, "square: start")
+    iu, iv = _PLANES[plane]
+    u, v = np.zeros(3), np.zeros(3)
+    u[iu], v[iv] = side, side
+    return Polyline([p0, p0 + u, p0 + u + v, p0 + v, p0])
+
+
+# type -> (required keys, optional keys with defaults, builder)
+_SPECS: dict[str, tuple[tuple[str, ...], dict[str, Any], Any]] = {
+    "line": (("start", "end"), {}, Line),
+    "arc": (("center", "start", "normal", "sweep_deg"), {}, Arc),
+    "inclined_circle": (
+        ("diameter", "inclination_deg"),
+        {"axis": "x", "start": (0.0, 0.0, 0.0)},
+        InclinedCircle,
+    ),
+    "polyline": (("points",), {}, Polyline),
+    "square": (("side",), {"start": (0.0, 0.0, 0.0), "plane": "xy"}, Square),
+}
+
+
+_STRING_KEYS = ("axis", "plane")
+
+
+def _check_value(key: str, value: Any) -> None:
+    if key in _STRING_KEYS:
+        if not isinstance(value, str):
+            raise ValueError(f"path: key '{key}' must be a string, got {value!r}")
+        return
+    if isinstance(value, str):
+        raise ValueError(f"path: key '{key}' must be numeric, got {value!r}")  # noqa: TRY004
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"path: key '{key}' must be numeric, got {value!r}") from None
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"path: key '{key}' must be finite, got {value!r}")
+
+
+def path_from_spec(spec: Mapping[str, Any]) -> Path:
+    """Build a Path from a plain dict with SI floats, e.g. {"type": "line", "start": ..., ...}."""
+    # ValueError (not TypeError) on purpose throughout: callers catch one error type.
+    if not isinstance(spec, Mapping):
+        kind = type(spec).__name__
+        raise ValueError(f"path: spec must be a mapping, got {kind}")  # noqa: TRY004
+    if "type" not in spec:
+        raise ValueError(f"path: missing key 'type' (expected one of: {', '.join(sorted(_SPECS))})")
+    kind = spec["type"]
+    if kind not in _SPECS:
+        raise ValueError(
+            f"path: unknown type {kind!r} (expected one of: {', '.join(sorted(_SPECS))})"
+        )
+    required, optional, builder = _SPECS[kind]
+    allowed = sorted({"type", *required, *optional})
+    for key in spec:
+        if key not in allowed:
+            raise ValueError(f"path: unknown key '{key}' (expected one of: {', '.join(allowed)})")
+    for key in required:
+        if key not in spec:
+            raise ValueError(f"path: missing key '{key}' for type '{kind}'")
+    kwargs = {**optional, **{k: v for k, v in spec.items() if k != "type"}}
+    for key, value in kwargs.items():
+        _check_value(key, value)
+    return builder(**kwargs)
