@@ -1,2 +1,208 @@
-def main() -> int:
+"""millctl: the user's entry point (run scenarios, report on bags, synthesise controllers).
+
+Progress and logs go to stderr; with --json, stdout holds only the JSON document. Bad input
+gives one `millctl: error: ...` line and exit status 2; nothing partial is left behind.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+THESIS_SCENARIOS = ("thesis_ccpid", "thesis_ccpid_disturbed", "thesis_hinf",
+                    "thesis_hinf_disturbed")
+MODES = ("offline",)
+
+
+class UserError(Exception):
+    """An error caused by the user's input: reported as one line, exit status 2."""
+
+
+def log(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+class Progress:
+    """A one-line progress indicator on stderr (only when stderr is a terminal or forced)."""
+
+    def __init__(self, label: str) -> None:
+        self.label = label
+        self.tty = sys.stderr.isatty()
+        self._last = -1
+
+    def __call__(self, k: int, n: int) -> None:
+        pct = int(100 * k / max(n, 1))
+        if pct // 10 == self._last // 10 and pct != 100:
+            return
+        self._last = pct
+        end = "\r" if self.tty and pct < 100 else "\n"
+        if self.tty or pct in (0, 100) or pct % 25 == 0:
+            print(f"{self.label}: {pct:3d}% ({k}/{n} ticks)", end=end, file=sys.stderr,
+                  flush=True)
+
+
+# -- run -----------------------------------------------------------------------------------
+def _default_out(scenario: str) -> Path:
+    name = Path(scenario).stem if scenario.endswith((".yaml", ".yml")) else scenario
+    return Path.cwd() / "bags" / name
+
+
+def run_scenario(scenario: str, mode: str, out: str | None, plots: bool = True) -> dict[str, Any]:
+    """Run one scenario into its bag directory; return its summary."""
+    from mill_bringup.gating import gate_scenario
+    from mill_bringup.metrics import run_metrics
+    from mill_bringup.offline import simulate, write_bag
+    from mill_bringup.output import staged_output
+    from mill_bringup.report import finite_or_none, plot_run
+    from mill_bringup.scenario import load_scenario
+
+    scn = load_scenario(scenario)
+    final = Path(out) if out else _default_out(scenario)
+    if out and final.exists():
+        raise UserError(f"output directory exists, refusing to overwrite: {final}")
+    gate = gate_scenario(scn)
+    for w in gate.warnings:
+        log(f"gate warning: {w}")
+    log(f"{scn.name}: {scn.n_ticks} ticks at {scn.rate_hz:g} Hz, "
+        f"{scn.controller.kind} controller, mode {mode}")
+    logged = simulate(scn, Progress(scn.name))
+    with staged_output(final, explicit=out is not None) as work:
+        t0 = time.perf_counter()
+        write_bag(work, logged)
+        write_s = time.perf_counter() - t0
+        run = logged.to_run_data()
+        summary = run_metrics(run, scn.path)
+        summary.update({
+            "scenario": scn.name, "mode": mode, "rate_hz": scn.rate_hz,
+            "duration_s": scn.n_ticks / scn.rate_hz, "controller": scn.controller.kind,
+            "loop_elapsed_s": logged.elapsed_s,
+            "ticks_per_s": scn.n_ticks / logged.elapsed_s if logged.elapsed_s else None,
+            "bag_write_s": write_s, "gate": gate.summary_dict(),
+        })
+        (work / "summary.json").write_text(json.dumps(finite_or_none(summary), indent=2) + "\n")
+        if plots:
+            plot_run(run, summary, work / "plots" / f"{scn.name}.png")
+    summary["bag"] = str(final)
+    log(f"{scn.name}: bag written to {final}")
+    return summary
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from mill_bringup.report import finite_or_none, format_table
+
+    summary = run_scenario(args.scenario, args.mode, args.out, plots=not args.no_plots)
+    if args.json:
+        print(json.dumps(finite_or_none(summary), indent=2))
+    else:
+        print(format_table([summary]))
     return 0
+
+
+def cmd_thesis(args: argparse.Namespace) -> int:
+    from mill_bringup.report import finite_or_none, format_table
+
+    results = []
+    for name in THESIS_SCENARIOS:
+        out = str(Path(args.bags) / name) if args.bags else None
+        if out and Path(out).exists():
+            raise UserError(f"output directory exists, refusing to overwrite: {out}")
+        results.append(run_scenario(name, args.mode, out, plots=not args.no_plots))
+    if args.json:
+        print(json.dumps(finite_or_none(results), indent=2))
+    else:
+        print(format_table(results))
+    return 0
+
+
+# -- report --------------------------------------------------------------------------------
+def cmd_report(args: argparse.Namespace) -> int:
+    from mill_bringup.report import finite_or_none, format_table, metrics_of_bag, plot_run
+
+    results = []
+    for b in args.bags:
+        bag = Path(b)
+        if not (bag / "metadata.yaml").is_file():
+            raise UserError(f"not a rosbag2 directory (no metadata.yaml): {bag}")
+        run, m = metrics_of_bag(bag)
+        if not args.no_plots:
+            png = plot_run(run, m, bag / "plots" / f"{m['scenario']}.png")
+            log(f"plot: {png}")
+        results.append(m)
+    if args.json:
+        print(json.dumps(finite_or_none(results), indent=2))
+    else:
+        print(format_table(results))
+    return 0
+
+
+# -- parser --------------------------------------------------------------------------------
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, exit 2
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="millctl", description=__doc__.split("\n")[0])
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    r = sub.add_parser("run", help="run a scenario into a rosbag2 directory",
+                       description="Run SCENARIO (a shipped name or a YAML path) and write "
+                       "bags/<name>/ (metadata.yaml, the .mcap file, summary.json, plots/).")
+    r.add_argument("scenario", help="shipped scenario name or YAML file")
+    r.add_argument("--mode", required=True, choices=MODES,
+                   help="offline: the cores in one loop, no ROS")
+    r.add_argument("--out", help="output bag directory (must not exist)")
+    r.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
+    r.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
+    r.set_defaults(func=cmd_run)
+
+    t = sub.add_parser("thesis", help="run the four source scenarios and print the table",
+                       description="Run thesis_ccpid, thesis_ccpid_disturbed, thesis_hinf and "
+                       "thesis_hinf_disturbed into bags/ and print their RMS errors beside the "
+                       "source's.")
+    t.add_argument("--mode", required=True, choices=MODES)
+    t.add_argument("--bags", help="parent directory for the bags (default ./bags, replaced)")
+    t.add_argument("--json", action="store_true")
+    t.add_argument("--no-plots", action="store_true")
+    t.set_defaults(func=cmd_thesis)
+
+    rep = sub.add_parser("report", help="error figures and plots of bags",
+                         description="RMS and max errors (um), saturation (%%) and PNG plots "
+                         "(BAGDIR/plots/) of offline or graph bags.")
+    rep.add_argument("bags", nargs="+", metavar="BAGDIR")
+    rep.add_argument("--json", action="store_true", help="print JSON on stdout only")
+    rep.add_argument("--no-plots", action="store_true")
+    rep.set_defaults(func=cmd_report)
+
+    from mill_bringup.synth_cli import add_synth_parser
+
+    add_synth_parser(sub)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    os.environ.setdefault("AMENT_PREFIX_PATH", sys.prefix)
+    args = build_parser().parse_args(argv)
+    from mill_common.config import ConfigError
+
+    try:
+        return int(args.func(args) or 0)
+    except (UserError, ConfigError, FileExistsError, FileNotFoundError) as exc:
+        print(f"millctl: error: {exc}", file=sys.stderr)
+        return 2
+    except ValueError as exc:
+        print(f"millctl: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("millctl: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

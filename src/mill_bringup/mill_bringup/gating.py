@@ -1,0 +1,68 @@
+"""The stability gate applied to a scenario before anything runs.
+
+Each axis' discrete loop (plant by exact ZOH, the controller as it will run) is checked;
+cross-coupled scenarios also get the whole 3-axis loop checked on tangents along the path.
+A refused pairing raises `GateError` (one line); warnings are returned for the log.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from mill_bringup.scenario import Scenario
+from mill_common.contract import AXES
+from mill_control.gate import GateReport, check_axis, check_cross_coupled, enforce
+from mill_control.pid import pid_system
+from mill_control.specs import CcPidSpec, build_axis_controller
+
+__all__ = ["ScenarioGate", "gate_scenario"]
+
+_TANGENT_SAMPLES = 24
+
+
+@dataclass
+class ScenarioGate:
+    reports: list[GateReport] = field(default_factory=list)
+
+    @property
+    def warnings(self) -> list[str]:
+        return [w for r in self.reports for w in r.warnings]
+
+    def summary(self) -> str:
+        return "\n".join(r.summary() for r in self.reports)
+
+    def summary_dict(self) -> dict[str, Any]:
+        axes: dict[str, Any] = {}
+        for r in self.reports:
+            for a, f in r.axes.items():
+                axes[a] = {"pole_radius": f.pole_radius, "gain_margin_db": f.gain_margin_db,
+                           "phase_margin_deg": f.phase_margin_deg,
+                           "crossover_rad_s": f.crossover_rad_s}
+        return {"ok": all(r.ok for r in self.reports),
+                "max_pole_radius": max((r.pole_radius for r in self.reports), default=0.0),
+                "axes": axes, "warnings": self.warnings}
+
+
+def gate_scenario(scn: Scenario) -> ScenarioGate:
+    """Check every loop of the scenario at its rate; raise GateError if one is refused."""
+    dt = 1.0 / scn.rate_hz
+    plants = {a: scn.machine.axes[a].discrete(scn.rate_hz) for a in AXES}
+    spec = scn.controller
+    if isinstance(spec, CcPidSpec):
+        ctrls = {a: pid_system(spec.axes[a], dt) for a in AXES}
+    else:
+        ctrls = {a: build_axis_controller(spec, a, scn.rate_hz,
+                                          scn.machine.axes[a].command_limit_v).discrete
+                 for a in AXES}
+    gate = ScenarioGate()
+    for a in AXES:
+        gate.reports.append(enforce(check_axis(plants[a], ctrls[a], scn.gate, axis=a)))
+    if isinstance(spec, CcPidSpec):
+        tangents = scn.trajectory.tangent
+        idx = np.linspace(0, len(tangents) - 1, _TANGENT_SAMPLES).round().astype(int)
+        gate.reports.append(enforce(check_cross_coupled(
+            plants, ctrls, pid_system(spec.contour, dt), np.asarray(tangents)[idx], scn.gate)))
+    return gate

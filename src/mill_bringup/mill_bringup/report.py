@@ -1,0 +1,105 @@
+"""`millctl report`: error figures of bags, a table beside the source's, and PNG plots."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mill_bringup.bagio import RunData, read_run
+from mill_bringup.metrics import SOURCE_RMS_UM, run_metrics
+from mill_bringup.scenario import path_of_scenario_text, scenario_name_of_text
+
+__all__ = ["metrics_of_bag", "format_table", "plot_run"]
+
+
+def metrics_of_run(run: RunData) -> dict[str, Any]:
+    name = scenario_name_of_text(run.scenario_text, run.name)
+    path = path_of_scenario_text(run.scenario_text) if run.scenario_text else None
+    m = run_metrics(run, path)
+    m["scenario"] = name
+    return m
+
+
+def metrics_of_bag(bagdir: Path) -> tuple[RunData, dict[str, Any]]:
+    run = read_run(bagdir)
+    m = metrics_of_run(run)
+    m["bag"] = str(bagdir)
+    return run, m
+
+
+def _f(v: float, width: int = 8) -> str:
+    return f"{v:{width}.2f}" if math.isfinite(v) else f"{'-':>{width}}"
+
+
+def format_table(results: list[dict[str, Any]]) -> str:
+    """RMS errors (um) per run, with the source's figures beside the thesis scenarios."""
+    head = (f"{'scenario':<24} {'':<7} {'Ex':>8} {'Ey':>8} {'Ez':>8} {'Ec':>8} "
+            f"{'true Ec':>8} {'sat x%':>7} {'sat y%':>7} {'sat z%':>7}")
+    lines = ["RMS errors in um (Ec: tangent-line contour error; true Ec: distance of the true "
+             "position to the path)", head, "-" * len(head)]
+    for r in results:
+        rms, sat = r["rms_um"], r["saturation_percent"]
+        lines.append(
+            f"{r['scenario']:<24} {'ours':<7} {_f(rms['x'])} {_f(rms['y'])} {_f(rms['z'])} "
+            f"{_f(rms['contour'])} {_f(rms['true_contour'])} {_f(sat['x'], 7)} "
+            f"{_f(sat['y'], 7)} {_f(sat['z'], 7)}")
+        src = SOURCE_RMS_UM.get(r["scenario"])
+        if src:
+            lines.append(f"{'':<24} {'source':<7} " + " ".join(_f(v) for v in src))
+    return "\n".join(lines)
+
+
+def plot_run(run: RunData, metrics: dict[str, Any], out_png: Path) -> Path:
+    """One PNG like the source's figures: XY and YZ paths, errors per axis vs time."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    mm, um = 1e3, 1e6
+    t = (run.stamps_ns - run.stamps_ns[0]) * 1e-9
+    actual = run.true_position if run.true_position is not None else run.measured
+    fig, ax = plt.subplots(2, 2, figsize=(12, 9))
+    for a, (i, j, li, lj) in zip(ax[0], ((0, 1, "X", "Y"), (1, 2, "Y", "Z"))):
+        a.plot(run.setpoint[:, i] * mm, run.setpoint[:, j] * mm, "k--", lw=1, label="desired")
+        a.plot(actual[:, i] * mm, actual[:, j] * mm, "C3", lw=1, label="actual")
+        a.set_xlabel(f"{li} [mm]")
+        a.set_ylabel(f"{lj} [mm]")
+        a.set_aspect("equal", adjustable="datalim")
+        a.set_title(f"{li}{lj} plane")
+        a.legend(loc="best", fontsize=8)
+    for i, name in enumerate("xyz"):
+        ax[1, 0].plot(t, run.tracking[:, i] * um, lw=0.8, label=f"E{name}")
+    ax[1, 0].set_xlabel("time [s]")
+    ax[1, 0].set_ylabel("tracking error [um]")
+    ax[1, 0].legend(fontsize=8)
+    ax[1, 0].set_title("axis tracking errors")
+    ax[1, 1].plot(t, run.contour_magnitude * um, lw=0.8, label="Ec (tangent line)")
+    ax[1, 1].set_xlabel("time [s]")
+    ax[1, 1].set_ylabel("contour error [um]")
+    ax[1, 1].set_title("contour error")
+    ax[1, 1].legend(fontsize=8)
+    rms = metrics["rms_um"]
+    fig.suptitle(f"{metrics['scenario']}: RMS Ex {rms['x']:.2f}, Ey {rms['y']:.2f}, "
+                 f"Ez {rms['z']:.2f}, Ec {rms['contour']:.2f} um")
+    fig.tight_layout()
+    out_png.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out_png, dpi=90)
+    plt.close(fig)
+    return out_png
+
+
+def finite_or_none(obj: Any) -> Any:
+    """JSON has no NaN: replace non-finite floats by None, recursively."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: finite_or_none(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [finite_or_none(v) for v in obj]
+    if isinstance(obj, np.generic):
+        return finite_or_none(obj.item())
+    return obj

@@ -1,0 +1,174 @@
+"""Scenario files: what to run (path, limits, controller, disturbance, timing).
+
+A scenario is a shipped name (`thesis_hinf`, ...) or a YAML path, read only through the
+strict loader: unknown or misspelt keys, wrong types, NaN, negative limits and paths that
+leave the machine's soft travel limits are refused with one line naming the key.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from mill_common.config import UNITS, ConfigError, Section, load_yaml, parse_yaml
+from mill_common.contract import AXES, DEFAULT_T0_NS
+from mill_common.resources import shipped_file
+from mill_control.gate import GateThresholds
+from mill_control.specs import ControllerSpec, parse_controller
+from mill_plant.disturbance import DisturbanceTable, Term, parse_disturbances
+from mill_plant.model import MachineModel, load_machine_model
+from mill_trajectory.paths import Path as MillPath
+from mill_trajectory.paths import path_from_spec
+from mill_trajectory.sampler import SampledTrajectory, check_travel, sample_path
+from mill_trajectory.scurve import ScurveLimits
+
+__all__ = ["Scenario", "load_scenario", "parse_scenario", "scenario_path", "shipped_scenarios",
+           "path_of_scenario_text", "scenario_name_of_text", "stored_text"]
+
+_LENGTH_KEY = re.compile(r"^(?P<base>.+)_(?P<unit>m|mm|um|nm)$")
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    text: str  # the scenario YAML, stored in the bag
+    rate_hz: float
+    t0_ns: int
+    seed: int
+    delay_ticks: int
+    n_ticks: int
+    machine: MachineModel
+    path: MillPath
+    path_spec: dict[str, Any]  # SI path spec (for rebuilding the path from a bag)
+    limits: ScurveLimits
+    controller: ControllerSpec
+    disturbances: list[Term]
+    trajectory: SampledTrajectory
+    gate: GateThresholds
+
+    @property
+    def cross_coupled(self) -> bool:
+        return self.controller.cross_coupled
+
+    def disturbance_table(self) -> DisturbanceTable:
+        return DisturbanceTable(self.disturbances, self.rate_hz, self.n_ticks, self.seed)
+
+
+def scenario_path(name: str) -> Path:
+    """A shipped scenario name or a YAML file path."""
+    return shipped_file("mill_bringup", "scenarios", name, "scenario")
+
+
+def shipped_scenarios() -> list[str]:
+    d = Path(__file__).resolve().parents[1] / "scenarios"
+    return sorted(p.stem for p in d.glob("*.yaml"))
+
+
+def _si_value(v: Any, factor: float, where: str) -> Any:
+    if isinstance(v, list):
+        return [_si_value(x, factor, f"{where}[{i}]") for i, x in enumerate(v)]
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise ConfigError(f"{where}: expected a number, got {v!r}")
+    if not math.isfinite(v):
+        raise ConfigError(f"{where}: must be finite, got {v}")
+    return float(v) * factor
+
+
+def _path_spec(sec: Section) -> dict[str, Any]:
+    """Path keys with length units (`diameter_mm`, `start_mm`) converted to SI base keys."""
+    spec: dict[str, Any] = {}
+    for key, value in sec.data.items():
+        m = _LENGTH_KEY.match(str(key))
+        if m:
+            spec[m["base"]] = _si_value(value, UNITS["length"][m["unit"]], sec._key(key))
+        else:
+            spec[key] = value
+        sec.raw(key)
+    try:
+        path_from_spec(spec)
+    except ValueError as exc:
+        raise ConfigError(f"{sec.where}: {str(exc).removeprefix('path: ')}") from None
+    return spec
+
+
+def path_of_scenario_text(text: str) -> MillPath:
+    """The geometric path of a scenario's YAML text (as stored in a bag)."""
+    return path_from_spec(_path_spec(parse_yaml(text, "scenario").section("path")))
+
+
+def scenario_name_of_text(text: str, default: str) -> str:
+    """The name recorded in a stored scenario's first line (`# mill scenario: NAME`)."""
+    first = text.split("\n", 1)[0]
+    prefix = "# mill scenario: "
+    return first[len(prefix):].strip() if first.startswith(prefix) else default
+
+
+def stored_text(scn: Scenario) -> str:
+    """The scenario text as stored in bags: its name on a comment line, then the YAML."""
+    return f"# mill scenario: {scn.name}\n{scn.text}"
+
+
+def load_scenario(name_or_path: str) -> Scenario:
+    """Load, validate and plan a scenario (shipped name or YAML path)."""
+    p = scenario_path(name_or_path)
+    _, text = load_yaml(p, "scenario")
+    return parse_scenario(text, p.stem)
+
+
+def parse_scenario(text: str, name: str) -> Scenario:
+    top = parse_yaml(text, name)
+    top.string("description", "")
+    rate = top.number("rate_hz", positive=True)
+    t0_ns = round(top.quantity("t0", "time", default=DEFAULT_T0_NS / 1e9) * 1e9)
+    if t0_ns <= 0:
+        raise ConfigError(f"{name}.t0: must be > 0 (a zero stamp reads as no time yet)")
+    seed = top.integer("seed", 0, min=0)
+    delay = top.integer("delay_ticks", 0, min=0)
+    if delay > 1:
+        raise ConfigError(f"{name}.delay_ticks: must be 0 or 1, got {delay}")
+    machine = load_machine_model(top.string("machine", "machine_default"))
+
+    path_spec = _path_spec(top.section("path"))
+    path = path_from_spec(path_spec)
+    lim = top.section("limits")
+    try:
+        limits = ScurveLimits(lim.quantity("feed", "velocity", positive=True),
+                              lim.quantity("acceleration", "acceleration", positive=True),
+                              lim.quantity("jerk", "jerk", positive=True))
+    except ValueError as exc:
+        raise ConfigError(f"{lim.where}: {exc}") from None
+    lim.finish()
+    controller = parse_controller(top.section("controller"))
+    disturbances = parse_disturbances(top.sections("disturbance", []))
+
+    settle = top.quantity("settle", "time", default=0.0)
+    duration = top.optional_quantity("duration", "time", positive=True)
+    if settle < 0:
+        raise ConfigError(f"{name}.settle: must be >= 0")
+    traj = sample_path(path, limits, rate, extra_ticks=round(settle * rate))
+    lower = [machine.axes[a].travel_min_m for a in AXES]
+    upper = [machine.axes[a].travel_max_m for a in AXES]
+    try:
+        check_travel(traj, lower, upper)
+    except ValueError as exc:
+        raise ConfigError(f"{name}: {exc}") from None
+    n_ticks = traj.n_ticks if duration is None else round(duration * rate)
+    gate = _gate_thresholds(top.section("gate", {}))
+    top.finish()
+    return Scenario(name, text, rate, t0_ns, seed, delay, n_ticks, machine, path, path_spec,
+                    limits, controller, disturbances, traj, gate)
+
+
+def _gate_thresholds(sec: Section) -> GateThresholds:
+    """Optional `gate:` overrides of the stability gate's thresholds."""
+    d = GateThresholds()
+    th = GateThresholds(
+        max_pole_radius=sec.number("max_pole_radius", d.max_pole_radius, positive=True, max=1.0),
+        min_gain_margin_db=sec.number("min_gain_margin_db", d.min_gain_margin_db, min=0.0),
+        min_phase_margin_deg=sec.number("min_phase_margin_deg", d.min_phase_margin_deg, min=0.0),
+    )
+    sec.finish()
+    return th

@@ -1,0 +1,436 @@
+"""The stability gate: refuse a discrete controller whose closed loop is unstable or fragile.
+
+Every loop is unity negative feedback, e = r - y, u = K e, with the plant discretised by
+exact ZOH and the controller discrete at the same period dt. Checks:
+
+- closed-loop poles from the dense state-space interconnection (balanced before the
+  eigenvalue solve; never from polynomials): all strictly inside `max_pole_radius`;
+- gain and phase margins of the loop transfer on a dense log grid up to Nyquist, the
+  crossings refined by root finding; for the MIMO cross-coupled loop, loop-at-a-time
+  margins at each plant input (l_i = 1/S_ii - 1, S = (I + K G)^-1);
+- warnings for nearly undamped discrete modes of the controller or the closed loop
+  (|z| > warn_radius and damping ratio of ln(z)/dt below warn_damping), such as the pole
+  that Tustin puts at z = -0.99993 for the published Kx at 1 kHz.
+
+Units: plants in m/V, controllers in V/m (any consistent pair works), frequencies rad/s.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg
+import scipy.optimize
+
+from mill_common.lti import ModalSystem
+
+__all__ = [
+    "AxisFigures",
+    "GateError",
+    "GateReport",
+    "GateThresholds",
+    "check_axis",
+    "check_cross_coupled",
+    "enforce",
+]
+
+_GRID_POINTS = 3000
+_W_MIN = 1e-4  # rad/s, lowest frequency of the margin grid
+
+
+class GateError(ValueError):
+    """A controller was refused by the stability gate (one-line message)."""
+
+
+@dataclass(frozen=True)
+class GateThresholds:
+    """Acceptance thresholds.
+
+    max_pole_radius: closed-loop discrete poles must satisfy |z| < max_pole_radius. The
+    default 1 - 1e-9 is deliberately close to 1: the H-infinity controllers cancel the
+    plants' slowest poles (-0.008 rad/s for Y), which therefore stay in the closed loop at
+    |z| = exp(-0.008 dt) = 0.999992 at 1 kHz (0.9999992 at 10 kHz), so a radius like
+    0.99999 would refuse a correct design. 1e-9 is far above the eigenvalue rounding error
+    (~1e-13 here) and means a decay rate below 1e-9/dt (1e-6 rad/s at 1 kHz), which is
+    indistinguishable from marginal stability; fragility is judged by the margins instead.
+    min_gain_margin_db, min_phase_margin_deg: required stability margins.
+    warn_radius, warn_damping: warn on modes with |z| > warn_radius whose damping ratio
+    (of s = ln(z)/dt) is below warn_damping (nearly undamped, e.g. near z = -1).
+    """
+
+    max_pole_radius: float = 1.0 - 1e-9
+    min_gain_margin_db: float = 6.0
+    min_phase_margin_deg: float = 30.0
+    warn_radius: float = 0.999
+    warn_damping: float = 0.05
+
+
+@dataclass
+class AxisFigures:
+    """Per-axis loop figures: pole radius (closed loop; worst MIMO radius for the
+    cross-coupled check), gain margin dB (inf if no phase crossover; negative = a gain
+    reduction margin), phase margin deg (inf if no gain crossover), crossover rad/s."""
+
+    pole_radius: float
+    gain_margin_db: float
+    phase_margin_deg: float
+    crossover_rad_s: float
+    phase_crossover_rad_s: float = math.nan
+
+
+@dataclass
+class GateReport:
+    """Outcome of a gate check."""
+
+    ok: bool
+    dt: float
+    axes: dict[str, AxisFigures] = field(default_factory=dict)
+    reasons: list[str] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
+    pole_radius: float = 0.0
+
+    @property
+    def rate_hz(self) -> float:
+        return 1.0 / self.dt
+
+    def summary(self) -> str:
+        """One line per axis, then one per refusal reason and warning."""
+        lines = []
+        for ax, f in self.axes.items():
+            lines.append(
+                f"axis {ax}: {'ok' if self.ok else 'REFUSED'} at {self.rate_hz:g} Hz, "
+                f"pole radius {f.pole_radius:.9f}, GM {f.gain_margin_db:.1f} dB, "
+                f"PM {f.phase_margin_deg:.1f} deg, crossover {f.crossover_rad_s:.4g} rad/s")
+        lines += [f"refused: {r}" for r in self.reasons]
+        lines += [f"warning: {w}" for w in self.warnings]
+        return "\n".join(lines)
+
+
+def enforce(report: GateReport) -> GateReport:
+    """Raise GateError (one line) if the report refuses; return it otherwise."""
+    if not report.ok:
+        more = f" (+{len(report.reasons) - 1} more)" if len(report.reasons) > 1 else ""
+        raise GateError(f"gate refused {report.reasons[0]}{more}")
+    return report
+
+
+# --------------------------------------------------------------------------------------
+# state-space plumbing
+# --------------------------------------------------------------------------------------
+SS = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+
+
+def _blockdiag(systems: list[SS]) -> SS:
+    a = scipy.linalg.block_diag(*[s[0] for s in systems])
+    b = scipy.linalg.block_diag(*[s[1] for s in systems])
+    c = scipy.linalg.block_diag(*[s[2] for s in systems])
+    d = scipy.linalg.block_diag(*[s[3] for s in systems])
+    return a, b, c, d
+
+
+def _closed_loop_a(plant: SS, ctrl: SS) -> np.ndarray:
+    """State matrix of e = -y, u = K e (r = 0) for MIMO plant and controller."""
+    ap, bp, cp, dp = plant
+    ak, bk, ck, dk = ctrl
+    m = np.linalg.inv(np.eye(dk.shape[0]) + dk @ dp)  # u = m (ck xk - dk cp xp)
+    ux, uk = -m @ dk @ cp, m @ ck
+    ex, ek = -(cp + dp @ ux), -(dp @ uk)  # e = -y
+    return np.block([[ap + bp @ ux, bp @ uk], [bk @ ex, ak + bk @ ek]])
+
+
+def _poles(a: np.ndarray) -> np.ndarray:
+    if a.size == 0:
+        return np.zeros(0, complex)
+    ab, _ = scipy.linalg.matrix_balance(a, permute=True)
+    return np.linalg.eigvals(ab)
+
+
+def _check_discrete(sys_: ModalSystem, dt: float, what: str) -> None:
+    if not sys_.is_discrete:
+        raise ValueError(f"{what} must be discrete (discretise at dt = {dt} s)")
+    if not math.isclose(sys_.dt, dt, rel_tol=1e-9):
+        raise ValueError(f"{what} has dt {sys_.dt} s, expected {dt} s")
+
+
+def _damping(z: complex, dt: float) -> float:
+    if z == 0:
+        return 1.0
+    s = complex(math.log(abs(z)), math.atan2(z.imag, z.real)) / dt
+    return -s.real / abs(s) if abs(s) > 0 else 1.0  # z = 1: an integrator, not oscillatory
+
+
+def _mode_warnings(poles: np.ndarray, dt: float, th: GateThresholds, what: str) -> list[str]:
+    out = []
+    for z in poles:
+        if z.imag < -1e-12:  # report a conjugate pair once
+            continue
+        if abs(z) > th.warn_radius and _damping(complex(z), dt) < th.warn_damping:
+            out.append(f"{what} has a nearly undamped mode at z = {_zstr(z)} "
+                       f"(|z| = {abs(z):.6f}, damping {_damping(complex(z), dt):.2g})")
+    return out
+
+
+def _zstr(z: complex) -> str:
+    return f"{z.real:.6g}" if abs(z.imag) < 1e-12 else f"{z.real:.6g}{z.imag:+.6g}j"
+
+
+# --------------------------------------------------------------------------------------
+# margins
+# --------------------------------------------------------------------------------------
+def _margins(loop: Callable[[np.ndarray], np.ndarray], dt: float
+             ) -> tuple[float, float, float, float]:
+    """(GM dB, PM deg, gain crossover rad/s, phase crossover rad/s) of a SISO loop L(w)."""
+    wn = math.pi / dt
+    w = np.geomspace(_W_MIN, wn, _GRID_POINTS)
+    h = loop(w)
+
+    def one(x: float) -> complex:
+        return complex(loop(np.array([x]))[0])
+
+    # gain crossovers: log|L| changes sign
+    lg = np.log(np.abs(h))
+    pms, wcs = [], []
+    for i in np.nonzero(np.sign(lg[:-1]) * np.sign(lg[1:]) < 0)[0]:
+        wc = scipy.optimize.brentq(lambda x: math.log(abs(one(x))), w[i], w[i + 1],
+                                   xtol=1e-12 * w[i], rtol=1e-12)
+        pm = math.degrees(math.atan2(one(wc).imag, one(wc).real)) + 180.0
+        pm = (pm + 180.0) % 360.0 - 180.0
+        pms.append(pm)
+        wcs.append(wc)
+    # phase crossovers: Im L changes sign with Re L < 0 (and Nyquist itself if L(-1) < 0)
+    gms, wps = [], []
+    im = h.imag
+    for i in np.nonzero(np.sign(im[:-1]) * np.sign(im[1:]) < 0)[0]:
+        wp = scipy.optimize.brentq(lambda x: one(x).imag, w[i], w[i + 1],
+                                   xtol=1e-12 * w[i], rtol=1e-12)
+        v = one(wp)
+        if v.real < 0:
+            gms.append(-20.0 * math.log10(abs(v)))
+            wps.append(wp)
+    if h[-1].real < 0 and abs(h[-1].imag) <= 1e-9 * abs(h[-1]):
+        gms.append(-20.0 * math.log10(abs(h[-1])))
+        wps.append(wn)
+    if gms:
+        j = int(np.argmin(np.abs(gms)))
+        gm, wp = gms[j], wps[j]
+    else:
+        gm, wp = math.inf, math.nan
+    if pms:
+        pm = min(pms)
+        wc = max(wcs)
+    else:
+        pm, wc = math.inf, math.nan
+    return gm, pm, wc, wp
+
+
+def _freq(sys_: SS, w: np.ndarray, dt: float) -> np.ndarray:
+    """MIMO frequency response (len(w), ny, nu) of a discrete dense system."""
+    a, b, c, d = sys_
+    z = np.exp(1j * w * dt)
+    if a.shape[0] == 0:
+        return np.broadcast_to(d, (len(w),) + d.shape).astype(complex)
+    m = z[:, None, None] * np.eye(a.shape[0])[None] - a[None]
+    x = np.linalg.solve(m, np.broadcast_to(b, (len(w),) + b.shape))
+    return c[None] @ x + d[None]
+
+
+def _judge(report: GateReport, ax: str, fig: AxisFigures, th: GateThresholds) -> None:
+    at = f"axis {ax} at {report.rate_hz:g} Hz"
+    if not fig.pole_radius < th.max_pole_radius:
+        kind = "unstable" if fig.pole_radius >= 1.0 else "marginal"
+        report.reasons.append(f"{at}: closed-loop pole radius {fig.pole_radius:.6g} >= "
+                              f"{th.max_pole_radius:.10g} ({kind})")
+        return  # margins of an unstable loop mean nothing
+    if abs(fig.gain_margin_db) < th.min_gain_margin_db:
+        report.reasons.append(f"{at}: gain margin {fig.gain_margin_db:.2f} dB < "
+                              f"{th.min_gain_margin_db:g} dB")
+    if fig.phase_margin_deg < th.min_phase_margin_deg:
+        report.reasons.append(f"{at}: phase margin {fig.phase_margin_deg:.1f} deg < "
+                              f"{th.min_phase_margin_deg:g} deg")
+
+
+# --------------------------------------------------------------------------------------
+# public checks
+# --------------------------------------------------------------------------------------
+def check_axis(plant_d: ModalSystem, controller_d: ModalSystem,
+               thresholds: GateThresholds | None = None, axis: str = "?") -> GateReport:
+    """Gate one axis: discrete plant (exact ZOH, m/V) with discrete controller (V/m)."""
+    th = thresholds or GateThresholds()
+    dt = float(controller_d.dt) if controller_d.is_discrete else math.nan
+    _check_discrete(controller_d, dt, "controller")
+    _check_discrete(plant_d, dt, "plant")
+    plant, ctrl = plant_d.to_ss(), controller_d.to_ss()
+    poles = _poles(_closed_loop_a(plant, ctrl))
+    radius = float(np.max(np.abs(poles), initial=0.0))
+
+    def loop(w: np.ndarray) -> np.ndarray:
+        return _freq(ctrl, w, dt)[:, 0, 0] * _freq(plant, w, dt)[:, 0, 0]
+
+    gm, pm, wc, wp = _margins(loop, dt)
+    fig = AxisFigures(radius, gm, pm, wc, wp)
+    report = GateReport(ok=True, dt=dt, axes={axis: fig}, pole_radius=radius)
+    _judge(report, axis, fig, th)
+    report.warnings += _mode_warnings(controller_d.poles(), dt, th, f"axis {axis} controller")
+    if radius < 1.0:
+        report.warnings += _mode_warnings(poles, dt, th, f"axis {axis} closed loop")
+    report.ok = not report.reasons
+    return report
+
+
+def check_cross_coupled(plants: Mapping[str, ModalSystem],
+                        axis_controllers: Mapping[str, ModalSystem],
+                        cc_controller: ModalSystem, tangents: np.ndarray,
+                        thresholds: GateThresholds | None = None) -> GateReport:
+    """Gate the 3-axis loop u = K_axis e + K_cc (I - t t^T) e for each tangent sample.
+
+    plants, axis_controllers: discrete, keyed 'x', 'y', 'z' (all three); cc_controller:
+    the SISO contour law applied to each component of the contour-error vector; tangents:
+    (M, 3) path directions (normalised here). Reports the worst closed-loop pole radius
+    over the samples and, per axis, the worst loop-at-a-time margins.
+    """
+    th = thresholds or GateThresholds()
+    axes = ("x", "y", "z")
+    for ax in axes:
+        if ax not in plants or ax not in axis_controllers:
+            raise ValueError(f"cross-coupled check needs plants and controllers for x, y, z "
+                             f"(axis {ax} missing)")
+    dt = float(cc_controller.dt) if cc_controller.is_discrete else math.nan
+    _check_discrete(cc_controller, dt, "contour controller")
+    for ax in axes:
+        _check_discrete(plants[ax], dt, f"plant {ax}")
+        _check_discrete(axis_controllers[ax], dt, f"controller {ax}")
+    t = np.atleast_2d(np.asarray(tangents, float))
+    if t.ndim != 2 or t.shape[1] != 3 or len(t) == 0:
+        raise ValueError(f"tangents must be an (M, 3) array, got shape {t.shape}")
+    nrm = np.linalg.norm(t, axis=1)
+    if not np.all(np.isfinite(nrm)) or np.any(nrm == 0):
+        raise ValueError("tangents must be finite and non-zero")
+    t = t / nrm[:, None]
+
+    plant = _blockdiag([plants[ax].to_ss() for ax in axes])
+    wn = math.pi / dt
+    grid = np.geomspace(_W_MIN, wn, _GRID_POINTS)
+    g_resp = {ax: plants[ax] for ax in axes}
+    worst = {ax: AxisFigures(0.0, math.inf, math.inf, math.nan) for ax in axes}
+    radius = 0.0
+
+    def siso(sys_: ModalSystem, w: np.ndarray) -> np.ndarray:
+        return _freq(sys_.to_ss(), w, dt)[:, 0, 0]
+
+    base = {  # responses on the grid, reused for every tangent sample
+        "g": np.stack([siso(g_resp[ax], grid) for ax in axes], axis=1),
+        "k": np.stack([siso(axis_controllers[ax], grid) for ax in axes], axis=1),
+        "c": siso(cc_controller, grid),
+    }
+    for tv in t:
+        pm_ = np.eye(3) - np.outer(tv, tv)
+        ctrl = _mimo_controller(axis_controllers, cc_controller, tv)
+        poles = _poles(_closed_loop_a(plant, ctrl))
+        radius = max(radius, float(np.max(np.abs(poles), initial=0.0)))
+
+        def loops(w: np.ndarray, pm_=pm_, on_grid: bool = False) -> np.ndarray:
+            if on_grid:
+                g, k, c = base["g"], base["k"], base["c"]
+            else:
+                g = np.stack([siso(g_resp[ax], w) for ax in axes], axis=1)
+                k = np.stack([siso(axis_controllers[ax], w) for ax in axes], axis=1)
+                c = siso(cc_controller, w)
+            kmat = k[:, :, None] * np.eye(3)[None] + c[:, None, None] * pm_[None]
+            lmat = kmat * g[:, None, :]  # K G (G diagonal): column j scaled by g_j
+            s = np.linalg.inv(np.eye(3)[None] + lmat)
+            return 1.0 / np.diagonal(s, axis1=1, axis2=2) - 1.0  # (len(w), 3)
+
+        on_grid = loops(grid, on_grid=True)
+        for i, ax in enumerate(axes):
+            def li(w: np.ndarray, i=i, loops=loops, on_grid=on_grid) -> np.ndarray:
+                if len(w) == len(grid) and np.array_equal(w, grid):
+                    return on_grid[:, i]
+                return loops(w)[:, i]
+
+            gm, pm, wc, wp = _margins(li, dt)
+            f = worst[ax]
+            if abs(gm) < abs(f.gain_margin_db):
+                f.gain_margin_db, f.phase_crossover_rad_s = gm, wp
+            if pm < f.phase_margin_deg:
+                f.phase_margin_deg, f.crossover_rad_s = pm, wc
+            elif math.isnan(f.crossover_rad_s):
+                f.crossover_rad_s = wc
+    report = GateReport(ok=True, dt=dt, pole_radius=radius)
+    for ax in axes:
+        worst[ax].pole_radius = radius
+        report.axes[ax] = worst[ax]
+    if not radius < th.max_pole_radius:
+        kind = "unstable" if radius >= 1.0 else "marginal"
+        report.reasons.append(
+            f"cross-coupled loop at {report.rate_hz:g} Hz: closed-loop pole radius "
+            f"{radius:.6g} >= {th.max_pole_radius:.10g} ({kind}) for some path direction")
+    else:
+        for ax in axes:
+            f = worst[ax]
+            at = f"axis {ax} (cross-coupled) at {report.rate_hz:g} Hz"
+            if abs(f.gain_margin_db) < th.min_gain_margin_db:
+                report.reasons.append(f"{at}: gain margin {f.gain_margin_db:.2f} dB < "
+                                      f"{th.min_gain_margin_db:g} dB")
+            if f.phase_margin_deg < th.min_phase_margin_deg:
+                report.reasons.append(f"{at}: phase margin {f.phase_margin_deg:.1f} deg < "
+                                      f"{th.min_phase_margin_deg:g} deg")
+    for ax in axes:
+        report.warnings += _mode_warnings(axis_controllers[ax].poles(), dt, th,
+                                          f"axis {ax} controller")
+    report.warnings += _mode_warnings(cc_controller.poles(), dt, th, "contour controller")
+    report.ok = not report.reasons
+    return report
+
+
+def _mimo_controller(axis_controllers: Mapping[str, ModalSystem], cc: ModalSystem,
+                     tangent: np.ndarray) -> SS:
+    """Minimal-ish dense realisation of e -> u = diag(K_axis) e + K_cc (I - t t^T) e.
+
+    K_cc (I - t t^T) = N K_cc N^T, N (3x2) an orthonormal basis of the normal plane, so two
+    copies of K_cc suffice (a third, tangential copy is uncontrollable for a frozen
+    tangent). First-order modes with the same pole in several laws (the integrators at
+    z = 1 and the derivative filters of identical PID laws) are merged to the rank of
+    their residue matrix: otherwise the non-minimal parallel realisation would keep
+    hidden modes, e.g. poles at exactly z = 1, in the closed loop.
+    """
+    nb = np.linalg.svd(tangent.reshape(1, 3))[2][1:].T  # (3, 2), nb nb^T = I - t t^T
+    eye = np.eye(3)
+    firsts: list[tuple[float, np.ndarray]] = []  # (pole, residue matrix 3x3)
+    others: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # (a, b m x 3, c 3 x m)
+    d = np.zeros((3, 3))
+    laws = [(axis_controllers[ax], eye[:, i]) for i, ax in enumerate(("x", "y", "z"))]
+    laws += [(cc, nb[:, j]) for j in range(2)]
+    for law, vec in laws:
+        d += law.d * np.outer(vec, vec)
+        for blk in law.blocks:
+            if blk.order == 1:
+                firsts.append((float(blk.a[0, 0]), blk.c[0] * blk.b[0] * np.outer(vec, vec)))
+            else:
+                others.append((blk.a, blk.b[:, None] * vec[None, :], vec[:, None] * blk.c[None]))
+    blocks_a, blocks_b, blocks_c = [], [], []
+    used = [False] * len(firsts)
+    for i, (p, _) in enumerate(firsts):
+        if used[i]:
+            continue
+        group = [j for j in range(i, len(firsts))
+                 if not used[j] and abs(firsts[j][0] - p) <= 1e-12 * max(abs(p), 1e-300)]
+        for j in group:
+            used[j] = True
+        res = sum(firsts[j][1] for j in group)
+        u, sv, vt = np.linalg.svd(res)
+        r = int(np.sum(sv > 1e-12 * sv[0])) if sv[0] > 0 else 0
+        for k in range(r):
+            g = math.sqrt(sv[k])
+            blocks_a.append(np.array([[p]]))
+            blocks_b.append(g * vt[k][None, :])
+            blocks_c.append(g * u[:, k][:, None])
+    for a, b, c in others:
+        blocks_a.append(a)
+        blocks_b.append(b)
+        blocks_c.append(c)
+    if not blocks_a:
+        return np.zeros((0, 0)), np.zeros((0, 3)), np.zeros((3, 0)), d
+    return (scipy.linalg.block_diag(*blocks_a), np.vstack(blocks_b), np.hstack(blocks_c), d)
