@@ -167,59 +167,42 @@ class Stepper:
     """Per-sample evaluation of a discrete ModalSystem with pure Python floats.
 
     Convention per sample k: `output(u_k)` gives y_k = C x_k + D u_k; `update(u_k)` moves
-    the state to x_{k+1} = A x_k + B u_k. `step(u)` does both. The arithmetic order is fixed,
-    so every process stepping the same system with the same inputs gets the same bits.
+    the state to x_{k+1} = A x_k + B u_k. `step(u)` does both.
+
+    The two functions are generated once per system as straight-line Python with the
+    coefficients as exact float literals (repr round-trips), which makes a step of an
+    order-5 controller cost about a microsecond. The arithmetic order is fixed, so every
+    process stepping the same system with the same inputs gets the same bits.
     """
 
-    __slots__ = ("_d", "_first", "_second", "_dense", "_x1", "_x2", "_xd")
+    __slots__ = ("_x", "output", "update", "n")
 
     def __init__(self, system: ModalSystem) -> None:
-        self._d = float(system.d)
-        first, second, dense = [], [], []
-        for blk in system.blocks:
-            a, b, c = blk.a, blk.b, blk.c
-            if blk.order == 1:
-                first.append((float(a[0, 0]), float(b[0]), float(c[0])))
-            elif blk.order == 2:
-                second.append(tuple(float(v) for v in (
-                    a[0, 0], a[0, 1], a[1, 0], a[1, 1], b[0], b[1], c[0], c[1])))
-            else:
-                dense.append((a.tolist(), b.tolist(), c.tolist()))
-        self._first = first
-        self._second = second
-        self._dense = dense
-        self.reset()
+        a, b, c, d = system.to_ss()
+        n = a.shape[0]
+        self.n = n
+        self._x = [0.0] * n
+        xs = [f"x{i}" for i in range(n)]
+
+        def lin(coefs: Sequence[float], names: Sequence[str]) -> list[str]:
+            return [f"{float(k)!r} * {v}" for k, v in zip(coefs, names) if k != 0.0]
+
+        unpack = (f"    {', '.join(xs)}, = X\n" if n else "")
+        out_terms = [f"{float(d[0, 0])!r} * u"] + lin(c[0], xs)
+        upd = [" + ".join(lin(a[i], xs) + lin([b[i, 0]], ["u"])) or "0.0" for i in range(n)]
+        src = (
+            "def output(u):\n" + unpack + f"    return {' + '.join(out_terms)}\n"
+            "def update(u):\n" + unpack
+            + (f"    X[:] = [{', '.join(upd)}]\n" if n else "    pass\n")
+        )
+        env: dict = {"X": self._x}
+        exec(compile(src, f"<stepper order {n}>", "exec"), env)  # noqa: S102 - generated here
+        self.output = env["output"]
+        self.update = env["update"]
 
     def reset(self) -> None:
         """Zero the state."""
-        self._x1 = [0.0] * len(self._first)
-        self._x2 = [(0.0, 0.0)] * len(self._second)
-        self._xd = [[0.0] * len(a) for a, _, _ in self._dense]
-
-    def output(self, u: float) -> float:
-        """y_k = C x_k + D u_k."""
-        y = self._d * u
-        for (_, _, c), x in zip(self._first, self._x1):
-            y += c * x
-        for blk, (x0, x1) in zip(self._second, self._x2):
-            y += blk[6] * x0 + blk[7] * x1
-        for (_, _, c), x in zip(self._dense, self._xd):
-            for ci, xi in zip(c, x):
-                y += ci * xi
-        return y
-
-    def update(self, u: float) -> None:
-        """x_{k+1} = A x_k + B u_k."""
-        self._x1 = [a * x + b * u for (a, b, _), x in zip(self._first, self._x1)]
-        self._x2 = [
-            (k[0] * x0 + k[1] * x1 + k[4] * u, k[2] * x0 + k[3] * x1 + k[5] * u)
-            for k, (x0, x1) in zip(self._second, self._x2)
-        ]
-        if self._dense:
-            self._xd = [
-                [sum(aij * xj for aij, xj in zip(row, x)) + bi * u for row, bi in zip(a, b)]
-                for (a, b, _), x in zip(self._dense, self._xd)
-            ]
+        self._x[:] = [0.0] * self.n
 
     def step(self, u: float) -> float:
         """Output for input u, then advance the state; returns y_k."""
@@ -229,12 +212,7 @@ class Stepper:
 
     def state(self) -> list[float]:
         """The state vector in block order (for tests and diagnostics)."""
-        out = list(self._x1)
-        for x0, x1 in self._x2:
-            out += [x0, x1]
-        for x in self._xd:
-            out += x
-        return out
+        return list(self._x)
 
 
 def _check_proper(nz: int, np_: int) -> None:

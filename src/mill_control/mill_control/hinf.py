@@ -19,6 +19,7 @@ are converted to SI: volts per metre of error (x1e6 for `um`, x1e3 for `mm`).
 
 from __future__ import annotations
 
+import difflib
 import math
 import sys
 from pathlib import Path
@@ -128,8 +129,18 @@ def _matrix(sec: Section, key: str) -> np.ndarray:
                      for i, row in enumerate(raw)], dtype=float).reshape(n, n)
 
 
+_FORM_KEYS = {"zpk": ("zeros", "poles", "gain"), "tf": ("num", "den"), "ss": ("a", "b", "c", "d")}
+
+
 def _parse_system(sec: Section) -> ModalSystem:
-    form = sec.string("form", choices=("zpk", "tf", "ss"))
+    form = sec.string("form", choices=tuple(_FORM_KEYS))
+    known = ("form",) + _FORM_KEYS[form]
+    for key in sec.data:
+        if key not in known:  # before the required-key checks: name the misspelt key
+            hint = difflib.get_close_matches(str(key), known, n=1)
+            extra = f" (did you mean '{hint[0]}'?)" if hint else (
+                f" (form {form} takes: {', '.join(known)})")
+            raise ConfigError(f"{sec.where}.{key}: unknown key{extra}")
     try:
         if form == "zpk":
             zeros, poles = _roots(sec, "zeros"), _roots(sec, "poles")
