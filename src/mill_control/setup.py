@@ -12,6 +12,7 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         ('share/' + PACKAGE, ['package.xml']),
         ('share/' + PACKAGE + '/config/controllers', glob.glob('config/controllers/*.yaml')),
+        ('share/' + PACKAGE + '/config/weights', glob.glob('config/weights/*.yaml')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,

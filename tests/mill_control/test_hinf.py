@@ -189,6 +189,7 @@ def test_file_errors(tmp_path, text, match):
 
 
 def test_unknown_shipped_name():
-    with pytest.raises(ConfigError, match="no shipped controller file"):
+    with pytest.raises(ConfigError,
+                       match="unknown controller file .no_such_controllers. \\(shipped: published"):
         shipped_controller_path("no_such_controllers")
     assert shipped_controller_path("published_hinf.yaml").name == "published_hinf.yaml"

@@ -134,12 +134,9 @@ def parse_scenario(text: str, name: str) -> Scenario:
     path_spec = _path_spec(top.section("path"))
     path = path_from_spec(path_spec)
     lim = top.section("limits")
-    try:
-        limits = ScurveLimits(lim.quantity("feed", "velocity", positive=True),
-                              lim.quantity("acceleration", "acceleration", positive=True),
-                              lim.quantity("jerk", "jerk", positive=True))
-    except ValueError as exc:
-        raise ConfigError(f"{lim.where}: {exc}") from None
+    limits = ScurveLimits(lim.quantity("feed", "velocity", positive=True),
+                          lim.quantity("acceleration", "acceleration", positive=True),
+                          lim.quantity("jerk", "jerk", positive=True))
     lim.finish()
     controller = parse_controller(top.section("controller"))
     disturbances = parse_disturbances(top.sections("disturbance", []))

@@ -102,8 +102,19 @@ class Section:
         if key in self.data:
             return self.data[key]
         if default is _MISSING:
-            raise ConfigError(f"{self._key(key)}: required key is missing")
+            self._raise_missing(key, [key])
         return default
+
+    def _raise_missing(self, name: str, spellings: list[str]) -> None:
+        """A required key is absent: point at a misspelt key if there is one."""
+        unknown = [str(k) for k in self.data if k not in self._used]
+        for spelling in spellings:
+            hint = difflib.get_close_matches(spelling, unknown, n=1)
+            if hint:
+                raise ConfigError(f"{self._key(hint[0])}: unknown key (did you mean "
+                                  f"'{spelling}'?)")
+        options = f" ({', '.join(spellings)})" if len(spellings) > 1 else ""
+        raise ConfigError(f"{self._key(name)}: required key is missing{options}")
 
     def finish(self) -> None:
         """Raise on keys that were never read."""
@@ -217,8 +228,7 @@ class Section:
         hit = self._unit_key(base, kind)
         if hit is None:
             if default is _MISSING:
-                options = ", ".join(f"{base}_{u}" for u in UNITS[kind])
-                raise ConfigError(f"{self._key(base)}: required key is missing ({options})")
+                self._raise_missing(base, [f"{base}_{u}" for u in UNITS[kind]])
             return default
         key, factor = hit
         return self._check_number(self._key(key), self.data[key], None, None,
@@ -236,8 +246,7 @@ class Section:
         hit = self._unit_key(base, kind)
         if hit is None:
             if default is _MISSING:
-                options = ", ".join(f"{base}_{u}" for u in UNITS[kind])
-                raise ConfigError(f"{self._key(base)}: required key is missing ({options})")
+                self._raise_missing(base, [f"{base}_{u}" for u in UNITS[kind]])
             return default
         key, factor = hit
         return [x * factor for x in self.numbers(key, length=length)]

@@ -9,16 +9,17 @@ from mill_common.config import ConfigError
 
 
 def shipped_file(package: str, subdir: str, name: str, what: str, suffix: str = ".yaml") -> Path:
-    """Resolve a shipped file by name, or return `name` itself when it is a path.
+    """Resolve a shipped file by name (with or without its suffix), or a path to a file.
 
     Looks in the package's source tree (`src/<package>/<subdir>/`) and in its installed
     share directory (`<prefix>/share/<package>/<subdir>/`).
     """
-    if name.endswith((".yaml", ".yml")) or "/" in name:
-        p = Path(name)
-        if not p.is_file():
-            raise ConfigError(f"{what} file not found: {name}")
+    p = Path(name)
+    if p.is_file():
         return p
+    if "/" in name:
+        raise ConfigError(f"{what} file not found: {name}")
+    name = name.removesuffix(suffix)
     roots = [
         Path(__file__).resolve().parents[2] / package / subdir,
         Path(sys.prefix) / "share" / package / subdir,

@@ -313,7 +313,6 @@ def check_cross_coupled(plants: Mapping[str, ModalSystem],
     plant = _blockdiag([plants[ax].to_ss() for ax in axes])
     wn = math.pi / dt
     grid = np.geomspace(_W_MIN, wn, _GRID_POINTS)
-    g_resp = {ax: plants[ax] for ax in axes}
     worst = {ax: AxisFigures(0.0, math.inf, math.inf, math.nan) for ax in axes}
     radius = 0.0
 
@@ -321,7 +320,7 @@ def check_cross_coupled(plants: Mapping[str, ModalSystem],
         return _freq(sys_.to_ss(), w, dt)[:, 0, 0]
 
     base = {  # responses on the grid, reused for every tangent sample
-        "g": np.stack([siso(g_resp[ax], grid) for ax in axes], axis=1),
+        "g": np.stack([siso(plants[ax], grid) for ax in axes], axis=1),
         "k": np.stack([siso(axis_controllers[ax], grid) for ax in axes], axis=1),
         "c": siso(cc_controller, grid),
     }
@@ -335,7 +334,7 @@ def check_cross_coupled(plants: Mapping[str, ModalSystem],
             if on_grid:
                 g, k, c = base["g"], base["k"], base["c"]
             else:
-                g = np.stack([siso(g_resp[ax], w) for ax in axes], axis=1)
+                g = np.stack([siso(plants[ax], w) for ax in axes], axis=1)
                 k = np.stack([siso(axis_controllers[ax], w) for ax in axes], axis=1)
                 c = siso(cc_controller, w)
             kmat = k[:, :, None] * np.eye(3)[None] + c[:, None, None] * pm_[None]

@@ -21,13 +21,13 @@ from __future__ import annotations
 
 import difflib
 import math
-import sys
 from pathlib import Path
 
 import numpy as np
 
 from mill_common.config import ConfigError, Section, load_yaml
 from mill_common.lti import ModalSystem, modal_from_ss, modal_from_tf, modal_from_zpk
+from mill_common.resources import shipped_file
 
 __all__ = [
     "INPUT_UNITS",
@@ -46,22 +46,12 @@ AXES = ("x", "y", "z")
 # files
 # --------------------------------------------------------------------------------------
 def shipped_controller_path(name: str) -> Path:
-    """Path of a shipped controller file, e.g. `published_hinf` (with or without `.yaml`).
+    """A shipped controller file name (e.g. `published_hinf`) or a controller file path.
 
-    Looks in the source tree (`mill_control/config/controllers`) and in the installed
-    share directory (`<sys.prefix>/share/mill_control/config/controllers`).
+    Shipped files live in the source tree (`mill_control/config/controllers`) and in the
+    installed share directory (`<prefix>/share/mill_control/config/controllers`).
     """
-    fname = name if name.endswith((".yaml", ".yml")) else f"{name}.yaml"
-    dirs = [
-        Path(__file__).resolve().parent.parent / "config" / "controllers",
-        Path(sys.prefix) / "share" / "mill_control" / "config" / "controllers",
-    ]
-    for d in dirs:
-        p = d / fname
-        if p.is_file():
-            return p
-    raise ConfigError(
-        f"no shipped controller file {fname!r} (looked in {', '.join(str(d) for d in dirs)})")
+    return shipped_file("mill_control", "config/controllers", name, "controller file")
 
 
 def load_controller_file(path: str | Path) -> dict[str, ModalSystem]:

@@ -1,0 +1,57 @@
+"""Short scenarios for the bringup tests (a fraction of a second of machine time)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+HINF = """\
+controller:
+  type: hinf
+  file: published_hinf
+"""
+
+CCPID = """\
+controller:
+  type: ccpid
+  gain_unit: V/mm
+  axes:
+    x: {kp: 1.0, ki: 0.01, kd: 0.0005, n: 100}
+    y: {kp: 1.5, ki: 0.01, kd: 0.0005, n: 100}
+    z: {kp: 1.0, ki: 0.01, kd: 0.0005, n: 100}
+  contour: {kp: 0.4, ki: 0.005, kd: 0.0005, n: 100}
+gate:
+  min_phase_margin_deg: 2.0
+"""
+
+
+def short_scenario(controller: str = HINF, extra: str = "") -> str:
+    """A 1 mm inclined circle at 4 mm/s: about 0.9 s, 900 ticks at 1 kHz."""
+    return f"""\
+description: short test circle
+rate_hz: 1000
+seed: 3
+path:
+  type: inclined_circle
+  diameter_mm: 1
+  inclination_deg: 45
+  axis: x
+  start_mm: [0, 0, 0]
+limits:
+  feed_mm_s: 4
+  acceleration_mm_s2: 40
+  jerk_mm_s3: 800
+{controller}{extra}"""
+
+
+@pytest.fixture
+def scenario_file(tmp_path: Path):
+    """Write a short scenario YAML into tmp_path and return its path."""
+
+    def make(name: str = "short", controller: str = HINF, extra: str = "") -> Path:
+        p = tmp_path / f"{name}.yaml"
+        p.write_text(short_scenario(controller, extra))
+        return p
+
+    return make
