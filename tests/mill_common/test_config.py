@@ -238,3 +238,8 @@ def test_load_yaml_file(tmp_path):
 
 def test_config_error_is_value_error():
     assert issubclass(ConfigError, ValueError)
+
+
+def test_yaml12_leading_dot_floats():
+    s = sec("a: -.5\nb: +.5\nc: .5e3\n")
+    assert s.data == {"a": -0.5, "b": 0.5, "c": 500.0}

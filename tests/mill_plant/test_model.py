@@ -92,7 +92,7 @@ def test_encoder_resolution_optional(tmp_path):
     ("num: [5.693e4, 1389]", "zzz: [5.693e4, 1389]", r"axes\.x\.num: required key is missing"),
     ("den: [1, 0.2268, 0.002058]", "den: [1, 0.2268, 0.002058]\n    gain: 3",
      r"axes\.x\.gain: unknown key"),
-    ("num: [5.693e4, 1389]", "num: [1, 5.693e4, 1389, 3]", r"improper transfer function"),
+    ("num: [5.693e4, 1389]", "num: [1, 5.693e4, 1389, 3]", r"must be strictly proper"),
     ("den: [1, 0.2268, 0.002058]", "den: [0, 0.2268, 0.002058]", r"leading coefficient"),
     ("travel_min_mm: -25", "travel_min_mm: 25", r"axes\.x: travel_min must be below travel_max"),
     ("travel_min_mm: -25", "travel_min_mm: 30", r"travel_min must be below travel_max"),
@@ -132,11 +132,6 @@ def test_invalid_yaml_and_missing_file(tmp_path):
         load_machine_model("nope")
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "model._axis accepts a biproper plant (len(num) == len(den)), but AxisPlant.output() "
-    "returns stepper.output(0.0) and so silently drops the feedthrough D*u_k; with "
-    "measure-before-apply ordering the sim cannot represent D != 0, so the loader should "
-    "refuse it"))
 def test_biproper_plant_refused(tmp_path):
     p = write_variant(tmp_path, "num: [5.693e4, 1389]", "num: [2, 5.693e4, 1389]")
     with pytest.raises(ConfigError):

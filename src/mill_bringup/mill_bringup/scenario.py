@@ -18,7 +18,7 @@ from mill_common.contract import AXES, DEFAULT_T0_NS
 from mill_common.resources import shipped_file
 from mill_control.gate import GateThresholds
 from mill_control.specs import ControllerSpec, parse_controller
-from mill_plant.disturbance import DisturbanceTable, Term, parse_disturbances
+from mill_plant.disturbance import DisturbanceTable, Term, check_rate, parse_disturbances
 from mill_plant.model import MachineModel, load_machine_model
 from mill_trajectory.paths import Path as MillPath
 from mill_trajectory.paths import path_from_spec
@@ -140,6 +140,7 @@ def parse_scenario(text: str, name: str) -> Scenario:
     lim.finish()
     controller = parse_controller(top.section("controller"))
     disturbances = parse_disturbances(top.sections("disturbance", []))
+    check_rate(disturbances, rate)
 
     settle = top.quantity("settle", "time", default=0.0)
     duration = top.optional_quantity("duration", "time", positive=True)

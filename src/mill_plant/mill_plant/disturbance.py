@@ -16,7 +16,7 @@ import numpy as np
 from mill_common.config import ConfigError, Section
 from mill_common.contract import AXES
 
-__all__ = ["Sinusoid", "Step", "Noise", "DisturbanceTable", "parse_disturbances"]
+__all__ = ["Sinusoid", "Step", "Noise", "DisturbanceTable", "parse_disturbances", "check_rate"]
 
 _NOISE_COMPONENTS = 64
 
@@ -66,6 +66,7 @@ class DisturbanceTable:
 
     def __init__(self, terms: list[Term], rate_hz: float, n_ticks: int, seed: int) -> None:
         self.terms = list(terms)
+        check_rate(self.terms, rate_hz)
         t = np.arange(n_ticks, dtype=float) / rate_hz
         table = np.zeros((n_ticks, 3))
         for j, term in enumerate(self.terms):
@@ -79,6 +80,14 @@ class DisturbanceTable:
     def at(self, k: int) -> tuple[float, float, float]:
         """The disturbance of tick k (m) per axis."""
         return self._rows[k] if 0 <= k < len(self._rows) else self._zero
+
+
+def check_rate(terms: list[Term], rate_hz: float) -> None:
+    """Refuse noise whose band reaches the Nyquist frequency (it would alias)."""
+    for term in terms:
+        if isinstance(term, Noise) and term.bandwidth_hz >= rate_hz / 2:
+            raise ConfigError(f"noise bandwidth {term.bandwidth_hz:g} Hz must be below the "
+                              f"Nyquist frequency {rate_hz / 2:g} Hz")
 
 
 def _axes(sec: Section) -> tuple[str, ...]:

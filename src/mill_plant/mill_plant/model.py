@@ -60,8 +60,9 @@ def _axis(sec: Section, name: str) -> AxisModel:
     den = sec.numbers("den", min_length=1)
     if den[0] == 0:
         raise ConfigError(f"{sec.where}.den: leading coefficient must be non-zero")
-    if len(num) > len(den):
-        raise ConfigError(f"{sec.where}: improper transfer function (num longer than den)")
+    if len(num) >= len(den):
+        raise ConfigError(f"{sec.where}: the plant must be strictly proper (num shorter than "
+                          "den): the measurement y_k is taken before u_k is applied")
     limit = sec.quantity("command_limit", "voltage", positive=True)
     res = sec.quantity("encoder_resolution", "length", default=0.0)
     if res < 0:

@@ -1,0 +1,255 @@
+"""The thin ROS 2 layer shared by every node: QoS, message conversion, parameters, main().
+
+Only node modules import this (it imports rclpy); the cores never do. Message builders take
+the same Python floats the cores produce and the offline bag writer serializes, so a node
+publishes exactly the bytes the offline simulator writes.
+
+QoS (documented in the README): every per-tick contract topic is RELIABLE with
+TRANSIENT_LOCAL durability and a KEEP_LAST history of 1000 samples. Reliable: lockstep needs
+every sample; transient-local: a subscriber that matches a moment after the first sample
+still gets it; depth 1000: a second of 1 kHz data in flight before anything is dropped
+(lockstep has at most one tick in flight). The recorder subscribes with KEEP_ALL.
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+import sys
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import rclpy
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import Point, PointStamped, Vector3, Vector3Stamped
+from mill_msgs.msg import AxisCommand, ContourError, Fault, Setpoint
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Header, String
+
+from mill_common import contract as c
+
+__all__ = [
+    "TICK_QOS", "LATCHED_QOS", "RECORDER_QOS", "ParameterError", "Params", "stamp_of",
+    "header", "joint_state", "setpoint", "command", "contour", "vector3_stamped",
+    "point_stamped", "fault", "clock", "string", "run_nodes", "main_for", "xyz",
+]
+
+TICK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+RECORDER_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL,
+                          reliability=ReliabilityPolicy.RELIABLE,
+                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+MSG_TYPES: dict[str, type] = {
+    "mill_msgs/msg/Setpoint": Setpoint, "mill_msgs/msg/AxisCommand": AxisCommand,
+    "mill_msgs/msg/ContourError": ContourError, "mill_msgs/msg/Fault": Fault,
+    "sensor_msgs/msg/JointState": JointState, "geometry_msgs/msg/Vector3Stamped": Vector3Stamped,
+    "geometry_msgs/msg/PointStamped": PointStamped, "std_msgs/msg/String": String,
+    "std_msgs/msg/Bool": __import__("std_msgs.msg", fromlist=["Bool"]).Bool,
+    "rosgraph_msgs/msg/Clock": Clock,
+}
+
+
+def msg_type(topic: c.Topic) -> type:
+    return MSG_TYPES[topic.msgtype]
+
+
+# -- messages ------------------------------------------------------------------------------
+def stamp_of(msg: Any) -> int:
+    """Header stamp in integer nanoseconds."""
+    s = msg.header.stamp
+    return s.sec * 1_000_000_000 + s.nanosec
+
+
+def _time(t_ns: int) -> Time:
+    sec, nsec = c.split_stamp(t_ns)
+    return Time(sec=sec, nanosec=nsec)
+
+
+def header(t_ns: int) -> Header:
+    return Header(stamp=_time(t_ns), frame_id=c.FRAME_ID)
+
+
+def _v3(v: Sequence[float]) -> Vector3:
+    return Vector3(x=v[0], y=v[1], z=v[2])
+
+
+def xyz(v: Any) -> tuple[float, float, float]:
+    return (v.x, v.y, v.z)
+
+
+def joint_state(t_ns: int, position: Sequence[float]) -> JointState:
+    return JointState(header=header(t_ns), name=list(c.AXES), position=list(position))
+
+
+def setpoint(t_ns: int, pos: Sequence[float], vel: Sequence[float], acc: Sequence[float],
+             tangent: Sequence[float]) -> Setpoint:
+    return Setpoint(header=header(t_ns), position=Point(x=pos[0], y=pos[1], z=pos[2]),
+                    velocity=_v3(vel), acceleration=_v3(acc), tangent=_v3(tangent))
+
+
+def command(t_ns: int, effort: float, saturated: bool) -> AxisCommand:
+    return AxisCommand(header=header(t_ns), effort=effort, saturated=saturated)
+
+
+def contour(t_ns: int, tracking: Sequence[float], contour_error: Sequence[float],
+            magnitude: float) -> ContourError:
+    return ContourError(header=header(t_ns), tracking_error=_v3(tracking),
+                        contour_error=_v3(contour_error), magnitude=magnitude)
+
+
+def vector3_stamped(t_ns: int, v: Sequence[float]) -> Vector3Stamped:
+    return Vector3Stamped(header=header(t_ns), vector=_v3(v))
+
+
+def point_stamped(t_ns: int, p: Sequence[float]) -> PointStamped:
+    return PointStamped(header=header(t_ns), point=Point(x=p[0], y=p[1], z=p[2]))
+
+
+def fault(t_ns: int, axis: str, code: str, detail: str) -> Fault:
+    return Fault(header=header(t_ns), axis=axis, code=code, detail=detail)
+
+
+def clock(t_ns: int) -> Clock:
+    return Clock(clock=_time(t_ns))
+
+
+def string(text: str) -> String:
+    return String(data=text)
+
+
+# -- parameters ----------------------------------------------------------------------------
+class ParameterError(ValueError):
+    """A node parameter is invalid: one line, the node exits with status 2."""
+
+
+class Params:
+    """Declares typed, described, range-checked parameters and validates them at start."""
+
+    def __init__(self, node: Node) -> None:
+        self.node = node
+
+    def _declare(self, name: str, default: Any, description: str, **kw: Any) -> Any:
+        desc = ParameterDescriptor(description=description, **kw)
+        try:
+            value = self.node.declare_parameter(name, default, desc).value
+        except Exception as exc:  # rclpy raises several types for bad overrides
+            raise ParameterError(f"parameter {name}: {exc}") from None
+        return value
+
+    def string(self, name: str, default: str, description: str,
+               choices: Sequence[str] | None = None) -> str:
+        v = self._declare(name, default, description)
+        if not isinstance(v, str):
+            raise ParameterError(f"parameter {name}: expected a string, got {v!r}")
+        if choices is not None and v not in choices:
+            raise ParameterError(f"parameter {name}: {v!r} is not one of: {', '.join(choices)}")
+        return v
+
+    def number(self, name: str, default: float, description: str, lo: float = -math.inf,
+               hi: float = math.inf, positive: bool = False) -> float:
+        rng = FloatingPointRange(from_value=max(lo, -1e300), to_value=min(hi, 1e300), step=0.0)
+        v = self._declare(name, float(default), description, floating_point_range=[rng])
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise ParameterError(f"parameter {name}: expected a finite number, got {v!r}")
+        if positive and not v > 0:
+            raise ParameterError(f"parameter {name}: must be > 0, got {v:g}")
+        if not lo <= v <= hi:
+            raise ParameterError(f"parameter {name}: must be in [{lo:g}, {hi:g}], got {v:g}")
+        return float(v)
+
+    def integer(self, name: str, default: int, description: str, lo: int = 0,
+                hi: int = 2**62) -> int:
+        rng = IntegerRange(from_value=lo, to_value=hi, step=1)
+        v = self._declare(name, int(default), description, integer_range=[rng])
+        if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
+            raise ParameterError(f"parameter {name}: expected an integer in [{lo}, {hi}], "
+                                 f"got {v!r}")
+        return v
+
+    def boolean(self, name: str, default: bool, description: str) -> bool:
+        v = self._declare(name, bool(default), description)
+        if not isinstance(v, bool):
+            raise ParameterError(f"parameter {name}: expected true or false, got {v!r}")
+        return v
+
+    def axis(self) -> str:
+        return self.string("axis", "x", "axis this node controls (x, y or z)", c.AXES)
+
+
+# -- running -------------------------------------------------------------------------------
+def make_executor():
+    """rclpy's EventsExecutor (several times the throughput of SingleThreadedExecutor here)."""
+    from rclpy.experimental import EventsExecutor
+
+    return EventsExecutor()
+
+
+def run_nodes(factories: Sequence[Callable[[], Node]], until: Callable[[], bool] | None = None,
+              args: Sequence[str] | None = None) -> int:
+    """Init rclpy, build the nodes, spin until shutdown (SIGINT/SIGTERM) or `until()`.
+
+    Returns the exit status: 0, or 2 after a one-line parameter/configuration error.
+    """
+    rclpy.init(args=list(args) if args is not None else None,
+               signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    nodes: list[Node] = []
+    stop = {"flag": False}
+
+    def on_signal(signum, frame):  # noqa: ARG001
+        stop["flag"] = True
+
+    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        for f in factories:
+            nodes.append(f())
+    except (ParameterError, ValueError, FileNotFoundError) as exc:
+        print(f"{_exe_name()}: error: {exc}", file=sys.stderr, flush=True)
+        for n in nodes:
+            n.destroy_node()
+        rclpy.try_shutdown()
+        return 2
+    executor = make_executor()
+    for n in nodes:
+        executor.add_node(n)
+    try:
+        while not stop["flag"] and rclpy.ok() and not (until is not None and until()):
+            executor.spin_once(timeout_sec=0.05)
+    finally:
+        for n in nodes:
+            closer = getattr(n, "on_shutdown", None)
+            if closer is not None:
+                closer()
+        for n in nodes:
+            executor.remove_node(n)
+            n.destroy_node()
+        executor.shutdown()
+        rclpy.try_shutdown()
+        for s, h in old.items():
+            signal.signal(s, h)
+    return 0
+
+
+def _exe_name() -> str:
+    import os
+
+    return os.path.basename(sys.argv[0]) if sys.argv and sys.argv[0] else "node"
+
+
+def main_for(node_class: type, default_name: str | Callable[[list[str]], str]) -> int:
+    """The body of a node executable's main(): parse --ros-args, build, spin."""
+    args = sys.argv
+
+    def factory() -> Node:
+        name = default_name(args) if callable(default_name) else default_name
+        return node_class(name)
+
+    return run_nodes([factory], args=args)
