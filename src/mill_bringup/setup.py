@@ -22,6 +22,7 @@ setup(
     entry_points={
         'console_scripts': [
             'millctl = mill_bringup.cli:main',
+            'recorder = mill_bringup.recorder_node:main',
         ],
     },
 )

@@ -22,6 +22,9 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
+            'hinf_axis = mill_control.axis_node:hinf_main',
+            'pid_axis = mill_control.axis_node:pid_main',
+            'contour_error = mill_control.contour_node:main',
         ],
     },
 )

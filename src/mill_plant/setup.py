@@ -21,6 +21,8 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
+            'plant_sim = mill_plant.plant_sim_node:main',
+            'axis_driver = mill_plant.axis_driver_node:main',
         ],
     },
 )

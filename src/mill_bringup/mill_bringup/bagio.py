@@ -21,7 +21,19 @@ from rosbags.typesys.store import Typestore
 
 from mill_common import contract as c
 
-__all__ = ["BagWriter", "RunData", "read_run", "typestore", "Encoder"]
+__all__ = ["BagWriter", "RunData", "read_run", "typestore", "Encoder", "wire_form", "raw_messages",
+           "compare_bags"]
+
+
+def wire_form(data: bytes | memoryview) -> bytes:
+    """CDR bytes padded with zeros to a multiple of 4, as DDS delivers them between processes.
+
+    RTPS carries serialized payloads in multiples of 4 bytes; within one process Fast DDS
+    hands over the unpadded bytes. Bags store this one canonical form, so offline, composed
+    and multi-process runs give byte-identical payloads (readers ignore the padding).
+    """
+    pad = -len(data) % 4
+    return bytes(data) + b"\0" * pad if pad else bytes(data)
 
 
 @lru_cache(maxsize=1)
@@ -57,7 +69,7 @@ class Encoder:
         self._empty = np.zeros(0, dtype=np.float64)
 
     def _ser(self, msg: object, msgtype: str) -> bytes:
-        return bytes(self._ts.serialize_cdr(msg, msgtype))
+        return wire_form(self._ts.serialize_cdr(msg, msgtype))
 
     def header(self, t_ns: int) -> object:
         sec, nsec = c.split_stamp(t_ns)
@@ -222,3 +234,28 @@ def read_run(bagdir: str | Path) -> RunData:
         cc_correction=table(c.CC_CORRECTION.name, lambda m: xyz(m.vector)),
         faults=faults,
     )
+
+
+def raw_messages(bagdir: str | Path) -> dict[str, list[tuple[int, bytes]]]:
+    """Every message of a bag as (log time ns, serialized bytes), per topic, in log order."""
+    out: dict[str, list[tuple[int, bytes]]] = {}
+    with AnyReader([Path(bagdir)], default_typestore=typestore()) as reader:
+        for conn, t_ns, raw in reader.messages():
+            out.setdefault(conn.topic, []).append((t_ns, bytes(raw)))
+    return out
+
+
+def compare_bags(a: str | Path, b: str | Path, topics: Sequence[str]) -> list[str]:
+    """Differences between two bags on `topics` (stamps and payload bytes); [] = identical."""
+    ma, mb = raw_messages(a), raw_messages(b)
+    diffs = []
+    for t in topics:
+        xa, xb = ma.get(t, []), mb.get(t, [])
+        if len(xa) != len(xb):
+            diffs.append(f"{t}: {len(xa)} vs {len(xb)} messages")
+            continue
+        for i, ((ta, da), (tb, db)) in enumerate(zip(xa, xb)):
+            if ta != tb or da != db:
+                diffs.append(f"{t}: message {i} differs (log time {ta} vs {tb})")
+                break
+    return diffs

@@ -17,7 +17,7 @@ from typing import Any
 
 THESIS_SCENARIOS = ("thesis_ccpid", "thesis_ccpid_disturbed", "thesis_hinf",
                     "thesis_hinf_disturbed")
-MODES = ("offline",)
+MODES = ("graph", "composed", "offline")
 
 
 class UserError(Exception):
@@ -53,11 +53,12 @@ def _default_out(scenario: str) -> Path:
     return Path.cwd() / "bags" / name
 
 
-def run_scenario(scenario: str, mode: str, out: str | None, plots: bool = True) -> dict[str, Any]:
+def run_scenario(scenario: str, mode: str, out: str | None, plots: bool = True,
+                 realtime: bool = False, plant: str = "plant_sim",
+                 domain_id: int | None = None) -> dict[str, Any]:
     """Run one scenario into its bag directory; return its summary."""
     from mill_bringup.gating import gate_scenario
     from mill_bringup.metrics import run_metrics
-    from mill_bringup.offline import simulate, write_bag
     from mill_bringup.output import staged_output
     from mill_bringup.report import finite_or_none, plot_run
     from mill_bringup.scenario import load_scenario
@@ -66,24 +67,41 @@ def run_scenario(scenario: str, mode: str, out: str | None, plots: bool = True) 
     final = Path(out) if out else _default_out(scenario)
     if out and final.exists():
         raise UserError(f"output directory exists, refusing to overwrite: {final}")
+    if mode == "offline" and (realtime or plant != "plant_sim"):
+        raise UserError("--realtime and --plant need --mode graph or composed")
     gate = gate_scenario(scn)
     for w in gate.warnings:
         log(f"gate warning: {w}")
     log(f"{scn.name}: {scn.n_ticks} ticks at {scn.rate_hz:g} Hz, "
-        f"{scn.controller.kind} controller, mode {mode}")
-    logged = simulate(scn, Progress(scn.name))
+        f"{scn.controller.kind} controller, mode {mode}"
+        + (", real time" if realtime else "") + (f", {plant}" if mode != "offline" else ""))
     with staged_output(final, explicit=out is not None) as work:
         t0 = time.perf_counter()
-        write_bag(work, logged)
-        write_s = time.perf_counter() - t0
-        run = logged.to_run_data()
+        extra: dict[str, Any] = {}
+        if mode == "offline":
+            logged = simulate_offline(scn)
+            extra["loop_elapsed_s"] = logged.elapsed_s
+            extra["ticks_per_s"] = scn.n_ticks / logged.elapsed_s if logged.elapsed_s else None
+            t1 = time.perf_counter()
+            from mill_bringup.offline import write_bag
+
+            write_bag(work, logged)
+            extra["bag_write_s"] = time.perf_counter() - t1
+            run = logged.to_run_data()
+        else:
+            from mill_bringup.bagio import read_run
+            from mill_bringup.graph import run_graph
+
+            extra["plant"] = run_graph(scn, work, mode, realtime, plant, domain_id)
+            elapsed = time.perf_counter() - t0
+            extra["elapsed_s"] = elapsed
+            extra["ticks_per_s"] = scn.n_ticks / elapsed
+            run = read_run(work)
         summary = run_metrics(run, scn.path)
         summary.update({
-            "scenario": scn.name, "mode": mode, "rate_hz": scn.rate_hz,
+            "scenario": scn.name, "mode": mode, "realtime": realtime, "rate_hz": scn.rate_hz,
             "duration_s": scn.n_ticks / scn.rate_hz, "controller": scn.controller.kind,
-            "loop_elapsed_s": logged.elapsed_s,
-            "ticks_per_s": scn.n_ticks / logged.elapsed_s if logged.elapsed_s else None,
-            "bag_write_s": write_s, "gate": gate.summary_dict(),
+            **extra, "gate": gate.summary_dict(),
         })
         (work / "summary.json").write_text(json.dumps(finite_or_none(summary), indent=2) + "\n")
         if plots:
@@ -93,10 +111,17 @@ def run_scenario(scenario: str, mode: str, out: str | None, plots: bool = True) 
     return summary
 
 
+def simulate_offline(scn):
+    from mill_bringup.offline import simulate
+
+    return simulate(scn, Progress(scn.name))
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     from mill_bringup.report import finite_or_none, format_table
 
-    summary = run_scenario(args.scenario, args.mode, args.out, plots=not args.no_plots)
+    summary = run_scenario(args.scenario, args.mode, args.out, plots=not args.no_plots,
+                           realtime=args.realtime, plant=args.plant, domain_id=args.domain_id)
     if args.json:
         print(json.dumps(finite_or_none(summary), indent=2))
     else:
@@ -112,7 +137,8 @@ def cmd_thesis(args: argparse.Namespace) -> int:
         out = str(Path(args.bags) / name) if args.bags else None
         if out and Path(out).exists():
             raise UserError(f"output directory exists, refusing to overwrite: {out}")
-        results.append(run_scenario(name, args.mode, out, plots=not args.no_plots))
+        results.append(run_scenario(name, args.mode, out, plots=not args.no_plots,
+                                    domain_id=args.domain_id))
     if args.json:
         print(json.dumps(finite_or_none(results), indent=2))
     else:
@@ -156,7 +182,15 @@ def build_parser() -> argparse.ArgumentParser:
                        "bags/<name>/ (metadata.yaml, the .mcap file, summary.json, plots/).")
     r.add_argument("scenario", help="shipped scenario name or YAML file")
     r.add_argument("--mode", required=True, choices=MODES,
-                   help="offline: the cores in one loop, no ROS")
+                   help="graph: one process per node (the default way to run); composed: "
+                   "all nodes in one process; offline: the cores in one loop, no ROS")
+    r.add_argument("--realtime", action="store_true",
+                   help="sample on a wall timer at the control rate (graph/composed)")
+    r.add_argument("--plant", default="plant_sim", choices=("plant_sim", "axis_driver"),
+                   help="machine-side node: the simulator, or the lifecycle driver on its "
+                   "simulator backend")
+    r.add_argument("--domain-id", type=int, default=None,
+                   help="ROS_DOMAIN_ID for the nodes (default: the environment's)")
     r.add_argument("--out", help="output bag directory (must not exist)")
     r.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
     r.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
@@ -167,6 +201,7 @@ def build_parser() -> argparse.ArgumentParser:
                        "thesis_hinf_disturbed into bags/ and print their RMS errors beside the "
                        "source's.")
     t.add_argument("--mode", required=True, choices=MODES)
+    t.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID for the nodes")
     t.add_argument("--bags", help="parent directory for the bags (default ./bags, replaced)")
     t.add_argument("--json", action="store_true")
     t.add_argument("--no-plots", action="store_true")
@@ -189,11 +224,12 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     os.environ.setdefault("AMENT_PREFIX_PATH", sys.prefix)
     args = build_parser().parse_args(argv)
+    from mill_bringup.graph import GraphError
     from mill_common.config import ConfigError
 
     try:
         return int(args.func(args) or 0)
-    except (UserError, ConfigError, FileExistsError, FileNotFoundError) as exc:
+    except (UserError, ConfigError, FileExistsError, FileNotFoundError, GraphError) as exc:
         print(f"millctl: error: {exc}", file=sys.stderr)
         return 2
     except ValueError as exc:

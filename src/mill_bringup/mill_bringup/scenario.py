@@ -7,13 +7,11 @@ leave the machine's soft travel limits are refused with one line naming the key.
 
 from __future__ import annotations
 
-import math
-import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from mill_common.config import UNITS, ConfigError, Section, load_yaml, parse_yaml
+from mill_common.config import ConfigError, Section, load_yaml, parse_yaml
 from mill_common.contract import AXES, DEFAULT_T0_NS
 from mill_common.resources import shipped_file
 from mill_control.gate import GateThresholds
@@ -24,12 +22,10 @@ from mill_trajectory.paths import Path as MillPath
 from mill_trajectory.paths import path_from_spec
 from mill_trajectory.sampler import SampledTrajectory, check_travel, sample_path
 from mill_trajectory.scurve import ScurveLimits
+from mill_trajectory.spec import path_spec_from_section
 
 __all__ = ["Scenario", "load_scenario", "parse_scenario", "scenario_path", "shipped_scenarios",
            "path_of_scenario_text", "scenario_name_of_text", "stored_text"]
-
-_LENGTH_KEY = re.compile(r"^(?P<base>.+)_(?P<unit>m|mm|um|nm)$")
-
 
 @dataclass(frozen=True)
 class Scenario:
@@ -48,6 +44,7 @@ class Scenario:
     disturbances: list[Term]
     trajectory: SampledTrajectory
     gate: GateThresholds
+    settle_ticks: int  # ticks at rest appended to the motion
 
     @property
     def cross_coupled(self) -> bool:
@@ -67,36 +64,9 @@ def shipped_scenarios() -> list[str]:
     return sorted(p.stem for p in d.glob("*.yaml"))
 
 
-def _si_value(v: Any, factor: float, where: str) -> Any:
-    if isinstance(v, list):
-        return [_si_value(x, factor, f"{where}[{i}]") for i, x in enumerate(v)]
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise ConfigError(f"{where}: expected a number, got {v!r}")
-    if not math.isfinite(v):
-        raise ConfigError(f"{where}: must be finite, got {v}")
-    return float(v) * factor
-
-
-def _path_spec(sec: Section) -> dict[str, Any]:
-    """Path keys with length units (`diameter_mm`, `start_mm`) converted to SI base keys."""
-    spec: dict[str, Any] = {}
-    for key, value in sec.data.items():
-        m = _LENGTH_KEY.match(str(key))
-        if m:
-            spec[m["base"]] = _si_value(value, UNITS["length"][m["unit"]], sec._key(key))
-        else:
-            spec[key] = value
-        sec.raw(key)
-    try:
-        path_from_spec(spec)
-    except ValueError as exc:
-        raise ConfigError(f"{sec.where}: {str(exc).removeprefix('path: ')}") from None
-    return spec
-
-
 def path_of_scenario_text(text: str) -> MillPath:
     """The geometric path of a scenario's YAML text (as stored in a bag)."""
-    return path_from_spec(_path_spec(parse_yaml(text, "scenario").section("path")))
+    return path_from_spec(path_spec_from_section(parse_yaml(text, "scenario").section("path")))
 
 
 def scenario_name_of_text(text: str, default: str) -> str:
@@ -131,7 +101,7 @@ def parse_scenario(text: str, name: str) -> Scenario:
         raise ConfigError(f"{name}.delay_ticks: must be 0 or 1, got {delay}")
     machine = load_machine_model(top.string("machine", "machine_default"))
 
-    path_spec = _path_spec(top.section("path"))
+    path_spec = path_spec_from_section(top.section("path"))
     path = path_from_spec(path_spec)
     lim = top.section("limits")
     limits = ScurveLimits(lim.quantity("feed", "velocity", positive=True),
@@ -146,7 +116,8 @@ def parse_scenario(text: str, name: str) -> Scenario:
     duration = top.optional_quantity("duration", "time", positive=True)
     if settle < 0:
         raise ConfigError(f"{name}.settle: must be >= 0")
-    traj = sample_path(path, limits, rate, extra_ticks=round(settle * rate))
+    settle_ticks = round(settle * rate)
+    traj = sample_path(path, limits, rate, extra_ticks=settle_ticks)
     lower = [machine.axes[a].travel_min_m for a in AXES]
     upper = [machine.axes[a].travel_max_m for a in AXES]
     try:
@@ -157,7 +128,7 @@ def parse_scenario(text: str, name: str) -> Scenario:
     gate = _gate_thresholds(top.section("gate", {}))
     top.finish()
     return Scenario(name, text, rate, t0_ns, seed, delay, n_ticks, machine, path, path_spec,
-                    limits, controller, disturbances, traj, gate)
+                    limits, controller, disturbances, traj, gate, settle_ticks)
 
 
 def _gate_thresholds(sec: Section) -> GateThresholds:

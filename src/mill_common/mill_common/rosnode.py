@@ -22,7 +22,6 @@ from typing import Any
 import rclpy
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Point, PointStamped, Vector3, Vector3Stamped
-from mill_msgs.msg import AxisCommand, ContourError, Fault, Setpoint
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -31,6 +30,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Header, String
 
 from mill_common import contract as c
+from mill_msgs.msg import AxisCommand, ContourError, Fault, Setpoint
 
 __all__ = [
     "TICK_QOS", "LATCHED_QOS", "RECORDER_QOS", "ParameterError", "Params", "stamp_of",

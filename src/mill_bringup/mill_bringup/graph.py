@@ -1,0 +1,284 @@
+"""Launch-free runner of the node graph for a scenario.
+
+`plan(scn, ...)` turns a scenario into the node list (package, executable, node name,
+parameters) a user would start with `ros2 run`; `run_graph` starts them as separate
+processes (`mode="graph"`, resolved through the ament index exactly as ros2run does) or all
+in this process on one executor (`mode="composed"`), waits for the recorder to hold every
+tick, then stops every node cleanly (SIGINT) and leaves the bag.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from mill_bringup.scenario import Scenario, stored_text
+from mill_common.contract import AXES
+from mill_control.hinf import shipped_controller_path
+from mill_control.specs import CcPidSpec
+
+__all__ = ["NodeSpec", "plan", "run_graph", "executable_path", "ros_env", "GraphError"]
+
+PLANTS = ("plant_sim", "axis_driver")
+
+
+class GraphError(RuntimeError):
+    """A node failed or the run did not complete."""
+
+
+@dataclass(frozen=True)
+class NodeSpec:
+    package: str
+    executable: str
+    name: str
+    params: dict[str, Any]
+
+
+def _si_path_yaml(spec: dict[str, Any]) -> str:
+    """The SI path spec as scenario-syntax YAML (`_m` keys, exact float reprs)."""
+    out = {}
+    for k, v in spec.items():
+        out[f"{k}_m" if isinstance(v, (float, list)) and k not in ("normal",) and
+            not k.endswith("_deg") else k] = v
+    return yaml.safe_dump(out, default_flow_style=True, width=10_000).strip()
+
+
+def _disturbance_yaml(scn: Scenario) -> str:
+    raw = yaml.safe_load(scn.text) or {}
+    return yaml.safe_dump(raw.get("disturbance") or [], default_flow_style=True,
+                          width=10_000).strip()
+
+
+def plan(scn: Scenario, bag_dir: Path, realtime: bool = False, plant: str = "plant_sim",
+         stats_file: Path | None = None) -> list[NodeSpec]:
+    """The nodes of a scenario run and their parameters."""
+    if plant not in PLANTS:
+        raise ValueError(f"plant must be one of {', '.join(PLANTS)}, got {plant!r}")
+    rate, t0 = scn.rate_hz, scn.t0_ns
+    cc = scn.cross_coupled
+    limits = {a: scn.machine.axes[a].command_limit_v for a in AXES}
+    nodes = [NodeSpec("mill_bringup", "recorder", "recorder", {
+        "output": str(bag_dir), "cross_coupled": cc, "simulated": True,
+        "expected_ticks": scn.n_ticks, "t0_ns": t0})]
+    plant_params = {
+        "model": scn.machine.source, "rate_hz": rate, "t0_ns": t0, "n_ticks": scn.n_ticks,
+        "seed": scn.seed, "disturbance": _disturbance_yaml(scn), "delay_ticks": scn.delay_ticks,
+        "realtime": realtime, "cross_coupled": cc, "expect_recorder": True,
+        "scenario_text": stored_text(scn), "stats_file": str(stats_file or ""),
+    }
+    if plant == "axis_driver":
+        plant_params["backend"] = "sim"
+    nodes.append(NodeSpec("mill_plant", plant, plant, plant_params))
+    lim = scn.limits
+    nodes.append(NodeSpec("mill_trajectory", "trajectory", "trajectory", {
+        "rate_hz": rate, "t0_ns": t0, "path": _si_path_yaml(scn.path_spec),
+        "feed_m_s": lim.velocity, "acceleration_m_s2": lim.acceleration,
+        "jerk_m_s3": lim.jerk, "settle_ticks": scn.settle_ticks,
+        "model": scn.machine.source}))
+    spec = scn.controller
+    contour: dict[str, Any] = {"rate_hz": rate, "cross_coupled": cc}
+    if isinstance(spec, CcPidSpec):
+        g = spec.contour
+        contour.update({"gain_unit": "V/m", "kp": g.kp, "ki": g.ki, "kd": g.kd, "n": g.n,
+                        "command_limit_v": min(limits.values())})
+    nodes.append(NodeSpec("mill_control", "contour_error", "contour_error", contour))
+    for a in AXES:
+        base = {"axis": a, "rate_hz": rate, "command_limit_v": limits[a], "cross_coupled": cc}
+        if isinstance(spec, CcPidSpec):
+            g = spec.axes[a]
+            base.update({"gain_unit": "V/m", "kp": g.kp, "ki": g.ki, "kd": g.kd, "n": g.n,
+                         "anti_windup": spec.anti_windup})
+            nodes.append(NodeSpec("mill_control", "pid_axis", f"pid_axis_{a}", base))
+        else:
+            base.update({"controller_file": str(shipped_controller_path(spec.file)),
+                         "discretization": spec.discretization,
+                         "reduce_above_rad_s": spec.reduce_above_rad_s or 0.0,
+                         "anti_windup": spec.anti_windup})
+            nodes.append(NodeSpec("mill_control", "hinf_axis", f"hinf_axis_{a}", base))
+    return nodes
+
+
+# -- processes ---------------------------------------------------------------------------
+def executable_path(package: str, executable: str) -> Path:
+    """`<prefix>/lib/<package>/<executable>` through the ament index, as ros2run does."""
+    from ament_index_python.packages import PackageNotFoundError, get_package_prefix
+
+    os.environ.setdefault("AMENT_PREFIX_PATH", sys.prefix)
+    try:
+        prefix = get_package_prefix(package)
+    except PackageNotFoundError:
+        raise FileNotFoundError(f"package '{package}' not found in the ament index") from None
+    exe = Path(prefix) / "lib" / package / executable
+    if not (exe.is_file() and os.access(exe, os.X_OK)):
+        raise FileNotFoundError(f"no executable '{executable}' in package '{package}' ({exe})")
+    return exe
+
+
+def ros_env(domain_id: int | None = None) -> dict[str, str]:
+    """The environment for the nodes: this venv's ament prefix, localhost-only discovery."""
+    env = dict(os.environ)
+    env.setdefault("AMENT_PREFIX_PATH", sys.prefix)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env.pop("ROS_LOCALHOST_ONLY", None)
+    if domain_id is not None:
+        env["ROS_DOMAIN_ID"] = str(domain_id)
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+class _QuotingDumper(yaml.SafeDumper):
+    """Quotes every string: rcl's parameter parser reads a bare `y` as a boolean."""
+
+
+_QuotingDumper.add_representer(
+    str, lambda d, s: d.represent_scalar("tag:yaml.org,2002:str", s, style="'"))
+
+
+def _params_file(nodes: list[NodeSpec], path: Path) -> Path:
+    """One --params-file for all nodes (a section per node name)."""
+    doc = {n.name: {"ros__parameters": n.params} for n in nodes}
+    path.write_text(yaml.dump(doc, Dumper=_QuotingDumper, width=10_000))
+    return path
+
+
+def _stop(procs: list[subprocess.Popen], timeout_s: float = 10.0) -> None:
+    for p in procs:
+        if p.poll() is None:
+            p.send_signal(signal.SIGINT)
+    end = time.monotonic() + timeout_s
+    for p in procs:
+        try:
+            p.wait(max(0.1, end - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
+
+
+def _tail(path: Path, n: int = 5) -> str:
+    try:
+        lines = path.read_text(errors="replace").strip().splitlines()
+    except OSError:
+        return ""
+    return " | ".join(lines[-n:])
+
+
+def run_processes(nodes: list[NodeSpec], workdir: Path, timeout_s: float,
+                  domain_id: int | None = None,
+                  progress: Callable[[str], None] | None = None) -> None:
+    """Start each node as its own process; wait for the recorder to finish; stop the rest."""
+    params = _params_file(nodes, workdir / "params.yaml")
+    env = ros_env(domain_id)
+    procs: dict[str, subprocess.Popen] = {}
+    logs: dict[str, Path] = {}
+    try:
+        for n in nodes:
+            exe = executable_path(n.package, n.executable)
+            logs[n.name] = workdir / f"{n.name}.log"
+            with open(logs[n.name], "wb") as log:
+                procs[n.name] = subprocess.Popen(
+                    [str(exe), "--ros-args", "-r", f"__node:={n.name}",
+                     "--params-file", str(params)],
+                    env=env, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+        recorder = procs["recorder"]
+        deadline = time.monotonic() + timeout_s
+        while recorder.poll() is None:
+            for name, p in procs.items():
+                if name != "recorder" and p.poll() is not None:
+                    raise GraphError(f"node {name} exited with status {p.returncode}: "
+                                     f"{_tail(logs[name])}")
+            if time.monotonic() > deadline:
+                raise GraphError(f"run did not complete within {timeout_s:.0f} s "
+                                 f"(recorder: {_tail(logs['recorder'], 2)})")
+            time.sleep(0.05)
+        if recorder.returncode != 0:
+            raise GraphError(f"recorder exited with status {recorder.returncode}: "
+                             f"{_tail(logs['recorder'])}")
+    finally:
+        _stop(list(procs.values()))
+    bad = {name: p.returncode for name, p in procs.items()
+           if p.returncode not in (0, -signal.SIGINT, 130)}
+    if bad:
+        name = next(iter(bad))
+        raise GraphError(f"node {name} did not stop cleanly (status {bad[name]}): "
+                         f"{_tail(logs[name])}")
+
+
+def node_class(package: str, executable: str) -> type:
+    """The node class behind an executable, for composed runs."""
+    from mill_bringup.recorder_node import RecorderNode
+    from mill_control.axis_node import HinfAxisNode, PidAxisNode
+    from mill_control.contour_node import ContourErrorNode
+    from mill_plant.axis_driver_node import AxisDriverNode
+    from mill_plant.plant_sim_node import PlantSimNode
+    from mill_trajectory.trajectory_node import TrajectoryNode
+
+    return {"recorder": RecorderNode, "plant_sim": PlantSimNode,
+            "axis_driver": AxisDriverNode, "trajectory": TrajectoryNode,
+            "contour_error": ContourErrorNode, "hinf_axis": HinfAxisNode,
+            "pid_axis": PidAxisNode}[executable]
+
+
+def run_composed(nodes: list[NodeSpec], timeout_s: float, domain_id: int | None = None) -> None:
+    """All nodes in this process, one executor."""
+    from rclpy.parameter import Parameter
+
+    from mill_common import rosnode as rn
+
+    for k, v in ros_env(domain_id).items():
+        if k.startswith("ROS_"):
+            os.environ[k] = v
+    made: list[Any] = []
+
+    def factory(n: NodeSpec):
+        def make():
+            cls = node_class(n.package, n.executable)
+            node = cls(n.name, parameter_overrides=[Parameter(k, value=v)
+                                                    for k, v in n.params.items()])
+            made.append(node)
+            return node
+        return make
+
+    deadline = time.monotonic() + timeout_s
+    timed_out = {"flag": False}
+
+    def until() -> bool:
+        if time.monotonic() > deadline:
+            timed_out["flag"] = True
+            return True
+        return bool(made) and getattr(made[0], "finished", False)
+
+    status = rn.run_nodes([factory(n) for n in nodes], until=until, args=[])
+    if status != 0:
+        raise GraphError("a node refused its parameters (see above)")
+    if timed_out["flag"]:
+        raise GraphError(f"run did not complete within {timeout_s:.0f} s")
+
+
+def run_graph(scn: Scenario, bag_dir: Path, mode: str, realtime: bool = False,
+              plant: str = "plant_sim", domain_id: int | None = None,
+              timeout_s: float | None = None) -> dict[str, Any]:
+    """Run the scenario through the graph into `bag_dir`; return the plant's run figures."""
+    workdir = bag_dir.parent
+    stats = workdir / "plant_stats.json"
+    nodes = plan(scn, bag_dir, realtime, plant, stats)
+    if timeout_s is None:
+        timeout_s = 60.0 + scn.n_ticks / (scn.rate_hz if realtime else 300.0)
+    if mode == "graph":
+        run_processes(nodes, workdir, timeout_s, domain_id)
+    elif mode == "composed":
+        run_composed(nodes, timeout_s, domain_id)
+    else:
+        raise ValueError(f"unknown mode {mode!r}")
+    if not (bag_dir / "metadata.yaml").is_file():
+        raise GraphError("the recorder left no complete bag")
+    return json.loads(stats.read_text()) if stats.is_file() else {}

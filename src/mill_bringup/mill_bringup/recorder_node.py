@@ -1,0 +1,75 @@
+"""`recorder` node: every contract topic into a rosbag2 MCAP directory, nothing lost.
+
+Subscribes with KEEP_ALL (reliable, transient local) and `raw=True`: the serialized CDR is
+written as received, with the header stamp as log time (the scenario string, which has no
+header, at t0). The bag is flushed to disk at least every half second (see `recording`), so
+after a SIGKILL `millctl recover` loses at most that; SIGINT closes a complete bag. With
+`expected_ticks` > 0 the node closes the bag and exits once it holds that many messages on
+every per-tick topic: the lockstep runner's drain condition.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from rclpy.node import Node
+
+from mill_bringup.bagio import wire_form
+from mill_bringup.recording import BagRecorder, stamp_of_cdr
+from mill_common import contract as c
+from mill_common import rosnode as rn
+
+
+class RecorderNode(Node):
+    def __init__(self, name: str = "recorder", **kw) -> None:
+        super().__init__(name, **kw)
+        p = rn.Params(self)
+        out = p.string("output", "", "bag directory to create (must not exist)")
+        if not out:
+            raise rn.ParameterError("parameter output: a bag directory is required")
+        if Path(out).exists():
+            raise rn.ParameterError(f"parameter output: {out} exists, refusing to overwrite")
+        cross = p.boolean("cross_coupled", False, "record /mill/cc_correction too")
+        simulated = p.boolean("simulated", True, "record the simulation-only topics too")
+        self.expected = p.integer("expected_ticks", 0,
+                                  "close and exit after this many ticks (0 = until stopped)")
+        self.t0_ns = p.integer("t0_ns", c.DEFAULT_T0_NS, "log time of the scenario string (ns)",
+                               lo=1)
+        self.tick_topics = [t.name for t in c.tick_topics(cross, simulated)]
+        topics = c.tick_topics(cross, simulated) + [c.SCENARIO, c.FAULT, c.ESTOP]
+        self.bag = BagRecorder(out, topics)
+        self.finished = False
+        for topic in topics:
+            stamped = topic.name not in (c.SCENARIO.name, c.ESTOP.name)
+            self.create_subscription(
+                rn.msg_type(topic), topic.name,
+                lambda data, name=topic.name, stamped=stamped: self.on_raw(name, data, stamped),
+                rn.RECORDER_QOS, raw=True)
+        self.create_timer(0.2, self.bag.flush_if_due)
+
+    def on_raw(self, topic: str, data: bytes, stamped: bool) -> None:
+        if self.finished:
+            return
+        self.bag.write(topic, stamp_of_cdr(data) if stamped else self.t0_ns, wire_form(data))
+        if self.expected and topic in self.tick_topics and all(
+                self.bag.counts[t] >= self.expected for t in self.tick_topics):
+            self.bag.close()
+            self.finished = True
+            self.get_logger().info(f"recorded {self.expected} ticks; bag closed")
+
+    def on_shutdown(self) -> None:
+        if not self.finished:
+            self.bag.close()
+            self.finished = True
+
+
+def main() -> int:
+    holder: list[RecorderNode] = []
+
+    def factory() -> RecorderNode:
+        holder.append(RecorderNode())
+        return holder[0]
+
+    return rn.run_nodes([factory], until=lambda: bool(holder) and holder[0].finished,
+                        args=sys.argv)

@@ -1,0 +1,115 @@
+"""Axis controller nodes (`hinf_axis`, `pid_axis`): u_k from r_k - y_k (+ c_k).
+
+Each computes when the measurement y_k, the setpoint r_k and, when cross-coupled, the
+correction c_k stamped t_k have all arrived, and publishes /mill/<axis>/command stamped t_k.
+The control law is the core's per-axis controller, the same object the offline loop steps.
+"""
+
+from __future__ import annotations
+
+from rclpy.node import Node
+
+from mill_common import contract as c
+from mill_common import rosnode as rn
+from mill_common.tickjoin import TickJoin
+from mill_control.pid import GAIN_UNITS, PidGains
+from mill_control.specs import THESIS_PID, CcPidSpec, HinfSpec, build_axis_controller
+
+
+class AxisControllerNode(Node):
+    """Shared plumbing; subclasses declare their law's parameters in `make_spec`."""
+
+    kind = "axis"
+
+    def __init__(self, name: str, **kw) -> None:
+        super().__init__(name, **kw)
+        p = rn.Params(self)
+        self.axis = p.axis()
+        self.index = c.AXES.index(self.axis)
+        rate = p.number("rate_hz", 1000.0, "control rate (Hz)", positive=True)
+        limit = p.number("command_limit_v", 10.0, "command limit (V)", positive=True)
+        self.cross_coupled = p.boolean(
+            "cross_coupled", False, "wait for /mill/cc_correction and add it to the command")
+        spec = self.make_spec(p)
+        self.law = build_axis_controller(spec, self.axis, rate, limit)
+        names = ["y", "r"] + (["c"] if self.cross_coupled else [])
+        self.join = TickJoin(names)
+        self.pub = self.create_publisher(rn.msg_type(c.COMMANDS[self.axis]),
+                                         c.COMMANDS[self.axis].name, rn.TICK_QOS)
+        i = self.index
+        self.create_subscription(
+            rn.msg_type(c.JOINT_STATES), c.JOINT_STATES.name,
+            lambda m: self._input(rn.stamp_of(m), "y", m.position[i]), rn.TICK_QOS)
+        self.create_subscription(
+            rn.msg_type(c.SETPOINT), c.SETPOINT.name,
+            lambda m: self._input(rn.stamp_of(m), "r", rn.xyz(m.position)[i]), rn.TICK_QOS)
+        if self.cross_coupled:
+            self.create_subscription(
+                rn.msg_type(c.CC_CORRECTION), c.CC_CORRECTION.name,
+                lambda m: self._input(rn.stamp_of(m), "c", rn.xyz(m.vector)[i]), rn.TICK_QOS)
+
+    def make_spec(self, p: rn.Params):  # pragma: no cover - overridden
+        raise NotImplementedError
+
+    def _input(self, t: int, name: str, value: float) -> None:
+        got = self.join.add(t, name, value)
+        if got is None:
+            return
+        u, sat = self.law.step(got["r"] - got["y"], got.get("c", 0.0))
+        self.pub.publish(rn.command(t, u, sat))
+
+
+class HinfAxisNode(AxisControllerNode):
+    kind = "hinf"
+
+    def make_spec(self, p: rn.Params) -> HinfSpec:
+        reduce = p.number("reduce_above_rad_s", 0.0,
+                          "DC-matched removal of modes above this (rad/s); 0 = none", lo=0.0)
+        return HinfSpec(
+            file=p.string("controller_file", "published_hinf",
+                          "controller file (shipped name or path)"),
+            discretization=p.string("discretization", "tustin", "tustin or zoh",
+                                    ("tustin", "zoh")),
+            reduce_above_rad_s=reduce if reduce > 0 else None,
+            anti_windup=p.boolean("anti_windup", False, "conditioning anti-windup when clamped"),
+        )
+
+
+class PidAxisNode(AxisControllerNode):
+    kind = "pid"
+
+    def make_spec(self, p: rn.Params) -> CcPidSpec:
+        kp, ki, kd, n = THESIS_PID[self.axis]
+        unit = p.string("gain_unit", "V/mm", "unit of the gains: V per m, mm or um of error",
+                        tuple(GAIN_UNITS))
+        gains = PidGains.from_unit(
+            p.number("kp", kp, f"proportional gain ({unit})", lo=0.0),
+            p.number("ki", ki, f"integral gain ({unit} per s)", lo=0.0),
+            p.number("kd", kd, f"derivative gain ({unit} s)", lo=0.0),
+            p.number("n", n, "derivative filter (rad/s)", positive=True), unit)
+        aw = p.boolean("anti_windup", True, "conditional integration while clamped")
+        axes = {a: gains for a in c.AXES}
+        return CcPidSpec(axes, PidGains(0.0, 0.0, 0.0, 1.0), aw, unit)
+
+
+def _default_name(kind: str):
+    def name(args: list[str]) -> str:
+        axis = "x"
+        for i, a in enumerate(args):
+            if a.startswith("axis:="):
+                axis = a.split(":=", 1)[1]
+            elif a == "-p" and i + 1 < len(args) and args[i + 1].startswith("axis:="):
+                axis = args[i + 1].split(":=", 1)[1]
+        return f"{kind}_axis_{axis}" if axis in c.AXES else f"{kind}_axis"
+    return name
+
+
+def hinf_main() -> int:
+    return rn.main_for(HinfAxisNode, _default_name("hinf"))
+
+
+def pid_main() -> int:
+    return rn.main_for(PidAxisNode, _default_name("pid"))
+
+
+__all__ = ["AxisControllerNode", "HinfAxisNode", "PidAxisNode", "hinf_main", "pid_main"]

@@ -1,0 +1,61 @@
+"""`contour_error` node: tracking and contour error of each tick, and the CC correction.
+
+Computes when y_k (/joint_states) and r_k (/mill/setpoint) stamped t_k have both arrived;
+publishes /mill/contour_error and, when cross-coupled, /mill/cc_correction (V per axis).
+"""
+
+from __future__ import annotations
+
+from rclpy.node import Node
+
+from mill_common import contract as c
+from mill_common import rosnode as rn
+from mill_common.tickjoin import TickJoin
+from mill_control.contour import CrossCoupling, contour_error
+from mill_control.pid import GAIN_UNITS, PidGains
+from mill_control.specs import THESIS_CC
+
+
+class ContourErrorNode(Node):
+    def __init__(self, name: str = "contour_error", **kw) -> None:
+        super().__init__(name, **kw)
+        p = rn.Params(self)
+        rate = p.number("rate_hz", 1000.0, "control rate (Hz)", positive=True)
+        self.cross_coupled = p.boolean("cross_coupled", False,
+                                       "run the cross-coupling PID and publish its correction")
+        kp, ki, kd, n = THESIS_CC
+        unit = p.string("gain_unit", "V/mm", "unit of the CC gains", tuple(GAIN_UNITS))
+        gains = PidGains.from_unit(
+            p.number("kp", kp, f"CC proportional gain ({unit})", lo=0.0),
+            p.number("ki", ki, f"CC integral gain ({unit} per s)", lo=0.0),
+            p.number("kd", kd, f"CC derivative gain ({unit} s)", lo=0.0),
+            p.number("n", n, "CC derivative filter (rad/s)", positive=True), unit)
+        limit = p.number("command_limit_v", 10.0, "CC output limit (V)", positive=True)
+        self.cc = CrossCoupling(gains, rate, limit) if self.cross_coupled else None
+        self.join = TickJoin(("y", "r"))
+        self.pub = self.create_publisher(rn.msg_type(c.CONTOUR_ERROR), c.CONTOUR_ERROR.name,
+                                         rn.TICK_QOS)
+        self.cc_pub = (self.create_publisher(rn.msg_type(c.CC_CORRECTION),
+                                             c.CC_CORRECTION.name, rn.TICK_QOS)
+                       if self.cross_coupled else None)
+        self.create_subscription(
+            rn.msg_type(c.JOINT_STATES), c.JOINT_STATES.name,
+            lambda m: self._input(rn.stamp_of(m), "y", tuple(m.position[:3])), rn.TICK_QOS)
+        self.create_subscription(
+            rn.msg_type(c.SETPOINT), c.SETPOINT.name,
+            lambda m: self._input(rn.stamp_of(m), "r", (rn.xyz(m.position), rn.xyz(m.tangent))),
+            rn.TICK_QOS)
+
+    def _input(self, t: int, name: str, value) -> None:
+        got = self.join.add(t, name, value)
+        if got is None:
+            return
+        pos, tan = got["r"]
+        ce = contour_error(pos, got["y"], tan)
+        if self.cc is not None:
+            self.cc_pub.publish(rn.vector3_stamped(t, self.cc.step(ce.contour)))
+        self.pub.publish(rn.contour(t, ce.tracking, ce.contour, ce.magnitude))
+
+
+def main() -> int:
+    return rn.main_for(ContourErrorNode, "contour_error")

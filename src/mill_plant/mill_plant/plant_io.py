@@ -1,0 +1,311 @@
+"""The sampling side of the graph, shared by `plant_sim` and `axis_driver`.
+
+`PlantIO` owns the topics of the machine side (it publishes /clock, /joint_states, the
+simulation-only ground truth and faults; it subscribes to the three commands, the setpoint
+for the following-error check, and the e-stop) and decides when the next sample exists:
+
+- lockstep: tick k+1 is sampled only when the commands of tick k for all three axes have
+  arrived; the first sample waits until the graph is connected (every expected publisher
+  and subscriber discovered); a command missing for `lockstep_timeout_s` trips WATCHDOG;
+- real time: a wall timer samples at the control rate; a command that missed its tick is
+  counted and the last one held (one tick of delay); `watchdog_ticks` consecutive misses trip.
+
+Every sample goes through the safety supervisor; a trip publishes /mill/fault and puts the
+backend in its safe state (amplifiers disabled, brake engaged). Samples go on (so the run and
+its bag complete), with 0 V applied.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import dataclass, field
+
+from rclpy.node import Node
+
+from mill_common import contract as c
+from mill_common import rosnode as rn
+from mill_common.config import ConfigError, parse_yaml
+from mill_plant.backends import Backend
+from mill_plant.disturbance import DisturbanceTable, parse_disturbances
+from mill_plant.model import MachineModel, load_machine_model
+from mill_plant.safety import Fault, SafetyLimits, SafetySupervisor, safe_state
+from mill_plant.sim import MachineSim
+
+
+@dataclass
+class PlantConfig:
+    """Parameters of the machine side (declared by `declare_plant_params`)."""
+
+    model: MachineModel
+    rate_hz: float
+    t0_ns: int
+    n_ticks: int  # 0 = run until stopped
+    seed: int
+    disturbance_text: str
+    delay_ticks: int
+    realtime: bool
+    cross_coupled: bool
+    expect_recorder: bool
+    scenario_text: str
+    watchdog_ticks: int
+    following_error_m: float  # 0 = off
+    lockstep_timeout_s: float
+    stats_file: str  # where to write the run figures (JSON) at shutdown; "" = nowhere
+
+    def make_sim(self) -> MachineSim:
+        try:
+            sec = parse_yaml(f"terms: {self.disturbance_text}", "disturbance")
+            terms = parse_disturbances(sec.sections("terms", []))
+        except ConfigError as exc:
+            raise rn.ParameterError(f"parameter disturbance: {exc}") from None
+        table = DisturbanceTable(terms, self.rate_hz, self.n_ticks or 1, self.seed)
+        return MachineSim(self.model, self.rate_hz, table, self.delay_ticks)
+
+
+def declare_plant_params(node: Node) -> PlantConfig:
+    p = rn.Params(node)
+    model = load_machine_model(p.string("model", "machine_default", "machine model file"))
+    fe_um = p.number("following_error_um", 0.0, "per-axis following-error limit (um); 0 = off",
+                     lo=0.0)
+    return PlantConfig(
+        model=model,
+        rate_hz=p.number("rate_hz", 1000.0, "control (sampling) rate (Hz)", positive=True),
+        t0_ns=p.integer("t0_ns", c.DEFAULT_T0_NS, "stamp of tick 0 (ns)", lo=1),
+        n_ticks=p.integer("n_ticks", 0, "ticks to sample, then stop (0 = until stopped)"),
+        seed=p.integer("seed", 0, "seed of the noise disturbances"),
+        disturbance_text=p.string("disturbance", "[]",
+                                  "disturbance terms as YAML (scenario `disturbance:` syntax)"),
+        delay_ticks=p.integer("delay_ticks", 0, "extra command delay (0 or 1 tick)", hi=1),
+        realtime=p.boolean("realtime", False, "sample on a wall timer instead of lockstep"),
+        cross_coupled=p.boolean("cross_coupled", False,
+                                "the graph has a cross-coupling controller (graph check)"),
+        expect_recorder=p.boolean("expect_recorder", False,
+                                  "wait for the recorder before the first sample"),
+        scenario_text=p.string("scenario_text", "", "scenario YAML to publish on /mill/scenario"),
+        watchdog_ticks=p.integer("watchdog_ticks", 20,
+                                 "real time: consecutive missed command ticks that trip"),
+        following_error_m=fe_um * 1e-6,
+        lockstep_timeout_s=p.number("lockstep_timeout_s", 5.0,
+                                    "lockstep: a command missing this long trips (s)",
+                                    positive=True),
+        stats_file=p.string("stats_file", "", "write run figures (JSON) here at shutdown"),
+    )
+
+
+@dataclass
+class RunStats:
+    """Real-time figures: deadline misses and command latency (s), per tick."""
+
+    ticks: int = 0
+    misses: dict[str, int] = field(default_factory=lambda: {a: 0 for a in c.AXES})
+    latencies_s: list[float] = field(default_factory=list)
+
+
+class PlantIO:
+    """Topics and tick logic of the machine side; `backend` does the I/O."""
+
+    def __init__(self, node: Node, cfg: PlantConfig, backend: Backend) -> None:
+        self.node = node
+        self.cfg = cfg
+        self.backend = backend
+        self.period_ns = c.period_ns(cfg.rate_hz)
+        fe = cfg.following_error_m or None
+        self.safety = SafetySupervisor(SafetyLimits.from_model(
+            cfg.model, (fe, fe, fe) if fe else None, cfg.watchdog_ticks if cfg.realtime else 0))
+        self.k = 0  # next tick to sample
+        self.done = False
+        self.running = False
+        self.stats = RunStats()
+        self._cmd: dict[str, tuple[int, float, float]] = {}  # axis -> (stamp, u, arrival)
+        self._held = (0.0, 0.0, 0.0)
+        self._setpoints: dict[int, tuple[float, float, float]] = {}
+        self._measured: tuple[float, float, float] | None = None
+        self._sent_at = 0.0
+        self._last_progress = time.monotonic()
+        q = rn.TICK_QOS
+        mk = node.create_publisher
+        self.pub_clock = mk(rn.msg_type(c.CLOCK), c.CLOCK.name, 10)
+        self.pub_js = mk(rn.msg_type(c.JOINT_STATES), c.JOINT_STATES.name, q)
+        self.pub_dist = mk(rn.msg_type(c.DISTURBANCE), c.DISTURBANCE.name, q)
+        self.pub_true = mk(rn.msg_type(c.TRUE_POSITION), c.TRUE_POSITION.name, q)
+        self.pub_fault = mk(rn.msg_type(c.FAULT), c.FAULT.name, rn.LATCHED_QOS)
+        self.pub_scn = mk(rn.msg_type(c.SCENARIO), c.SCENARIO.name, rn.LATCHED_QOS)
+        for a in c.AXES:
+            node.create_subscription(rn.msg_type(c.COMMANDS[a]), c.COMMANDS[a].name,
+                                     lambda m, a=a: self.on_command(a, m), q)
+        node.create_subscription(rn.msg_type(c.SETPOINT), c.SETPOINT.name, self.on_setpoint, q)
+        node.create_subscription(rn.msg_type(c.ESTOP), c.ESTOP.name, self.on_estop,
+                                 rn.LATCHED_QOS)
+        self._graph_timer = None
+        self._rt_timer = None
+        self._watch_timer = None
+
+    # -- start and stop ------------------------------------------------------------------
+    def start(self) -> None:
+        """Wait for the graph, then sample (called at start, or on lifecycle activate)."""
+        if self.cfg.scenario_text:
+            self.pub_scn.publish(rn.string(self.cfg.scenario_text))
+        self.running = True
+        self._graph_timer = self.node.create_timer(0.01, self._check_graph)
+
+    def stop(self) -> None:
+        self.running = False
+        for t in (self._graph_timer, self._rt_timer, self._watch_timer):
+            if t is not None:
+                t.cancel()
+                self.node.destroy_timer(t)
+        self._graph_timer = self._rt_timer = self._watch_timer = None
+
+    def _requirements(self) -> dict[str, tuple[int, int]]:
+        """topic -> (publishers, subscribers) that must be discovered before tick 0."""
+        rec = 1 if self.cfg.expect_recorder else 0
+        cc = self.cfg.cross_coupled
+        req = {
+            c.JOINT_STATES.name: (1, 5 + rec),
+            c.SETPOINT.name: (1, 4 + rec + 1),  # 3 axes, contour node, this node
+            c.CONTOUR_ERROR.name: (1, rec),
+        }
+        for a in c.AXES:
+            req[c.COMMANDS[a].name] = (1, 1 + rec)
+        if cc:
+            req[c.CC_CORRECTION.name] = (1, 3 + rec)
+        if rec:
+            for t in (c.DISTURBANCE, c.TRUE_POSITION, c.FAULT, c.SCENARIO):
+                req[t.name] = (1, 1)
+        return req
+
+    def _check_graph(self) -> None:
+        n = self.node
+        for topic, (pubs, subs) in self._requirements().items():
+            if n.count_publishers(topic) < pubs or n.count_subscribers(topic) < subs:
+                return
+        self._graph_timer.cancel()
+        n.destroy_timer(self._graph_timer)
+        self._graph_timer = None
+        n.get_logger().info("graph connected; sampling "
+                            + ("in real time" if self.cfg.realtime else "in lockstep"))
+        if self.cfg.realtime:
+            self._rt_timer = n.create_timer(1.0 / self.cfg.rate_hz, self._realtime_tick)
+        else:
+            self._watch_timer = n.create_timer(0.1, self._lockstep_watchdog)
+            self._sample()
+
+    # -- samples ---------------------------------------------------------------------------
+    def _t(self, k: int) -> int:
+        return self.cfg.t0_ns + k * self.period_ns
+
+    def _sample(self) -> None:
+        """Read and publish tick self.k."""
+        k = self.k
+        if self.cfg.n_ticks and k >= self.cfg.n_ticks:
+            self.done = True
+            return
+        t = self._t(k)
+        y = self.backend.read_encoders(k)
+        self._measured = y
+        self.pub_clock.publish(rn.clock(t))
+        truth = self.backend.ground_truth(k)
+        if truth is not None:
+            true, dist = truth
+            self.pub_dist.publish(rn.vector3_stamped(t, dist))
+            self.pub_true.publish(rn.point_stamped(t, true))
+        self._sent_at = time.monotonic()
+        self.pub_js.publish(rn.joint_state(t, y))
+        self.stats.ticks += 1
+
+    def _apply(self, k: int, commands: tuple[float, float, float]) -> None:
+        """Safety checks of tick k, then the commands to the backend; k advances."""
+        t = self._t(k)
+        fault = self.safety.check_measurement(k, self._measured, self._setpoints.pop(t, None))
+        self._report(t, fault)
+        out = []
+        for a, u in zip(c.AXES, commands):
+            v, fault = self.safety.check_command(a, u)
+            self._report(t, fault)
+            out.append(v)
+        self.backend.write_commands(k, (out[0], out[1], out[2]))
+        for old in [s for s in self._setpoints if s <= t]:
+            del self._setpoints[old]
+        self.k = k + 1
+
+    def _report(self, t: int, fault: Fault | None) -> None:
+        if fault is None:
+            return
+        safe_state(self.backend)
+        self.pub_fault.publish(rn.fault(t, fault.axis, fault.code, fault.detail))
+        self.node.get_logger().error(f"FAULT {fault.code} {fault.axis}: {fault.detail}")
+
+    # -- inputs ------------------------------------------------------------------------------
+    def on_command(self, axis: str, msg) -> None:
+        t = rn.stamp_of(msg)
+        self._cmd[axis] = (t, msg.effort, time.monotonic())
+        if self.cfg.realtime or not self.running or self.done:
+            return
+        tk = self._t(self.k)
+        if all(self._cmd.get(a, (-1,))[0] == tk for a in c.AXES):
+            u = tuple(self._cmd[a][1] for a in c.AXES)
+            self.stats.latencies_s.append(max(self._cmd[a][2] for a in c.AXES) - self._sent_at)
+            self._last_progress = time.monotonic()
+            self._apply(self.k, u)  # type: ignore[arg-type]
+            self._sample()
+
+    def on_setpoint(self, msg) -> None:
+        self._setpoints[rn.stamp_of(msg)] = rn.xyz(msg.position)
+
+    def on_estop(self, msg) -> None:
+        fault = self.safety.estop(bool(msg.data))
+        self._report(self._t(max(self.k - 1, 0)), fault)
+
+    # -- timers ----------------------------------------------------------------------------
+    def _lockstep_watchdog(self) -> None:
+        if self.done or not self.running:
+            return
+        waited = time.monotonic() - self._last_progress
+        if waited > self.cfg.lockstep_timeout_s and self.safety.tripped is None:
+            tk = self._t(self.k)
+            missing = [a for a in c.AXES if self._cmd.get(a, (-1,))[0] != tk]
+            for a in missing:
+                self._report(tk, self.safety.trip(Fault(
+                    a, "WATCHDOG", f"{a}: no command for tick {self.k} within "
+                    f"{self.cfg.lockstep_timeout_s:g} s (lockstep)")))
+
+    def _realtime_tick(self) -> None:
+        if self.done:
+            return
+        if self.k > 0 or self._measured is not None:
+            k = self.k
+            tk = self._t(k)
+            u, arrived = [], set()
+            for i, a in enumerate(c.AXES):
+                got = self._cmd.get(a)
+                if got is not None and got[0] == tk:
+                    u.append(got[1])
+                    arrived.add(a)
+                    self.stats.latencies_s.append(got[2] - self._sent_at)
+                else:
+                    u.append(self._held[i])
+                    self.stats.misses[a] += 1
+            self._report(tk, self.safety.end_tick(k, arrived))
+            self._held = (u[0], u[1], u[2])
+            self._apply(k, self._held)
+        self._sample()
+
+    def summary(self) -> dict:
+        lat = sorted(self.stats.latencies_s)
+
+        def pct(q: float) -> float:
+            return lat[min(len(lat) - 1, int(q * len(lat)))] if lat else math.nan
+
+        return {"ticks": self.stats.ticks, "deadline_misses": dict(self.stats.misses),
+                "latency_p50_s": pct(0.5), "latency_p99_s": pct(0.99),
+                "faults": [f.code for f in self.safety.faults]}
+
+    def write_summary(self) -> None:
+        """Log the run figures and write them to `stats_file` when one is configured."""
+        summary = self.summary()
+        self.node.get_logger().info("run figures: " + json.dumps(summary))
+        if self.cfg.stats_file:
+            with open(self.cfg.stats_file, "w", encoding="utf-8") as fh:
+                json.dump(summary, fh)

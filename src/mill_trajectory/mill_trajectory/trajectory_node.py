@@ -1,0 +1,72 @@
+"""`trajectory` node: publishes the S-curve setpoint r_k for each measurement y_k.
+
+The measurement is the heartbeat: on /joint_states stamped t_k it publishes /mill/setpoint
+stamped t_k (the sample of tick k). After a fault it holds the last setpoint at rest.
+"""
+
+from __future__ import annotations
+
+from rclpy.node import Node
+
+from mill_common import contract as c
+from mill_common import rosnode as rn
+from mill_common.config import ConfigError, parse_yaml
+from mill_plant.model import load_machine_model
+from mill_trajectory.paths import path_from_spec
+from mill_trajectory.sampler import TrajectoryTable, check_travel, sample_path
+from mill_trajectory.scurve import ScurveLimits
+from mill_trajectory.spec import path_spec_from_section
+
+DEFAULT_PATH = ("{type: inclined_circle, diameter_mm: 5, inclination_deg: 45, axis: x, "
+                "start_mm: [0, 0, 0]}")
+
+
+class TrajectoryNode(Node):
+    def __init__(self, name: str = "trajectory", **kw) -> None:
+        super().__init__(name, **kw)
+        p = rn.Params(self)
+        self.rate_hz = p.number("rate_hz", 1000.0, "control rate (Hz)", positive=True)
+        self.t0_ns = p.integer("t0_ns", c.DEFAULT_T0_NS, "stamp of tick 0 (ns)", lo=1)
+        path_text = p.string("path", DEFAULT_PATH, "path as YAML (scenario `path:` syntax)")
+        limits = ScurveLimits(
+            p.number("feed_m_s", 1.6e-3, "velocity limit along the path (m/s)", positive=True),
+            p.number("acceleration_m_s2", 5e-3, "acceleration limit (m/s^2)", positive=True),
+            p.number("jerk_m_s3", 5e-2, "jerk limit (m/s^3)", positive=True))
+        settle = p.integer("settle_ticks", 0, "ticks at rest appended to the motion")
+        model = load_machine_model(p.string("model", "machine_default", "machine model file"))
+        try:
+            path = path_from_spec(path_spec_from_section(parse_yaml(path_text, "path")))
+        except ConfigError as exc:
+            raise rn.ParameterError(f"parameter path: {exc}") from None
+        traj = sample_path(path, limits, self.rate_hz, extra_ticks=settle)
+        check_travel(traj, [model.axes[a].travel_min_m for a in c.AXES],
+                     [model.axes[a].travel_max_m for a in c.AXES])
+        self.table = TrajectoryTable(traj)
+        self.period_ns = c.period_ns(self.rate_hz)
+        self._held: tuple | None = None
+        self._last: tuple | None = None
+        self.pub = self.create_publisher(rn.msg_type(c.SETPOINT), c.SETPOINT.name, rn.TICK_QOS)
+        self.create_subscription(rn.msg_type(c.JOINT_STATES), c.JOINT_STATES.name,
+                                 self.on_measurement, rn.TICK_QOS)
+        self.create_subscription(rn.msg_type(c.FAULT), c.FAULT.name, self.on_fault,
+                                 rn.LATCHED_QOS)
+        self.get_logger().info(f"{traj.n_ticks} ticks, {traj.duration:.3f} s of motion")
+
+    def on_measurement(self, msg) -> None:
+        t = rn.stamp_of(msg)
+        k = (t - self.t0_ns) // self.period_ns
+        sp = self._held if self._held is not None else self.table.setpoint(max(k, 0))
+        self._last = sp
+        self.pub.publish(rn.setpoint(t, *sp))
+
+    def on_fault(self, msg) -> None:
+        if self._held is None:
+            pos, _, _, tan = self._last or self.table.setpoint(0)
+            zero = (0.0, 0.0, 0.0)
+            self._held = (pos, zero, zero, tan)
+            self.get_logger().error(f"fault {msg.code} on '{msg.axis}': {msg.detail}; "
+                                    "trajectory stopped")
+
+
+def main() -> int:
+    return rn.main_for(TrajectoryNode, "trajectory")
