@@ -167,6 +167,37 @@ def cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+# -- node, recover --------------------------------------------------------------------------
+def cmd_node(args: argparse.Namespace) -> int:
+    """Start one node the way `ros2 run PKG EXE` does: resolved through the ament index."""
+    from mill_bringup.graph import executable_path, ros_env
+
+    exe = executable_path(args.package, args.executable)
+    argv = [str(exe), *args.node_args]
+    sys.stdout.flush()
+    os.execve(str(exe), argv, ros_env())
+    return 0  # not reached
+
+
+def cmd_recover(args: argparse.Namespace) -> int:
+    from mill_bringup.recording import recover
+    from mill_bringup.report import finite_or_none
+
+    bag = Path(args.bag)
+    res = recover(bag)
+    doc = {"bag": str(res.path), "counts": res.counts, "duration_s": res.duration_s,
+           "stop_reason": res.stop_reason, "discarded_bytes": res.discarded_bytes,
+           "broken_file": str(res.broken_path)}
+    if args.json:
+        print(json.dumps(finite_or_none(doc), indent=2))
+    else:
+        n = sum(res.counts.values())
+        print(f"recovered {n} messages on {len(res.counts)} topics, {res.duration_s:.3f} s "
+              f"of log time, into {res.path} (scan stopped: {res.stop_reason}; original kept "
+              f"as {res.broken_path.name})")
+    return 0
+
+
 # -- parser --------------------------------------------------------------------------------
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> None:  # one line, exit 2
@@ -214,6 +245,24 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--json", action="store_true", help="print JSON on stdout only")
     rep.add_argument("--no-plots", action="store_true")
     rep.set_defaults(func=cmd_report)
+
+    nd = sub.add_parser("node", help="start one node as `ros2 run PKG EXE` would",
+                        description="Resolve <prefix>/lib/PKG/EXE through the ament index "
+                        "(as ros2run does) and run it with the remaining arguments, e.g. "
+                        "`millctl node mill_control hinf_axis --ros-args -p axis:=y`.")
+    nd.add_argument("package")
+    nd.add_argument("executable")
+    nd.add_argument("node_args", nargs=argparse.REMAINDER,
+                    help="arguments for the node, e.g. --ros-args -p axis:=x")
+    nd.set_defaults(func=cmd_node)
+
+    rc = sub.add_parser("recover", help="make a killed recorder's bag readable",
+                        description="Rebuild a rosbag2 MCAP directory whose recorder was "
+                        "killed (no metadata.yaml, no MCAP summary) from its complete chunks; "
+                        "the recorder flushes every 0.5 s, so at most that is lost.")
+    rc.add_argument("bag", metavar="BAGDIR")
+    rc.add_argument("--json", action="store_true")
+    rc.set_defaults(func=cmd_recover)
 
     from mill_bringup.synth_cli import add_synth_parser
 

@@ -15,7 +15,7 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -27,7 +27,8 @@ from mill_common.contract import AXES
 from mill_control.hinf import shipped_controller_path
 from mill_control.specs import CcPidSpec
 
-__all__ = ["NodeSpec", "plan", "run_graph", "executable_path", "ros_env", "GraphError"]
+__all__ = ["NodeSpec", "plan", "run_graph", "executable_path", "ros_env", "GraphError",
+           "start_processes", "stop_processes", "run_composed", "run_processes"]
 
 PLANTS = ("plant_sim", "axis_driver")
 
@@ -69,12 +70,15 @@ def plan(scn: Scenario, bag_dir: Path, realtime: bool = False, plant: str = "pla
     limits = {a: scn.machine.axes[a].command_limit_v for a in AXES}
     nodes = [NodeSpec("mill_bringup", "recorder", "recorder", {
         "output": str(bag_dir), "cross_coupled": cc, "simulated": True,
-        "expected_ticks": scn.n_ticks, "t0_ns": t0})]
+        "expected_ticks": scn.n_ticks, "t0_ns": t0, "drain_s": 1.0 if realtime else 0.0})]
     plant_params = {
         "model": scn.machine.source, "rate_hz": rate, "t0_ns": t0, "n_ticks": scn.n_ticks,
         "seed": scn.seed, "disturbance": _disturbance_yaml(scn), "delay_ticks": scn.delay_ticks,
         "realtime": realtime, "cross_coupled": cc, "expect_recorder": True,
         "scenario_text": stored_text(scn), "stats_file": str(stats_file or ""),
+        "following_error_um": scn.safety.following_error_m * 1e6,
+        "watchdog_ticks": scn.safety.watchdog_ticks,
+        "lockstep_timeout_s": scn.safety.lockstep_timeout_s,
     }
     if plant == "axis_driver":
         plant_params["backend"] = "sim"
@@ -151,7 +155,8 @@ def _params_file(nodes: list[NodeSpec], path: Path) -> Path:
     return path
 
 
-def _stop(procs: list[subprocess.Popen], timeout_s: float = 10.0) -> None:
+def stop_processes(procs: list[subprocess.Popen], timeout_s: float = 10.0) -> None:
+    """SIGINT every process still running; SIGKILL what has not stopped after timeout_s."""
     for p in procs:
         if p.poll() is None:
             p.send_signal(signal.SIGINT)
@@ -172,10 +177,9 @@ def _tail(path: Path, n: int = 5) -> str:
     return " | ".join(lines[-n:])
 
 
-def run_processes(nodes: list[NodeSpec], workdir: Path, timeout_s: float,
-                  domain_id: int | None = None,
-                  progress: Callable[[str], None] | None = None) -> None:
-    """Start each node as its own process; wait for the recorder to finish; stop the rest."""
+def start_processes(nodes: list[NodeSpec], workdir: Path, domain_id: int | None = None
+                    ) -> tuple[dict[str, subprocess.Popen], dict[str, Path]]:
+    """Start each node as its own process (output to <workdir>/<node>.log)."""
     params = _params_file(nodes, workdir / "params.yaml")
     env = ros_env(domain_id)
     procs: dict[str, subprocess.Popen] = {}
@@ -189,6 +193,17 @@ def run_processes(nodes: list[NodeSpec], workdir: Path, timeout_s: float,
                     [str(exe), "--ros-args", "-r", f"__node:={n.name}",
                      "--params-file", str(params)],
                     env=env, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+    except BaseException:
+        stop_processes(list(procs.values()))
+        raise
+    return procs, logs
+
+
+def run_processes(nodes: list[NodeSpec], workdir: Path, timeout_s: float,
+                  domain_id: int | None = None) -> None:
+    """Start the nodes as processes; wait for the recorder to finish; stop the rest."""
+    procs, logs = start_processes(nodes, workdir, domain_id)
+    try:
         recorder = procs["recorder"]
         deadline = time.monotonic() + timeout_s
         while recorder.poll() is None:
@@ -204,7 +219,7 @@ def run_processes(nodes: list[NodeSpec], workdir: Path, timeout_s: float,
             raise GraphError(f"recorder exited with status {recorder.returncode}: "
                              f"{_tail(logs['recorder'])}")
     finally:
-        _stop(list(procs.values()))
+        stop_processes(list(procs.values()))
     bad = {name: p.returncode for name, p in procs.items()
            if p.returncode not in (0, -signal.SIGINT, 130)}
     if bad:
@@ -228,8 +243,9 @@ def node_class(package: str, executable: str) -> type:
             "pid_axis": PidAxisNode}[executable]
 
 
-def run_composed(nodes: list[NodeSpec], timeout_s: float, domain_id: int | None = None) -> None:
-    """All nodes in this process, one executor."""
+def run_composed(nodes: list[NodeSpec], timeout_s: float, domain_id: int | None = None,
+                 extra: Sequence[Callable[[], Any]] = ()) -> None:
+    """All nodes in this process, one executor (plus `extra` node factories: tests)."""
     from rclpy.parameter import Parameter
 
     from mill_common import rosnode as rn
@@ -257,7 +273,7 @@ def run_composed(nodes: list[NodeSpec], timeout_s: float, domain_id: int | None 
             return True
         return bool(made) and getattr(made[0], "finished", False)
 
-    status = rn.run_nodes([factory(n) for n in nodes], until=until, args=[])
+    status = rn.run_nodes([factory(n) for n in nodes] + list(extra), until=until, args=[])
     if status != 0:
         raise GraphError("a node refused its parameters (see above)")
     if timed_out["flag"]:

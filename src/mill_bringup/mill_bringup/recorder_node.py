@@ -5,12 +5,15 @@ written as received, with the header stamp as log time (the scenario string, whi
 header, at t0). The bag is flushed to disk at least every half second (see `recording`), so
 after a SIGKILL `millctl recover` loses at most that; SIGINT closes a complete bag. With
 `expected_ticks` > 0 the node closes the bag and exits once it holds that many messages on
-every per-tick topic: the lockstep runner's drain condition.
+every per-tick topic: the lockstep runner's drain condition. In real time a late command can
+be dropped by design (the plant held the previous one), so with `drain_s` > 0 the node
+finishes `drain_s` seconds after it holds `expected_ticks` measurements.
 """
 
 from __future__ import annotations
 
 import sys
+import time
 from pathlib import Path
 
 from rclpy.node import Node
@@ -36,7 +39,10 @@ class RecorderNode(Node):
                                   "close and exit after this many ticks (0 = until stopped)")
         self.t0_ns = p.integer("t0_ns", c.DEFAULT_T0_NS, "log time of the scenario string (ns)",
                                lo=1)
+        self.drain_s = p.number("drain_s", 0.0, "real time: wait this long after the last "
+                                "measurement, then finish (0 = wait for every topic)", lo=0.0)
         self.tick_topics = [t.name for t in c.tick_topics(cross, simulated)]
+        self._drain_until: float | None = None
         topics = c.tick_topics(cross, simulated) + [c.SCENARIO, c.FAULT, c.ESTOP]
         self.bag = BagRecorder(out, topics)
         self.finished = False
@@ -52,11 +58,26 @@ class RecorderNode(Node):
         if self.finished:
             return
         self.bag.write(topic, stamp_of_cdr(data) if stamped else self.t0_ns, wire_form(data))
-        if self.expected and topic in self.tick_topics and all(
-                self.bag.counts[t] >= self.expected for t in self.tick_topics):
-            self.bag.close()
-            self.finished = True
-            self.get_logger().info(f"recorded {self.expected} ticks; bag closed")
+        if not self.expected or topic not in self.tick_topics:
+            return
+        if all(self.bag.counts[t] >= self.expected for t in self.tick_topics):
+            self._finish()
+        elif (self.drain_s and self._drain_until is None
+              and self.bag.counts[c.JOINT_STATES.name] >= self.expected):
+            self._drain_until = time.monotonic() + self.drain_s
+            self.create_timer(0.05, self._check_drain)
+
+    def _check_drain(self) -> None:
+        if not self.finished and time.monotonic() >= self._drain_until:
+            self._finish()
+
+    def _finish(self) -> None:
+        self.bag.close()
+        self.finished = True
+        short = {t: n for t, n in self.bag.counts.items()
+                 if t in self.tick_topics and n < self.expected}
+        self.get_logger().info(f"recorded {self.expected} ticks; bag closed"
+                               + (f" (late commands dropped: {short})" if short else ""))
 
     def on_shutdown(self) -> None:
         if not self.finished:

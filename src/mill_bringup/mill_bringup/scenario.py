@@ -45,6 +45,7 @@ class Scenario:
     trajectory: SampledTrajectory
     gate: GateThresholds
     settle_ticks: int  # ticks at rest appended to the motion
+    safety: SafetyConfig
 
     @property
     def cross_coupled(self) -> bool:
@@ -126,9 +127,31 @@ def parse_scenario(text: str, name: str) -> Scenario:
         raise ConfigError(f"{name}: {exc}") from None
     n_ticks = traj.n_ticks if duration is None else round(duration * rate)
     gate = _gate_thresholds(top.section("gate", {}))
+    safety = _safety(top.section("safety", {}))
     top.finish()
     return Scenario(name, text, rate, t0_ns, seed, delay, n_ticks, machine, path, path_spec,
-                    limits, controller, disturbances, traj, gate, settle_ticks)
+                    limits, controller, disturbances, traj, gate, settle_ticks, safety)
+
+
+@dataclass(frozen=True)
+class SafetyConfig:
+    """Trip limits of the machine side (graph runs; see mill_plant.safety)."""
+
+    following_error_m: float = 0.0  # per axis; 0 = off
+    watchdog_ticks: int = 20  # real time: consecutive missed command ticks that trip
+    lockstep_timeout_s: float = 5.0  # lockstep: a command missing this long trips
+
+
+def _safety(sec: Section) -> SafetyConfig:
+    d = SafetyConfig()
+    fe = sec.quantity("following_error", "length", default=0.0)
+    if fe < 0:
+        raise ConfigError(f"{sec.where}.following_error: must be >= 0 (0 = off)")
+    cfg = SafetyConfig(fe, sec.integer("watchdog_ticks", d.watchdog_ticks, min=1),
+                       sec.quantity("lockstep_timeout", "time", default=d.lockstep_timeout_s,
+                                    positive=True))
+    sec.finish()
+    return cfg
 
 
 def _gate_thresholds(sec: Section) -> GateThresholds:

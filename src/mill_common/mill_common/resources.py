@@ -18,7 +18,7 @@ def shipped_file(package: str, subdir: str, name: str, what: str, suffix: str = 
     if p.is_file():
         return p
     if "/" in name:
-        raise ConfigError(f"{what} file not found: {name}")
+        raise ConfigError(f"{what} not found: {name}")
     name = name.removesuffix(suffix)
     roots = [
         Path(__file__).resolve().parents[2] / package / subdir,

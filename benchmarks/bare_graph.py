@@ -1,0 +1,244 @@
+"""Bare rclpy baseline of the lockstep graph: the project's topology with trivial laws.
+
+The same nodes, topics, message types and QoS as the project's graph (plant, trajectory,
+contour, three axis controllers, recorder), with nothing but the plumbing left:
+
+- plant: publishes /clock, /mill/disturbance, /mill/true_position and /joint_states for
+  tick k; steps to k+1 when the three commands stamped t_k have arrived (the lockstep rule);
+  it subscribes to /mill/setpoint too (the project's plant does, for its safety check);
+- trajectory: echoes a fixed /mill/setpoint stamped like each /joint_states;
+- contour and axis controllers: when y_k and r_k (matched by stamp) are both in, publish a
+  constant ContourError / AxisCommand stamped t_k;
+- counter (in place of the recorder): KEEP_ALL raw subscriptions to the 8 per-tick topics,
+  counting; it exits when it holds `--ticks` on each.
+
+EventsExecutor, spun the way `mill_common.rosnode.run_nodes` spins it. The plant waits for
+the same publisher/subscriber counts as the project's plant before tick 0 and writes
+{"ticks", "first_s", "last_s"} (monotonic time of the first sample and of the last command)
+to --result.
+
+    .venv/bin/python benchmarks/bare_graph.py ROLE --ticks N [--result FILE]
+    ROLE: plant trajectory contour axis_x axis_y axis_z counter | composed (all 7, one process)
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+import time
+
+import rclpy
+from geometry_msgs.msg import PointStamped, Vector3Stamped
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+
+from mill_common import contract as c
+from mill_common.rosnode import RECORDER_QOS, TICK_QOS
+from mill_msgs.msg import AxisCommand, ContourError, Setpoint
+
+ROLES = ("plant", "trajectory", "contour", "axis_x", "axis_y", "axis_z", "counter")
+T0_NS = c.DEFAULT_T0_NS
+PERIOD_NS = c.period_ns(1000.0)
+
+
+def _stamp(msg) -> int:
+    s = msg.header.stamp
+    return s.sec * 1_000_000_000 + s.nanosec
+
+
+def _set_stamp(msg, t_ns: int) -> None:
+    msg.header.stamp.sec = t_ns // 1_000_000_000
+    msg.header.stamp.nanosec = t_ns % 1_000_000_000
+
+
+class Plant(Node):
+    def __init__(self, n: int, result: str | None) -> None:
+        super().__init__("plant_sim")
+        self.n, self.result = n, result
+        self.k = 0
+        self.done = False
+        self.first_s = self.last_s = 0.0
+        self.cmd = dict.fromkeys(c.AXES, -1)
+        self.pub_clock = self.create_publisher(Clock, c.CLOCK.name, 10)
+        self.pub_js = self.create_publisher(JointState, c.JOINT_STATES.name, TICK_QOS)
+        self.pub_dist = self.create_publisher(Vector3Stamped, c.DISTURBANCE.name, TICK_QOS)
+        self.pub_true = self.create_publisher(PointStamped, c.TRUE_POSITION.name, TICK_QOS)
+        self.m_clock = Clock()
+        self.m_js = JointState(name=list(c.AXES), position=[0.0, 0.0, 0.0])
+        self.m_js.header.frame_id = c.FRAME_ID
+        self.m_dist = Vector3Stamped()
+        self.m_true = PointStamped()
+        for a in c.AXES:
+            self.create_subscription(AxisCommand, c.COMMANDS[a].name,
+                                     lambda m, a=a: self.on_command(a, m), TICK_QOS)
+        self.create_subscription(Setpoint, c.SETPOINT.name, self.on_setpoint, TICK_QOS)
+        self.last_sp = -1
+        self.graph_timer = self.create_timer(0.01, self.check_graph)
+
+    def check_graph(self) -> None:
+        req = {c.JOINT_STATES.name: (1, 6), c.SETPOINT.name: (1, 6),
+               c.CONTOUR_ERROR.name: (1, 1), c.DISTURBANCE.name: (1, 1),
+               c.TRUE_POSITION.name: (1, 1)}
+        for a in c.AXES:
+            req[c.COMMANDS[a].name] = (1, 2)
+        for topic, (pubs, subs) in req.items():
+            if self.count_publishers(topic) < pubs or self.count_subscribers(topic) < subs:
+                return
+        self.graph_timer.cancel()
+        self.destroy_timer(self.graph_timer)
+        self.first_s = time.monotonic()
+        self.sample()
+
+    def sample(self) -> None:
+        if self.k >= self.n:
+            self.last_s = time.monotonic()
+            self.done = True
+            if self.result:
+                with open(self.result, "w") as fh:
+                    json.dump({"ticks": self.n, "first_s": self.first_s,
+                               "last_s": self.last_s}, fh)
+            return
+        t = T0_NS + self.k * PERIOD_NS
+        self.m_clock.clock.sec, self.m_clock.clock.nanosec = divmod(t, 1_000_000_000)
+        self.pub_clock.publish(self.m_clock)
+        for m in (self.m_dist, self.m_true):
+            _set_stamp(m, t)
+        self.pub_dist.publish(self.m_dist)
+        self.pub_true.publish(self.m_true)
+        _set_stamp(self.m_js, t)
+        self.pub_js.publish(self.m_js)
+
+    def on_command(self, axis: str, msg) -> None:
+        self.cmd[axis] = _stamp(msg)
+        tk = T0_NS + self.k * PERIOD_NS
+        if not self.done and all(v == tk for v in self.cmd.values()):
+            self.k += 1
+            self.sample()
+
+    def on_setpoint(self, msg) -> None:
+        self.last_sp = _stamp(msg)
+
+
+class Trajectory(Node):
+    def __init__(self) -> None:
+        super().__init__("trajectory")
+        self.pub = self.create_publisher(Setpoint, c.SETPOINT.name, TICK_QOS)
+        self.msg = Setpoint()
+        self.msg.header.frame_id = c.FRAME_ID
+        self.msg.tangent.x = 1.0
+        self.create_subscription(JointState, c.JOINT_STATES.name, self.on_js, TICK_QOS)
+
+    def on_js(self, msg) -> None:
+        self.msg.header.stamp = msg.header.stamp
+        self.pub.publish(self.msg)
+
+
+class Joined(Node):
+    """Publishes a constant message stamped t_k once y_k and r_k are both in."""
+
+    def __init__(self, name: str, msgtype: type, topic: str) -> None:
+        super().__init__(name)
+        self.pub = self.create_publisher(msgtype, topic, TICK_QOS)
+        self.msg = msgtype()
+        self.msg.header.frame_id = c.FRAME_ID
+        self.y = self.r = self.last = -1
+        self.create_subscription(JointState, c.JOINT_STATES.name, self.on_y, TICK_QOS)
+        self.create_subscription(Setpoint, c.SETPOINT.name, self.on_r, TICK_QOS)
+
+    def on_y(self, msg) -> None:
+        self.y = _stamp(msg)
+        self.check()
+
+    def on_r(self, msg) -> None:
+        self.r = _stamp(msg)
+        self.check()
+
+    def check(self) -> None:
+        t = self.y
+        if t == self.r and t > self.last:
+            self.last = t
+            _set_stamp(self.msg, t)
+            self.pub.publish(self.msg)
+
+
+def axis_node(axis: str) -> Joined:
+    node = Joined(f"hinf_axis_{axis}", AxisCommand, c.COMMANDS[axis].name)
+    node.msg.effort = 0.5
+    return node
+
+
+class Counter(Node):
+    def __init__(self, n: int) -> None:
+        super().__init__("recorder")
+        self.n = n
+        self.topics = [t.name for t in c.tick_topics(False, True)]
+        self.counts = dict.fromkeys(self.topics, 0)
+        self.done = False
+        for topic in c.tick_topics(False, True):
+            msgtype = {"sensor_msgs/msg/JointState": JointState,
+                       "mill_msgs/msg/Setpoint": Setpoint,
+                       "mill_msgs/msg/ContourError": ContourError,
+                       "mill_msgs/msg/AxisCommand": AxisCommand,
+                       "geometry_msgs/msg/Vector3Stamped": Vector3Stamped,
+                       "geometry_msgs/msg/PointStamped": PointStamped}[topic.msgtype]
+            self.create_subscription(msgtype, topic.name,
+                                     lambda data, name=topic.name: self.on_raw(name, data),
+                                     RECORDER_QOS, raw=True)
+
+    def on_raw(self, topic: str, data: bytes) -> None:
+        self.counts[topic] += 1
+        if self.counts[topic] >= self.n and all(v >= self.n for v in self.counts.values()):
+            self.done = True
+
+
+def build(role: str, n: int, result: str | None) -> Node:
+    if role == "plant":
+        return Plant(n, result)
+    if role == "trajectory":
+        return Trajectory()
+    if role == "contour":
+        return Joined("contour_error", ContourError, c.CONTOUR_ERROR.name)
+    if role.startswith("axis_"):
+        return axis_node(role[-1])
+    return Counter(n)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("role", choices=(*ROLES, "composed"))
+    ap.add_argument("--ticks", type=int, required=True)
+    ap.add_argument("--result", help="plant: write the timing JSON here")
+    args = ap.parse_args()
+    rclpy.init(args=[], signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    stop = {"flag": False}
+
+    def on_signal(signum, frame):  # noqa: ARG001
+        stop["flag"] = True
+
+    for s in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(s, on_signal)
+    roles = ROLES if args.role == "composed" else (args.role,)
+    nodes = [build(r, args.ticks, args.result) for r in roles]
+    finishers = [n for n in nodes if isinstance(n, (Plant, Counter))]
+    executor = EventsExecutor()
+    for n in nodes:
+        executor.add_node(n)
+    try:
+        while not stop["flag"] and rclpy.ok() and not (
+                finishers and all(n.done for n in finishers)):
+            executor.spin_once(timeout_sec=0.05)
+    finally:
+        for n in nodes:
+            executor.remove_node(n)
+            n.destroy_node()
+        executor.shutdown()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,225 @@
+"""Lockstep speed of the full node graph: ticks per second, against a bare rclpy baseline.
+
+The project's graph (trajectory, plant_sim, three axis controllers, contour_error, recorder)
+runs a scenario in lockstep in `graph` mode (one process per node, each resolved through the
+ament index as `millctl run --mode graph` starts them) and in `composed` mode (all nodes in one
+process on one EventsExecutor, `mill_bringup.graph.run_composed`). Beside each, in the same
+run, `benchmarks/bare_graph.py` runs the same topology in bare rclpy (same node count and
+process layout, EventsExecutor, TICK_QOS / KEEP_ALL RECORDER_QOS, the same message types,
+trivial laws, a counting subscriber for the recorder, the same lockstep rule).
+
+Both sides are timed the same way, at the plant, excluding start-up: from the first sample
+(tick 0, once the graph is connected) to the arrival of the last tick's commands, over the
+same number of ticks. The project's plant gets that stopwatch from `project_run.py` (a wrapper
+of its `_sample`, one monotonic clock read per tick). Each figure is the best of --repeat
+runs; project and baseline alternate. The project runs in ROS domain --domain-ids[0], the
+baseline in [1], with localhost-only discovery (`mill_bringup.graph.ros_env`).
+
+    .venv/bin/python benchmarks/graph_ticks.py [--scenario thesis_hinf] [--ticks N]
+        [--repeat 2] [--modes graph,composed] [--domain-ids 231,232]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from mill_bringup import graph
+from mill_bringup.graph import GraphError, plan, ros_env, start_processes, stop_processes
+from mill_bringup.scenario import load_scenario
+
+HERE = Path(__file__).resolve().parent
+BARE = HERE / "bare_graph.py"
+PROJECT = HERE / "project_run.py"
+BARE_ROLES = ("counter", "plant", "trajectory", "contour", "axis_x", "axis_y", "axis_z")
+
+
+def log(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def _tail(path: Path, n: int = 5) -> str:
+    try:
+        return " | ".join(path.read_text(errors="replace").strip().splitlines()[-n:])
+    except OSError:
+        return ""
+
+
+def _timing(path: Path, what: str) -> dict:
+    if not path.is_file():
+        raise GraphError(f"{what}: the plant wrote no timing")
+    t = json.loads(path.read_text())
+    t["ticks_per_s"] = t["ticks"] / (t["last_s"] - t["first_s"])
+    return t
+
+
+def _wait(procs: dict[str, subprocess.Popen], logs: dict[str, Path], finish: list[str],
+          timeout_s: float, what: str) -> None:
+    """Wait for the `finish` processes to exit 0; fail on any other exit; stop them all."""
+    deadline = time.monotonic() + timeout_s
+    try:
+        while any(procs[f].poll() is None for f in finish):
+            for name, p in procs.items():
+                rc = p.poll()
+                if rc is not None and (name not in finish or rc != 0):
+                    raise GraphError(f"{what}: {name} exited with status {rc}: "
+                                     f"{_tail(logs[name])}")
+            if time.monotonic() > deadline:
+                raise GraphError(f"{what}: not done within {timeout_s:.0f} s")
+            time.sleep(0.02)
+        for f in finish:
+            if procs[f].returncode != 0:
+                raise GraphError(f"{what}: {f} exited with status {procs[f].returncode}: "
+                                 f"{_tail(logs[f])}")
+    finally:
+        stop_processes(list(procs.values()))
+
+
+def _popen(cmd: list[str], logfile: Path, env: dict[str, str]) -> subprocess.Popen:
+    with open(logfile, "wb") as fh:
+        return subprocess.Popen(cmd, env=env, stdout=fh, stderr=subprocess.STDOUT,
+                                stdin=subprocess.DEVNULL)
+
+
+def project_graph(scn_arg: str, work: Path, domain: int, timeout_s: float) -> dict:
+    """The project's nodes as processes (the plant through the timing wrapper)."""
+    scn = load_scenario(scn_arg)
+    nodes = plan(scn, work / "bag", stats_file=work / "plant_stats.json")
+    plant = next(n for n in nodes if n.executable == "plant_sim")
+    t0 = time.monotonic()
+    procs, logs = start_processes([n for n in nodes if n is not plant], work, domain)
+    try:
+        params = graph._params_file([plant], work / "plant_params.yaml")
+        logs[plant.name] = work / f"{plant.name}.log"
+        procs[plant.name] = _popen(
+            [sys.executable, str(PROJECT), "plant", str(work / "timing.json"), "--ros-args",
+             "-r", f"__node:={plant.name}", "--params-file", str(params)],
+            logs[plant.name], ros_env(domain))
+    except BaseException:
+        stop_processes(list(procs.values()))
+        raise
+    _wait(procs, logs, ["recorder"], timeout_s, "project graph")
+    t = _timing(work / "timing.json", "project graph")
+    t["wall_ticks_per_s"] = scn.n_ticks / (time.monotonic() - t0)
+    return t
+
+
+def project_composed(scn_arg: str, work: Path, domain: int, timeout_s: float) -> dict:
+    t0 = time.monotonic()
+    logs = {"composed": work / "composed.log"}
+    procs = {"composed": _popen([sys.executable, str(PROJECT), "composed",
+                                 str(work / "timing.json"), scn_arg, str(work / "bag"),
+                                 str(domain)], logs["composed"], ros_env(domain))}
+    _wait(procs, logs, ["composed"], timeout_s, "project composed")
+    t = _timing(work / "timing.json", "project composed")
+    t["wall_ticks_per_s"] = t["ticks"] / (time.monotonic() - t0)
+    return t
+
+
+def bare(mode: str, n: int, work: Path, domain: int, timeout_s: float) -> dict:
+    roles = BARE_ROLES if mode == "graph" else ("composed",)
+    env = ros_env(domain)
+    result = work / "timing.json"
+    procs, logs = {}, {}
+    try:
+        for r in roles:
+            logs[r] = work / f"bare_{r}.log"
+            procs[r] = _popen([sys.executable, str(BARE), r, "--ticks", str(n),
+                               "--result", str(result)], logs[r], env)
+    except BaseException:
+        stop_processes(list(procs.values()))
+        raise
+    finish = ["plant", "counter"] if mode == "graph" else ["composed"]
+    _wait(procs, logs, finish, timeout_s, f"baseline {mode}")
+    return _timing(result, f"baseline {mode}")
+
+
+def short_scenario(name: str, ticks: int, tmp: Path) -> str:
+    """A copy of scenario `name` cut to `ticks` ticks (duration_s), as a YAML path."""
+    scn = load_scenario(name)
+    path = tmp / f"{scn.name}_{ticks}.yaml"
+    path.write_text(scn.text.rstrip() + f"\nduration_s: {ticks / scn.rate_hz!r}\n")
+    return str(path)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(
+        description=__doc__.split("\n")[0],
+        epilog="Progress goes to stderr, the table to stdout. Aim: ratio >= 0.8.")
+    ap.add_argument("--scenario", default="thesis_hinf",
+                    help="shipped scenario name or YAML file (default thesis_hinf)")
+    ap.add_argument("--ticks", type=int, default=None,
+                    help="cut the scenario to N ticks (a copy with duration_s)")
+    ap.add_argument("--repeat", type=int, default=2, help="runs of each; best is kept")
+    ap.add_argument("--modes", default="graph,composed",
+                    help="comma-separated: graph, composed (default both)")
+    ap.add_argument("--domain-ids", default="231,232",
+                    help="ROS_DOMAIN_ID of the project's runs and of the baseline's")
+    ap.add_argument("--keep", action="store_true", help="keep the work directory (logs, bags)")
+    args = ap.parse_args()
+    modes = [m.strip() for m in args.modes.split(",") if m.strip()]
+    if not modes or any(m not in ("graph", "composed") for m in modes):
+        ap.error("--modes takes graph and/or composed")
+    try:
+        dom_project, dom_bare = (int(x) for x in args.domain_ids.split(","))
+    except ValueError:
+        ap.error("--domain-ids takes two integers, e.g. 231,232")
+    if args.ticks is not None and args.ticks < 10:
+        ap.error("--ticks must be >= 10")
+
+    tmp = Path(tempfile.mkdtemp(prefix="graph_ticks."))
+    try:
+        scn_arg = short_scenario(args.scenario, args.ticks, tmp) if args.ticks else args.scenario
+        scn = load_scenario(scn_arg)
+        n = scn.n_ticks
+        timeout_s = 60.0 + n / 200.0
+        log(f"{scn.name}: {n} ticks, modes {', '.join(modes)}, best of {args.repeat} "
+            f"(domains {dom_project}/{dom_bare}, work dir {tmp})")
+        best: dict[tuple[str, str], dict] = {}
+        for i in range(args.repeat):
+            for mode in modes:
+                for side in ("project", "baseline"):
+                    work = tmp / f"{mode}-{side}-{i}"
+                    work.mkdir()
+                    t_start = time.monotonic()
+                    if side == "baseline":
+                        r = bare(mode, n, work, dom_bare, timeout_s)
+                    elif mode == "graph":
+                        r = project_graph(scn_arg, work, dom_project, timeout_s)
+                    else:
+                        r = project_composed(scn_arg, work, dom_project, timeout_s)
+                    if r["ticks"] != n:
+                        raise GraphError(f"{side} {mode}: {r['ticks']} ticks, expected {n}")
+                    log(f"  run {i + 1}/{args.repeat} {mode:<8} {side:<8} "
+                        f"{r['ticks_per_s']:8,.0f} ticks/s "
+                        f"({time.monotonic() - t_start:.1f} s with start-up)")
+                    key = (mode, side)
+                    if key not in best or r["ticks_per_s"] > best[key]["ticks_per_s"]:
+                        best[key] = r
+    except GraphError as exc:
+        log(f"graph_ticks: error: {exc} (work dir kept: {tmp})")
+        return 1
+    if not args.keep:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+    print(f"scenario {scn.name}: {n} lockstep ticks, ticks/s from the first sample to the "
+          f"last command (best of {args.repeat})")
+    print(f"{'mode':<10} {'project':>12} {'baseline':>12} {'ratio':>7}   "
+          f"{'project incl. start-up':>22}")
+    for mode in modes:
+        p, b = best[(mode, "project")], best[(mode, "baseline")]
+        layout = "7 processes" if mode == "graph" else "1 process, 7 nodes"
+        print(f"{mode:<10} {p['ticks_per_s']:>12,.0f} {b['ticks_per_s']:>12,.0f} "
+              f"{p['ticks_per_s'] / b['ticks_per_s']:>7.2f}   "
+              f"{p['wall_ticks_per_s']:>22,.0f}   ({layout})")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

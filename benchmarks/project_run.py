@@ -1,0 +1,63 @@
+"""The project's graph with a stopwatch on the plant (helper of graph_ticks.py).
+
+`install_plant_timer(path)` wraps `PlantIO._sample` (one `time.monotonic()` per tick) to
+note the monotonic time of the first sample (tick 0, right after the graph is connected) and
+of the call after the last command (when the plant is done), and writes
+{"ticks", "first_s", "last_s"} to `path` at that moment. Nothing else is changed.
+
+    .venv/bin/python benchmarks/project_run.py plant TIMING --ros-args ...
+        the plant_sim executable (as `lib/mill_plant/plant_sim` runs it), timed
+    .venv/bin/python benchmarks/project_run.py composed TIMING SCENARIO BAGDIR DOMAIN
+        `mill_bringup.graph.run_composed` of the scenario's plan (all nodes in this process)
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+
+def install_plant_timer(path: str) -> None:
+    from mill_plant.plant_io import PlantIO
+
+    orig = PlantIO._sample
+    state = {"first": None, "written": False}
+
+    def timed_sample(self) -> None:
+        now = time.monotonic()
+        if state["first"] is None:
+            state["first"] = now
+        orig(self)
+        if self.done and not state["written"]:
+            state["written"] = True
+            with open(path, "w") as fh:
+                json.dump({"ticks": self.k, "first_s": state["first"], "last_s": now}, fh)
+
+    PlantIO._sample = timed_sample
+
+
+def main(argv: list[str]) -> int:
+    if len(argv) < 3 or argv[1] not in ("plant", "composed"):
+        print(__doc__, file=sys.stderr)
+        return 2
+    role, timing = argv[1], argv[2]
+    install_plant_timer(timing)
+    if role == "plant":
+        from mill_plant.plant_sim_node import main as plant_main
+
+        sys.argv = [argv[0], *argv[3:]]
+        return plant_main()
+    from mill_bringup.graph import plan, run_composed
+    from mill_bringup.scenario import load_scenario
+
+    scenario, bag, domain = argv[3], Path(argv[4]), int(argv[5])
+    scn = load_scenario(scenario)
+    nodes = plan(scn, bag, stats_file=bag.parent / "plant_stats.json")
+    run_composed(nodes, timeout_s=60.0 + scn.n_ticks / 300.0, domain_id=domain)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv))

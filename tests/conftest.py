@@ -1,0 +1,22 @@
+"""Test-wide fixtures: each test that starts nodes gets its own ROS domain."""
+
+from __future__ import annotations
+
+import itertools
+import os
+import sys
+
+import pytest
+
+# What `. .venv/bin/activate` sets: the venv is the ament prefix of the project's packages.
+os.environ.setdefault("AMENT_PREFIX_PATH", sys.prefix)
+
+_counter = itertools.count()
+
+
+@pytest.fixture
+def domain_id() -> int:
+    """A ROS domain id in 10..99 for this test (distinct within a run, pid-salted across
+    runs); node processes get it through `--domain-id` / graph.ros_env, which also sets
+    localhost-only discovery."""
+    return 10 + (os.getpid() * 7 + next(_counter)) % 90
