@@ -15,7 +15,9 @@ contour, three axis controllers, recorder), with nothing but the plumbing left:
 EventsExecutor, spun the way `mill_common.rosnode.run_nodes` spins it. The plant waits for
 the same publisher/subscriber counts as the project's plant before tick 0 and writes
 {"ticks", "first_s", "last_s"} (monotonic time of the first sample and of the last command)
-to --result.
+to --result; it spins on, as the project's plant does, until stopped (SIGINT). In one
+process (composed) the counter's time of the last message ends the run when the executor
+stops before the plant's callback for the last commands (as in the project's timing).
 
     .venv/bin/python benchmarks/bare_graph.py ROLE --ticks N [--result FILE]
     ROLE: plant trajectory contour axis_x axis_y axis_z counter | composed (all 7, one process)
@@ -25,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import signal
 import sys
 import time
@@ -93,14 +96,18 @@ class Plant(Node):
         self.first_s = time.monotonic()
         self.sample()
 
+    def write(self, last_s: float) -> None:
+        if self.result:
+            tmp = f"{self.result}.part"
+            with open(tmp, "w") as fh:
+                json.dump({"ticks": self.n, "first_s": self.first_s, "last_s": last_s}, fh)
+            os.replace(tmp, self.result)
+
     def sample(self) -> None:
         if self.k >= self.n:
             self.last_s = time.monotonic()
             self.done = True
-            if self.result:
-                with open(self.result, "w") as fh:
-                    json.dump({"ticks": self.n, "first_s": self.first_s,
-                               "last_s": self.last_s}, fh)
+            self.write(self.last_s)
             return
         t = T0_NS + self.k * PERIOD_NS
         self.m_clock.clock.sec, self.m_clock.clock.nanosec = divmod(t, 1_000_000_000)
@@ -178,6 +185,7 @@ class Counter(Node):
         self.topics = [t.name for t in c.tick_topics(False, True)]
         self.counts = dict.fromkeys(self.topics, 0)
         self.done = False
+        self.done_s = 0.0
         for topic in c.tick_topics(False, True):
             msgtype = {"sensor_msgs/msg/JointState": JointState,
                        "mill_msgs/msg/Setpoint": Setpoint,
@@ -193,6 +201,7 @@ class Counter(Node):
         self.counts[topic] += 1
         if self.counts[topic] >= self.n and all(v >= self.n for v in self.counts.values()):
             self.done = True
+            self.done_s = time.monotonic()
 
 
 def build(role: str, n: int, result: str | None) -> Node:
@@ -223,7 +232,9 @@ def main() -> int:
         signal.signal(s, on_signal)
     roles = ROLES if args.role == "composed" else (args.role,)
     nodes = [build(r, args.ticks, args.result) for r in roles]
-    finishers = [n for n in nodes if isinstance(n, (Plant, Counter))]
+    # Like the project's graph, only the recorder's stand-in ends the run: the plant goes on
+    # spinning (a writer that leaves early would take unread samples with it).
+    finishers = [n for n in nodes if isinstance(n, Counter)]
     executor = EventsExecutor()
     for n in nodes:
         executor.add_node(n)
@@ -231,6 +242,11 @@ def main() -> int:
         while not stop["flag"] and rclpy.ok() and not (
                 finishers and all(n.done for n in finishers)):
             executor.spin_once(timeout_sec=0.05)
+        plant = next((n for n in nodes if isinstance(n, Plant)), None)
+        if args.role == "composed" and plant is not None and not plant.done:
+            # the loop stops when the counter holds every tick, which can be just before
+            # the plant's callback for the last commands: the counter's time ends it then
+            plant.write(finishers[0].done_s)
     finally:
         for n in nodes:
             executor.remove_node(n)

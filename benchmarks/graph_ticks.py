@@ -22,130 +22,14 @@ baseline in [1], with localhost-only discovery (`mill_bringup.graph.ros_env`).
 from __future__ import annotations
 
 import argparse
-import json
 import shutil
-import subprocess
-import sys
 import tempfile
 import time
 from pathlib import Path
 
-from mill_bringup import graph
-from mill_bringup.graph import GraphError, plan, ros_env, start_processes, stop_processes
+from benchlib import GraphError, bare, log, project_composed, project_graph, short_scenario
+
 from mill_bringup.scenario import load_scenario
-
-HERE = Path(__file__).resolve().parent
-BARE = HERE / "bare_graph.py"
-PROJECT = HERE / "project_run.py"
-BARE_ROLES = ("counter", "plant", "trajectory", "contour", "axis_x", "axis_y", "axis_z")
-
-
-def log(msg: str) -> None:
-    print(msg, file=sys.stderr, flush=True)
-
-
-def _tail(path: Path, n: int = 5) -> str:
-    try:
-        return " | ".join(path.read_text(errors="replace").strip().splitlines()[-n:])
-    except OSError:
-        return ""
-
-
-def _timing(path: Path, what: str) -> dict:
-    if not path.is_file():
-        raise GraphError(f"{what}: the plant wrote no timing")
-    t = json.loads(path.read_text())
-    t["ticks_per_s"] = t["ticks"] / (t["last_s"] - t["first_s"])
-    return t
-
-
-def _wait(procs: dict[str, subprocess.Popen], logs: dict[str, Path], finish: list[str],
-          timeout_s: float, what: str) -> None:
-    """Wait for the `finish` processes to exit 0; fail on any other exit; stop them all."""
-    deadline = time.monotonic() + timeout_s
-    try:
-        while any(procs[f].poll() is None for f in finish):
-            for name, p in procs.items():
-                rc = p.poll()
-                if rc is not None and (name not in finish or rc != 0):
-                    raise GraphError(f"{what}: {name} exited with status {rc}: "
-                                     f"{_tail(logs[name])}")
-            if time.monotonic() > deadline:
-                raise GraphError(f"{what}: not done within {timeout_s:.0f} s")
-            time.sleep(0.02)
-        for f in finish:
-            if procs[f].returncode != 0:
-                raise GraphError(f"{what}: {f} exited with status {procs[f].returncode}: "
-                                 f"{_tail(logs[f])}")
-    finally:
-        stop_processes(list(procs.values()))
-
-
-def _popen(cmd: list[str], logfile: Path, env: dict[str, str]) -> subprocess.Popen:
-    with open(logfile, "wb") as fh:
-        return subprocess.Popen(cmd, env=env, stdout=fh, stderr=subprocess.STDOUT,
-                                stdin=subprocess.DEVNULL)
-
-
-def project_graph(scn_arg: str, work: Path, domain: int, timeout_s: float) -> dict:
-    """The project's nodes as processes (the plant through the timing wrapper)."""
-    scn = load_scenario(scn_arg)
-    nodes = plan(scn, work / "bag", stats_file=work / "plant_stats.json")
-    plant = next(n for n in nodes if n.executable == "plant_sim")
-    t0 = time.monotonic()
-    procs, logs = start_processes([n for n in nodes if n is not plant], work, domain)
-    try:
-        params = graph._params_file([plant], work / "plant_params.yaml")
-        logs[plant.name] = work / f"{plant.name}.log"
-        procs[plant.name] = _popen(
-            [sys.executable, str(PROJECT), "plant", str(work / "timing.json"), "--ros-args",
-             "-r", f"__node:={plant.name}", "--params-file", str(params)],
-            logs[plant.name], ros_env(domain))
-    except BaseException:
-        stop_processes(list(procs.values()))
-        raise
-    _wait(procs, logs, ["recorder"], timeout_s, "project graph")
-    t = _timing(work / "timing.json", "project graph")
-    t["wall_ticks_per_s"] = scn.n_ticks / (time.monotonic() - t0)
-    return t
-
-
-def project_composed(scn_arg: str, work: Path, domain: int, timeout_s: float) -> dict:
-    t0 = time.monotonic()
-    logs = {"composed": work / "composed.log"}
-    procs = {"composed": _popen([sys.executable, str(PROJECT), "composed",
-                                 str(work / "timing.json"), scn_arg, str(work / "bag"),
-                                 str(domain)], logs["composed"], ros_env(domain))}
-    _wait(procs, logs, ["composed"], timeout_s, "project composed")
-    t = _timing(work / "timing.json", "project composed")
-    t["wall_ticks_per_s"] = t["ticks"] / (time.monotonic() - t0)
-    return t
-
-
-def bare(mode: str, n: int, work: Path, domain: int, timeout_s: float) -> dict:
-    roles = BARE_ROLES if mode == "graph" else ("composed",)
-    env = ros_env(domain)
-    result = work / "timing.json"
-    procs, logs = {}, {}
-    try:
-        for r in roles:
-            logs[r] = work / f"bare_{r}.log"
-            procs[r] = _popen([sys.executable, str(BARE), r, "--ticks", str(n),
-                               "--result", str(result)], logs[r], env)
-    except BaseException:
-        stop_processes(list(procs.values()))
-        raise
-    finish = ["plant", "counter"] if mode == "graph" else ["composed"]
-    _wait(procs, logs, finish, timeout_s, f"baseline {mode}")
-    return _timing(result, f"baseline {mode}")
-
-
-def short_scenario(name: str, ticks: int, tmp: Path) -> str:
-    """A copy of scenario `name` cut to `ticks` ticks (duration_s), as a YAML path."""
-    scn = load_scenario(name)
-    path = tmp / f"{scn.name}_{ticks}.yaml"
-    path.write_text(scn.text.rstrip() + f"\nduration_s: {ticks / scn.rate_hz!r}\n")
-    return str(path)
 
 
 def main() -> int:

@@ -3,7 +3,8 @@
 `install_plant_timer(path)` wraps `PlantIO._sample` (one `time.monotonic()` per tick) to
 note the monotonic time of the first sample (tick 0, right after the graph is connected) and
 of the call after the last command (when the plant is done), and writes
-{"ticks", "first_s", "last_s"} to `path` at that moment. Nothing else is changed.
+{"ticks", "first_s", "last_s"} to `path` at that moment (composed: see
+`install_plant_timer`). Nothing else is changed.
 
     .venv/bin/python benchmarks/project_run.py plant TIMING --ros-args ...
         the plant_sim executable (as `lib/mill_plant/plant_sim` runs it), timed
@@ -14,28 +15,54 @@ of the call after the last command (when the plant is done), and writes
 from __future__ import annotations
 
 import json
+import os
 import sys
 import time
 from pathlib import Path
 
 
-def install_plant_timer(path: str) -> None:
+def install_plant_timer(path: str, recorder: bool = False) -> None:
+    """Time the plant's samples; with `recorder`, the recorder's last message ends it too.
+
+    In one process the executor stops as soon as the recorder holds every tick, which can be
+    before the plant's callback for the last commands has run: there the end is whichever of
+    the two sees the last tick's commands first (adjacent events of the one executor).
+    """
     from mill_plant.plant_io import PlantIO
 
-    orig = PlantIO._sample
     state = {"first": None, "written": False}
+
+    def finish(ticks: int, now: float) -> None:
+        state["written"] = True
+        tmp = f"{path}.part"
+        with open(tmp, "w") as fh:
+            json.dump({"ticks": ticks, "first_s": state["first"], "last_s": now}, fh)
+        os.replace(tmp, path)
+
+    sample = PlantIO._sample
 
     def timed_sample(self) -> None:
         now = time.monotonic()
         if state["first"] is None:
             state["first"] = now
-        orig(self)
+        sample(self)
         if self.done and not state["written"]:
-            state["written"] = True
-            with open(path, "w") as fh:
-                json.dump({"ticks": self.k, "first_s": state["first"], "last_s": now}, fh)
+            finish(self.k, now)
 
     PlantIO._sample = timed_sample
+    if not recorder:
+        return
+    from mill_bringup.recorder_node import RecorderNode
+
+    on_raw = RecorderNode.on_raw
+
+    def timed_on_raw(self, topic: str, data, stamped: bool) -> None:
+        now = time.monotonic()
+        on_raw(self, topic, data, stamped)
+        if self.finished and not state["written"] and state["first"] is not None:
+            finish(self.expected, now)
+
+    RecorderNode.on_raw = timed_on_raw
 
 
 def main(argv: list[str]) -> int:
@@ -43,7 +70,7 @@ def main(argv: list[str]) -> int:
         print(__doc__, file=sys.stderr)
         return 2
     role, timing = argv[1], argv[2]
-    install_plant_timer(timing)
+    install_plant_timer(timing, recorder=role == "composed")
     if role == "plant":
         from mill_plant.plant_sim_node import main as plant_main
 

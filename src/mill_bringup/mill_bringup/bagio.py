@@ -1,8 +1,7 @@
 """rosbag2 (MCAP) writing and reading of the contract topics, through `rosbags` (no ROS).
 
-Writing: `BagWriter` opens a rosbag2 directory, registers the contract's types (mill_msgs
-from their .msg definitions) and writes serialized CDR with the header stamp as log time.
-`cdr_*` functions serialize one tick's values exactly as rclpy would.
+Writing: `Encoder` serializes one tick's values exactly as rclpy publishes them (in the
+padded wire form); `recording.BagRecorder` writes them (offline and in the recorder node).
 Reading: `read_run` turns any run's bag (offline or graph) into per-tick numpy arrays.
 """
 
@@ -15,13 +14,12 @@ from pathlib import Path
 
 import numpy as np
 from rosbags.highlevel import AnyReader
-from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
 from mill_common import contract as c
 
-__all__ = ["BagWriter", "RunData", "read_run", "typestore", "Encoder", "wire_form", "raw_messages",
+__all__ = ["RunData", "read_run", "typestore", "Encoder", "wire_form", "raw_messages",
            "compare_bags"]
 
 
@@ -117,34 +115,6 @@ class Encoder:
 
     def string(self, text: str) -> bytes:
         return self._ser(self._String(data=text), c.SCENARIO.msgtype)
-
-
-class BagWriter:
-    """A rosbag2 MCAP directory with one connection per contract topic."""
-
-    def __init__(self, path: Path, topics: Sequence[c.Topic]) -> None:
-        ts = typestore()
-        self._writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
-        self._writer.open()
-        defs = c.msg_definitions()
-        self._conns = {}
-        for topic in topics:
-            msgdef = defs.get(topic.msgtype)
-            kwargs = {"msgdef": msgdef} if msgdef is not None else {}
-            self._conns[topic.name] = self._writer.add_connection(
-                topic.name, topic.msgtype, typestore=ts, **kwargs)
-
-    def write(self, topic: str, t_ns: int, data: bytes) -> None:
-        self._writer.write(self._conns[topic], t_ns, data)
-
-    def close(self) -> None:
-        self._writer.close()
-
-    def __enter__(self) -> BagWriter:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
 
 @dataclass

@@ -288,7 +288,8 @@ def run_graph(scn: Scenario, bag_dir: Path, mode: str, realtime: bool = False,
     stats = workdir / "plant_stats.json"
     nodes = plan(scn, bag_dir, realtime, plant, stats)
     if timeout_s is None:
-        timeout_s = 60.0 + scn.n_ticks / (scn.rate_hz if realtime else 300.0)
+        # generous: a shared 2-core machine runs the lockstep graph at 100-1500 ticks/s
+        timeout_s = 60.0 + scn.n_ticks / (scn.rate_hz if realtime else 20.0)
     if mode == "graph":
         run_processes(nodes, workdir, timeout_s, domain_id)
     elif mode == "composed":

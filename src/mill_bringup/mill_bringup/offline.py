@@ -13,7 +13,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mill_bringup.bagio import BagWriter, Encoder, RunData
+from mill_bringup.bagio import Encoder, RunData
+from mill_bringup.recording import BagRecorder
 from mill_bringup.scenario import Scenario, stored_text
 from mill_common import contract as c
 from mill_control.contour import contour_error
@@ -104,7 +105,8 @@ def write_bag(path, log: TickLog) -> None:
     topics = c.tick_topics(scn.cross_coupled) + [c.SCENARIO, c.FAULT]
     enc = Encoder()
     cmd_topics = [c.COMMANDS[a].name for a in c.AXES]
-    with BagWriter(path, topics) as bag:
+    # the recorder node's writer; no periodic flushing needed for a file written at once
+    with BagRecorder(path, topics, flush_period_s=1e9, flush_messages=2**62, fsync="off") as bag:
         bag.write(c.SCENARIO.name, scn.t0_ns, enc.string(stored_text(scn)))
         for k in range(len(log.measured)):
             t = c.stamp_ns(k, scn.rate_hz, scn.t0_ns)

@@ -124,6 +124,9 @@ class PlantIO:
         self._measured: tuple[float, float, float] | None = None
         self._sent_at = 0.0
         self._last_progress = time.monotonic()
+        self._published = 0  # faults of self.safety.faults already published
+        self._outputs = (0.0, 0.0, 0.0)  # V last written to the backend
+        self._final_state: dict | None = None  # the safe-state figures when sampling stopped
         q = rn.TICK_QOS
         mk = node.create_publisher
         self.pub_clock = mk(rn.msg_type(c.CLOCK), c.CLOCK.name, 10)
@@ -148,9 +151,12 @@ class PlantIO:
         if self.cfg.scenario_text:
             self.pub_scn.publish(rn.string(self.cfg.scenario_text))
         self.running = True
+        self._final_state = None
         self._graph_timer = self.node.create_timer(0.01, self._check_graph)
 
     def stop(self) -> None:
+        if self.running:  # before the node's close() / deactivate puts the backend safe anyway
+            self._final_state = self.safe_state_figures()
         self.running = False
         for t in (self._graph_timer, self._rt_timer, self._watch_timer):
             if t is not None:
@@ -225,17 +231,23 @@ class PlantIO:
             v, fault = self.safety.check_command(a, u)
             self._report(t, fault)
             out.append(v)
-        self.backend.write_commands(k, (out[0], out[1], out[2]))
+        self._outputs = (out[0], out[1], out[2])
+        self.backend.write_commands(k, self._outputs)
         for old in [s for s in self._setpoints if s <= t]:
             del self._setpoints[old]
         self.k = k + 1
 
     def _report(self, t: int, fault: Fault | None) -> None:
-        if fault is None:
+        """Safe state and /mill/fault for every fault latched since the last report (a check
+        returns only its first new fault; several axes can trip in one tick)."""
+        new = self.safety.faults[self._published:]
+        if fault is None and not new:
             return
+        self._published = len(self.safety.faults)
         safe_state(self.backend)
-        self.pub_fault.publish(rn.fault(t, fault.axis, fault.code, fault.detail))
-        self.node.get_logger().error(f"FAULT {fault.code} {fault.axis}: {fault.detail}")
+        for f in new:
+            self.pub_fault.publish(rn.fault(t, f.axis, f.code, f.detail))
+            self.node.get_logger().error(f"FAULT {f.code} {f.axis}: {f.detail}")
 
     # -- inputs ------------------------------------------------------------------------------
     def on_command(self, axis: str, msg) -> None:
@@ -300,7 +312,14 @@ class PlantIO:
 
         return {"ticks": self.stats.ticks, "deadline_misses": dict(self.stats.misses),
                 "latency_p50_s": pct(0.5), "latency_p99_s": pct(0.99),
-                "faults": [f.code for f in self.safety.faults]}
+                "faults": [f.code for f in self.safety.faults],
+                "safe_state": self._final_state or self.safe_state_figures()}
+
+    def safe_state_figures(self) -> dict:
+        """The backend's enable and brake state and the volts last written to it."""
+        return {"amplifiers_enabled": bool(self.backend.amplifiers_enabled),
+                "brake_engaged": bool(self.backend.brake_engaged),
+                "outputs_v": list(self._outputs)}
 
     def write_summary(self) -> None:
         """Log the run figures and write them to `stats_file` when one is configured."""

@@ -1,0 +1,149 @@
+"""Shared plumbing of the graph benchmarks: starting, timing and stopping node graphs.
+
+`project_graph` runs the project's nodes as processes, as `millctl run --mode graph` does
+(`mill_bringup.graph.plan` and `start_processes`), except that the plant runs through
+`project_run.py plant`, which puts a stopwatch on its samples; `project_composed` runs
+`project_run.py composed` (`run_composed` of the same plan); `bare` runs `bare_graph.py`.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import yaml
+
+from mill_bringup import graph
+from mill_bringup.graph import GraphError, plan, ros_env, start_processes, stop_processes
+from mill_bringup.scenario import load_scenario
+
+__all__ = ["GraphError", "log", "project_graph", "project_composed", "bare", "short_scenario"]
+
+HERE = Path(__file__).resolve().parent
+BARE = HERE / "bare_graph.py"
+PROJECT = HERE / "project_run.py"
+BARE_ROLES = ("counter", "plant", "trajectory", "contour", "axis_x", "axis_y", "axis_z")
+
+
+def log(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def _tail(path: Path, n: int = 5) -> str:
+    try:
+        return " | ".join(path.read_text(errors="replace").strip().splitlines()[-n:])
+    except OSError:
+        return ""
+
+
+def _timing(path: Path, what: str) -> dict:
+    if not path.is_file():
+        raise GraphError(f"{what}: the plant wrote no timing")
+    t = json.loads(path.read_text())
+    t["ticks_per_s"] = t["ticks"] / (t["last_s"] - t["first_s"])
+    return t
+
+
+def _wait(procs: dict[str, subprocess.Popen], logs: dict[str, Path], finish: list[str],
+          timeout_s: float, what: str, timing: Path | None = None) -> None:
+    """Wait for the `finish` processes to exit 0 (and for `timing` to appear, 5 s at most);
+    fail on any other exit; stop them all."""
+    deadline = time.monotonic() + timeout_s
+    try:
+        while any(procs[f].poll() is None for f in finish):
+            for name, p in procs.items():
+                rc = p.poll()
+                if rc is not None and (name not in finish or rc != 0):
+                    raise GraphError(f"{what}: {name} exited with status {rc}: "
+                                     f"{_tail(logs[name])}")
+            if time.monotonic() > deadline:
+                raise GraphError(f"{what}: not done within {timeout_s:.0f} s")
+            time.sleep(0.02)
+        for f in finish:
+            if procs[f].returncode != 0:
+                raise GraphError(f"{what}: {f} exited with status {procs[f].returncode}: "
+                                 f"{_tail(logs[f])}")
+        end = time.monotonic() + 5.0
+        while timing is not None and not timing.is_file() and time.monotonic() < end:
+            time.sleep(0.02)
+    finally:
+        stop_processes(list(procs.values()))
+
+
+def _popen(cmd: list[str], logfile: Path, env: dict[str, str]) -> subprocess.Popen:
+    with open(logfile, "wb") as fh:
+        return subprocess.Popen(cmd, env=env, stdout=fh, stderr=subprocess.STDOUT,
+                                stdin=subprocess.DEVNULL)
+
+
+def project_graph(scn_arg: str, work: Path, domain: int, timeout_s: float,
+                  realtime: bool = False) -> dict:
+    """The project's nodes as processes (the plant through the timing wrapper).
+
+    Returns the timing, with the plant's run figures (what `millctl run` puts in
+    summary.json's `plant`) under "plant".
+    """
+    scn = load_scenario(scn_arg)
+    stats = work / "plant_stats.json"
+    nodes = plan(scn, work / "bag", realtime=realtime, stats_file=stats)
+    plant = next(n for n in nodes if n.executable == "plant_sim")
+    t0 = time.monotonic()
+    procs, logs = start_processes([n for n in nodes if n is not plant], work, domain)
+    try:
+        params = graph._params_file([plant], work / "plant_params.yaml")
+        logs[plant.name] = work / f"{plant.name}.log"
+        procs[plant.name] = _popen(
+            [sys.executable, str(PROJECT), "plant", str(work / "timing.json"), "--ros-args",
+             "-r", f"__node:={plant.name}", "--params-file", str(params)],
+            logs[plant.name], ros_env(domain))
+    except BaseException:
+        stop_processes(list(procs.values()))
+        raise
+    _wait(procs, logs, ["recorder"], timeout_s, "project graph", work / "timing.json")
+    t = _timing(work / "timing.json", "project graph")
+    t["wall_ticks_per_s"] = scn.n_ticks / (time.monotonic() - t0)
+    t["plant"] = json.loads(stats.read_text()) if stats.is_file() else {}
+    return t
+
+
+def project_composed(scn_arg: str, work: Path, domain: int, timeout_s: float) -> dict:
+    t0 = time.monotonic()
+    logs = {"composed": work / "composed.log"}
+    procs = {"composed": _popen([sys.executable, str(PROJECT), "composed",
+                                 str(work / "timing.json"), scn_arg, str(work / "bag"),
+                                 str(domain)], logs["composed"], ros_env(domain))}
+    _wait(procs, logs, ["composed"], timeout_s, "project composed")
+    t = _timing(work / "timing.json", "project composed")
+    t["wall_ticks_per_s"] = t["ticks"] / (time.monotonic() - t0)
+    return t
+
+
+def bare(mode: str, n: int, work: Path, domain: int, timeout_s: float) -> dict:
+    roles = BARE_ROLES if mode == "graph" else ("composed",)
+    env = ros_env(domain)
+    result = work / "timing.json"
+    procs, logs = {}, {}
+    try:
+        for r in roles:
+            logs[r] = work / f"bare_{r}.log"
+            procs[r] = _popen([sys.executable, str(BARE), r, "--ticks", str(n),
+                               "--result", str(result)], logs[r], env)
+    except BaseException:
+        stop_processes(list(procs.values()))
+        raise
+    finish = ["counter"] if mode == "graph" else ["composed"]
+    _wait(procs, logs, finish, timeout_s, f"baseline {mode}", result)
+    return _timing(result, f"baseline {mode}")
+
+
+def short_scenario(name: str, ticks: int, tmp: Path) -> str:
+    """A copy of scenario `name` cut to `ticks` ticks (duration_s), as a YAML path."""
+    scn = load_scenario(name)
+    if any(str(k).startswith("duration") for k in yaml.safe_load(scn.text) or {}):
+        raise ValueError(f"scenario {scn.name} sets its own duration")
+    path = tmp / f"{scn.name}_{ticks}.yaml"
+    path.write_text(scn.text.rstrip() + f"\nduration_s: {ticks / scn.rate_hz!r}\n")
+    return str(path)

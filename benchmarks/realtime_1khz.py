@@ -1,0 +1,130 @@
+"""Real time at 1 kHz: the project's graph against a bare Python sleep loop, same run.
+
+The project's graph (one process per node, `plant_sim` sampling on its 1 kHz wall timer, as
+`millctl run SCENARIO --mode graph --realtime` runs it) for --seconds of the scenario (a copy
+with `duration_s`). Its figures are the plant's run figures, the `plant` section of
+`millctl run`'s summary.json: deadline misses per axis (a tick whose command had not arrived
+by the next sample) and command latency p50/p99. The plant's timer skips the slots it could
+not serve (a wake-up late by 50 ms fires once, not 50 times), which the plant does not count;
+a stopwatch on its samples (`project_run.py`) gives the sampling time, so the skipped slots
+are counted here as well, and "missed or skipped" is comparable with the baseline.
+
+The baseline, run just before and just after the graph for the same number of slots: a bare
+Python loop that sleeps to each 1 ms slot on a monotonic deadline and counts the slots it did
+not wake up in (a late wake-up serves the slot it lands in and skips the ones it overslept).
+This VM freezes for 5-90 ms several times a second, so even that misses several percent:
+only the difference counts.
+
+    .venv/bin/python benchmarks/realtime_1khz.py [--seconds 5] [--scenario thesis_hinf]
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import tempfile
+import time
+from pathlib import Path
+
+from benchlib import GraphError, log, project_graph, short_scenario
+
+from mill_bringup.scenario import load_scenario
+from mill_common.contract import AXES
+
+
+def sleep_loop(n: int, rate_hz: float) -> dict:
+    """Target n slots of 1/rate_hz s; count the slots not woken up in."""
+    period = 1.0 / rate_hz
+    mono, sleep = time.monotonic, time.sleep
+    t0 = mono() + 0.01
+    i = served = 0
+    while i < n:
+        target = t0 + i * period
+        now = mono()
+        if now < target:
+            sleep(target - now)
+            now = mono()
+        slot = int((now - t0) / period)  # the slot this wake-up lands in (>= i)
+        if slot >= n:
+            break
+        served += 1  # the slot it lands in; the ones it overslept (i..slot-1) are missed
+        i = max(slot, i) + 1
+    return {"slots": n, "missed": n - served, "missed_pct": 100.0 * (n - served) / n}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(
+        description=__doc__.split("\n")[0],
+        epilog="Progress goes to stderr, the figures to stdout.")
+    ap.add_argument("--seconds", type=float, default=5.0,
+                    help="real-time seconds of the scenario (default 5)")
+    ap.add_argument("--scenario", default="thesis_hinf",
+                    help="shipped scenario name or YAML file (default thesis_hinf)")
+    ap.add_argument("--domain-id", type=int, default=231, help="ROS_DOMAIN_ID of the graph")
+    ap.add_argument("--keep", action="store_true", help="keep the work directory (logs, bag)")
+    args = ap.parse_args()
+    if not 0.1 <= args.seconds <= 120:
+        ap.error("--seconds must be in [0.1, 120]")
+
+    tmp = Path(tempfile.mkdtemp(prefix="realtime_1khz."))
+    try:
+        rate = load_scenario(args.scenario).rate_hz
+        n = round(args.seconds * rate)
+        scn_arg = short_scenario(args.scenario, n, tmp)
+        scn = load_scenario(scn_arg)
+        log(f"{scn.name}: {n} slots at {rate:g} Hz; baseline, graph (domain "
+            f"{args.domain_id}), baseline (work dir {tmp})")
+        before = sleep_loop(n, rate)
+        log(f"  baseline before: {before['missed_pct']:.2f}% of slots missed")
+        work = tmp / "graph"
+        work.mkdir()
+        t0 = time.monotonic()
+        run = project_graph(scn_arg, work, args.domain_id, 60.0 + 3 * args.seconds,
+                            realtime=True)
+        log(f"  graph: done in {time.monotonic() - t0:.1f} s with start-up")
+        after = sleep_loop(n, rate)
+        log(f"  baseline after: {after['missed_pct']:.2f}% of slots missed")
+    except (GraphError, ValueError) as exc:
+        log(f"realtime_1khz: error: {exc} (work dir kept: {tmp})")
+        return 1
+    if not args.keep:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+    plant = run["plant"]
+    if not plant:
+        log("realtime_1khz: error: the plant wrote no run figures")
+        return 1
+    ticks = plant["ticks"]
+    misses = plant["deadline_misses"]
+    slots = max(ticks, round((run["last_s"] - run["first_s"]) * rate))
+    skipped = slots - ticks
+    miss_pct = {a: 100.0 * misses[a] / ticks for a in AXES}
+    lost_pct = {a: 100.0 * (misses[a] + skipped) / slots for a in AXES}
+    base = (before["missed_pct"] + after["missed_pct"]) / 2
+    worst = max(AXES, key=lambda a: lost_pct[a])
+
+    def axes(d: dict) -> str:
+        return "  ".join(f"{a} {d[a]:6.2f}" for a in AXES)
+
+    w = 46
+    print(f"scenario {scn.name}: {n} ticks at {rate:g} Hz in real time, graph mode "
+          f"(7 processes)")
+    print(f"{'project: deadline misses, % of ticks':<{w}} {axes(miss_pct)}")
+    print(f"{'project: slots skipped by the timer':<{w}} {skipped} of {slots} "
+          f"({100.0 * skipped / slots:.2f}%)")
+    print(f"{'project: missed or skipped, % of slots':<{w}} {axes(lost_pct)}")
+    print(f"{'project: command latency':<{w}} p50 {plant['latency_p50_s'] * 1e3:.3f} ms, "
+          f"p99 {plant['latency_p99_s'] * 1e3:.3f} ms")
+    print(f"{'project: faults':<{w}} {', '.join(plant.get('faults') or []) or 'none'}")
+    print(f"{'baseline: bare sleep loop, % of slots missed':<{w}} {base:6.2f} "
+          f"(before {before['missed_pct']:.2f}, after {after['missed_pct']:.2f})")
+    print(f"{'difference, missed or skipped - baseline':<{w}} "
+          + "  ".join(f"{a} {lost_pct[a] - base:+6.2f}" for a in AXES)
+          + f"  (worst {worst}, points)")
+    print(f"{'difference, deadline misses - baseline':<{w}} "
+          + "  ".join(f"{a} {miss_pct[a] - base:+6.2f}" for a in AXES) + "  (points)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,60 @@
+"""Test-only rclpy nodes for the safety tests (composed runs: `graph.run_composed(extra=...)`).
+
+- `BadCommandAxis`: the real `hinf_axis` controller of one axis, except that its command of
+  one chosen tick is replaced by a given value (NaN, inf): a controller gone wrong.
+- `EstopAt`: an operator pressing the e-stop (std_msgs/Bool True on /mill/estop, latched QoS)
+  when the measurement of one tick arrives, and releasing it at a later tick.
+"""
+
+from __future__ import annotations
+
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from mill_common import contract as c
+from mill_common import rosnode as rn
+from mill_control.axis_node import HinfAxisNode
+
+
+def overrides(params: dict) -> list[Parameter]:
+    """A NodeSpec's parameters as rclpy parameter overrides."""
+    return [Parameter(k, value=v) for k, v in params.items()]
+
+
+class BadCommandAxis(HinfAxisNode):
+    """`hinf_axis` whose command stamped `bad_stamp_ns` is `bad_value` instead of the law's."""
+
+    def __init__(self, name: str, bad_stamp_ns: int, bad_value: float, **kw) -> None:
+        self.bad_stamp_ns = bad_stamp_ns
+        self.bad_value = bad_value
+        super().__init__(name, **kw)
+
+    def _input(self, t: int, name: str, value: float) -> None:
+        got = self.join.add(t, name, value)
+        if got is None:
+            return
+        u, sat = self.law.step(got["r"] - got["y"], got.get("c", 0.0))
+        if t == self.bad_stamp_ns:
+            u = self.bad_value
+        self.pub.publish(rn.command(t, u, sat))
+
+
+class EstopAt(Node):
+    """Publishes e-stop True when /joint_states stamped `press_ns` arrives, False at
+    `release_ns` (0 = never), each once."""
+
+    def __init__(self, press_ns: int, release_ns: int = 0, name: str = "test_estop",
+                 **kw) -> None:
+        super().__init__(name, **kw)
+        self.press_ns, self.release_ns = press_ns, release_ns
+        self.sent: list[bool] = []
+        self.pub = self.create_publisher(rn.msg_type(c.ESTOP), c.ESTOP.name, rn.LATCHED_QOS)
+        self.create_subscription(rn.msg_type(c.JOINT_STATES), c.JOINT_STATES.name,
+                                 self.on_measurement, rn.TICK_QOS)
+
+    def on_measurement(self, msg) -> None:
+        t = rn.stamp_of(msg)
+        for stamp, active in ((self.press_ns, True), (self.release_ns, False)):
+            if stamp and t == stamp and active not in self.sent:
+                self.pub.publish(rn.msg_type(c.ESTOP)(data=active))
+                self.sent.append(active)
