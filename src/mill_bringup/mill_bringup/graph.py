@@ -199,14 +199,31 @@ def start_processes(nodes: list[NodeSpec], workdir: Path, domain_id: int | None 
     return procs, logs
 
 
+def _forward_progress(log: Path, offset: int, label: str) -> int:
+    """Print the recorder's new `progress` lines to stderr; return the new file offset."""
+    try:
+        with open(log, "rb") as fh:
+            fh.seek(offset)
+            chunk = fh.read()
+    except OSError:
+        return offset
+    end = chunk.rfind(b"\n") + 1
+    for line in chunk[:end].decode(errors="replace").splitlines():
+        if line.startswith("progress "):
+            print(f"{label}: {line[len('progress '):]}", file=sys.stderr, flush=True)
+    return offset + end
+
+
 def run_processes(nodes: list[NodeSpec], workdir: Path, timeout_s: float,
-                  domain_id: int | None = None) -> None:
+                  domain_id: int | None = None, label: str = "graph") -> None:
     """Start the nodes as processes; wait for the recorder to finish; stop the rest."""
     procs, logs = start_processes(nodes, workdir, domain_id)
+    offset = 0
     try:
         recorder = procs["recorder"]
         deadline = time.monotonic() + timeout_s
         while recorder.poll() is None:
+            offset = _forward_progress(logs["recorder"], offset, label)
             for name, p in procs.items():
                 if name != "recorder" and p.poll() is not None:
                     raise GraphError(f"node {name} exited with status {p.returncode}: "
@@ -291,7 +308,7 @@ def run_graph(scn: Scenario, bag_dir: Path, mode: str, realtime: bool = False,
         # generous: a shared 2-core machine runs the lockstep graph at 100-1500 ticks/s
         timeout_s = 60.0 + scn.n_ticks / (scn.rate_hz if realtime else 20.0)
     if mode == "graph":
-        run_processes(nodes, workdir, timeout_s, domain_id)
+        run_processes(nodes, workdir, timeout_s, domain_id, label=scn.name)
     elif mode == "composed":
         run_composed(nodes, timeout_s, domain_id)
     else:

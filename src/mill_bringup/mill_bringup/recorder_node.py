@@ -60,6 +60,10 @@ class RecorderNode(Node):
         self.bag.write(topic, stamp_of_cdr(data) if stamped else self.t0_ns, wire_form(data))
         if not self.expected or topic not in self.tick_topics:
             return
+        if topic == c.JOINT_STATES.name:
+            n = self.bag.counts[topic]
+            if n % max(1, self.expected // 10) == 0:
+                print(f"progress {n}/{self.expected} ticks", flush=True)
         if all(self.bag.counts[t] >= self.expected for t in self.tick_topics):
             self._finish()
         elif (self.drain_s and self._drain_until is None
