@@ -273,18 +273,26 @@ def test_following_error_trips_with_the_numbers(tmp_path, ros_domain):
 
 
 def test_travel_limit_trips_on_the_measured_position(tmp_path, ros_domain):
-    """A 30 mm step at t = 0.1 s on the x encoder (the model's x travel is +-25 mm):
-    TRAVEL_LIMIT on x at tick 100, nothing else; safe state; trajectory stopped."""
+    """A 30 mm step at t = 0.1 s on the x and y encoders (the model's travel is +-25 mm on
+    both): TRAVEL_LIMIT on x and on y (both published) at tick 100, nothing else; safe state;
+    trajectory stopped."""
     scn = scenario("duration_s: 0.4\ndisturbance:\n"
-                   "  - {type: step, amplitude_mm: 30, time_s: 0.1, axes: [x]}\n")
-    assert scn.machine.axes["x"].travel_max_m == pytest.approx(0.025)
+                   "  - {type: step, amplitude_mm: 30, time_s: 0.1, axes: [x, y]}\n")
+    for a in "xy":
+        assert scn.machine.axes[a].travel_max_m == pytest.approx(0.025)
     run, stats = run_composed(scn, tmp_path, ros_domain)
     k = 100
-    assert run.measured[row(run, scn, k), 0] > 0.025 >= run.measured[row(run, scn, k - 1), 0]
+    for j in (0, 1):
+        assert run.measured[row(run, scn, k), j] > 0.025 >= run.measured[row(run, scn, k - 1), j]
     faults = faults_of(run, scn)
-    assert [f[:3] for f in faults] == [(k, "x", "TRAVEL_LIMIT")]
-    assert "above travel max 25.0000 mm at tick 100" in faults[0][3]
-    assert_plant_faults(stats, ["TRAVEL_LIMIT"])
+    assert [f[:3] for f in faults] == [(k, "x", "TRAVEL_LIMIT"), (k, "y", "TRAVEL_LIMIT")]
+    for _, a, _, detail in faults:
+        m = re.fullmatch(rf"{a} position ([\d.]+) mm above travel max 25\.0000 mm at tick {k}",
+                         detail)
+        assert m, detail
+        j = c.AXES.index(a)
+        assert float(m[1]) == pytest.approx(run.measured[row(run, scn, k), j] * 1e3, abs=6e-5)
+    assert_plant_faults(stats, ["TRAVEL_LIMIT", "TRAVEL_LIMIT"])
     assert_safe_state(run, scn, stats, frozen_from=k)
     assert_trajectory_stopped(run, scn, k, within_ticks=3)
 

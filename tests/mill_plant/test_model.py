@@ -125,7 +125,7 @@ def test_invalid_yaml_and_missing_file(tmp_path):
     p = write_variant(tmp_path, "num: [5.693e4, 1389]", "num: [5.693e4, 1389")
     with pytest.raises(ConfigError, match=r"invalid YAML at line \d+"):
         load_machine_model(p)
-    with pytest.raises(ConfigError, match="machine model file not found"):
+    with pytest.raises(ConfigError, match="machine model not found"):
         load_machine_model(tmp_path / "nope.yaml")
     with pytest.raises(ConfigError, match=r"unknown machine model 'nope' \(shipped: .*"
                                           r"machine_default"):

@@ -1,6 +1,7 @@
 """Position disturbances added at the plant output (metres).
 
-A disturbance is a sum of terms (sinusoid, step, seeded band-limited noise), each on a set
+A disturbance is a sum of terms (sinusoid, step, ramp (drift), seeded band-limited noise:
+measurement noise), each on a set
 of axes. Its value at tick k is a pure function of (seed, axis, k): noise is a sum of
 sinusoids whose frequencies and phases come from a generator seeded with (seed, axis, term),
 so any process that builds the same table gets the same bits.
@@ -16,7 +17,8 @@ import numpy as np
 from mill_common.config import ConfigError, Section
 from mill_common.contract import AXES
 
-__all__ = ["Sinusoid", "Step", "Noise", "DisturbanceTable", "parse_disturbances", "check_rate"]
+__all__ = ["Sinusoid", "Step", "Ramp", "Noise", "DisturbanceTable", "parse_disturbances",
+           "check_rate"]
 
 _NOISE_COMPONENTS = 64
 
@@ -43,6 +45,18 @@ class Step:
 
 
 @dataclass(frozen=True)
+class Ramp:
+    """Drift: a position offset growing at `rate_m_s` from `time_s` on."""
+
+    rate_m_s: float
+    time_s: float
+    axes: tuple[str, ...]
+
+    def values(self, t: np.ndarray, seed: int, axis: int, term: int) -> np.ndarray:
+        return np.where(t >= self.time_s, self.rate_m_s * (t - self.time_s), 0.0)
+
+
+@dataclass(frozen=True)
 class Noise:
     """Band-limited noise: equal-power sinusoids uniform in (0, bandwidth], given RMS."""
 
@@ -58,7 +72,7 @@ class Noise:
         return amp * np.sin(2 * math.pi * f[None, :] * t[:, None] + ph[None, :]).sum(axis=1)
 
 
-Term = Sinusoid | Step | Noise
+Term = Sinusoid | Step | Ramp | Noise
 
 
 class DisturbanceTable:
@@ -103,7 +117,7 @@ def parse_disturbances(sections: list[Section]) -> list[Term]:
     """Disturbance terms from scenario entries (`type: sinusoid|step|noise`)."""
     terms: list[Term] = []
     for sec in sections:
-        kind = sec.string("type", choices=("sinusoid", "step", "noise"))
+        kind = sec.string("type", choices=("sinusoid", "step", "ramp", "noise"))
         if kind == "sinusoid":
             term: Term = Sinusoid(
                 sec.quantity("amplitude", "length"),
@@ -112,6 +126,9 @@ def parse_disturbances(sections: list[Section]) -> list[Term]:
                 _axes(sec))
         elif kind == "step":
             term = Step(sec.quantity("amplitude", "length"),
+                        sec.quantity("time", "time", default=0.0), _axes(sec))
+        elif kind == "ramp":
+            term = Ramp(sec.quantity("rate", "velocity"),
                         sec.quantity("time", "time", default=0.0), _axes(sec))
         else:
             rms = sec.quantity("rms", "length")

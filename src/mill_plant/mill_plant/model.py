@@ -14,9 +14,23 @@ from mill_common.contract import AXES
 from mill_common.lti import ModalSystem, modal_from_tf
 from mill_common.resources import shipped_file
 
-__all__ = ["AxisModel", "MachineModel", "load_machine_model", "machine_model_path"]
+__all__ = ["AxisModel", "Friction", "MachineModel", "load_machine_model", "machine_model_path"]
 
 DEFAULT_MODEL = "machine_default"
+
+
+@dataclass(frozen=True)
+class Friction:
+    """Stick-slip friction referred to the amplifier input (V), off unless configured.
+
+    A simple model of what the source saw on its machine: while the axis is stuck (|v| below
+    `stuck_velocity_m_s`) a command of at most `static_v` produces no motion; otherwise a
+    Coulomb term `coulomb_v` opposes the motion (or, breaking away, the command).
+    """
+
+    static_v: float
+    coulomb_v: float
+    stuck_velocity_m_s: float = 1e-6
 
 
 @dataclass(frozen=True)
@@ -30,6 +44,7 @@ class AxisModel:
     encoder_resolution_m: float  # 0 disables quantisation
     travel_min_m: float
     travel_max_m: float
+    friction: Friction | None = None
 
     def continuous(self) -> ModalSystem:
         """Continuous modal realisation (m/V)."""
@@ -71,8 +86,23 @@ def _axis(sec: Section, name: str) -> AxisModel:
     hi = sec.quantity("travel_max", "length")
     if not lo < hi:
         raise ConfigError(f"{sec.where}: travel_min must be below travel_max")
+    friction = _friction(sec.section("friction")) if sec.has("friction") else None
     sec.finish()
-    return AxisModel(name, tuple(c * scale for c in num), tuple(den), limit, res, lo, hi)
+    return AxisModel(name, tuple(c * scale for c in num), tuple(den), limit, res, lo, hi,
+                     friction)
+
+
+def _friction(sec: Section) -> Friction | None:
+    """`friction: {static_v, coulomb_v, stuck_velocity_um_s}`; `friction: null` = off."""
+    if not sec.data:
+        return None
+    static = sec.quantity("static", "voltage")
+    coulomb = sec.quantity("coulomb", "voltage")
+    stuck = sec.quantity("stuck_velocity", "velocity", default=1e-6, positive=True)
+    if not 0 <= coulomb <= static:
+        raise ConfigError(f"{sec.where}: need 0 <= coulomb_v <= static_v")
+    sec.finish()
+    return Friction(static, coulomb, stuck)
 
 
 def load_machine_model(path: str | Path | None = None) -> MachineModel:

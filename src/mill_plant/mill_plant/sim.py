@@ -38,6 +38,9 @@ class AxisPlant:
         self.system = model.discrete(rate_hz)
         self._stepper = self.system.stepper()
         self.limit = model.command_limit_v
+        self.friction = model.friction
+        self._rate = rate_hz
+        self._y_prev = 0.0
 
     def output(self) -> float:
         """True position y_k (m); the ZOH model of a strictly proper plant has no feedthrough."""
@@ -46,11 +49,26 @@ class AxisPlant:
     def apply(self, u_v: float) -> float:
         """Hold u over one period (clamped to the command limit); returns the applied u."""
         u = clamp(u_v, self.limit)
+        if self.friction is not None:
+            u = self._with_friction(u)
         self._stepper.update(u)
         return u
 
+    def _with_friction(self, u: float) -> float:
+        """The command after stick-slip friction (velocity from the last two outputs)."""
+        f = self.friction
+        y = self._stepper.output(0.0)
+        v = (y - self._y_prev) * self._rate
+        self._y_prev = y
+        if abs(v) < f.stuck_velocity_m_s:
+            if abs(u) <= f.static_v:
+                return 0.0
+            return u - math.copysign(f.coulomb_v, u)
+        return u - math.copysign(f.coulomb_v, v)
+
     def reset(self) -> None:
         self._stepper.reset()
+        self._y_prev = 0.0
 
 
 @dataclass(frozen=True)
