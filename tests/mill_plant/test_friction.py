@@ -42,8 +42,8 @@ def test_friction_file_syntax(tmp_path):
     from mill_plant.model import machine_model_path
 
     text = machine_model_path().read_text()
-    ok = text.replace("    travel_max_mm: 25\n  y:",
-                      "    travel_max_mm: 25\n    friction: {static_v: 0.2, coulomb_v: 0.1}\n  y:", 1)
+    line = "    friction: {static_v: 0.2, coulomb_v: 0.1}\n"
+    ok = text.replace("    travel_max_mm: 25\n  y:", f"    travel_max_mm: 25\n{line}  y:", 1)
     p = tmp_path / "m.yaml"
     p.write_text(ok)
     assert load_machine_model(p).axes["x"].friction == Friction(0.2, 0.1, 1e-6)
