@@ -270,6 +270,29 @@ def Square(side: float, start: Sequence[float] = (0.0, 0.0, 0.0), plane: str = "
     return Polyline([p0, p0 + u, p0 + u + v, p0 + v, p0])
 
 
+class Hold(Path):
+    """Stand still at `position` (m): a path of zero length, for experiments and dwell.
+
+    Its tangent is the +X unit vector, so the setpoint's tangent stays defined.
+    """
+
+    def __init__(self, position: Sequence[float] = (0.0, 0.0, 0.0)) -> None:
+        self.position = _vec3(position, "hold: position")
+        self.length = 0.0
+
+    def evaluate(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        n = np.asarray(s, dtype=float).size
+        tangent = np.zeros((n, 3))
+        tangent[:, 0] = 1.0
+        return np.tile(self.position, (n, 1)), tangent, np.zeros((n, 3))
+
+    def distance(self, points: np.ndarray) -> np.ndarray:
+        return np.linalg.norm(_points(points) - self.position, axis=1)
+
+    def __repr__(self) -> str:
+        return f"Hold({self.position.tolist()})"
+
+
 # type -> (required keys, optional keys with defaults, builder)
 _SPECS: dict[str, tuple[tuple[str, ...], dict[str, Any], Any]] = {
     "line": (("start", "end"), {}, Line),
@@ -281,6 +304,7 @@ _SPECS: dict[str, tuple[tuple[str, ...], dict[str, Any], Any]] = {
     ),
     "polyline": (("points",), {}, Polyline),
     "square": (("side",), {"start": (0.0, 0.0, 0.0), "plane": "xy"}, Square),
+    "hold": ((), {"position": (0.0, 0.0, 0.0)}, Hold),
 }
 
 
