@@ -62,7 +62,7 @@ def main() -> int:
         scn_arg = short_scenario(args.scenario, args.ticks, tmp) if args.ticks else args.scenario
         scn = load_scenario(scn_arg)
         n = scn.n_ticks
-        timeout_s = 60.0 + n / 200.0
+        timeout_s = 120.0 + n / 50.0  # a safety net only: shared machines get slow
         log(f"{scn.name}: {n} ticks, modes {', '.join(modes)}, best of {args.repeat} "
             f"(domains {dom_project}/{dom_bare}, work dir {tmp})")
         best: dict[tuple[str, str], dict] = {}

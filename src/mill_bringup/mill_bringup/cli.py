@@ -47,6 +47,16 @@ class Progress:
                   flush=True)
 
 
+def emit(results: Any, as_json: bool) -> None:
+    """Results on stdout: the JSON document alone, or the table beside the source's."""
+    from mill_bringup.report import finite_or_none, format_table
+
+    if as_json:
+        print(json.dumps(finite_or_none(results), indent=2))
+    else:
+        print(format_table(results if isinstance(results, list) else [results]))
+
+
 # -- run -----------------------------------------------------------------------------------
 def _default_out(scenario: str) -> Path:
     name = Path(scenario).stem if scenario.endswith((".yaml", ".yml")) else scenario
@@ -118,19 +128,14 @@ def simulate_offline(scn):
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from mill_bringup.report import finite_or_none, format_table
 
     summary = run_scenario(args.scenario, args.mode, args.out, plots=not args.no_plots,
                            realtime=args.realtime, plant=args.plant, domain_id=args.domain_id)
-    if args.json:
-        print(json.dumps(finite_or_none(summary), indent=2))
-    else:
-        print(format_table([summary]))
+    emit(summary, args.json)
     return 0
 
 
 def cmd_thesis(args: argparse.Namespace) -> int:
-    from mill_bringup.report import finite_or_none, format_table
 
     results = []
     for name in THESIS_SCENARIOS:
@@ -139,16 +144,13 @@ def cmd_thesis(args: argparse.Namespace) -> int:
             raise UserError(f"output directory exists, refusing to overwrite: {out}")
         results.append(run_scenario(name, args.mode, out, plots=not args.no_plots,
                                     domain_id=args.domain_id))
-    if args.json:
-        print(json.dumps(finite_or_none(results), indent=2))
-    else:
-        print(format_table(results))
+    emit(results, args.json)
     return 0
 
 
 # -- report --------------------------------------------------------------------------------
 def cmd_report(args: argparse.Namespace) -> int:
-    from mill_bringup.report import finite_or_none, format_table, metrics_of_bag, plot_run
+    from mill_bringup.report import metrics_of_bag, plot_run
 
     results = []
     for b in args.bags:
@@ -160,10 +162,7 @@ def cmd_report(args: argparse.Namespace) -> int:
             png = plot_run(run, m, bag / "plots" / f"{m['scenario']}.png")
             log(f"plot: {png}")
         results.append(m)
-    if args.json:
-        print(json.dumps(finite_or_none(results), indent=2))
-    else:
-        print(format_table(results))
+    emit(results, args.json)
     return 0
 
 

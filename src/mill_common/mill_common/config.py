@@ -223,12 +223,17 @@ class Section:
                 f" (one of: {', '.join(f'{base}_{u}' for u in units)})")
         return found[0] if found else None
 
+    def _required_unit_key(self, base: str, kind: str, default: Any) -> tuple[str, float] | None:
+        """The (key, factor) given for `base`; None when absent and a default exists."""
+        hit = self._unit_key(base, kind)
+        if hit is None and default is _MISSING:
+            self._raise_missing(base, [f"{base}_{u}" for u in UNITS[kind]])
+        return hit
+
     def quantity(self, base: str, kind: str, default: Any = _MISSING, **kw: Any) -> float:
         """A number given as `<base>_<unit>`, returned in SI units."""
-        hit = self._unit_key(base, kind)
+        hit = self._required_unit_key(base, kind, default)
         if hit is None:
-            if default is _MISSING:
-                self._raise_missing(base, [f"{base}_{u}" for u in UNITS[kind]])
             return default
         key, factor = hit
         return self._check_number(self._key(key), self.data[key], None, None,
@@ -243,10 +248,8 @@ class Section:
     def quantities(self, base: str, kind: str, default: Any = _MISSING, *,
                    length: int | None = None) -> list[float]:
         """A list of numbers given as `<base>_<unit>: [...]`, in SI units."""
-        hit = self._unit_key(base, kind)
+        hit = self._required_unit_key(base, kind, default)
         if hit is None:
-            if default is _MISSING:
-                self._raise_missing(base, [f"{base}_{u}" for u in UNITS[kind]])
             return default
         key, factor = hit
         return [x * factor for x in self.numbers(key, length=length)]
