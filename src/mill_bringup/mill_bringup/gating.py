@@ -16,7 +16,7 @@ from mill_bringup.scenario import Scenario
 from mill_common.contract import AXES
 from mill_control.gate import GateReport, check_axis, check_cross_coupled, enforce
 from mill_control.pid import pid_system
-from mill_control.specs import CcPidSpec, build_axis_controller
+from mill_control.specs import CcPidSpec, ExcitationSpec, build_axis_controller
 
 __all__ = ["ScenarioGate", "gate_scenario"]
 
@@ -53,6 +53,8 @@ def gate_scenario(scn: Scenario) -> ScenarioGate:
     spec = scn.controller
     if isinstance(spec, CcPidSpec):
         ctrls = {a: pid_system(spec.axes[a], dt) for a in AXES}
+    elif isinstance(spec, ExcitationSpec):
+        ctrls = {a: pid_system(spec.hold[a], dt) for a in AXES}
     else:
         ctrls = {a: build_axis_controller(spec, a, scn.rate_hz,
                                           scn.machine.axes[a].command_limit_v).discrete

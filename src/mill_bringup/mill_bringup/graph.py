@@ -9,6 +9,7 @@ tick, then stops every node cleanly (SIGINT) and leaves the bag.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import signal
@@ -25,7 +26,7 @@ import yaml
 from mill_bringup.scenario import Scenario, stored_text
 from mill_common.contract import AXES
 from mill_control.hinf import shipped_controller_path
-from mill_control.specs import CcPidSpec
+from mill_control.specs import CcPidSpec, ExcitationSpec
 
 __all__ = ["NodeSpec", "plan", "run_graph", "executable_path", "ros_env", "GraphError",
            "start_processes", "stop_processes", "run_composed", "run_processes"]
@@ -60,6 +61,13 @@ def _disturbance_yaml(scn: Scenario) -> str:
                           width=10_000).strip()
 
 
+def _multisine_yaml(ms) -> str:
+    """The Multisine's fields as YAML (exact float reprs) for the `excitation` parameter."""
+    fields = {f.name: getattr(ms, f.name) for f in dataclasses.fields(ms)}
+    return yaml.safe_dump({k: list(v) if isinstance(v, tuple) else v for k, v in fields.items()},
+                          default_flow_style=True, width=10_000).strip()
+
+
 def plan(scn: Scenario, bag_dir: Path, realtime: bool = False, plant: str = "plant_sim",
          stats_file: Path | None = None) -> list[NodeSpec]:
     """The nodes of a scenario run and their parameters."""
@@ -90,6 +98,11 @@ def plan(scn: Scenario, bag_dir: Path, realtime: bool = False, plant: str = "pla
         "jerk_m_s3": lim.jerk, "settle_ticks": scn.settle_ticks,
         "model": scn.machine.source}))
     spec = scn.controller
+    if isinstance(spec, ExcitationSpec):
+        spec = CcPidSpec(spec.hold, spec.hold["x"], anti_windup=False, gain_unit="V/m")
+        excitation = {scn.controller.axis: _multisine_yaml(scn.controller.signal)}
+    else:
+        excitation = {}
     contour: dict[str, Any] = {"rate_hz": rate, "cross_coupled": cc}
     if isinstance(spec, CcPidSpec):
         g = spec.contour
@@ -101,7 +114,7 @@ def plan(scn: Scenario, bag_dir: Path, realtime: bool = False, plant: str = "pla
         if isinstance(spec, CcPidSpec):
             g = spec.axes[a]
             base.update({"gain_unit": "V/m", "kp": g.kp, "ki": g.ki, "kd": g.kd, "n": g.n,
-                         "anti_windup": spec.anti_windup})
+                         "anti_windup": spec.anti_windup, "excitation": excitation.get(a, "")})
             nodes.append(NodeSpec("mill_control", "pid_axis", f"pid_axis_{a}", base))
         else:
             base.update({"controller_file": str(shipped_controller_path(spec.file)),

@@ -15,11 +15,11 @@ from mill_common.config import ConfigError, Section, load_yaml, parse_yaml
 from mill_common.contract import AXES, DEFAULT_T0_NS
 from mill_common.resources import shipped_file
 from mill_control.gate import GateThresholds
-from mill_control.specs import ControllerSpec, parse_controller
+from mill_control.specs import ControllerSpec, ExcitationSpec, parse_controller
 from mill_plant.disturbance import DisturbanceTable, Term, check_rate, parse_disturbances
 from mill_plant.model import MachineModel, load_machine_model
+from mill_trajectory.paths import Hold, path_from_spec
 from mill_trajectory.paths import Path as MillPath
-from mill_trajectory.paths import path_from_spec
 from mill_trajectory.sampler import SampledTrajectory, check_travel, sample_path
 from mill_trajectory.scurve import ScurveLimits
 from mill_trajectory.spec import path_spec_from_section
@@ -104,12 +104,15 @@ def parse_scenario(text: str, name: str) -> Scenario:
 
     path_spec = path_spec_from_section(top.section("path"))
     path = path_from_spec(path_spec)
-    lim = top.section("limits")
-    limits = ScurveLimits(lim.quantity("feed", "velocity", positive=True),
-                          lim.quantity("acceleration", "acceleration", positive=True),
-                          lim.quantity("jerk", "jerk", positive=True))
-    lim.finish()
-    controller = parse_controller(top.section("controller"))
+    if isinstance(path, Hold) and not top.has("limits"):
+        limits = ScurveLimits(1.0, 1.0, 1.0)  # nothing moves: any limits do
+    else:
+        lim = top.section("limits")
+        limits = ScurveLimits(lim.quantity("feed", "velocity", positive=True),
+                              lim.quantity("acceleration", "acceleration", positive=True),
+                              lim.quantity("jerk", "jerk", positive=True))
+        lim.finish()
+    controller = parse_controller(top.section("controller"), rate, machine)
     disturbances = parse_disturbances(top.sections("disturbance", []))
     check_rate(disturbances, rate)
 
@@ -126,6 +129,8 @@ def parse_scenario(text: str, name: str) -> Scenario:
     except ValueError as exc:
         raise ConfigError(f"{name}: {exc}") from None
     n_ticks = traj.n_ticks if duration is None else round(duration * rate)
+    if isinstance(controller, ExcitationSpec) and duration is None:
+        n_ticks = max(n_ticks, controller.signal.n_ticks)  # the whole experiment
     gate = _gate_thresholds(top.section("gate", {}))
     safety = _safety(top.section("safety", {}))
     top.finish()

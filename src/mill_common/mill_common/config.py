@@ -50,6 +50,8 @@ UNITS: dict[str, dict[str, float]] = {
     "frequency": {"rad_s": 1.0, "hz": 2.0 * math.pi},
     "angle": {"rad": 1.0, "deg": math.pi / 180.0},
     "voltage": {"v": 1.0},
+    "frequency_hz": {"hz": 1.0, "rad_s": 1.0 / (2.0 * math.pi)},
+    "gain": {"v_per_m": 1.0, "v_per_mm": 1e3, "v_per_um": 1e6},
 }
 
 _MISSING = object()

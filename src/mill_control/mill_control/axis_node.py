@@ -12,6 +12,7 @@ from rclpy.node import Node
 from mill_common import contract as c
 from mill_common import rosnode as rn
 from mill_common.tickjoin import TickJoin
+from mill_control.excited import Excited
 from mill_control.pid import GAIN_UNITS, PidGains
 from mill_control.specs import THESIS_PID, CcPidSpec, HinfSpec, build_axis_controller
 
@@ -32,6 +33,10 @@ class AxisControllerNode(Node):
             "cross_coupled", False, "wait for /mill/cc_correction and add it to the command")
         spec = self.make_spec(p)
         self.law = build_axis_controller(spec, self.axis, rate, limit)
+        excitation = p.string("excitation", "", "multisine added to the command (YAML of "
+                              "mill_plant.excitation.Multisine fields); empty = none")
+        if excitation:
+            self.law = Excited(self.law, multisine_from_yaml(excitation).table())
         names = ["y", "r"] + (["c"] if self.cross_coupled else [])
         self.join = TickJoin(names)
         self.pub = self.create_publisher(rn.msg_type(c.COMMANDS[self.axis]),
@@ -90,6 +95,20 @@ class PidAxisNode(AxisControllerNode):
         aw = p.boolean("anti_windup", True, "conditional integration while clamped")
         axes = {a: gains for a in c.AXES}
         return CcPidSpec(axes, PidGains(0.0, 0.0, 0.0, 1.0), aw, unit)
+
+
+def multisine_from_yaml(text: str):
+    """A Multisine from the YAML mapping of its fields (as graph.plan writes it)."""
+    import yaml
+
+    from mill_plant.excitation import Multisine
+
+    try:
+        fields = yaml.safe_load(text)
+        return Multisine(**{k: tuple(v) if isinstance(v, list) else v
+                            for k, v in fields.items()})
+    except (yaml.YAMLError, TypeError, ValueError, AttributeError) as exc:
+        raise rn.ParameterError(f"parameter excitation: {exc}") from None
 
 
 def _default_name(kind: str):

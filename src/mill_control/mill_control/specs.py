@@ -11,11 +11,14 @@ from dataclasses import dataclass, field
 from mill_common.config import ConfigError, Section
 from mill_common.contract import AXES
 from mill_control.contour import CrossCoupling
+from mill_control.excited import Excited
 from mill_control.hinf import LtiAxisController, load_controller_file, shipped_controller_path
 from mill_control.pid import GAIN_UNITS, PidController, PidGains
+from mill_plant.excitation import Multisine, design_multisine, verification_of
+from mill_plant.model import MachineModel
 
-__all__ = ["HinfSpec", "CcPidSpec", "ControllerSpec", "parse_controller", "build_axis_controller",
-           "build_cross_coupling"]
+__all__ = ["HinfSpec", "CcPidSpec", "ExcitationSpec", "ControllerSpec", "parse_controller",
+           "build_axis_controller", "build_cross_coupling"]
 
 # The source's cross-coupled PID table (parallel form P + I/s + D N s/(s+N)), gains read as
 # V per mm of error: read as V per um they are not samplable at 1 kHz (see README).
@@ -57,7 +60,33 @@ class CcPidSpec:
         return True
 
 
-ControllerSpec = HinfSpec | CcPidSpec
+@dataclass(frozen=True)
+class ExcitationSpec:
+    """Identification experiment: a low-gain P law holds every axis; one axis also gets a
+    multisine added to its command (closed-loop excitation: the near-integrating axes drift
+    open loop)."""
+
+    hold: dict[str, PidGains]  # the holding law per axis (SI: V/m, V s/m)
+    axis: str  # the excited axis
+    signal: Multisine
+    kind: str = field(default="excitation", init=False)
+
+    @property
+    def cross_coupled(self) -> bool:
+        return False
+
+
+ControllerSpec = HinfSpec | CcPidSpec | ExcitationSpec
+
+# The holding law of the shipped experiments (V/mm, V s/mm; N = 100 rad/s): a P law of
+# 0.1 V/mm (X crossover about 5.7 rad/s, PM 92 deg; Z, a stable plant, stays below unit loop
+# gain) and, for the lightly damped Y, a derivative term for damping (crossover 12.7 rad/s,
+# PM 69 deg). Low gains leave the excitation, not the feedback, to move the axes.
+HOLD_GAINS_V_PER_MM = {
+    "x": (0.1, 0.0, 0.0, 100.0),
+    "y": (0.1, 0.0, 0.02, 100.0),
+    "z": (0.1, 0.0, 0.0, 100.0),
+}
 
 
 def _gains(sec: Section, unit: str, default: tuple[float, float, float, float]) -> PidGains:
@@ -69,11 +98,46 @@ def _gains(sec: Section, unit: str, default: tuple[float, float, float, float]) 
     return PidGains.from_unit(kp, ki, kd, n, unit)
 
 
-def parse_controller(sec: Section) -> ControllerSpec:
-    """The `controller:` section of a scenario."""
-    kind = sec.string("type", choices=("hinf", "ccpid"))
-    if kind == "hinf":
-        spec: ControllerSpec = HinfSpec(
+def _parse_excitation(sec: Section, rate_hz: float, machine: MachineModel) -> ExcitationSpec:
+    axis = sec.string("axis", choices=AXES)
+    hold_sec = sec.section("hold", {})
+    unit = hold_sec.string("gain_unit", "V/mm", choices=tuple(GAIN_UNITS))
+    hold = {a: _gains(hold_sec.section(a, {}), unit, HOLD_GAINS_V_PER_MM[a]) for a in AXES}
+    hold_sec.finish()
+    kp = hold[axis].kp
+    sig = sec.section("signal")
+    kind = sig.string("kind", "identification", choices=("identification", "verification"))
+    model = machine.axes[axis]
+    lines = sig.integer("lines", min=1)
+    working = sig.quantity("working_range", "length", default=2e-3, positive=True)
+    amp = sig.optional_quantity("position_amplitude", "length", positive=True)
+    try:
+        ms = design_multisine(
+            rate_hz, sig.quantity("f_min", "frequency_hz", positive=True),
+            sig.quantity("f_max", "frequency_hz", positive=True), lines,
+            period_s=sig.optional_quantity("period", "time", positive=True),
+            repetitions=sig.integer("repetitions", 5, min=1),
+            transient_periods=sig.integer("transient_periods", 1, min=0),
+            position_amplitude_m=amp if amp is not None else working / lines,
+            plant=model.continuous(), kp_v_per_m=kp, working_range_m=working,
+            command_limit_v=model.command_limit_v)
+        if kind == "verification":
+            ms = verification_of(ms, sig.number("amplitude_scale", 0.7, positive=True))
+    except ValueError as exc:
+        if isinstance(exc, ConfigError):
+            raise
+        raise ConfigError(f"{sig.where}: {exc}") from None
+    sig.finish()
+    return ExcitationSpec(hold, axis, ms)
+
+
+def parse_controller(sec: Section, rate_hz: float, machine: MachineModel) -> ControllerSpec:
+    """The `controller:` section of a scenario (rate and machine: for experiment design)."""
+    kind = sec.string("type", choices=("hinf", "ccpid", "excitation"))
+    if kind == "excitation":
+        spec: ControllerSpec = _parse_excitation(sec, rate_hz, machine)
+    elif kind == "hinf":
+        spec = HinfSpec(
             file=sec.string("file", "published_hinf"),
             discretization=sec.string("discretization", "tustin", choices=("tustin", "zoh")),
             reduce_above_rad_s=sec.optional_number("reduce_above_rad_s", positive=True),
@@ -96,8 +160,11 @@ def parse_controller(sec: Section) -> ControllerSpec:
 
 
 def build_axis_controller(spec: ControllerSpec, axis: str, rate_hz: float,
-                          limit_v: float) -> LtiAxisController | PidController:
+                          limit_v: float) -> LtiAxisController | PidController | Excited:
     """The per-tick controller of one axis: `step(error_m, feedforward_v) -> (u_v, sat)`."""
+    if isinstance(spec, ExcitationSpec):
+        law = PidController(spec.hold[axis], rate_hz, limit_v, anti_windup=False)
+        return Excited(law, spec.signal.table()) if axis == spec.axis else law
     if isinstance(spec, HinfSpec):
         system = load_controller_file(shipped_controller_path(spec.file))[axis]
         return LtiAxisController(system, rate_hz, spec.discretization, spec.reduce_above_rad_s,

@@ -1,0 +1,276 @@
+"""Periodic multisine (sum-of-sines) excitation for system identification.
+
+The thesis identified each axis from sum-of-sines experiments: an identification signal and a
+verification signal with the same frequencies and different amplitudes, each repeated five
+times and averaged. Here every line is an integer harmonic h of f0 = rate / P (P = samples per
+period), so each period of the sampled signal is identical to the last bit and the DFT of one
+period gives exact bins (no leakage from the excitation itself).
+
+Units: V for the excitation, m for positions, s, Hz for design inputs, rad/s for frequencies.
+The excitation is added to the output of a low-gain stabilising P controller (the
+near-integrating axes drift open loop); `shape_for_position` sizes the lines for that loop.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from mill_common.lti import ModalSystem
+
+__all__ = ["Multisine", "design_multisine", "shape_for_position", "verification_of",
+           "schroeder_phases"]
+
+
+@dataclass(frozen=True)
+class Multisine:
+    """x_k = sum_i a_i sin(2 pi h_i k / P + phi_i) (V), periodic with P ticks.
+
+    `repetitions` periods are recorded and averaged after `transient_periods` leading periods
+    that are discarded.
+    """
+
+    rate_hz: float
+    period_ticks: int
+    harmonics: tuple[int, ...]
+    amplitudes_v: tuple[float, ...]
+    phases_rad: tuple[float, ...]
+    repetitions: int = 5
+    transient_periods: int = 1
+
+    def __post_init__(self) -> None:
+        n = len(self.harmonics)
+        if not (math.isfinite(self.rate_hz) and self.rate_hz > 0):
+            raise ValueError(f"rate must be positive and finite, got {self.rate_hz} Hz")
+        if self.period_ticks < 2:
+            raise ValueError(f"period must be at least 2 ticks, got {self.period_ticks}")
+        if n == 0:
+            raise ValueError("a multisine needs at least one line")
+        if len(self.amplitudes_v) != n or len(self.phases_rad) != n:
+            raise ValueError(f"{n} harmonics but {len(self.amplitudes_v)} amplitudes and "
+                             f"{len(self.phases_rad)} phases")
+        h = np.asarray(self.harmonics)
+        if np.any(h < 1) or np.any(2 * h >= self.period_ticks):
+            raise ValueError(f"harmonics must lie in 1..{(self.period_ticks - 1) // 2} "
+                             f"(below Nyquist), got {h.min()}..{h.max()}")
+        if len(set(self.harmonics)) != n:
+            raise ValueError("harmonics must be distinct")
+        a = np.asarray(self.amplitudes_v, float)
+        if not np.all(np.isfinite(a)) or np.any(a < 0):
+            raise ValueError("amplitudes must be finite and >= 0")
+        if not np.all(np.isfinite(self.phases_rad)):
+            raise ValueError("phases must be finite")
+        if self.repetitions < 1 or self.transient_periods < 0:
+            raise ValueError("need repetitions >= 1 and transient_periods >= 0")
+
+    @property
+    def period_s(self) -> float:
+        """Period (s)."""
+        return self.period_ticks / self.rate_hz
+
+    @property
+    def frequencies_hz(self) -> np.ndarray:
+        """Line frequencies (Hz)."""
+        return np.asarray(self.harmonics, float) * self.rate_hz / self.period_ticks
+
+    @property
+    def frequencies_rad_s(self) -> np.ndarray:
+        """Line frequencies (rad/s)."""
+        return 2.0 * np.pi * self.frequencies_hz
+
+    @property
+    def n_ticks(self) -> int:
+        """Ticks of a whole experiment: P (transient + repetitions)."""
+        return self.period_ticks * (self.transient_periods + self.repetitions)
+
+    @property
+    def crest_factor(self) -> float:
+        """Peak / RMS over one period on the tick grid."""
+        x = self.table(self.period_ticks)
+        return float(np.max(np.abs(x)) / np.sqrt(np.mean(x * x)))
+
+    def _eval(self, k: np.ndarray) -> np.ndarray:
+        # Integer phase index (h k mod P): exactly periodic, independent of the array length.
+        p = self.period_ticks
+        out = np.zeros(k.shape)
+        for h, a, ph in zip(self.harmonics, self.amplitudes_v, self.phases_rad):
+            out += a * np.sin((2.0 * np.pi / p) * ((h * k) % p) + ph)
+        return out
+
+    def value(self, k: int) -> float:
+        """Excitation at tick k (V)."""
+        return float(self._eval(np.array([int(k)], dtype=np.int64))[0])
+
+    def table(self, n: int | None = None) -> np.ndarray:
+        """Excitation at ticks 0..n-1 (V); n defaults to n_ticks. Entry k equals value(k)."""
+        n = self.n_ticks if n is None else int(n)
+        return self._eval(np.arange(n, dtype=np.int64))
+
+
+def schroeder_phases(amplitudes: Sequence[float]) -> np.ndarray:
+    """Schroeder's low-crest-factor phases for lines with the given amplitudes (rad).
+
+    phi_k = -2 pi sum_{l<k} (k - l) p_l, p_l the relative power of line l; for equal
+    amplitudes this is -pi k (k - 1) / N.
+    """
+    a = np.asarray(amplitudes, float)
+    pw = a * a
+    tot = float(np.sum(pw))
+    pw = pw / tot if tot > 0 else np.full(len(a), 1.0 / max(len(a), 1))
+    k = np.arange(len(a))
+    phi = np.array([-2.0 * np.pi * float(np.sum((i - k[:i]) * pw[:i])) for i in k])
+    return np.mod(phi, 2.0 * np.pi)
+
+
+def _log_harmonics(h_min: int, h_max: int, n_lines: int) -> tuple[int, ...]:
+    if n_lines > h_max - h_min + 1:
+        raise ValueError(f"{n_lines} lines do not fit between harmonics {h_min} and {h_max}: "
+                         "lengthen the period or lower n_lines")
+    h = np.rint(np.geomspace(h_min, h_max, n_lines)).astype(int)
+    for i in range(1, n_lines):  # make strictly increasing, then pull back under h_max
+        h[i] = max(h[i], h[i - 1] + 1)
+    h[-1] = min(h[-1], h_max)
+    for i in range(n_lines - 2, -1, -1):
+        h[i] = min(h[i], h[i + 1] - 1)
+    return tuple(int(v) for v in h)
+
+
+def design_multisine(
+    rate_hz: float,
+    f_min_hz: float,
+    f_max_hz: float,
+    n_lines: int,
+    period_s: float | None = None,
+    repetitions: int = 5,
+    transient_periods: int = 1,
+    amplitudes_v: float | Sequence[float] | None = None,
+    position_amplitude_m: float | None = None,
+    plant: ModalSystem | None = None,
+    kp_v_per_m: float | None = None,
+    working_range_m: float = 2e-3,
+    command_limit_v: float = 10.0,
+) -> Multisine:
+    """Log-spaced multisine on integer harmonics of f0 = 1 / period (period defaults to 1/f_min).
+
+    Amplitudes: either `amplitudes_v` (V per line, scalar or one per line), or shaped with
+    `shape_for_position` so that each line moves the axis by `position_amplitude_m` (m) in the
+    nominal closed loop (`plant`: continuous ModalSystem, m/V; `kp_v_per_m`). Phases: Schroeder.
+    """
+    if not (0 < f_min_hz < f_max_hz < rate_hz / 2):
+        raise ValueError(f"need 0 < f_min < f_max < rate/2, got {f_min_hz}, {f_max_hz} Hz at "
+                         f"{rate_hz} Hz")
+    if n_lines < 1:
+        raise ValueError("n_lines must be >= 1")
+    period_s = 1.0 / f_min_hz if period_s is None else float(period_s)
+    p = int(round(period_s * rate_hz))
+    if p < 2 or abs(p - period_s * rate_hz) > 1e-6 * p:
+        raise ValueError(f"the period {period_s} s is not a whole number of ticks at "
+                         f"{rate_hz} Hz")
+    f0 = rate_hz / p
+    h_min = max(1, int(math.ceil(f_min_hz / f0 - 1e-9)))
+    h_max = min((p - 1) // 2, int(math.floor(f_max_hz / f0 + 1e-9)))
+    harmonics = _log_harmonics(h_min, h_max, n_lines)
+    if amplitudes_v is not None:
+        a = np.broadcast_to(np.asarray(amplitudes_v, float), (n_lines,))
+    elif position_amplitude_m is not None and plant is not None and kp_v_per_m is not None:
+        a = np.ones(n_lines)
+    else:
+        raise ValueError("give amplitudes_v, or position_amplitude_m with plant and kp_v_per_m")
+    ms = Multisine(float(rate_hz), p, harmonics, tuple(float(v) for v in a),
+                   tuple(float(v) for v in schroeder_phases(a)), int(repetitions),
+                   int(transient_periods))
+    if amplitudes_v is None:
+        assert position_amplitude_m is not None and plant is not None and kp_v_per_m is not None
+        ms = shape_for_position(ms, plant, kp_v_per_m, working_range_m,
+                                position_amplitude_m=position_amplitude_m,
+                                command_limit_v=command_limit_v)
+    return ms
+
+
+def _synth(p: int, harmonics: Sequence[int], amp: np.ndarray, phase: np.ndarray) -> np.ndarray:
+    """One period of sum a sin(2 pi h k / P + phi) on the tick grid (FFT synthesis)."""
+    spec = np.zeros(p // 2 + 1, complex)
+    spec[np.asarray(harmonics)] = amp * np.exp(1j * (phase - np.pi / 2)) * (p / 2)
+    return np.fft.irfft(spec, n=p)
+
+
+def shape_for_position(
+    ms: Multisine,
+    plant: ModalSystem,
+    kp_v_per_m: float,
+    working_range_m: float = 2e-3,
+    position_amplitude_m: float | None = None,
+    command_limit_v: float = 10.0,
+    min_position_amplitude_m: float = 2e-8,
+    phases_for: str = "position",
+) -> Multisine:
+    """Line amplitudes (V) that move the nominal closed loop by A_y (m) per line.
+
+    Closed loop y = G / (1 + kp G) e, so |E_i| = A_y |1 + kp G(jw_i)| / |G(jw_i)|. A_y
+    defaults to working_range_m / number of lines. Everything is then scaled down so that the
+    predicted peak position over a period (tick grid) stays within working_range_m and the
+    predicted peaks of the excitation and of the plant input stay within command_limit_v.
+    `phases_for='position'` picks Schroeder phases for the (flat) position spectrum, shifted by
+    the closed-loop phase, so the position has a low crest factor; 'command' keeps ms's phases.
+    Raises ValueError if the closed loop is unstable or the lines would end up smaller than
+    min_position_amplitude_m (m).
+    """
+    if plant.is_discrete:
+        raise ValueError("shape_for_position needs the continuous plant (m/V)")
+    if not (working_range_m > 0 and command_limit_v > 0):
+        raise ValueError("working range and command limit must be positive")
+    a, b, c, _ = plant.to_ss()
+    cl_poles = np.linalg.eigvals(a - kp_v_per_m * (b @ c)) if a.size else np.zeros(0)
+    if np.any(cl_poles.real >= 0):
+        raise ValueError(f"the nominal loop with kp = {kp_v_per_m:g} V/m is not stable "
+                         f"(closed-loop poles {np.round(cl_poles, 4)})")
+    n = len(ms.harmonics)
+    a_y = working_range_m / n if position_amplitude_m is None else float(position_amplitude_m)
+    if not a_y > 0:
+        raise ValueError("position amplitude must be positive")
+    g = plant.freqresp(ms.frequencies_rad_s)
+    if np.any(np.abs(g) == 0):
+        raise ValueError("the plant has a zero on an excited line")
+    s = 1.0 / (1.0 + kp_v_per_m * g)  # e -> plant input
+    t = g * s  # e -> position
+    amp_e = a_y / np.abs(t)
+    if phases_for == "position":
+        phase_e = np.mod(schroeder_phases(np.ones(n)) - np.angle(t), 2 * np.pi)
+    elif phases_for == "command":
+        phase_e = np.asarray(ms.phases_rad, float)
+    else:
+        raise ValueError(f"phases_for must be 'position' or 'command', got {phases_for!r}")
+    p = ms.period_ticks
+    peak_y = np.max(np.abs(_synth(p, ms.harmonics, amp_e * np.abs(t), phase_e + np.angle(t))))
+    peak_u = np.max(np.abs(_synth(p, ms.harmonics, amp_e * np.abs(s), phase_e + np.angle(s))))
+    peak_e = np.max(np.abs(_synth(p, ms.harmonics, amp_e, phase_e)))
+    scale = min(1.0, working_range_m / peak_y, command_limit_v / peak_u,
+                command_limit_v / peak_e)
+    if a_y * scale < min_position_amplitude_m:
+        raise ValueError(
+            f"cannot excite {n} lines: to keep the predicted peak position within "
+            f"{working_range_m * 1e3:g} mm and the command within {command_limit_v:g} V each "
+            f"line would move {a_y * scale * 1e9:.3g} nm, below the "
+            f"{min_position_amplitude_m * 1e9:g} nm minimum")
+    return replace(ms, amplitudes_v=tuple(float(v) for v in amp_e * scale),
+                   phases_rad=tuple(float(v) for v in phase_e))
+
+
+def verification_of(ms: Multisine, amplitude_scale: float = 0.7,
+                    phase_seed: int | None = None) -> Multisine:
+    """A verification signal: same lines, amplitudes times amplitude_scale, new phases.
+
+    phase_seed None: the phases negated (the time-reversed signal: same crest factor, a
+    different waveform); an int: uniform random phases from that seed.
+    """
+    if not amplitude_scale > 0:
+        raise ValueError("amplitude_scale must be positive")
+    if phase_seed is None:
+        ph = np.mod(-np.asarray(ms.phases_rad, float), 2 * np.pi)
+    else:
+        ph = np.random.default_rng(phase_seed).uniform(0, 2 * np.pi, len(ms.harmonics))
+    return replace(ms, amplitudes_v=tuple(float(v) * amplitude_scale for v in ms.amplitudes_v),
+                   phases_rad=tuple(float(v) for v in ph))
