@@ -109,15 +109,20 @@ def project_graph(scn_arg: str, work: Path, domain: int, timeout_s: float,
     return t
 
 
-def project_composed(scn_arg: str, work: Path, domain: int, timeout_s: float) -> dict:
+def project_composed(scn_arg: str, work: Path, domain: int, timeout_s: float,
+                     realtime: bool = False) -> dict:
+    """The project's nodes in one process (`run_composed`); as `project_graph`."""
     t0 = time.monotonic()
+    stats = work / "plant_stats.json"
     logs = {"composed": work / "composed.log"}
     procs = {"composed": _popen([sys.executable, str(PROJECT), "composed",
                                  str(work / "timing.json"), scn_arg, str(work / "bag"),
-                                 str(domain)], logs["composed"], ros_env(domain))}
+                                 str(domain), *(["realtime"] if realtime else [])],
+                                logs["composed"], ros_env(domain))}
     _wait(procs, logs, ["composed"], timeout_s, "project composed")
     t = _timing(work / "timing.json", "project composed")
     t["wall_ticks_per_s"] = t["ticks"] / (time.monotonic() - t0)
+    t["plant"] = json.loads(stats.read_text()) if stats.is_file() else {}
     return t
 
 

@@ -8,7 +8,7 @@ of the call after the last command (when the plant is done), and writes
 
     .venv/bin/python benchmarks/project_run.py plant TIMING --ros-args ...
         the plant_sim executable (as `lib/mill_plant/plant_sim` runs it), timed
-    .venv/bin/python benchmarks/project_run.py composed TIMING SCENARIO BAGDIR DOMAIN
+    .venv/bin/python benchmarks/project_run.py composed TIMING SCENARIO BAGDIR DOMAIN [realtime]
         `mill_bringup.graph.run_composed` of the scenario's plan (all nodes in this process)
 """
 
@@ -80,9 +80,10 @@ def main(argv: list[str]) -> int:
     from mill_bringup.scenario import load_scenario
 
     scenario, bag, domain = argv[3], Path(argv[4]), int(argv[5])
+    realtime = argv[6:7] == ["realtime"]
     scn = load_scenario(scenario)
-    nodes = plan(scn, bag, stats_file=bag.parent / "plant_stats.json")
-    run_composed(nodes, timeout_s=60.0 + scn.n_ticks / 300.0, domain_id=domain)
+    nodes = plan(scn, bag, realtime=realtime, stats_file=bag.parent / "plant_stats.json")
+    run_composed(nodes, timeout_s=120.0 + scn.n_ticks / 50.0, domain_id=domain)
     return 0
 
 

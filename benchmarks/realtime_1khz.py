@@ -1,13 +1,14 @@
 """Real time at 1 kHz: the project's graph against a bare Python sleep loop, same run.
 
 The project's graph (one process per node, `plant_sim` sampling on its 1 kHz wall timer, as
-`millctl run SCENARIO --mode graph --realtime` runs it) for --seconds of the scenario (a copy
-with `duration_s`). Its figures are the plant's run figures, the `plant` section of
-`millctl run`'s summary.json: deadline misses per axis (a tick whose command had not arrived
-by the next sample) and command latency p50/p99. The plant's timer skips the slots it could
-not serve (a wake-up late by 50 ms fires once, not 50 times), which the plant does not count;
-a stopwatch on its samples (`project_run.py`) gives the sampling time, so the skipped slots
-are counted here as well, and "missed or skipped" is comparable with the baseline.
+`millctl run SCENARIO --mode graph --realtime` runs it; --mode composed: all in one process)
+for --seconds of the scenario (a copy with `duration_s`). Its figures are the plant's run
+figures, the `plant` section of `millctl run`'s summary.json: deadline misses per axis (a
+tick whose command had not arrived by the next sample) and command latency p50/p99. The
+plant's timer skips the slots it could not serve (a wake-up late by 50 ms fires once, not 50
+times), which the plant does not count; a stopwatch on its samples (`project_run.py`) gives
+the sampling time, so the skipped slots are counted here as well, and "missed or skipped" is
+comparable with the baseline.
 
 The baseline, run just before and just after the graph for the same number of slots: a bare
 Python loop that sleeps to each 1 ms slot on a monotonic deadline and counts the slots it did
@@ -15,7 +16,7 @@ not wake up in (a late wake-up serves the slot it lands in and skips the ones it
 This VM freezes for 5-90 ms several times a second, so even that misses several percent:
 only the difference counts.
 
-    .venv/bin/python benchmarks/realtime_1khz.py [--seconds 5] [--scenario thesis_hinf]
+    .venv/bin/python benchmarks/realtime_1khz.py [--seconds 5] [--mode graph|composed]
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from benchlib import GraphError, log, project_graph, short_scenario
+from benchlib import GraphError, log, project_composed, project_graph, short_scenario
 
 from mill_bringup.scenario import load_scenario
 from mill_common.contract import AXES
@@ -60,6 +61,8 @@ def main() -> int:
                     help="real-time seconds of the scenario (default 5)")
     ap.add_argument("--scenario", default="thesis_hinf",
                     help="shipped scenario name or YAML file (default thesis_hinf)")
+    ap.add_argument("--mode", default="graph", choices=("graph", "composed"),
+                    help="graph: one process per node (default); composed: one process")
     ap.add_argument("--domain-id", type=int, default=231, help="ROS_DOMAIN_ID of the graph")
     ap.add_argument("--keep", action="store_true", help="keep the work directory (logs, bag)")
     args = ap.parse_args()
@@ -72,16 +75,16 @@ def main() -> int:
         n = round(args.seconds * rate)
         scn_arg = short_scenario(args.scenario, n, tmp)
         scn = load_scenario(scn_arg)
-        log(f"{scn.name}: {n} slots at {rate:g} Hz; baseline, graph (domain "
+        log(f"{scn.name}: {n} slots at {rate:g} Hz; baseline, {args.mode} (domain "
             f"{args.domain_id}), baseline (work dir {tmp})")
         before = sleep_loop(n, rate)
         log(f"  baseline before: {before['missed_pct']:.2f}% of slots missed")
         work = tmp / "graph"
         work.mkdir()
         t0 = time.monotonic()
-        run = project_graph(scn_arg, work, args.domain_id, 60.0 + 3 * args.seconds,
-                            realtime=True)
-        log(f"  graph: done in {time.monotonic() - t0:.1f} s with start-up")
+        runner = project_graph if args.mode == "graph" else project_composed
+        run = runner(scn_arg, work, args.domain_id, 120.0 + 5 * args.seconds, realtime=True)
+        log(f"  {args.mode}: done in {time.monotonic() - t0:.1f} s with start-up")
         after = sleep_loop(n, rate)
         log(f"  baseline after: {after['missed_pct']:.2f}% of slots missed")
     except (GraphError, ValueError) as exc:
@@ -107,8 +110,9 @@ def main() -> int:
         return "  ".join(f"{a} {d[a]:6.2f}" for a in AXES)
 
     w = 46
-    print(f"scenario {scn.name}: {n} ticks at {rate:g} Hz in real time, graph mode "
-          f"(7 processes)")
+    layout = "7 processes" if args.mode == "graph" else "1 process, 7 nodes"
+    print(f"scenario {scn.name}: {n} ticks at {rate:g} Hz in real time, {args.mode} mode "
+          f"({layout})")
     print(f"{'project: deadline misses, % of ticks':<{w}} {axes(miss_pct)}")
     print(f"{'project: slots skipped by the timer':<{w}} {skipped} of {slots} "
           f"({100.0 * skipped / slots:.2f}%)")

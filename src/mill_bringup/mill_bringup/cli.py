@@ -263,9 +263,13 @@ def build_parser() -> argparse.ArgumentParser:
     rc.add_argument("--json", action="store_true")
     rc.set_defaults(func=cmd_recover)
 
+    from mill_bringup.commission import add_commission_parser
+    from mill_bringup.ident_cli import add_ident_parser
     from mill_bringup.synth_cli import add_synth_parser
 
     add_synth_parser(sub)
+    add_ident_parser(sub)
+    add_commission_parser(sub)
     return p
 
 

@@ -32,13 +32,47 @@ def add_synth_parser(sub: argparse._SubParsersAction) -> None:
     s.set_defaults(func=cmd_synth)
 
 
-def cmd_synth(args: argparse.Namespace) -> int:
-    from mill_bringup.cli import UserError, log
+def synthesize_axes(model, weights_name: str, axes: list[str], out: Path,
+                    gamma_factor: float | None = None, time_limit_s: float = 60.0,
+                    rate_hz: float = 1000.0) -> dict[str, Any]:
+    """Synthesise, verify and gate each axis; write the controller file; return the figures."""
+    from mill_bringup.cli import log
     from mill_common.config import ConfigError
     from mill_control.gate import check_axis, enforce
     from mill_control.hinf import LtiAxisController
     from mill_control.synthesis import synthesize, write_controller_file
     from mill_control.weights_file import load_weights_file
+
+    weights = load_weights_file(weights_name)
+    results, doc = {}, {}
+    for a in axes:
+        if a not in weights:
+            raise ConfigError(f"weights file has no axis {a}")
+        w = weights[a]
+        gf = gamma_factor if gamma_factor is not None else w.gamma_factor
+        ax = model.axes[a]
+        num_um = [c * 1e6 for c in ax.num]  # m/V -> um/V: the weights are defined for um
+        log(f"synth {a}: gamma factor {gf:g}, time limit {time_limit_s:g} s")
+        r = synthesize(num_um, ax.den, w.weights, gamma_factor=gf, time_limit_s=time_limit_s)
+        ctrl = LtiAxisController(r.controller_si, rate_hz, limit_v=ax.command_limit_v)
+        gate = enforce(check_axis(ax.discrete(rate_hz), ctrl.discrete, axis=a))
+        fig = gate.axes[a]
+        log(f"synth {a}: gamma_opt {r.gamma_opt:.6g}, gamma {r.gamma:.6g}, achieved "
+            f"{r.achieved_norm:.6g} (grid), order {r.controller.order}, {r.elapsed_s:.2f} s; "
+            f"gate at {rate_hz:g} Hz: PM {fig.phase_margin_deg:.1f} deg, "
+            f"GM {fig.gain_margin_db:.1f} dB, crossover {fig.crossover_rad_s:.4g} rad/s")
+        for warning in gate.warnings:
+            log(f"gate warning: {warning}")
+        results[a] = r
+        doc[a] = _result_doc(r, fig)
+    write_controller_file(results, out, description=f"synthesised from {weights_name} for "
+                          f"{model.source}")
+    log(f"controller file written: {out}")
+    return doc
+
+
+def cmd_synth(args: argparse.Namespace) -> int:
+    from mill_bringup.cli import UserError
     from mill_plant.model import load_machine_model
 
     axes = list(dict.fromkeys(args.axes))
@@ -49,32 +83,8 @@ def cmd_synth(args: argparse.Namespace) -> int:
         raise UserError(f"output file exists (use --force to replace it): {out}")
     if args.gamma_factor is not None and not args.gamma_factor >= 1.0:
         raise UserError(f"--gamma-factor must be >= 1, got {args.gamma_factor}")
-    weights = load_weights_file(args.weights)
-    model = load_machine_model(args.model)
-    results, doc = {}, {}
-    for a in axes:
-        if a not in weights:
-            raise ConfigError(f"weights file has no axis {a}")
-        w = weights[a]
-        gf = args.gamma_factor if args.gamma_factor is not None else w.gamma_factor
-        ax = model.axes[a]
-        num_um = [c * 1e6 for c in ax.num]  # m/V -> um/V: the weights are defined for um
-        log(f"synth {a}: gamma factor {gf:g}, time limit {args.time_limit_s:g} s")
-        r = synthesize(num_um, ax.den, w.weights, gamma_factor=gf,
-                       time_limit_s=args.time_limit_s)
-        ctrl = LtiAxisController(r.controller_si, args.rate_hz, limit_v=ax.command_limit_v)
-        gate = enforce(check_axis(ax.discrete(args.rate_hz), ctrl.discrete, axis=a))
-        fig = gate.axes[a]
-        log(f"synth {a}: gamma_opt {r.gamma_opt:.6g}, gamma {r.gamma:.6g}, achieved "
-            f"{r.achieved_norm:.6g} (grid), order {r.controller.order}, {r.elapsed_s:.2f} s; "
-            f"gate at {args.rate_hz:g} Hz: PM {fig.phase_margin_deg:.1f} deg, "
-            f"GM {fig.gain_margin_db:.1f} dB, crossover {fig.crossover_rad_s:.4g} rad/s")
-        for warning in gate.warnings:
-            log(f"gate warning: {warning}")
-        results[a] = r
-        doc[a] = _result_doc(r, fig)
-    write_controller_file(results, out, description=f"synthesised from {args.weights}")
-    log(f"controller file written: {out}")
+    doc = synthesize_axes(load_machine_model(args.model), args.weights, axes, out,
+                          args.gamma_factor, args.time_limit_s, args.rate_hz)
     if args.json:
         print(json.dumps({"file": str(out), "axes": doc}, indent=2))
     else:

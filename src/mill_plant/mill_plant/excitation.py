@@ -147,7 +147,7 @@ def design_multisine(
     repetitions: int = 5,
     transient_periods: int = 1,
     amplitudes_v: float | Sequence[float] | None = None,
-    position_amplitude_m: float | None = None,
+    position_amplitude_m: float | Sequence[float] | None = None,
     plant: ModalSystem | None = None,
     kp_v_per_m: float | None = None,
     working_range_m: float = 2e-3,
@@ -202,35 +202,45 @@ def shape_for_position(
     plant: ModalSystem,
     kp_v_per_m: float,
     working_range_m: float = 2e-3,
-    position_amplitude_m: float | None = None,
+    position_amplitude_m: float | Sequence[float] | None = None,
     command_limit_v: float = 10.0,
     min_position_amplitude_m: float = 2e-8,
     phases_for: str = "position",
 ) -> Multisine:
     """Line amplitudes (V) that move the nominal closed loop by A_y (m) per line.
 
-    Closed loop y = G / (1 + kp G) e, so |E_i| = A_y |1 + kp G(jw_i)| / |G(jw_i)|. A_y
-    defaults to working_range_m / number of lines. Everything is then scaled down so that the
-    predicted peak position over a period (tick grid) stays within working_range_m and the
-    predicted peaks of the excitation and of the plant input stay within command_limit_v.
-    `phases_for='position'` picks Schroeder phases for the (flat) position spectrum, shifted by
-    the closed-loop phase, so the position has a low crest factor; 'command' keeps ms's phases.
+    plant: the continuous model (m/V), or its ZOH discretisation at the multisine's rate
+    (then the prediction includes the sampling effects near Nyquist).
+
+    Closed loop y = G / (1 + kp G) e, so |E_i| = A_y |1 + kp G(jw_i)| / |G(jw_i)|. A_y (m,
+    scalar or one per line) defaults to working_range_m / number of lines. Everything is then
+    scaled down so that the predicted peak position over a period (tick grid) stays within
+    working_range_m and the predicted peaks of the excitation and of the plant input within
+    command_limit_v. `phases_for='position'` picks Schroeder phases for the position spectrum,
+    shifted by the closed-loop phase, so the position has a low crest factor; 'command' keeps
+    ms's phases.
     Raises ValueError if the closed loop is unstable or the lines would end up smaller than
     min_position_amplitude_m (m).
     """
-    if plant.is_discrete:
-        raise ValueError("shape_for_position needs the continuous plant (m/V)")
+    if plant.is_discrete and abs(plant.dt * ms.rate_hz - 1.0) > 1e-9:
+        raise ValueError(f"the discrete plant runs at {1 / plant.dt:g} Hz, the multisine at "
+                         f"{ms.rate_hz:g} Hz")
     if not (working_range_m > 0 and command_limit_v > 0):
         raise ValueError("working range and command limit must be positive")
-    a, b, c, _ = plant.to_ss()
+    a, b, c, d = plant.to_ss()
+    if plant.is_discrete and d[0, 0] != 0:
+        raise ValueError("the discrete plant must have no feedthrough (y_k before u_k)")
     cl_poles = np.linalg.eigvals(a - kp_v_per_m * (b @ c)) if a.size else np.zeros(0)
-    if np.any(cl_poles.real >= 0):
+    unstable = (np.abs(cl_poles) >= 1) if plant.is_discrete else (cl_poles.real >= 0)
+    if np.any(unstable):
         raise ValueError(f"the nominal loop with kp = {kp_v_per_m:g} V/m is not stable "
                          f"(closed-loop poles {np.round(cl_poles, 4)})")
     n = len(ms.harmonics)
-    a_y = working_range_m / n if position_amplitude_m is None else float(position_amplitude_m)
-    if not a_y > 0:
-        raise ValueError("position amplitude must be positive")
+    a_y = np.broadcast_to(np.asarray(
+        working_range_m / n if position_amplitude_m is None else position_amplitude_m, float),
+        (n,))
+    if not np.all(a_y > 0):
+        raise ValueError("position amplitudes must be positive")
     g = plant.freqresp(ms.frequencies_rad_s)
     if np.any(np.abs(g) == 0):
         raise ValueError("the plant has a zero on an excited line")
@@ -238,7 +248,7 @@ def shape_for_position(
     t = g * s  # e -> position
     amp_e = a_y / np.abs(t)
     if phases_for == "position":
-        phase_e = np.mod(schroeder_phases(np.ones(n)) - np.angle(t), 2 * np.pi)
+        phase_e = np.mod(schroeder_phases(a_y) - np.angle(t), 2 * np.pi)
     elif phases_for == "command":
         phase_e = np.asarray(ms.phases_rad, float)
     else:
@@ -249,11 +259,11 @@ def shape_for_position(
     peak_e = np.max(np.abs(_synth(p, ms.harmonics, amp_e, phase_e)))
     scale = min(1.0, working_range_m / peak_y, command_limit_v / peak_u,
                 command_limit_v / peak_e)
-    if a_y * scale < min_position_amplitude_m:
+    if np.min(a_y) * scale < min_position_amplitude_m:
         raise ValueError(
             f"cannot excite {n} lines: to keep the predicted peak position within "
             f"{working_range_m * 1e3:g} mm and the command within {command_limit_v:g} V each "
-            f"line would move {a_y * scale * 1e9:.3g} nm, below the "
+            f"line would move {np.min(a_y) * scale * 1e9:.3g} nm, below the "
             f"{min_position_amplitude_m * 1e9:g} nm minimum")
     return replace(ms, amplitudes_v=tuple(float(v) for v in amp_e * scale),
                    phases_rad=tuple(float(v) for v in phase_e))

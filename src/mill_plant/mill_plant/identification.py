@@ -148,8 +148,13 @@ def _check_order(n_poles: int, n_zeros: int, n_lines: int) -> None:
         raise ValueError(f"improper model: {n_zeros} zeros > {n_poles} poles")
     n_par = n_poles + n_zeros + 1
     if n_par > 2 * n_lines - 1:
-        raise ValueError(f"order too high: {n_poles} poles + {n_zeros} zeros need {n_par} "
-                         f"parameters, the data has {n_lines} excited lines")
+        raise ValueError(f"order too high: {_plural(n_poles, 'pole')} + "
+                         f"{_plural(n_zeros, 'zero')} need {n_par} parameters, the data has "
+                         f"{_plural(n_lines, 'excited line')}")
+
+
+def _plural(n: int, word: str) -> str:
+    return f"{n} {word}" if n == 1 else f"{n} {word}s"
 
 
 def _poly_s(coef_scaled: np.ndarray, w_ref: float) -> np.ndarray:
@@ -204,52 +209,46 @@ def fit_tf_frequency(w: np.ndarray, g: np.ndarray, n_poles: int, n_zeros: int,
 
 # -- exact ZOH simulation and the output-error refinement ---------------------------------
 
-def _modes(poles: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Upper-half-plane poles (one per conjugate pair), their ZOH z-poles and input gains.
-
-    Mode j: x_{k+1} = lam_j x_k + beta_j u_k, the exact ZOH of x' = p_j x + u.
-    """
-    p = np.asarray(poles, complex)
-    keep = p.imag >= -1e-14 * np.maximum(np.abs(p), 1.0)
-    p = p[keep]
-    p = np.where(np.abs(p.imag) <= 1e-14 * np.maximum(np.abs(p), 1.0), p.real + 0j, p)
-    pt = p * dt
-    lam = np.exp(pt)
-    small = np.abs(pt) < 1e-300
-    beta = np.where(small, dt, np.expm1(pt) / np.where(small, 1.0, p))
-    return p, lam, beta
-
-
-def _mode_states(u: np.ndarray, lam: np.ndarray, beta: np.ndarray, p: np.ndarray) -> list:
-    """State trajectories of each mode from rest (x_0 = 0, y_k uses u_0..u_{k-1})."""
-    out = []
-    for lj, bj, pj in zip(lam, beta, p):
-        if pj.imag == 0:
-            out.append(scipy.signal.lfilter([0.0, bj.real], [1.0, -lj.real], u))
-        else:
-            out.append(scipy.signal.lfilter([0.0, bj], [1.0, -lj], u.astype(complex)))
+def _upper(poles: np.ndarray) -> np.ndarray:
+    """One pole per conjugate pair (Im >= 0), near-real poles snapped to the real axis, and
+    (nearly) repeated poles nudged apart so the partial-fraction form exists."""
+    p = np.asarray(poles, complex).ravel()
+    tol = 1e-12 * np.maximum(np.abs(p), 1.0)
+    real = np.sort(p[np.abs(p.imag) <= tol].real)
+    cplx = p[p.imag > tol]
+    if len(real) + 2 * len(cplx) != len(p):
+        raise ValueError("complex poles must come in conjugate pairs")
+    out = np.concatenate([real + 0j, cplx])
+    for i in range(1, len(out)):
+        for j in range(i):
+            if abs(out[i] - out[j]) < 1e-7 * max(abs(out[i]), abs(out[j]), 1e-12):
+                out[i] *= 1.0 + 1e-7 * (i + 1)
     return out
 
 
-def _separate(poles: np.ndarray) -> np.ndarray:
-    """Nudge (nearly) repeated poles apart so the partial-fraction form exists."""
-    p = np.array(poles, complex)
-    for i in range(len(p)):
-        for j in range(i):
-            if abs(p[i] - p[j]) < 1e-7 * max(abs(p[i]), abs(p[j]), 1e-12):
-                p[i] = p[i] * (1.0 + 1e-7) if p[i].imag == 0 else p[i] + 1e-7j * abs(p[i])
-    return p
+def _mode_states(u: np.ndarray, p_up: np.ndarray, dt: float) -> list[np.ndarray]:
+    """Exact ZOH state of each mode x' = p x + u from rest: x_{k+1} = e^{pT} x_k + beta u_k
+    (beta = (e^{pT} - 1) / p), so y_k uses u_0..u_{k-1}. Complex modes are complex
+    first-order recursions (well-conditioned however slow or fast the pole)."""
+    out = []
+    for pj in p_up:
+        lam = np.exp(pj * dt)
+        beta = np.expm1(pj * dt) / pj if pj != 0 else dt + 0j
+        if pj.imag == 0:
+            out.append(scipy.signal.lfilter([0.0, beta.real], [1.0, -lam.real], u))
+        else:
+            out.append(scipy.signal.lfilter([0.0, beta], [1.0, -lam], u.astype(complex)))
+    return out
 
 
 def _basis(u: np.ndarray, poles: np.ndarray, n_zeros: int, w_ref: float, dt: float,
            free: bool) -> np.ndarray:
-    """Columns: responses from rest of (s/w_ref)^i / den(s), i = 0..n_zeros, then (if free)
-    the free responses of the modes (real and imaginary parts)."""
-    full = _separate(poles)
-    p, lam, beta = _modes(full, dt)
-    res = np.array([1.0 / np.prod(pj - np.delete(full, np.argmin(np.abs(full - pj))))
-                    for pj in p])
-    states = _mode_states(u, lam, beta, p)
+    """Columns: responses from rest of (s/w_ref)^i / den(s) (den monic with these poles),
+    i = 0..n_zeros, then (if free) the free responses of the modes (real and imaginary)."""
+    p = _upper(poles)
+    full = np.concatenate([p, p[p.imag > 0].conj()])
+    res = [1.0 / np.prod(pj - np.delete(full, j)) for j, pj in enumerate(p)]
+    states = _mode_states(u, p, dt)
     cols = []
     for i in range(n_zeros + 1):
         col = np.zeros(len(u))
@@ -259,8 +258,8 @@ def _basis(u: np.ndarray, poles: np.ndarray, n_zeros: int, w_ref: float, dt: flo
         cols.append(col)
     if free:
         k = np.arange(len(u))
-        for pj, lj in zip(p, lam):
-            z = lj ** k
+        for pj in p:
+            z = np.exp(pj * dt) ** k
             cols.append(z.real)
             if pj.imag != 0:
                 cols.append(z.imag)

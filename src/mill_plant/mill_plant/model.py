@@ -14,7 +14,8 @@ from mill_common.contract import AXES
 from mill_common.lti import ModalSystem, modal_from_tf
 from mill_common.resources import shipped_file
 
-__all__ = ["AxisModel", "Friction", "MachineModel", "load_machine_model", "machine_model_path"]
+__all__ = ["AxisModel", "Friction", "MachineModel", "load_machine_model", "machine_model_path",
+           "machine_model_text", "write_machine_model"]
 
 DEFAULT_MODEL = "machine_default"
 
@@ -115,3 +116,54 @@ def load_machine_model(path: str | Path | None = None) -> MachineModel:
     axes_sec.finish()
     top.finish()
     return MachineModel(desc, axes, str(p))
+
+
+def _fmt(values) -> str:
+    return "[" + ", ".join(repr(float(v)) for v in values) + "]"
+
+
+def machine_model_text(model: MachineModel, description: str,
+                       comments: dict[str, list[str]] | None = None) -> str:
+    """The model as a machine-model file (transfer functions in um/V, full precision)."""
+    lines = ["# Machine model file (see mill_plant.model).", f"description: {description!r}",
+             "axes:"]
+    for a in AXES:
+        ax = model.axes[a]
+        lines += [f"  # {c}" for c in (comments or {}).get(a, [])]
+        lines += [
+            f"  {a}:",
+            "    input_unit: V",
+            "    output_unit: um",
+            f"    num: {_fmt(c * 1e6 for c in ax.num)}",
+            f"    den: {_fmt(ax.den)}",
+            f"    command_limit_v: {ax.command_limit_v!r}",
+            f"    encoder_resolution_nm: {ax.encoder_resolution_m * 1e9!r}",
+            f"    travel_min_mm: {ax.travel_min_m * 1e3!r}",
+            f"    travel_max_mm: {ax.travel_max_m * 1e3!r}",
+        ]
+        if ax.friction is not None:
+            f = ax.friction
+            lines.append(f"    friction: {{static_v: {f.static_v!r}, coulomb_v: {f.coulomb_v!r}, "
+                         f"stuck_velocity_um_s: {f.stuck_velocity_m_s * 1e6!r}}}")
+    return "\n".join(lines) + "\n"
+
+
+def write_machine_model(model: MachineModel, path: str | Path, description: str,
+                        comments: dict[str, list[str]] | None = None) -> Path:
+    """Write atomically (temp file + rename); the result loads back with load_machine_model."""
+    import os
+    import tempfile
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(machine_model_text(model, description, comments))
+        load_machine_model(tmp)  # refuse to leave a file that does not load
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path

@@ -1,0 +1,239 @@
+"""`millctl ident`: identify one axis from excitation bags (the source's chapter 2).
+
+Reads the applied command (V) and the encoder position (m) of the axis from each bag, the
+experiment (multisine period, repetitions, lines) from the scenario stored in the bag,
+averages the repetitions, fits the excited lines' response, refines in the time domain,
+reports eq. 2.2 fits, and writes a machine-model file with the identified axis.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["add_ident_parser", "identify_bags", "ident_document"]
+
+
+def add_ident_parser(sub: argparse._SubParsersAction) -> None:
+    s = sub.add_parser(
+        "ident", help="identify an axis's transfer function from excitation bags",
+        description="Estimate a continuous transfer function (um/V) of AXIS from bags of "
+        "excitation experiments (e.g. `millctl run ident_x --mode offline`): average the "
+        "repetitions, fit the excited lines, refine in the time domain; report eq. 2.2 fits "
+        "on identification and --verify data, in the time and frequency domains; write a "
+        "machine-model file with the identified axis (the other axes from --model).")
+    s.add_argument("bags", nargs="+", metavar="BAG", help="identification bag(s)")
+    s.add_argument("--verify", nargs="+", metavar="BAG", default=[],
+                   help="verification bag(s): same lines, other amplitudes")
+    s.add_argument("--axis", required=True, choices=("x", "y", "z"))
+    s.add_argument("--poles", type=int, required=True, help="number of poles")
+    s.add_argument("--zeros", type=int, required=True, help="number of zeros")
+    s.add_argument("--model", default=None,
+                   help="machine model the other axes are taken from (default: shipped)")
+    s.add_argument("--out", default=None,
+                   help="machine-model file to write (default: bags/identified_<axis>.yaml)")
+    s.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
+    s.add_argument("--json", action="store_true", help="print the results as JSON on stdout")
+    s.set_defaults(func=cmd_ident)
+
+
+def _record(bag: Path, axis: str):
+    """(Record, scenario) of one experiment bag for `axis`."""
+    from mill_bringup.bagio import read_run
+    from mill_bringup.cli import UserError
+    from mill_bringup.scenario import parse_scenario, scenario_name_of_text
+    from mill_control.specs import ExcitationSpec
+    from mill_plant.identification import Record
+
+    if not (bag / "metadata.yaml").is_file():
+        raise UserError(f"not a rosbag2 directory (no metadata.yaml): {bag}")
+    run = read_run(bag)
+    if not run.scenario_text:
+        raise UserError(f"{bag}: the bag holds no scenario, so no experiment description")
+    scn = parse_scenario(run.scenario_text, scenario_name_of_text(run.scenario_text, bag.name))
+    spec = scn.controller
+    if not isinstance(spec, ExcitationSpec):
+        raise UserError(f"{bag}: not an excitation experiment (controller {spec.kind})")
+    if spec.axis != axis:
+        raise UserError(f"{bag}: the experiment excites axis {spec.axis}, not {axis}")
+    i = "xyz".index(axis)
+    u, y = run.effort[:, i], run.measured[:, i]
+    if not (np.all(np.isfinite(u)) and np.all(np.isfinite(y))):
+        raise UserError(f"{bag}: axis {axis} has missing commands or measurements")
+    ms = spec.signal
+    need = ms.period_ticks * (ms.transient_periods + 2)
+    if len(u) < need:
+        raise UserError(f"{bag}: too few periods: {len(u) / ms.period_ticks:.2f} periods of "
+                        f"{ms.period_ticks} ticks, need at least {ms.transient_periods + 2}")
+    reps = min(ms.repetitions, len(u) // ms.period_ticks - ms.transient_periods)
+    return Record(u, y, ms.period_ticks, reps, ms.transient_periods, tuple(ms.harmonics)), scn
+
+
+def _merge(records: list) -> Any:
+    """Several bags of the same experiment: their periods become more repetitions."""
+    from mill_plant.identification import Record
+
+    first = records[0]
+    for r in records[1:]:
+        if r.harmonics != first.harmonics or r.period_ticks != first.period_ticks:
+            raise ValueError("the bags excite different lines; give bags of one experiment")
+    if len(records) == 1:
+        return first
+    p, t0 = first.period_ticks, first.transient_periods
+    cut = [(r.u[t0 * p:(t0 + r.repetitions) * p], r.y[t0 * p:(t0 + r.repetitions) * p])
+           for r in records]
+    u = np.concatenate([first.u[:t0 * p]] + [c[0] for c in cut])
+    y = np.concatenate([first.y[:t0 * p]] + [c[1] for c in cut])
+    return Record(u, y, p, sum(r.repetitions for r in records), t0, first.harmonics)
+
+
+def identify_bags(bags: list[Path], verify: list[Path], axis: str, n_poles: int,
+                  n_zeros: int):
+    """IdentResult and the experiment's rate from bags (errors are one line)."""
+    from mill_plant.identification import identify
+
+    recs, scns = zip(*(_record(b, axis) for b in bags))
+    rec = _merge(list(recs))
+    vrec = _merge([_record(b, axis)[0] for b in verify]) if verify else None
+    rate = scns[0].rate_hz
+    res = identify(rec.u, rec.y, rate, rec.period_ticks, rec.repetitions,
+                   rec.transient_periods, rec.harmonics, n_poles, n_zeros, verify=vrec)
+    return res, scns[0]
+
+
+def _pairs(v) -> list[list[float]]:
+    return [[float(np.real(x)), float(np.imag(x))] for x in v]
+
+
+def ident_document(res, axis: str) -> dict[str, Any]:
+    """The JSON keys of `millctl ident --json` (num/den in um/V, roots in rad/s)."""
+    lo, hi = res.band_rad_s
+    return {
+        "axis": axis,
+        "fit_id_percent": res.fit_id_percent, "fit_val_percent": res.fit_val_percent,
+        "fit_id_freq_percent": res.fit_id_freq_percent,
+        "fit_val_freq_percent": res.fit_val_freq_percent,
+        "num": [float(c) for c in res.num_um], "den": [float(c) for c in res.den_um],
+        "poles": _pairs(res.poles), "zeros": _pairs(res.zeros),
+        "pole_uncertainty": _pairs(res.pole_uncertainty),
+        "zero_uncertainty": _pairs(res.zero_uncertainty),
+        "in_band_poles": [bool(res.in_band(p)) for p in res.poles],
+        "in_band_zeros": [bool(res.in_band(z)) for z in res.zeros],
+        "band_rad_s": [lo, hi],
+    }
+
+
+def plot_ident(res, axis: str, out_dir: Path) -> list[Path]:
+    """PNGs like the source's figures 2.8-2.19: time and frequency domain, id and val."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = []
+    um = 1e6
+    fig, ax = plt.subplots(2, 1, figsize=(10, 7), sharex=True)
+    for a, meas, sim, title, fit in (
+            (ax[0], res.y_id_meas, res.y_id_sim, "identification", res.fit_id_percent),
+            (ax[1], res.y_val_meas, res.y_val_sim, "verification", res.fit_val_percent)):
+        if meas is None:
+            a.set_visible(False)
+            continue
+        a.plot(res.t, meas * um, "k", lw=1, label="measured (period average)")
+        a.plot(res.t, sim * um, "C3--", lw=1, label="simulated model")
+        a.set_ylabel(f"{axis} position [um]")
+        a.set_title(f"{axis.upper()} {title}: fit {fit:.2f} % (eq. 2.2)")
+        a.legend(fontsize=8)
+    ax[1].set_xlabel("time in period [s]")
+    fig.tight_layout()
+    paths.append(out_dir / f"ident_{axis}_time.png")
+    fig.savefig(paths[-1], dpi=90)
+    plt.close(fig)
+
+    w = res.w
+    wd = np.logspace(np.log10(w.min() / 3), np.log10(min(w.max() * 3, np.pi * res.rate_hz)),
+                     400)
+    g_dense = res.model().discretize(1.0 / res.rate_hz, "zoh").freqresp(wd)
+    fig, ax = plt.subplots(2, 1, figsize=(10, 7), sharex=True)
+    ax[0].loglog(wd, np.abs(g_dense) * um, "C3", lw=1, label="model")
+    ax[0].loglog(w, np.abs(res.g_meas) * um, "ko", ms=4, label="identification data")
+    ax[1].semilogx(wd, np.degrees(np.unwrap(np.angle(g_dense))), "C3", lw=1)
+    ax[1].semilogx(w, np.degrees(np.unwrap(np.angle(res.g_meas))), "ko", ms=4)
+    if res.g_val_meas is not None:
+        ax[0].loglog(w, np.abs(res.g_val_meas) * um, "bs", ms=3, mfc="none",
+                     label="verification data")
+        ax[1].semilogx(w, np.degrees(np.unwrap(np.angle(res.g_val_meas))), "bs", ms=3,
+                       mfc="none")
+    ax[0].set_ylabel("|G| [um/V]")
+    ax[1].set_ylabel("phase [deg]")
+    ax[1].set_xlabel("frequency [rad/s]")
+    val = res.fit_val_freq_percent
+    ax[0].set_title(f"{axis.upper()} frequency response: fit {res.fit_id_freq_percent:.2f} % "
+                    f"(id)" + (f", {val:.2f} % (val)" if val is not None else ""))
+    ax[0].legend(fontsize=8)
+    fig.tight_layout()
+    paths.append(out_dir / f"ident_{axis}_freq.png")
+    fig.savefig(paths[-1], dpi=90)
+    plt.close(fig)
+    return paths
+
+
+def write_identified_model(res, axis: str, base_model: str | None, out: Path) -> Path:
+    """The base machine model with `axis` replaced by the identified transfer function."""
+    from mill_plant.model import MachineModel, load_machine_model, write_machine_model
+
+    base = load_machine_model(base_model)
+    axes = dict(base.axes)
+    axes[axis] = replace(axes[axis], num=tuple(float(c) for c in res.num),
+                         den=tuple(float(c) for c in res.den))
+    model = MachineModel(f"{base.description}; axis {axis} identified", axes, str(out))
+    fits = (f"fit id {res.fit_id_percent:.2f} % time / {res.fit_id_freq_percent:.2f} % freq"
+            + (f", val {res.fit_val_percent:.2f} % / {res.fit_val_freq_percent:.2f} %"
+               if res.fit_val_percent is not None else ""))
+    return write_machine_model(model, out, model.description,
+                               {axis: [f"identified by millctl ident: {fits}"]})
+
+
+def cmd_ident(args: argparse.Namespace) -> int:
+    from mill_bringup.cli import log
+    from mill_bringup.report import finite_or_none
+
+    res, _ = identify_bags([Path(b) for b in args.bags], [Path(b) for b in args.verify],
+                           args.axis, args.poles, args.zeros)
+    out = Path(args.out) if args.out else Path.cwd() / "bags" / f"identified_{args.axis}.yaml"
+    write_identified_model(res, args.axis, args.model, out)
+    log(f"ident {args.axis}: model written to {out}")
+    if not args.no_plots:
+        for png in plot_ident(res, args.axis, out.parent / f"{out.stem}_plots"):
+            log(f"plot: {png}")
+    doc = ident_document(res, args.axis)
+    doc["model_file"] = str(out)
+    if args.json:
+        print(json.dumps(finite_or_none(doc), indent=2))
+    else:
+        print(format_ident(doc))
+    return 0
+
+
+def format_ident(doc: dict[str, Any]) -> str:
+    def pct(v):
+        return "-" if v is None else f"{v:.2f} %"
+
+    lines = [f"axis {doc['axis']}: G(s) = num/den (um/V)",
+             f"  num {doc['num']}", f"  den {doc['den']}",
+             f"  fit (eq. 2.2) time: id {pct(doc['fit_id_percent'])}, val "
+             f"{pct(doc['fit_val_percent'])};  frequency: id {pct(doc['fit_id_freq_percent'])}"
+             f", val {pct(doc['fit_val_freq_percent'])}"]
+    for kind in ("poles", "zeros"):
+        for (re, im), (sr, si), band in zip(doc[kind], doc[f"{kind[:-1]}_uncertainty"],
+                                            doc[f"in_band_{kind}"]):
+            z = f"{re:.6g}" + (f" {'+' if im >= 0 else '-'} {abs(im):.6g}j" if im else "")
+            lines.append(f"  {kind[:-1]} {z} rad/s  +- {abs(complex(sr, si)):.3g}"
+                         f"{'' if band else '  (outside the excited band)'}")
+    return "\n".join(lines)
