@@ -145,7 +145,7 @@ def _kill_run(tmp_path: Path, domain: int) -> tuple[Scenario, RunData, dict, dic
     stop everything once the plant reports the trip."""
     scn = scenario(f"safety: {{watchdog_ticks: {KILL_WATCHDOG}}}\n",
                    **{"rate_hz: 1000": f"rate_hz: {KILL_RATE_HZ}",
-                      "diameter_mm: 1": "diameter_mm: 5",  # about 4 s of motion
+                      "diameter_mm: 1": "diameter_mm: 10",  # about 8 s of motion
                       "inclination_deg: 45": "inclination_deg: 0"})
     tmp_path.mkdir(parents=True, exist_ok=True)
     bag, stats_file = tmp_path / "bag", tmp_path / "stats.json"
@@ -165,7 +165,10 @@ def _kill_run(tmp_path: Path, domain: int) -> tuple[Scenario, RunData, dict, dic
 
     try:
         wait_for("graph connected", 90)
-        time.sleep(1.0)  # well into the motion
+        # "graph connected" is the plant's view only: a match between two other processes
+        # (e.g. recorder and a controller) can take one more discovery announcement (3 s)
+        # here; transient-local history then fills the bag in. Kill well after that.
+        time.sleep(4.0)
         pre_kill = plant_log.read_text(errors="replace")
         procs["hinf_axis_y"].kill()
         procs["hinf_axis_y"].wait(10)
@@ -209,6 +212,7 @@ def test_killed_controller_trips_the_watchdog_in_real_time(tmp_path, safety_doma
         if not problem:
             break
         why.append(f"{problem} (faults {faults_of(run, scn)})")
+        print(f"attempt {attempt}: {why[-1]}")  # shown with -rP or on failure
     if problem:
         pytest.skip(f"no real-time run fit to show the kill: {'; '.join(why)}")
     faults = faults_of(run, scn)

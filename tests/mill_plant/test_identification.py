@@ -261,6 +261,40 @@ def test_time_refinement_from_a_poor_start_and_free_initial_state():
         refine_time_domain(num, den, u, y, 200, initial_state="steady")
 
 
+@pytest.mark.parametrize("poles", [
+    [-0.2173, -0.0095],
+    [-0.5, -3.0, -20.0],
+    [-0.8 + 2.7j, -0.8 - 2.7j, -0.008],
+    [-1 + 1j, -1 - 1j, -0.3, -40.0, -2.0],
+    [-600.0, -0.28 + 2.07j, -0.28 - 2.07j],
+])
+def test_stable_denominator_parametrisation_round_trip(poles):
+    from mill_plant.identification import _DenParam
+
+    par = _DenParam(len(poles))
+    back = par.poles(par.from_poles(np.array(poles, complex), 1e-6))
+    assert np.sort_complex(back) == pytest.approx(np.sort_complex(np.array(poles)), rel=1e-12)
+    # any parameters give a stable denominator
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        assert np.all(par.poles(rng.normal(0, 3, len(poles))).real < 0)
+
+
+def test_repeated_runs_as_segments():
+    """Two runs of one experiment, each from rest with its own encoder zero: segments."""
+    num, den = AXES["x"][:2]
+    ms = design_multisine(200, 0.05, 5, 20, repetitions=2, position_amplitude_m=20e-6,
+                          plant=modal_from_tf(num, den), kp_v_per_m=100)
+    runs = [closed_loop(num, den, 100.0, ms.table(), 200) for _ in range(2)]
+    us = [r[0] for r in runs]
+    ys = [runs[0][1], runs[1][1] + 5e-5]
+    r = identify(us, ys, 200, ms.period_ticks, None, 1, ms.harmonics, 2, 1,
+                 verify=Record.from_multisine(ms, us, ys))
+    assert np.sort(r.poles.real) == pytest.approx(np.sort(np.roots(den)), rel=1e-8)
+    assert r.extra["offsets_m"] == pytest.approx((0.0, 5e-5), abs=1e-12)
+    assert r.fit_id_percent > 99.99 and r.fit_val_percent > 99.99
+
+
 def test_multisine_record_round_trip():
     ms = Multisine(100.0, 50, (1, 3), (1.0, 0.5), (0.0, 1.0), repetitions=2)
     rec = Record.from_multisine(ms, np.zeros(150), np.ones(150))

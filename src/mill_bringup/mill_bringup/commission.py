@@ -92,13 +92,15 @@ def cmd_commission(args: argparse.Namespace) -> int:
         scenario = _scenario_with_controller(args.scenario, final / "controllers.yaml",
                                              work / f"{args.scenario}_commissioned.yaml")
         # The scenario names the controller file at its final place; run it from here.
+        (work / "staging").mkdir()
         staged = _scenario_with_controller(args.scenario, controllers,
-                                           work / ".staged_scenario.yaml")
+                                           work / "staging" / scenario.name)
         ours = run_scenario(str(staged), args.mode, str(work / "circle_commissioned"),
                             domain_id=args.domain_id)
         published = run_scenario(args.scenario, args.mode, str(work / "circle_published"),
                                  domain_id=args.domain_id)
         staged.unlink()
+        (work / "staging").rmdir()
         ours["scenario"] = f"{args.scenario} (commissioned)"
         published["scenario"] = f"{args.scenario} (published)"
         summary = {"identification": idents, "synthesis": synth,

@@ -75,7 +75,7 @@ def _record(bag: Path, axis: str):
 
 
 def _merge(records: list) -> Any:
-    """Several bags of the same experiment: their periods become more repetitions."""
+    """Several bags of one experiment: separate runs (each from rest), identified together."""
     from mill_plant.identification import Record
 
     first = records[0]
@@ -85,11 +85,9 @@ def _merge(records: list) -> Any:
     if len(records) == 1:
         return first
     p, t0 = first.period_ticks, first.transient_periods
-    cut = [(r.u[t0 * p:(t0 + r.repetitions) * p], r.y[t0 * p:(t0 + r.repetitions) * p])
-           for r in records]
-    u = np.concatenate([first.u[:t0 * p]] + [c[0] for c in cut])
-    y = np.concatenate([first.y[:t0 * p]] + [c[1] for c in cut])
-    return Record(u, y, p, sum(r.repetitions for r in records), t0, first.harmonics)
+    cut = [(t0 + r.repetitions) * p for r in records]
+    return Record(tuple(r.u[:n] for r, n in zip(records, cut)),
+                  tuple(r.y[:n] for r, n in zip(records, cut)), p, None, t0, first.harmonics)
 
 
 def identify_bags(bags: list[Path], verify: list[Path], axis: str, n_poles: int,

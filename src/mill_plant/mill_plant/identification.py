@@ -49,6 +49,27 @@ __all__ = ["PeriodicAverage", "LineFrf", "Record", "TimeFit", "IdentResult",
            "simulate_zoh", "fit_percent", "identify"]
 
 
+# One experiment's samples, or several separate experiments (segments), each from its start.
+Signal = np.ndarray | Sequence[np.ndarray]
+
+
+def _segments(u: Signal, y: Signal) -> list[tuple[np.ndarray, np.ndarray]]:
+    """[(u, y)] per segment: a list/tuple of 1-D arrays is several experiments."""
+    multi = isinstance(u, (list, tuple)) and len(u) > 0 and np.ndim(u[0]) == 1
+    us = list(u) if multi else [u]
+    ys = list(y) if multi else [y]
+    if len(us) != len(ys):
+        raise ValueError(f"{len(us)} input segments but {len(ys)} output segments")
+    out = []
+    for a, b in zip(us, ys):
+        a = np.asarray(a, float).ravel()
+        b = np.asarray(b, float).ravel()
+        if len(a) != len(b):
+            raise ValueError(f"input and output lengths differ: {len(a)} and {len(b)} ticks")
+        out.append((a, b))
+    return out
+
+
 # -- averaging and FRF ------------------------------------------------------------------
 
 class PeriodicAverage(NamedTuple):
@@ -298,17 +319,16 @@ class _DenParam:
         p = np.asarray(poles, complex)
         p = -np.abs(p.real) + 1j * p.imag  # reflect into the left half-plane
         p = np.where(np.abs(p.real) < floor, -floor + 1j * p.imag, p)
-        cplx = sorted([q for q in p if q.imag > 0], key=abs)
-        real = sorted([q.real for q in p if q.imag == 0 or abs(q.imag) < 1e-12 * abs(q)],
-                      key=abs)
+        is_real = np.abs(p.imag) <= 1e-12 * np.abs(p)
+        cplx = sorted(p[~is_real & (p.imag > 0)], key=abs)
+        real = sorted(p[is_real].real, key=abs)
+        single = [np.log(-real.pop(-1))] if len(real) % 2 else []  # the fastest real pole
         theta: list[float] = []
         for q in cplx:
             theta += [np.log(-2 * q.real), np.log(abs(q) ** 2)]
-        if len(real) % 2:
-            theta += [np.log(-real.pop(-1))]  # the fastest real pole on its own
-        for i in range(0, len(real), 2):
+        for i in range(0, len(real), 2):  # adjacent real poles share a section
             theta += [np.log(-(real[i] + real[i + 1])), np.log(real[i] * real[i + 1])]
-        return np.array(theta)
+        return np.array(theta + single)
 
     def poles(self, theta: np.ndarray) -> np.ndarray:
         out = []
@@ -335,10 +355,11 @@ class TimeFit(NamedTuple):
     zeros: np.ndarray
     pole_sigma: np.ndarray  # 1-sigma of (Re, Im) as a complex number, rad/s
     zero_sigma: np.ndarray
-    offset_m: float
-    y_sim: np.ndarray  # model output over the record, including the offset (m)
+    offset_m: float  # encoder offset of the (first) segment, m
+    y_sim: np.ndarray  # model output over the record (segments concatenated), with offsets, m
     residual_rms_m: float
     nfev: int
+    offsets_m: tuple[float, ...] = ()  # one per segment
 
 
 def _roots_matched(c: np.ndarray, ref: np.ndarray) -> np.ndarray:
@@ -351,8 +372,8 @@ def _roots_matched(c: np.ndarray, ref: np.ndarray) -> np.ndarray:
     return out
 
 
-def refine_time_domain(num: Sequence[float], den: Sequence[float], u: np.ndarray,
-                       y: np.ndarray, rate_hz: float, initial_state: str = "rest",
+def refine_time_domain(num: Sequence[float], den: Sequence[float], u: Signal, y: Signal,
+                       rate_hz: float, initial_state: str = "rest",
                        w_ref: float | None = None, max_nfev: int = 400) -> TimeFit:
     """Output-error refinement: min ||y - y_sim|| over a stable model, y_sim the exact ZOH
     response to the measured input u (V) from the record's start, plus an output offset (m).
@@ -363,13 +384,14 @@ def refine_time_domain(num: Sequence[float], den: Sequence[float], u: np.ndarray
     are eliminated (variable projection), so the search runs over the n_poles log-coefficients
     only. initial_state 'rest' (the experiment starts at rest, zero state: the known initial
     condition that makes the slow poles' transient exact) or 'free' (the initial modal state is
-    also estimated, for records that do not start at rest). Uncertainties: 1-sigma from the
-    Jacobian, cov = s^2 (J'J)^-1, propagated to poles and zeros by finite differences.
+    also estimated, for records that do not start at rest). u and y may also be sequences of
+    segments (separate experiments, each from its own start, each with its own offset).
+    Uncertainties: 1-sigma from the Jacobian, cov = s^2 (J'J)^-1, propagated to poles and
+    zeros by finite differences.
     """
-    u = np.asarray(u, float).ravel()
-    y = np.asarray(y, float).ravel()
-    if len(u) != len(y):
-        raise ValueError(f"input and output lengths differ: {len(u)} and {len(y)} ticks")
+    segs = _segments(u, y)
+    u = np.concatenate([a for a, _ in segs])
+    y = np.concatenate([b for _, b in segs])
     if initial_state not in ("rest", "free"):
         raise ValueError(f"initial_state must be 'rest' or 'free', got {initial_state!r}")
     num = np.trim_zeros(np.asarray(num, float), "f")
@@ -387,9 +409,21 @@ def refine_time_domain(num: Sequence[float], den: Sequence[float], u: np.ndarray
     ys = float(np.std(y)) or 1.0
     n_num = n_zeros + 1
 
+    n_seg = len(segs)
+    edges = np.cumsum([0] + [len(a) for a, _ in segs])
+
     def design(theta: np.ndarray) -> np.ndarray:
-        phi = _basis(u, par.poles(theta), n_zeros, w_ref, dt, free)
-        return np.column_stack([phi, np.ones(len(u))])
+        # [shared numerator columns | per-segment initial-state columns | per-segment offsets]
+        poles = par.poles(theta)
+        parts = [_basis(a, poles, n_zeros, w_ref, dt, free) for a, _ in segs]
+        n_free = parts[0].shape[1] - n_num
+        phi = np.zeros((len(u), n_num + n_seg * (n_free + 1)))
+        for i, part in enumerate(parts):
+            rows = slice(edges[i], edges[i + 1])
+            phi[rows, :n_num] = part[:, :n_num]
+            phi[rows, n_num + i * n_free:n_num + (i + 1) * n_free] = part[:, n_num:]
+            phi[rows, phi.shape[1] - n_seg + i] = 1.0
+        return phi
 
     def solve(phi: np.ndarray) -> np.ndarray:
         sc = np.linalg.norm(phi, axis=0)
@@ -447,28 +481,36 @@ def refine_time_domain(num: Sequence[float], den: Sequence[float], u: np.ndarray
     sig = np.sqrt(np.maximum(np.diag(vcov), 0.0))
     m = len(base) // 2
     sig_c = sig[:m] + 1j * sig[m:]
+    offsets = tuple(float(v) for v in beta[len(beta) - n_seg:])
     return TimeFit(b_desc, den_s, poles, zeros, sig_c[:n_poles], sig_c[n_poles:],
-                   float(beta[-1]), phi @ beta, float(np.sqrt(np.mean(r * r))), sol.nfev)
+                   offsets[0], phi @ beta, float(np.sqrt(np.mean(r * r))), sol.nfev, offsets)
 
 
 # -- the whole procedure -----------------------------------------------------------------
 
 @dataclass(frozen=True)
 class Record:
-    """One periodic experiment: plant input u (V) and encoder output y (m) per tick."""
+    """One periodic experiment: plant input u (V) and encoder output y (m) per tick.
 
-    u: np.ndarray
-    y: np.ndarray
+    u and y may be sequences of segments: repeated runs of the same experiment, each starting
+    from rest (do not splice runs into one array: the simulation from rest would not match).
+    Each segment drops its own transient periods; `repetitions` periods are averaged per
+    segment (None: every whole period after the transient).
+    """
+
+    u: Signal
+    y: Signal
     period_ticks: int
-    repetitions: int
+    repetitions: int | None
     transient_periods: int
     harmonics: tuple[int, ...]
 
     @classmethod
-    def from_multisine(cls, ms: Multisine, u: np.ndarray, y: np.ndarray) -> Record:
-        """Record of an experiment run with a mill_plant.excitation.Multisine."""
-        return cls(np.asarray(u, float), np.asarray(y, float), ms.period_ticks,
-                   ms.repetitions, ms.transient_periods, tuple(ms.harmonics))
+    def from_multisine(cls, ms: Multisine, u: Signal, y: Signal) -> Record:
+        """Record of an experiment (or of repeated runs) with a mill_plant.excitation
+        Multisine."""
+        return cls(u, y, ms.period_ticks, ms.repetitions, ms.transient_periods,
+                   tuple(ms.harmonics))
 
 
 @dataclass(frozen=True)
@@ -528,58 +570,76 @@ class IdentResult:
         return bool(lo / 3.0 < abs(p) < 3.0 * hi)
 
 
-def _frf_of(rec: Record) -> tuple[PeriodicAverage, LineFrf]:
-    avg = periodic_average(rec.u, rec.y, rec.period_ticks, rec.repetitions,
-                           rec.transient_periods)
+def _average(segs: list[tuple[np.ndarray, np.ndarray]], rec: Record) -> PeriodicAverage:
+    """Periods of all segments (each without its transient) averaged together."""
+    parts = [periodic_average(a, b, rec.period_ticks, rec.repetitions, rec.transient_periods)
+             for a, b in segs]
+    if len(parts) == 1:
+        return parts[0]
+    up = np.vstack([q.u_periods for q in parts])
+    yp = np.vstack([q.y_periods for q in parts])
+    r = len(up)
+    return PeriodicAverage(up.mean(0), yp.mean(0), up.std(0, ddof=1) / np.sqrt(r),
+                           yp.std(0, ddof=1) / np.sqrt(r), up, yp)
+
+
+def _frf_of(segs: list[tuple[np.ndarray, np.ndarray]],
+            rec: Record) -> tuple[PeriodicAverage, LineFrf]:
+    avg = _average(segs, rec)
     return avg, frf_at_lines(avg.u_avg, avg.y_avg, rec.harmonics, avg.u_periods,
                              avg.y_periods)
 
 
-def _period_mean(x: np.ndarray, rec: Record) -> np.ndarray:
-    p, t0 = rec.period_ticks, rec.transient_periods
-    return x[t0 * p:(t0 + rec.repetitions) * p].reshape(rec.repetitions, p).mean(0)
+def _split(x: np.ndarray, segs: list[tuple[np.ndarray, np.ndarray]]) -> list[np.ndarray]:
+    return np.split(x, np.cumsum([len(a) for a, _ in segs])[:-1])
 
 
-def identify(u: np.ndarray, y: np.ndarray, rate_hz: float, period_ticks: int,
-             repetitions: int, transient_periods: int, harmonics: Sequence[int],
+def identify(u: Signal, y: Signal, rate_hz: float, period_ticks: int,
+             repetitions: int | None, transient_periods: int, harmonics: Sequence[int],
              n_poles: int, n_zeros: int,
-             verify: Record | tuple[np.ndarray, np.ndarray] | None = None,
+             verify: Record | tuple[Signal, Signal] | None = None,
              initial_state: str = "rest") -> IdentResult:
     """Identify num/den (m/V) from a periodic record (u in V, y in m, from rest at tick 0).
 
+    u and y may be sequences of segments (repeated runs, each from rest; see Record).
     `verify`: a Record with the same frequencies (or (u, y) with the identification record's
     period, repetitions and harmonics); its fits use the identified model with only the
-    encoder offset re-estimated.
+    encoder offset (per segment) re-estimated.
     """
-    rec = Record(np.asarray(u, float).ravel(), np.asarray(y, float).ravel(), int(period_ticks),
-                 int(repetitions), int(transient_periods), tuple(int(h) for h in harmonics))
+    rec = Record(u, y, int(period_ticks), None if repetitions is None else int(repetitions),
+                 int(transient_periods), tuple(int(h) for h in harmonics))
+    segs = _segments(rec.u, rec.y)
     _check_order(n_poles, n_zeros, len(rec.harmonics))
-    avg, frf = _frf_of(rec)
+    avg, frf = _frf_of(segs, rec)
     dt = 1.0 / rate_hz
     w = 2.0 * np.pi * np.asarray(rec.harmonics, float) * rate_hz / rec.period_ticks
     # The sampled FRF of a ZOH-driven strictly proper plant is about G(jw) e^{-jwT/2}.
     num0, den0 = fit_tf_frequency(w, frf.g * np.exp(0.5j * w * dt), n_poles, n_zeros)
-    tf = refine_time_domain(num0, den0, rec.u, rec.y, rate_hz, initial_state=initial_state,
-                            w_ref=float(np.sqrt(w.min() * w.max())))
+    tf = refine_time_domain(num0, den0, [a for a, _ in segs], [b for _, b in segs], rate_hz,
+                            initial_state=initial_state, w_ref=float(np.sqrt(w.min() * w.max())))
     model = modal_from_tf(tf.num, tf.den)
     g_model = model.discretize(dt, "zoh").freqresp(w)
     t = np.arange(rec.period_ticks) * dt
-    y_id_sim = _period_mean(tf.y_sim, rec)
+    y_id_sim = _average([(a, ys) for (a, _), ys in zip(segs, _split(tf.y_sim, segs))],
+                        rec).y_avg
 
     fit_val = fit_val_f = None
     g_val = y_val_meas = y_val_sim = None
     if verify is not None:
         vrec = verify if isinstance(verify, Record) else Record(
-            np.asarray(verify[0], float).ravel(), np.asarray(verify[1], float).ravel(),
-            rec.period_ticks, rec.repetitions, rec.transient_periods, rec.harmonics)
+            verify[0], verify[1], rec.period_ticks, rec.repetitions, rec.transient_periods,
+            rec.harmonics)
         if tuple(vrec.harmonics) != rec.harmonics or vrec.period_ticks != rec.period_ticks:
             raise ValueError("the verification record must excite the same lines")
-        vavg, vfrf = _frf_of(vrec)
-        ys = simulate_zoh(tf.num, tf.den, vrec.u, rate_hz)
-        ys = ys + float(np.mean(vrec.y - ys))  # only the encoder offset is re-estimated
+        vsegs = _segments(vrec.u, vrec.y)
+        vavg, vfrf = _frf_of(vsegs, vrec)
+        sims = []
+        for a, b in vsegs:
+            ys = simulate_zoh(tf.num, tf.den, a, rate_hz)
+            sims.append((a, ys + float(np.mean(b - ys))))  # only the offset is re-estimated
         g_val = vfrf.g
         y_val_meas = vavg.y_avg
-        y_val_sim = _period_mean(ys, vrec)
+        y_val_sim = _average(sims, vrec).y_avg
         fit_val = fit_percent(y_val_meas, y_val_sim)
         fit_val_f = fit_percent(g_val, g_model)
 
@@ -592,5 +652,6 @@ def identify(u: np.ndarray, y: np.ndarray, rate_hz: float, period_ticks: int,
         offset_m=tf.offset_m, w=w, g_meas=frf.g, g_var=frf.g_var, g_model=g_model,
         g_model_ct=model.freqresp(w), t=t, y_id_meas=avg.y_avg, y_id_sim=y_id_sim,
         num_freq=num0, den_freq=den0, g_val_meas=g_val, y_val_meas=y_val_meas,
-        y_val_sim=y_val_sim, extra={"nfev": tf.nfev, "residual_rms_m": tf.residual_rms_m},
+        y_val_sim=y_val_sim, extra={"nfev": tf.nfev, "residual_rms_m": tf.residual_rms_m,
+                                    "offsets_m": tf.offsets_m},
     )

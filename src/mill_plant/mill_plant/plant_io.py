@@ -135,9 +135,10 @@ class PlantIO:
         self.pub_true = mk(rn.msg_type(c.TRUE_POSITION), c.TRUE_POSITION.name, q)
         self.pub_fault = mk(rn.msg_type(c.FAULT), c.FAULT.name, rn.LATCHED_QOS)
         self.pub_scn = mk(rn.msg_type(c.SCENARIO), c.SCENARIO.name, rn.LATCHED_QOS)
-        for a in c.AXES:
-            node.create_subscription(rn.msg_type(c.COMMANDS[a]), c.COMMANDS[a].name,
-                                     lambda m, a=a: self.on_command(a, m), q)
+        self._cmd_subs = {
+            a: node.create_subscription(rn.msg_type(c.COMMANDS[a]), c.COMMANDS[a].name,
+                                        lambda m, a=a: self.on_command(a, m), q)
+            for a in c.AXES}
         node.create_subscription(rn.msg_type(c.SETPOINT), c.SETPOINT.name, self.on_setpoint, q)
         node.create_subscription(rn.msg_type(c.ESTOP), c.ESTOP.name, self.on_estop,
                                  rn.LATCHED_QOS)
@@ -184,9 +185,15 @@ class PlantIO:
 
     def _check_graph(self) -> None:
         n = self.node
-        for topic, (pubs, subs) in self._requirements().items():
+        req = self._requirements()
+        for topic, (pubs, subs) in req.items():
             if n.count_publishers(topic) < pubs or n.count_subscribers(topic) < subs:
                 return
+        # Discovered is not yet matched: the plant's own endpoints must be matched too, or the
+        # first samples go unanswered (in real time: a WATCHDOG trip at start).
+        if self.pub_js.get_subscription_count() < req[c.JOINT_STATES.name][1] or any(
+                s.get_publisher_count() < 1 for s in self._cmd_subs.values()):
+            return
         self._graph_timer.cancel()
         n.destroy_timer(self._graph_timer)
         self._graph_timer = None
