@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from mill_plant.model import load_machine_model
 
 MILLCTL = str(Path(sys.prefix) / "bin" / "millctl")

@@ -161,7 +161,7 @@ def test_path_from_spec_builds_all_types() -> None:
         (
             {"type": "spiral"},
             (
-                "path: unknown type 'spiral' (expected one of: arc, inclined_circle, line, "
+                "path: unknown type 'spiral' (expected one of: arc, hold, inclined_circle, line, "
                 "polyline, square)"
             ),
         ),

@@ -46,13 +46,25 @@ class RecorderNode(Node):
         topics = c.tick_topics(cross, simulated) + [c.SCENARIO, c.FAULT, c.ESTOP]
         self.bag = BagRecorder(out, topics)
         self.finished = False
+        self._subs = []
         for topic in topics:
             stamped = topic.name not in (c.SCENARIO.name, c.ESTOP.name)
-            self.create_subscription(
+            self._subs.append((topic, self.create_subscription(
                 rn.msg_type(topic), topic.name,
                 lambda data, name=topic.name, stamped=stamped: self.on_raw(name, data, stamped),
-                rn.RECORDER_QOS, raw=True)
+                rn.RECORDER_QOS, raw=True)))
         self.create_timer(0.2, self.bag.flush_if_due)
+        self._ready_pub = self.create_publisher(rn.msg_type(c.RECORDER_READY),
+                                                c.RECORDER_READY.name, rn.LATCHED_QOS)
+        self._required = {t.name for t in c.tick_topics(cross, simulated)} | {c.SCENARIO.name}
+        self._ready_timer = self.create_timer(0.02, self._check_ready)
+
+    def _check_ready(self) -> None:
+        """Announce readiness once every per-tick topic's subscription is matched."""
+        if all(sub.get_publisher_count() > 0 for t, sub in self._subs
+               if t.name in self._required):
+            self._ready_pub.publish(rn.MSG_TYPES["std_msgs/msg/Bool"](data=True))
+            self._ready_timer.cancel()
 
     def on_raw(self, topic: str, data: bytes, stamped: bool) -> None:
         if self.finished:
@@ -63,7 +75,7 @@ class RecorderNode(Node):
         if topic == c.JOINT_STATES.name:
             n = self.bag.counts[topic]
             if n % max(1, self.expected // 10) == 0:
-                print(f"progress {n}/{self.expected} ticks", flush=True)
+                print(f"progress {n}/{self.expected} ticks", file=sys.stderr, flush=True)
         if all(self.bag.counts[t] >= self.expected for t in self.tick_topics):
             self._finish()
         elif (self.drain_s and self._drain_until is None

@@ -42,6 +42,9 @@ TRUE_POSITION = Topic("/mill/true_position", "geometry_msgs/msg/PointStamped")
 FAULT = Topic("/mill/fault", "mill_msgs/msg/Fault", per_tick=False)
 ESTOP = Topic("/mill/estop", "std_msgs/msg/Bool", per_tick=False)
 CLOCK = Topic("/clock", "rosgraph_msgs/msg/Clock")
+# The recorder says (latched) when every one of its subscriptions is matched: the plant
+# waits for it before the first sample, so a bag never misses the start of a topic.
+RECORDER_READY = Topic("/mill/recorder/ready", "std_msgs/msg/Bool", per_tick=False)
 # The scenario itself, stored once in every bag (YAML text).
 SCENARIO = Topic("/mill/scenario", "std_msgs/msg/String", per_tick=False)
 

@@ -119,6 +119,8 @@ class PlantIO:
         self.running = False
         self.stats = RunStats()
         self._cmd: dict[str, tuple[int, float, float]] = {}  # axis -> (stamp, u, arrival)
+        self._alive: set[str] = set()  # axes with a command received since the last tick
+        self._recorder_ready = False
         self._held = (0.0, 0.0, 0.0)
         self._setpoints: dict[int, tuple[float, float, float]] = {}
         self._measured: tuple[float, float, float] | None = None
@@ -142,6 +144,8 @@ class PlantIO:
         node.create_subscription(rn.msg_type(c.SETPOINT), c.SETPOINT.name, self.on_setpoint, q)
         node.create_subscription(rn.msg_type(c.ESTOP), c.ESTOP.name, self.on_estop,
                                  rn.LATCHED_QOS)
+        node.create_subscription(rn.msg_type(c.RECORDER_READY), c.RECORDER_READY.name,
+                                 self.on_recorder_ready, rn.LATCHED_QOS)
         self._graph_timer = None
         self._rt_timer = None
         self._watch_timer = None
@@ -193,6 +197,8 @@ class PlantIO:
         # first samples go unanswered (in real time: a WATCHDOG trip at start).
         if self.pub_js.get_subscription_count() < req[c.JOINT_STATES.name][1] or any(
                 s.get_publisher_count() < 1 for s in self._cmd_subs.values()):
+            return
+        if self.cfg.expect_recorder and not self._recorder_ready:
             return
         self._graph_timer.cancel()
         n.destroy_timer(self._graph_timer)
@@ -260,6 +266,7 @@ class PlantIO:
     def on_command(self, axis: str, msg) -> None:
         t = rn.stamp_of(msg)
         self._cmd[axis] = (t, msg.effort, time.monotonic())
+        self._alive.add(axis)
         if self.cfg.realtime or not self.running or self.done:
             return
         tk = self._t(self.k)
@@ -272,6 +279,9 @@ class PlantIO:
 
     def on_setpoint(self, msg) -> None:
         self._setpoints[rn.stamp_of(msg)] = rn.xyz(msg.position)
+
+    def on_recorder_ready(self, msg) -> None:
+        self._recorder_ready = self._recorder_ready or bool(msg.data)
 
     def on_estop(self, msg) -> None:
         fault = self.safety.estop(bool(msg.data))
@@ -296,17 +306,19 @@ class PlantIO:
         if self.k > 0 or self._measured is not None:
             k = self.k
             tk = self._t(k)
-            u, arrived = [], set()
+            u = []
             for i, a in enumerate(c.AXES):
                 got = self._cmd.get(a)
                 if got is not None and got[0] == tk:
                     u.append(got[1])
-                    arrived.add(a)
                     self.stats.latencies_s.append(got[2] - self._sent_at)
                 else:
-                    u.append(self._held[i])
+                    # missed its tick: hold the newest command received (as a DAC would)
+                    u.append(got[1] if got is not None else self._held[i])
                     self.stats.misses[a] += 1
-            self._report(tk, self.safety.end_tick(k, arrived))
+            # the watchdog watches for commands that stop, not for late ones
+            self._report(tk, self.safety.end_tick(k, self._alive))
+            self._alive = set()
             self._held = (u[0], u[1], u[2])
             self._apply(k, self._held)
         self._sample()
