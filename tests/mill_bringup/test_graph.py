@@ -174,3 +174,18 @@ def test_sigint_closes_a_valid_bag_and_sigkill_is_recoverable(tmp_path, scenario
     assert (run.stamps_ns == 1_000_000_000 + 1_000_000 * np.arange(n)).all()
     again = millctl("recover", str(bag), cwd=tmp_path)
     assert again.returncode == 2 and "nothing to recover" in again.stderr
+
+
+def test_excitation_experiment_through_the_graph_equals_offline(tmp_path, domain_id):
+    exp = tmp_path / "exc.yaml"
+    exp.write_text("rate_hz: 1000\npath: {type: hold}\nduration_s: 1.5\ncontroller:\n"
+                   "  type: excitation\n  axis: y\n  signal: {kind: identification, "
+                   "f_min_hz: 1, f_max_hz: 40, lines: 6, repetitions: 2}\n")
+    for mode in ("offline", "graph"):
+        r = millctl("run", str(exp), "--mode", mode, "--out", str(tmp_path / mode),
+                    "--no-plots", "--domain-id", str(domain_id), cwd=tmp_path)
+        assert r.returncode == 0, r.stderr
+    assert compare_bags(tmp_path / "offline", tmp_path / "graph", contract_topics(False)) == []
+    run = read_run(tmp_path / "graph")
+    assert np.std(run.measured[:, 1]) > 1e-5  # the excited axis moves
+    assert np.all(run.measured[:, 0] == 0.0)  # the others hold
