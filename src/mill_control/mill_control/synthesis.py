@@ -22,8 +22,6 @@ from __future__ import annotations
 
 import math
 import multiprocessing
-import os
-import tempfile
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -33,6 +31,7 @@ import numpy as np
 import scipy.linalg
 
 from mill_common.lti import ModalSystem, modal_from_ss, modal_from_tf
+from mill_common.resources import write_text_atomic
 
 __all__ = [
     "SynthesisError",
@@ -373,19 +372,7 @@ def write_controller_file(results: Mapping[str, SynthesisResult], path: str | Pa
             "    c: [" + ", ".join(_fmt(v) for v in c[0]) + "]",
             f"    d: {_fmt(d[0, 0])}",
         ]
-    text = "\n".join(lines) + "\n"
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+    return write_text_atomic(path, "\n".join(lines) + "\n")
 
 
 def _yaml_str(s: str) -> str:

@@ -12,7 +12,7 @@ from pathlib import Path
 from mill_common.config import UNITS, ConfigError, Section, load_yaml
 from mill_common.contract import AXES
 from mill_common.lti import ModalSystem, modal_from_tf
-from mill_common.resources import shipped_file
+from mill_common.resources import shipped_file, write_text_atomic
 
 __all__ = ["AxisModel", "Friction", "MachineModel", "load_machine_model", "machine_model_path",
            "machine_model_text", "write_machine_model"]
@@ -151,19 +151,5 @@ def machine_model_text(model: MachineModel, description: str,
 def write_machine_model(model: MachineModel, path: str | Path, description: str,
                         comments: dict[str, list[str]] | None = None) -> Path:
     """Write atomically (temp file + rename); the result loads back with load_machine_model."""
-    import os
-    import tempfile
-
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(machine_model_text(model, description, comments))
-        load_machine_model(tmp)  # refuse to leave a file that does not load
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+    return write_text_atomic(path, machine_model_text(model, description, comments),
+                             check=load_machine_model)
