@@ -21,7 +21,7 @@ from typing import Any
 
 import rclpy
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import Point, PointStamped, Vector3, Vector3Stamped
+from geometry_msgs.msg import PointStamped, Vector3Stamped
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -36,6 +36,8 @@ __all__ = [
     "TICK_QOS", "LATCHED_QOS", "RECORDER_QOS", "ParameterError", "Params", "stamp_of",
     "header", "joint_state", "setpoint", "command", "contour", "vector3_stamped",
     "point_stamped", "fault", "clock", "string", "run_nodes", "main_for", "xyz",
+    "JointStateOut", "SetpointOut", "CommandOut", "ContourOut", "Vector3StampedOut",
+    "PointStampedOut", "ClockOut",
 ]
 
 TICK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
@@ -78,40 +80,35 @@ def header(t_ns: int) -> Header:
     return Header(stamp=_time(t_ns), frame_id=c.FRAME_ID)
 
 
-def _v3(v: Sequence[float]) -> Vector3:
-    return Vector3(x=v[0], y=v[1], z=v[2])
-
-
 def xyz(v: Any) -> tuple[float, float, float]:
     return (v.x, v.y, v.z)
 
 
 def joint_state(t_ns: int, position: Sequence[float]) -> JointState:
-    return JointState(header=header(t_ns), name=list(c.AXES), position=list(position))
+    """A fresh message (nodes publishing every tick use the *Out fillers below)."""
+    return JointStateOut()(t_ns, position)
 
 
 def setpoint(t_ns: int, pos: Sequence[float], vel: Sequence[float], acc: Sequence[float],
              tangent: Sequence[float]) -> Setpoint:
-    return Setpoint(header=header(t_ns), position=Point(x=pos[0], y=pos[1], z=pos[2]),
-                    velocity=_v3(vel), acceleration=_v3(acc), tangent=_v3(tangent))
+    return SetpointOut()(t_ns, pos, vel, acc, tangent)
 
 
 def command(t_ns: int, effort: float, saturated: bool) -> AxisCommand:
-    return AxisCommand(header=header(t_ns), effort=effort, saturated=saturated)
+    return CommandOut()(t_ns, effort, saturated)
 
 
 def contour(t_ns: int, tracking: Sequence[float], contour_error: Sequence[float],
             magnitude: float) -> ContourError:
-    return ContourError(header=header(t_ns), tracking_error=_v3(tracking),
-                        contour_error=_v3(contour_error), magnitude=magnitude)
+    return ContourOut()(t_ns, tracking, contour_error, magnitude)
 
 
 def vector3_stamped(t_ns: int, v: Sequence[float]) -> Vector3Stamped:
-    return Vector3Stamped(header=header(t_ns), vector=_v3(v))
+    return Vector3StampedOut()(t_ns, v)
 
 
 def point_stamped(t_ns: int, p: Sequence[float]) -> PointStamped:
-    return PointStamped(header=header(t_ns), point=Point(x=p[0], y=p[1], z=p[2]))
+    return PointStampedOut()(t_ns, p)
 
 
 def fault(t_ns: int, axis: str, code: str, detail: str) -> Fault:
@@ -119,11 +116,109 @@ def fault(t_ns: int, axis: str, code: str, detail: str) -> Fault:
 
 
 def clock(t_ns: int) -> Clock:
-    return Clock(clock=_time(t_ns))
+    return ClockOut()(t_ns)
 
 
 def string(text: str) -> String:
     return String(data=text)
+
+
+# -- reusable outgoing messages -------------------------------------------------------------
+# Building a generated rclpy message costs about 10 us (its __init__ builds every default
+# sub-message); filling one in place about 1 us. A node keeps one filler per publisher and
+# publishes the returned message at once (rclpy serializes it during publish()).
+def _fill_time(t: Time, t_ns: int) -> None:
+    t.sec, t.nanosec = c.split_stamp(t_ns)
+
+
+def _fill_v3(v: Any, xyz_: Sequence[float]) -> None:
+    v.x, v.y, v.z = xyz_[0], xyz_[1], xyz_[2]
+
+
+class _Out:
+    def __init__(self, msg: Any) -> None:
+        self.msg = msg
+        msg.header.frame_id = c.FRAME_ID
+        self._stamp = msg.header.stamp
+
+
+class JointStateOut(_Out):
+    def __init__(self) -> None:
+        super().__init__(JointState(name=list(c.AXES)))
+
+    def __call__(self, t_ns: int, position: Sequence[float]) -> JointState:
+        _fill_time(self._stamp, t_ns)
+        self.msg.position = list(position)
+        return self.msg
+
+
+class SetpointOut(_Out):
+    def __init__(self) -> None:
+        super().__init__(Setpoint())
+
+    def __call__(self, t_ns: int, pos: Sequence[float], vel: Sequence[float],
+                 acc: Sequence[float], tangent: Sequence[float]) -> Setpoint:
+        m = self.msg
+        _fill_time(self._stamp, t_ns)
+        _fill_v3(m.position, pos)
+        _fill_v3(m.velocity, vel)
+        _fill_v3(m.acceleration, acc)
+        _fill_v3(m.tangent, tangent)
+        return m
+
+
+class CommandOut(_Out):
+    def __init__(self) -> None:
+        super().__init__(AxisCommand())
+
+    def __call__(self, t_ns: int, effort: float, saturated: bool) -> AxisCommand:
+        _fill_time(self._stamp, t_ns)
+        self.msg.effort = effort
+        self.msg.saturated = saturated
+        return self.msg
+
+
+class ContourOut(_Out):
+    def __init__(self) -> None:
+        super().__init__(ContourError())
+
+    def __call__(self, t_ns: int, tracking: Sequence[float], contour_error: Sequence[float],
+                 magnitude: float) -> ContourError:
+        m = self.msg
+        _fill_time(self._stamp, t_ns)
+        _fill_v3(m.tracking_error, tracking)
+        _fill_v3(m.contour_error, contour_error)
+        m.magnitude = magnitude
+        return m
+
+
+class Vector3StampedOut(_Out):
+    def __init__(self) -> None:
+        super().__init__(Vector3Stamped())
+
+    def __call__(self, t_ns: int, v: Sequence[float]) -> Vector3Stamped:
+        _fill_time(self._stamp, t_ns)
+        _fill_v3(self.msg.vector, v)
+        return self.msg
+
+
+class PointStampedOut(_Out):
+    def __init__(self) -> None:
+        super().__init__(PointStamped())
+
+    def __call__(self, t_ns: int, p: Sequence[float]) -> PointStamped:
+        _fill_time(self._stamp, t_ns)
+        _fill_v3(self.msg.point, p)
+        return self.msg
+
+
+class ClockOut:
+    def __init__(self) -> None:
+        self.msg = Clock()
+
+    def __call__(self, t_ns: int) -> Clock:
+        _fill_time(self.msg.clock, t_ns)
+        return self.msg
 
 
 # -- parameters ----------------------------------------------------------------------------

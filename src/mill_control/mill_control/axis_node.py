@@ -39,6 +39,7 @@ class AxisControllerNode(Node):
             self.law = Excited(self.law, multisine_from_yaml(excitation).table())
         names = ["y", "r"] + (["c"] if self.cross_coupled else [])
         self.join = TickJoin(names)
+        self._out = rn.CommandOut()
         self.pub = self.create_publisher(rn.msg_type(c.COMMANDS[self.axis]),
                                          c.COMMANDS[self.axis].name, rn.TICK_QOS)
         i = self.index
@@ -61,7 +62,7 @@ class AxisControllerNode(Node):
         if got is None:
             return
         u, sat = self.law.step(got["r"] - got["y"], got.get("c", 0.0))
-        self.pub.publish(rn.command(t, u, sat))
+        self.pub.publish(self._out(t, u, sat))
 
 
 class HinfAxisNode(AxisControllerNode):

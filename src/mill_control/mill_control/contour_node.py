@@ -33,6 +33,7 @@ class ContourErrorNode(Node):
         limit = p.number("command_limit_v", 10.0, "CC output limit (V)", positive=True)
         self.cc = CrossCoupling(gains, rate, limit) if self.cross_coupled else None
         self.join = TickJoin(("y", "r"))
+        self._out, self._cc_out = rn.ContourOut(), rn.Vector3StampedOut()
         self.pub = self.create_publisher(rn.msg_type(c.CONTOUR_ERROR), c.CONTOUR_ERROR.name,
                                          rn.TICK_QOS)
         self.cc_pub = (self.create_publisher(rn.msg_type(c.CC_CORRECTION),
@@ -53,8 +54,8 @@ class ContourErrorNode(Node):
         pos, tan = got["r"]
         ce = contour_error(pos, got["y"], tan)
         if self.cc is not None:
-            self.cc_pub.publish(rn.vector3_stamped(t, self.cc.step(ce.contour)))
-        self.pub.publish(rn.contour(t, ce.tracking, ce.contour, ce.magnitude))
+            self.cc_pub.publish(self._cc_out(t, self.cc.step(ce.contour)))
+        self.pub.publish(self._out(t, ce.tracking, ce.contour, ce.magnitude))
 
 
 def main() -> int:

@@ -121,6 +121,8 @@ class PlantIO:
         self._cmd: dict[str, tuple[int, float, float]] = {}  # axis -> (stamp, u, arrival)
         self._alive: set[str] = set()  # axes with a command received since the last tick
         self._recorder_ready = False
+        self._clock_out, self._js_out = rn.ClockOut(), rn.JointStateOut()
+        self._dist_out, self._true_out = rn.Vector3StampedOut(), rn.PointStampedOut()
         self._held = (0.0, 0.0, 0.0)
         self._setpoints: dict[int, tuple[float, float, float]] = {}
         self._measured: tuple[float, float, float] | None = None
@@ -224,14 +226,14 @@ class PlantIO:
         t = self._t(k)
         y = self.backend.read_encoders(k)
         self._measured = y
-        self.pub_clock.publish(rn.clock(t))
+        self.pub_clock.publish(self._clock_out(t))
         truth = self.backend.ground_truth(k)
         if truth is not None:
             true, dist = truth
-            self.pub_dist.publish(rn.vector3_stamped(t, dist))
-            self.pub_true.publish(rn.point_stamped(t, true))
+            self.pub_dist.publish(self._dist_out(t, dist))
+            self.pub_true.publish(self._true_out(t, true))
         self._sent_at = time.monotonic()
-        self.pub_js.publish(rn.joint_state(t, y))
+        self.pub_js.publish(self._js_out(t, y))
         self.stats.ticks += 1
 
     def _apply(self, k: int, commands: tuple[float, float, float]) -> None:

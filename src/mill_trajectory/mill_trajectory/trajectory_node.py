@@ -45,6 +45,7 @@ class TrajectoryNode(Node):
         self.period_ns = c.period_ns(self.rate_hz)
         self._held: tuple | None = None
         self._last: tuple | None = None
+        self._out = rn.SetpointOut()
         self.pub = self.create_publisher(rn.msg_type(c.SETPOINT), c.SETPOINT.name, rn.TICK_QOS)
         self.create_subscription(rn.msg_type(c.JOINT_STATES), c.JOINT_STATES.name,
                                  self.on_measurement, rn.TICK_QOS)
@@ -57,7 +58,7 @@ class TrajectoryNode(Node):
         k = (t - self.t0_ns) // self.period_ns
         sp = self._held if self._held is not None else self.table.setpoint(max(k, 0))
         self._last = sp
-        self.pub.publish(rn.setpoint(t, *sp))
+        self.pub.publish(self._out(t, *sp))
 
     def on_fault(self, msg) -> None:
         if self._held is None:
