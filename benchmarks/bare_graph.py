@@ -38,9 +38,10 @@ from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool
 
 from mill_common import contract as c
-from mill_common.rosnode import RECORDER_QOS, TICK_QOS
+from mill_common.rosnode import LATCHED_QOS, RECORDER_QOS, TICK_QOS
 from mill_msgs.msg import AxisCommand, ContourError, Setpoint
 
 ROLES = ("plant", "trajectory", "contour", "axis_x", "axis_y", "axis_z", "counter")
@@ -80,7 +81,12 @@ class Plant(Node):
                                      lambda m, a=a: self.on_command(a, m), TICK_QOS)
         self.create_subscription(Setpoint, c.SETPOINT.name, self.on_setpoint, TICK_QOS)
         self.last_sp = -1
+        self.counter_ready = False  # the same handshake as the project's recorder
+        self.create_subscription(Bool, c.RECORDER_READY.name, self.on_ready, LATCHED_QOS)
         self.graph_timer = self.create_timer(0.01, self.check_graph)
+
+    def on_ready(self, msg: Bool) -> None:
+        self.counter_ready = self.counter_ready or msg.data
 
     def check_graph(self) -> None:
         req = {c.JOINT_STATES.name: (1, 6), c.SETPOINT.name: (1, 6),
@@ -91,6 +97,8 @@ class Plant(Node):
         for topic, (pubs, subs) in req.items():
             if self.count_publishers(topic) < pubs or self.count_subscribers(topic) < subs:
                 return
+        if not self.counter_ready:
+            return
         self.graph_timer.cancel()
         self.destroy_timer(self.graph_timer)
         self.first_s = time.monotonic()
@@ -186,6 +194,7 @@ class Counter(Node):
         self.counts = dict.fromkeys(self.topics, 0)
         self.done = False
         self.done_s = 0.0
+        self.subs = []
         for topic in c.tick_topics(False, True):
             msgtype = {"sensor_msgs/msg/JointState": JointState,
                        "mill_msgs/msg/Setpoint": Setpoint,
@@ -193,9 +202,16 @@ class Counter(Node):
                        "mill_msgs/msg/AxisCommand": AxisCommand,
                        "geometry_msgs/msg/Vector3Stamped": Vector3Stamped,
                        "geometry_msgs/msg/PointStamped": PointStamped}[topic.msgtype]
-            self.create_subscription(msgtype, topic.name,
-                                     lambda data, name=topic.name: self.on_raw(name, data),
-                                     RECORDER_QOS, raw=True)
+            self.subs.append(self.create_subscription(
+                msgtype, topic.name, lambda data, name=topic.name: self.on_raw(name, data),
+                RECORDER_QOS, raw=True))
+        self.ready_pub = self.create_publisher(Bool, c.RECORDER_READY.name, LATCHED_QOS)
+        self.ready_timer = self.create_timer(0.02, self.check_ready)
+
+    def check_ready(self) -> None:
+        if all(s.get_publisher_count() > 0 for s in self.subs):
+            self.ready_pub.publish(Bool(data=True))
+            self.ready_timer.cancel()
 
     def on_raw(self, topic: str, data: bytes) -> None:
         self.counts[topic] += 1
