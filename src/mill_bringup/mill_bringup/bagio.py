@@ -140,14 +140,20 @@ class RunData:
     faults: list[tuple[int, str, str, str]]  # (stamp, axis, code, detail)
 
 
-def read_run(bagdir: str | Path) -> RunData:
-    """Read a run's bag written offline or by the graph recorder."""
+def read_run(bagdir: str | Path, topics: Sequence[str] | None = None) -> RunData:
+    """Read a run's bag written offline or by the graph recorder.
+
+    `topics` limits what is deserialised (the others read as NaN / None): /joint_states and
+    /mill/scenario are always read.
+    """
     bagdir = Path(bagdir)
     if not (bagdir / "metadata.yaml").is_file():
         raise FileNotFoundError(f"not a rosbag2 directory (no metadata.yaml): {bagdir}")
     per_topic: dict[str, list[tuple[int, object]]] = {}
     with AnyReader([bagdir], default_typestore=typestore()) as reader:
-        for conn, t_ns, raw in reader.messages():
+        wanted = None if topics is None else {*topics, c.JOINT_STATES.name, c.SCENARIO.name}
+        conns = [x for x in reader.connections if wanted is None or x.topic in wanted]
+        for conn, t_ns, raw in reader.messages(connections=conns):
             per_topic.setdefault(conn.topic, []).append(
                 (t_ns, reader.deserialize(raw, conn.msgtype)))
     scenario_msgs = per_topic.get(c.SCENARIO.name, [])

@@ -47,12 +47,13 @@ def _record(bag: Path, axis: str):
     from mill_bringup.bagio import read_run
     from mill_bringup.cli import UserError
     from mill_bringup.scenario import parse_scenario, scenario_name_of_text
+    from mill_common import contract as c
     from mill_control.specs import ExcitationSpec
     from mill_plant.identification import Record
 
     if not (bag / "metadata.yaml").is_file():
         raise UserError(f"not a rosbag2 directory (no metadata.yaml): {bag}")
-    run = read_run(bag)
+    run = read_run(bag, topics=[c.COMMANDS[axis].name])
     if not run.scenario_text:
         raise UserError(f"{bag}: the bag holds no scenario, so no experiment description")
     scn = parse_scenario(run.scenario_text, scenario_name_of_text(run.scenario_text, bag.name))
@@ -93,12 +94,15 @@ def _merge(records: list) -> Any:
 def identify_bags(bags: list[Path], verify: list[Path], axis: str, n_poles: int,
                   n_zeros: int):
     """IdentResult and the experiment's rate from bags (errors are one line)."""
+    from mill_bringup.cli import log
     from mill_plant.identification import identify
 
+    log(f"ident {axis}: reading {len(bags) + len(verify)} bag(s)")
     recs, scns = zip(*(_record(b, axis) for b in bags))
     rec = _merge(list(recs))
     vrec = _merge([_record(b, axis)[0] for b in verify]) if verify else None
     rate = scns[0].rate_hz
+    log(f"ident {axis}: fitting {n_poles} poles, {n_zeros} zeros to {len(rec.harmonics)} lines")
     res = identify(rec.u, rec.y, rate, rec.period_ticks, rec.repetitions,
                    rec.transient_periods, rec.harmonics, n_poles, n_zeros, verify=vrec)
     return res, scns[0]
