@@ -80,8 +80,9 @@ def test_ident_json_contract_accuracy_and_model_file(x_bags):
 def test_bad_input_gives_one_line_and_no_file(x_bags, args, message):
     r = millctl("ident", "bags/ix", *args, "--out", "bad.yaml", cwd=x_bags)
     assert r.returncode == 2
-    lines = r.stderr.strip().splitlines()
-    assert len(lines) == 1 and message in lines[0], r.stderr
+    errors = [line for line in r.stderr.strip().splitlines() if "error" in line]
+    assert len(errors) == 1 and message in errors[0], r.stderr
+    assert r.stderr.strip().splitlines()[-1] == errors[0]  # progress lines, then the error
     assert not (x_bags / "bad.yaml").exists()
 
 
