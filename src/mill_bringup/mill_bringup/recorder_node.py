@@ -42,6 +42,9 @@ class RecorderNode(Node):
         self.drain_s = p.number("drain_s", 0.0, "real time: wait this long after the last "
                                 "measurement, then finish (0 = wait for every topic)", lo=0.0)
         self.tick_topics = [t.name for t in c.tick_topics(cross, simulated)]
+        self._tick_set = frozenset(self.tick_topics)
+        self._complete = 0  # tick topics that hold expected_ticks messages
+        self._progress_every = max(1, self.expected // 10)
         self._drain_until: float | None = None
         topics = c.tick_topics(cross, simulated) + [c.SCENARIO, c.FAULT, c.ESTOP]
         self.bag = BagRecorder(out, topics)
@@ -70,16 +73,19 @@ class RecorderNode(Node):
         if self.finished:
             return
         self.bag.write(topic, stamp_of_cdr(data) if stamped else self.t0_ns, wire_form(data))
-        if not self.expected or topic not in self.tick_topics:
+        if not self.expected:
             return
-        if topic == c.JOINT_STATES.name:
-            n = self.bag.counts[topic]
-            if n % max(1, self.expected // 10) == 0:
+        n = self.bag.counts[topic]
+        if n != self.expected or topic not in self._tick_set:
+            if topic == c.JOINT_STATES.name and n % self._progress_every == 0:
                 print(f"progress {n}/{self.expected} ticks", file=sys.stderr, flush=True)
-        if all(self.bag.counts[t] >= self.expected for t in self.tick_topics):
+            return
+        # this topic has just reached the expected count (checked once per topic, not per
+        # message: this callback runs ten times per tick)
+        self._complete += 1
+        if self._complete == len(self._tick_set):
             self._finish()
-        elif (self.drain_s and self._drain_until is None
-              and self.bag.counts[c.JOINT_STATES.name] >= self.expected):
+        elif self.drain_s and topic == c.JOINT_STATES.name:
             self._drain_until = time.monotonic() + self.drain_s
             self.create_timer(0.05, self._check_drain)
 
