@@ -303,7 +303,17 @@ def run_composed(nodes: list[NodeSpec], timeout_s: float, domain_id: int | None 
             return True
         return bool(made) and getattr(made[0], "finished", False)
 
-    status = rn.run_nodes([factory(n) for n in nodes] + list(extra), until=until, args=[])
+    # Fast DDS prints some diagnostics to stdout (e.g. a stale shared-memory port); stdout
+    # belongs to the CLI's results (--json), so the process's fd 1 points at stderr meanwhile.
+    sys.stdout.flush()
+    saved = os.dup(1)
+    os.dup2(2, 1)
+    try:
+        status = rn.run_nodes([factory(n) for n in nodes] + list(extra), until=until, args=[])
+    finally:
+        sys.stdout.flush()
+        os.dup2(saved, 1)
+        os.close(saved)
     if status != 0:
         raise GraphError("a node refused its parameters (see above)")
     if timed_out["flag"]:

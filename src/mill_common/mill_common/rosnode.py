@@ -316,8 +316,15 @@ def run_nodes(factories: Sequence[Callable[[], Node]], until: Callable[[], bool]
     for n in nodes:
         executor.add_node(n)
     try:
-        while not stop["flag"] and rclpy.ok() and not (until is not None and until()):
+        spins = 0
+        while not stop["flag"]:
             executor.spin_once(timeout_sec=0.05)
+            spins += 1
+            # a tick is about ten events: checking every eighth keeps the loop cheap
+            if spins % 8 == 0 and until is not None and until():
+                break
+            if spins % 256 == 0 and not rclpy.ok():
+                break
     finally:
         for n in nodes:
             closer = getattr(n, "on_shutdown", None)
