@@ -52,8 +52,17 @@ def _wait(procs: dict[str, subprocess.Popen], logs: dict[str, Path], finish: lis
     """Wait for the `finish` processes to exit 0 (and for `timing` to appear, 5 s at most);
     fail on any other exit; stop them all."""
     deadline = time.monotonic() + timeout_s
+    timing_seen = None
     try:
         while any(procs[f].poll() is None for f in finish):
+            if timing is not None and timing.is_file():
+                # the plant's figures are in: give the finishing processes 3 s to drain
+                # (a bare counter that missed a sample would otherwise never exit)
+                timing_seen = timing_seen or time.monotonic()
+                if time.monotonic() - timing_seen > 3.0:
+                    log(f"{what}: {', '.join(finish)} did not finish; using the plant's "
+                        "figures")
+                    return
             for name, p in procs.items():
                 rc = p.poll()
                 if rc is not None and (name not in finish or rc != 0):
