@@ -244,6 +244,11 @@ def _judge(report: GateReport, ax: str, fig: AxisFigures, th: GateThresholds) ->
         report.reasons.append(f"{at}: closed-loop pole radius {fig.pole_radius:.6g} >= "
                               f"{th.max_pole_radius:.10g} ({kind})")
         return  # margins of an unstable loop mean nothing
+    _judge_margins(report, at, fig, th)
+
+
+def _judge_margins(report: GateReport, at: str, fig: AxisFigures, th: GateThresholds) -> None:
+    """Refusal reasons for margins below the thresholds."""
     if abs(fig.gain_margin_db) < th.min_gain_margin_db:
         report.reasons.append(f"{at}: gain margin {fig.gain_margin_db:.2f} dB < "
                               f"{th.min_gain_margin_db:g} dB")
@@ -368,14 +373,8 @@ def check_cross_coupled(plants: Mapping[str, ModalSystem],
             f"{radius:.6g} >= {th.max_pole_radius:.10g} ({kind}) for some path direction")
     else:
         for ax in axes:
-            f = worst[ax]
-            at = f"axis {ax} (cross-coupled) at {report.rate_hz:g} Hz"
-            if abs(f.gain_margin_db) < th.min_gain_margin_db:
-                report.reasons.append(f"{at}: gain margin {f.gain_margin_db:.2f} dB < "
-                                      f"{th.min_gain_margin_db:g} dB")
-            if f.phase_margin_deg < th.min_phase_margin_deg:
-                report.reasons.append(f"{at}: phase margin {f.phase_margin_deg:.1f} deg < "
-                                      f"{th.min_phase_margin_deg:g} deg")
+            _judge_margins(report, f"axis {ax} (cross-coupled) at {report.rate_hz:g} Hz",
+                           worst[ax], th)
     for ax in axes:
         report.warnings += _mode_warnings(axis_controllers[ax].poles(), dt, th,
                                           f"axis {ax} controller")
