@@ -108,12 +108,10 @@ def identify_bags(bags: list[Path], verify: list[Path], axis: str, n_poles: int,
     return res, scns[0]
 
 
-def _pairs(v) -> list[list[float]]:
-    return [[float(np.real(x)), float(np.imag(x))] for x in v]
-
-
 def ident_document(res, axis: str) -> dict[str, Any]:
     """The JSON keys of `millctl ident --json` (num/den in um/V, roots in rad/s)."""
+    from mill_bringup.report import root_pairs as _pairs
+
     lo, hi = res.band_rad_s
     return {
         "axis": axis,

@@ -92,6 +92,11 @@ def plot_run(run: RunData, metrics: dict[str, Any], out_png: Path) -> Path:
     return out_png
 
 
+def root_pairs(roots: Any) -> list[list[float]]:
+    """Complex roots as [real, imag] pairs (JSON has no complex numbers)."""
+    return [[float(np.real(x)), float(np.imag(x))] for x in roots]
+
+
 def finite_or_none(obj: Any) -> Any:
     """JSON has no NaN: replace non-finite floats by None, recursively."""
     if isinstance(obj, float):

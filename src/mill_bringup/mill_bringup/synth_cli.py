@@ -92,11 +92,9 @@ def cmd_synth(args: argparse.Namespace) -> int:
     return 0
 
 
-def _pairs(v) -> list[list[float]]:
-    return [[float(x.real), float(x.imag)] for x in v]
-
-
 def _result_doc(r, fig) -> dict[str, Any]:
+    from mill_bringup.report import root_pairs as _pairs
+
     return {
         "gamma_opt": r.gamma_opt, "gamma": r.gamma, "achieved_norm": r.achieved_norm,
         "order": r.controller.order, "elapsed_s": r.elapsed_s,

@@ -27,7 +27,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Header, String
+from std_msgs.msg import Bool, Header, String
 
 from mill_common import contract as c
 from mill_msgs.msg import AxisCommand, ContourError, Fault, Setpoint
@@ -55,7 +55,7 @@ MSG_TYPES: dict[str, type] = {
     "mill_msgs/msg/ContourError": ContourError, "mill_msgs/msg/Fault": Fault,
     "sensor_msgs/msg/JointState": JointState, "geometry_msgs/msg/Vector3Stamped": Vector3Stamped,
     "geometry_msgs/msg/PointStamped": PointStamped, "std_msgs/msg/String": String,
-    "std_msgs/msg/Bool": __import__("std_msgs.msg", fromlist=["Bool"]).Bool,
+    "std_msgs/msg/Bool": Bool,
     "rosgraph_msgs/msg/Clock": Clock,
 }
 

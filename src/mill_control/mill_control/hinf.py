@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from mill_common.config import ConfigError, Section, load_yaml
+from mill_common.contract import AXES
 from mill_common.lti import ModalSystem, modal_from_ss, modal_from_tf, modal_from_zpk
 from mill_common.resources import shipped_file
 
@@ -39,7 +40,6 @@ __all__ = [
 
 # error unit -> factor from "V per unit" to "V per metre"
 INPUT_UNITS: dict[str, float] = {"m": 1.0, "mm": 1e3, "um": 1e6}
-AXES = ("x", "y", "z")
 
 
 # --------------------------------------------------------------------------------------
