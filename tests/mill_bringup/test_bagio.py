@@ -7,7 +7,7 @@ import yaml
 from mcap.reader import make_reader
 from rosbags.highlevel import AnyReader
 
-from mill_bringup.bagio import read_run
+from mill_bringup.bagio import compare_bags, raw_messages, read_run
 from mill_bringup.offline import simulate, write_bag
 from mill_bringup.scenario import parse_scenario
 from mill_common import contract as c
@@ -60,3 +60,18 @@ def test_bag_metadata_and_independent_reader(tmp_path):
         conns = [x for x in r.connections if x.topic == c.CC_CORRECTION.name]
         msgs = [r.deserialize(raw, conn.msgtype) for conn, _, raw in r.messages(conns)]
         assert len(msgs) == 200 and msgs[0].header.frame_id == "machine"
+
+
+def test_compare_bags_fails_on_a_contract_topic_absent_from_both(tmp_path):
+    scn = parse_scenario(short_scenario(HINF, "duration_s: 0.05\n"), "a")
+    log = simulate(scn)
+    write_bag(tmp_path / "a", log)
+    write_bag(tmp_path / "b", log)
+    topics = [t.name for t in c.tick_topics(False)] + [c.SCENARIO.name]
+    assert compare_bags(tmp_path / "a", tmp_path / "b", topics) == []
+    # an H-inf run records no cross-coupling correction: asked for, that is a difference
+    assert compare_bags(tmp_path / "a", tmp_path / "b", [*topics, c.CC_CORRECTION.name]) == [
+        "/mill/cc_correction: absent from the first and the second bag"]
+    # a recorded topic without messages (no fault) is present and equal in both
+    assert raw_messages(tmp_path / "a")[c.FAULT.name] == []
+    assert compare_bags(tmp_path / "a", tmp_path / "b", [c.FAULT.name]) == []

@@ -213,20 +213,33 @@ def read_run(bagdir: str | Path, topics: Sequence[str] | None = None) -> RunData
 
 
 def raw_messages(bagdir: str | Path) -> dict[str, list[tuple[int, bytes]]]:
-    """Every message of a bag as (log time ns, serialized bytes), per topic, in log order."""
+    """Every message of a bag as (log time ns, serialized bytes), per topic, in log order.
+
+    Every topic the bag has a connection for is a key, also when it holds no message."""
     out: dict[str, list[tuple[int, bytes]]] = {}
     with AnyReader([Path(bagdir)], default_typestore=typestore()) as reader:
+        for conn in reader.connections:
+            out.setdefault(conn.topic, [])
         for conn, t_ns, raw in reader.messages():
-            out.setdefault(conn.topic, []).append((t_ns, bytes(raw)))
+            out[conn.topic].append((t_ns, bytes(raw)))
     return out
 
 
 def compare_bags(a: str | Path, b: str | Path, topics: Sequence[str]) -> list[str]:
-    """Differences between two bags on `topics` (stamps and payload bytes); [] = identical."""
+    """Differences between two bags on `topics` (stamps and payload bytes); [] = identical.
+
+    A topic that a bag does not record at all (no connection) is a difference, also when
+    both bags lack it: the topics asked for are the contract, and a missing one is a fault
+    of the run, not an agreement.
+    """
     ma, mb = raw_messages(a), raw_messages(b)
     diffs = []
     for t in topics:
-        xa, xb = ma.get(t, []), mb.get(t, [])
+        missing = [name for name, m in (("first", ma), ("second", mb)) if t not in m]
+        if missing:
+            diffs.append(f"{t}: absent from the {' and the '.join(missing)} bag")
+            continue
+        xa, xb = ma[t], mb[t]
         if len(xa) != len(xb):
             diffs.append(f"{t}: {len(xa)} vs {len(xb)} messages")
             continue
