@@ -1,0 +1,492 @@
+"""Batch simulation: N independent 3-axis closed loops stepped together (pure numpy).
+
+For Monte Carlo and parameter sweeps. Every sample runs the offline loop of one scenario
+(`mill_bringup.offline.simulate`: measurement with disturbance and encoder quantisation ->
+setpoint -> contour error and, cross-coupled, the CC correction -> axis commands, clamped
+-> plant, with the scenario's one tick of delay and friction if the model has them), but
+its own plant (machine model) and, optionally, its own controller spec. The arithmetic is
+the cores' own, in the same order (modal state-space steps term by term as
+`mill_common.lti.Stepper` generates them, the PID and contour laws of `mill_control`), so a
+batch of N copies of the nominal loop gives the offline loop's numbers (tested: equal to
+1e-12 relative, in practice bit for bit).
+
+Entry point::
+
+    from mill_bringup.batch import BatchLoop, perturbed_machine
+    from mill_bringup.scenario import load_scenario
+
+    scn = load_scenario("thesis_hinf")
+    machines = [perturbed_machine(scn.machine, gain={"x": g}) for g in (0.9, 1.0, 1.1)]
+    loop = BatchLoop.from_scenario(scn, machines)     # or BatchLoop.from_scenario(scn, n=100)
+    run = loop.run(keep=("measured", "effort"))      # ticks 0..n_ticks-1
+    run.metrics["rms_um"]["x"]                       # (N,) per sample, as `millctl report`
+    run.signals["effort"]                            # (N, n_ticks, 3) V
+
+`run.metrics` holds, per sample, what `mill_bringup.metrics.run_metrics` gives for a bag:
+`rms_um` and `max_um` (keys x, y, z, contour, true_contour) and `saturation_percent`
+(x, y, z), each an array of shape (N,); `run.diverged` (N,) flags samples whose command
+became NaN (an unstable plant variation: the offline loop would stop with an error). Kept
+signals (`keep=`, any of SIGNALS) are arrays (N, n_ticks, 3) (`contour_magnitude`:
+(N, n_ticks)); the setpoint and the disturbance are the same for every sample
+(`run.setpoint`, `run.disturbance`: (n_ticks, 3)).
+
+Not modelled here: the safety supervisor (following-error, travel-limit trips) of the
+machine side; a sample that would trip keeps running.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from mill_bringup.scenario import Scenario
+from mill_common.contract import AXES
+from mill_common.lti import ModalSystem
+from mill_control.excited import Excited
+from mill_control.hinf import LtiAxisController
+from mill_control.pid import PidController
+from mill_control.specs import ControllerSpec, build_axis_controller, build_cross_coupling
+from mill_plant.model import AxisModel, MachineModel
+
+__all__ = ["BatchLoop", "BatchRun", "SIGNALS", "perturbed_machine"]
+
+SIGNALS = ("true_position", "measured", "tracking", "contour", "contour_magnitude",
+           "cc_correction", "effort", "saturated")
+UM = 1e6
+_METRIC_KEYS = ("x", "y", "z", "contour", "true_contour")
+
+
+# --------------------------------------------------------------------------------------
+# plant variations
+# --------------------------------------------------------------------------------------
+def _per_axis(value: float | dict[str, float] | None) -> dict[str, float]:
+    if value is None:
+        return {a: 1.0 for a in AXES}
+    if isinstance(value, dict):
+        unknown = set(value) - set(AXES)
+        if unknown:
+            raise ValueError(f"unknown axis {sorted(unknown)} (x, y, z)")
+        return {a: float(value.get(a, 1.0)) for a in AXES}
+    return {a: float(value) for a in AXES}
+
+
+def perturbed_machine(machine: MachineModel, gain: float | dict[str, float] | None = None,
+                      speed: float | dict[str, float] | None = None) -> MachineModel:
+    """A variation of `machine`: per axis G'(s) = gain * G(s / speed).
+
+    `gain` scales the static gain (m/V), `speed` every pole and zero (a speed of 1.1 makes
+    the axis 10 % faster: each root times 1.1, the DC gain unchanged). Each is one factor for
+    all axes or a dict by axis; limits, encoders and friction stay the machine's.
+    """
+    g, s = _per_axis(gain), _per_axis(speed)
+    axes: dict[str, AxisModel] = {}
+    for a, ax in machine.axes.items():
+        if not (g[a] > 0 and s[a] > 0):
+            raise ValueError(f"axis {a}: gain and speed factors must be > 0")
+        n, d = len(ax.num) - 1, len(ax.den) - 1
+        # G(s/v): multiply num and den by v^deg(den) -> coefficient of s^i times v^(deg-i)
+        num = tuple(g[a] * c * s[a] ** (d - (n - i)) for i, c in enumerate(ax.num))
+        den = tuple(c * s[a] ** i for i, c in enumerate(ax.den))
+        axes[a] = replace(ax, num=num, den=den)
+    return replace(machine, axes=axes, source=f"{machine.source} (perturbed)")
+
+
+# --------------------------------------------------------------------------------------
+# batched linear systems in Stepper arithmetic order
+# --------------------------------------------------------------------------------------
+class LtiBank:
+    """Three SISO discrete systems per sample (x, y, z), all samples stepped at once.
+
+    State-major layout: the state is (n, S) (n the padded total order of the three axes, S
+    the samples), inputs and outputs are (3, S). Each state row and each output is a sum of
+    terms coefficient * (state or input) evaluated left to right in the order the generated
+    `Stepper` code uses (its columns in order, then the input; the output starts with D u),
+    so the bits equal a per-sample Stepper's. Zero-padded terms add exactly nothing.
+    """
+
+    def __init__(self, systems: Sequence[Sequence[ModalSystem]]) -> None:
+        s_count = len(systems)
+        mats = [[sys_.to_ss() for sys_ in row] for row in systems]
+        width = [max(m[j][0].shape[0] for m in mats) for j in range(3)]
+        off = np.concatenate([[0], np.cumsum(width)]).astype(int)
+        n = int(off[-1])
+        self.n = n
+        upd: list[list[list[tuple[float, int]]]] = []  # [sample][row] -> terms
+        out: list[list[list[tuple[float, int]]]] = []  # [sample][axis] -> terms
+        for m in mats:
+            rows: list[list[tuple[float, int]]] = [[] for _ in range(n)]
+            outs: list[list[tuple[float, int]]] = []
+            for j, (a, b, c, d) in enumerate(m):
+                o = int(off[j])
+                for i in range(a.shape[0]):
+                    rows[o + i] = ([(float(v), o + col) for col, v in enumerate(a[i]) if v != 0]
+                                   + ([(float(b[i, 0]), n + j)] if b[i, 0] != 0 else []))
+                outs.append([(float(d[0, 0]), n + j)]
+                            + [(float(v), o + col) for col, v in enumerate(c[0]) if v != 0])
+            upd.append(rows)
+            out.append(outs)
+        self._ucoef, self._usrc = _pack(upd, n)
+        self._ocoef, self._osrc = _pack(out, 3)
+        self.axis_of_row = np.repeat(np.arange(3), width)
+        self.x = np.zeros((n, s_count))
+        self._v = np.zeros((n + 3, s_count))
+
+    def output(self, u: np.ndarray) -> np.ndarray:
+        """y_k = C x_k + D u_k, (3, S)."""
+        return self._terms(self._ocoef, self._osrc, u)
+
+    def next_state(self, u: np.ndarray) -> np.ndarray:
+        """x_{k+1} = A x_k + B u_k (not stored), (n, S)."""
+        return self._terms(self._ucoef, self._usrc, u)
+
+    def update(self, u: np.ndarray) -> None:
+        self.x = self.next_state(u)
+
+    def _terms(self, coef: np.ndarray, src: np.ndarray, u: np.ndarray) -> np.ndarray:
+        v = self._v
+        v[:self.n] = self.x
+        v[self.n:] = u
+        if src.ndim == 2:  # the same structure in every sample: row gathers
+            t = coef * v[src]
+        else:
+            t = coef * np.take_along_axis(v, src.reshape(-1, src.shape[-1]), 0).reshape(
+                coef.shape)
+        acc = t[:, 0]
+        for r in range(1, t.shape[1]):
+            acc = acc + t[:, r]
+        return acc
+
+
+def _pack(terms: list[list[list[tuple[float, int]]]], rows: int
+          ) -> tuple[np.ndarray, np.ndarray]:
+    """Coefficients (rows, R, S) and sources ((rows, R) if shared, else (rows, R, S))."""
+    s_count = len(terms)
+    width = max(1, max(len(t) for per in terms for t in per))
+    coef = np.zeros((rows, width, s_count))
+    src = np.zeros((rows, width, s_count), dtype=np.intp)
+    for s, per in enumerate(terms):
+        for i, t in enumerate(per):
+            for r, (k, j) in enumerate(t):
+                coef[i, r, s] = k
+                src[i, r, s] = j
+    if np.all(src == src[:, :, :1]):
+        return coef, src[:, :, 0].copy()
+    return coef, src
+
+
+def _clip(u: np.ndarray, lim: np.ndarray) -> np.ndarray:
+    """The cores' clamp: -lim if u < -lim else (lim if u > lim else u); NaN stays NaN."""
+    return np.where(u < -lim, -lim, np.where(u > lim, lim, u))
+
+
+# --------------------------------------------------------------------------------------
+# batched control laws
+# --------------------------------------------------------------------------------------
+class PidBank:
+    """`mill_control.pid.PidController` for (3, S) channels (rows: axes or CC components)."""
+
+    def __init__(self, laws: Sequence[Sequence[PidController]]) -> None:
+        def col(attr: str) -> np.ndarray:  # (3, S) from laws[s][j]
+            return np.array([[float(getattr(p, attr)) for p in row] for row in laws]).T
+
+        self.kp, self.ki_t, self.alpha, self.kd_n = (col(a) for a in
+                                                     ("kp", "_ki_t", "_alpha", "_kd_n"))
+        self.limit = col("limit")
+        self.anti_windup = col("anti_windup").astype(bool)
+        shape = self.kp.shape
+        self.i = np.zeros(shape)
+        self.d = np.zeros(shape)
+        self.e_prev = np.zeros(shape)
+
+    def step(self, error: np.ndarray, ff: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        i_new = self.i + self.ki_t * error
+        d = self.alpha * (self.d + self.kd_n * (error - self.e_prev))
+        raw = self.kp * error + i_new + d + ff
+        lim = self.limit
+        u = _clip(raw, lim)
+        sat = u != raw
+        hold = sat & self.anti_windup & ((raw - u) * error > 0.0)
+        if hold.any():
+            i_new = np.where(hold, self.i, i_new)
+            u = np.where(hold, _clip(self.kp * error + i_new + d + ff, lim), u)
+        self.i = i_new
+        self.d = d
+        self.e_prev = error
+        return u, sat
+
+
+class LtiLawBank:
+    """`mill_control.hinf.LtiAxisController` for the three axes of S samples."""
+
+    def __init__(self, laws: Sequence[Sequence[LtiAxisController]]) -> None:
+        self.bank = LtiBank([[law.discrete for law in row] for row in laws])
+        self.limit = np.array([[law.limit_v for law in row] for row in laws]).T
+        aw = np.array([[law.anti_windup for law in row] for row in laws]).T
+        # the conditioning gain 1/D of each law; None there = hold the state while clamped
+        dinv = [[law._d_inv for law in row] for row in laws]  # noqa: SLF001
+        self.d_inv = np.array([[v if v is not None else 0.0 for v in r] for r in dinv]).T
+        self.correct = aw & np.array([[v is not None for v in r] for r in dinv]).T
+        self.hold = aw & ~self.correct
+        self._any_aw = bool(aw.any())
+
+    def step(self, error: np.ndarray, ff: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        u = self.bank.output(error) + ff
+        lim = self.limit
+        inside = (-lim <= u) & (u <= lim)
+        uc = np.where(inside, u, np.where(u > lim, lim, -lim))
+        if not self._any_aw or inside.all():
+            self.bank.update(error)
+        else:
+            clamped = ~inside
+            e_in = np.where(clamped & self.correct, error + (uc - u) * self.d_inv, error)
+            x_new = self.bank.next_state(e_in)
+            frozen = (clamped & self.hold)[self.bank.axis_of_row]
+            self.bank.x = np.where(frozen, self.bank.x, x_new)
+        return uc, ~inside
+
+
+def _law_bank(laws: list[list[object]]) -> tuple[object, np.ndarray | None]:
+    """The batched law for per-sample axis laws (one kind per batch) and, for Excited laws,
+    the excitation table (3, T)."""
+    inner = [[law.law if isinstance(law, Excited) else law for law in row] for row in laws]
+    kinds = {type(law) for row in inner for law in row}
+    exc = None
+    if any(isinstance(law, Excited) for row in laws for law in row):
+        tables = {tuple(law._x) for row in laws for law in row  # noqa: SLF001
+                  if isinstance(law, Excited)}
+        if len(tables) != 1 or not all(isinstance(law, Excited) == isinstance(laws[0][j], Excited)
+                                       for row in laws for j, law in enumerate(row)):
+            raise ValueError("batch: every sample must excite the same axis with one signal")
+        table = np.array(next(iter(tables)))
+        exc = np.zeros((3, len(table)))
+        for j, law in enumerate(laws[0]):
+            if isinstance(law, Excited):
+                exc[j] = table
+    if kinds == {PidController}:
+        return PidBank(inner), exc  # type: ignore[arg-type]
+    if kinds == {LtiAxisController}:
+        return LtiLawBank(inner), exc  # type: ignore[arg-type]
+    raise ValueError(f"batch: axis laws {sorted(k.__name__ for k in kinds)} are not vectorised "
+                     "(one of PidController, LtiAxisController, Excited per batch)")
+
+
+# --------------------------------------------------------------------------------------
+# the loop
+# --------------------------------------------------------------------------------------
+@dataclass
+class BatchRun:
+    """What a batch run gives (see the module docstring); N samples, T ticks."""
+
+    n_ticks: int
+    setpoint: np.ndarray  # (T, 3) m
+    disturbance: np.ndarray  # (T, 3) m
+    signals: dict[str, np.ndarray]  # name -> (N, T, 3) (contour_magnitude: (N, T))
+    metrics: dict[str, dict[str, np.ndarray]]  # rms_um / max_um / saturation_percent
+    diverged: np.ndarray  # (N,) bool
+    elapsed_s: float  # stepping time (s)
+
+
+class BatchLoop:
+    """N closed loops of one scenario (own machines and controller specs per sample)."""
+
+    def __init__(self, scn: Scenario, machines: Sequence[MachineModel],
+                 controllers: Sequence[ControllerSpec] | None = None) -> None:
+        if not machines:
+            raise ValueError("batch: need at least one sample")
+        specs = list(controllers) if controllers is not None else [scn.controller] * len(
+            machines)
+        if len(specs) != len(machines):
+            raise ValueError(f"batch: {len(machines)} machines but {len(specs)} controllers")
+        if len({s.cross_coupled for s in specs}) != 1:
+            raise ValueError("batch: mixes cross-coupled and plain controllers")
+        self.scenario = scn
+        self.size = len(machines)
+        rate = scn.rate_hz
+        discrete: dict[int, ModalSystem] = {}  # one discretisation per distinct axis model
+        for m in machines:
+            for ax in m.axes.values():
+                if id(ax) not in discrete:
+                    discrete[id(ax)] = ax.discrete(rate)
+        self.plant = LtiBank([[discrete[id(m.axes[a])] for a in AXES] for m in machines])
+        col = np.array  # (3, S) tables from per-sample rows
+        self.plant_limit = col([[m.axes[a].command_limit_v for a in AXES] for m in machines]).T
+        self.resolution = col([[m.axes[a].encoder_resolution_m for a in AXES]
+                               for m in machines]).T
+        fr = [[m.axes[a].friction for a in AXES] for m in machines]
+        self.friction = col([[f is not None for f in r] for r in fr]).T
+        self.f_static, self.f_coulomb, self.f_stuck = (
+            col([[getattr(f, k) if f is not None else 0.0 for f in r] for r in fr]).T
+            for k in ("static_v", "coulomb_v", "stuck_velocity_m_s"))
+        # the axis laws: the controllers the offline loop builds, read into arrays
+        limits = [[m.axes[a].command_limit_v for a in AXES] for m in machines]
+        built: dict[tuple[int, str, float], object] = {}  # shared specs are built once
+
+        def law(spec: ControllerSpec, a: str, lim: float) -> object:
+            key = (id(spec), a, lim)
+            if key not in built:
+                built[key] = build_axis_controller(spec, a, rate, lim)
+            return built[key]
+
+        laws = [[law(spec, a, lim) for a, lim in zip(AXES, lims)]
+                for spec, lims in zip(specs, limits)]
+        self.laws, self.excitation = _law_bank(laws)
+        self.cc = None
+        if specs[0].cross_coupled:
+            ccs = [build_cross_coupling(spec, rate, min(lims)) for spec, lims in zip(specs, limits)]
+            self.cc = PidBank([cc._pids for cc in ccs])  # noqa: SLF001
+
+    @classmethod
+    def from_scenario(cls, scn: Scenario, machines: Sequence[MachineModel] | None = None,
+                      n: int | None = None,
+                      controllers: Sequence[ControllerSpec] | None = None) -> BatchLoop:
+        """`machines` (one per sample), or `n` copies of the scenario's machine."""
+        if machines is None:
+            if n is None or n < 1:
+                raise ValueError("batch: give machines or n >= 1")
+            machines = [scn.machine] * n
+        elif n is not None and n != len(machines):
+            raise ValueError(f"batch: n={n} but {len(machines)} machines")
+        return cls(scn, machines, controllers)
+
+    def run(self, n_ticks: int | None = None, keep: Sequence[str] = (),
+            progress: Callable[[int, int], None] | None = None,
+            true_contour: bool = True, chunk_ticks: int = 256) -> BatchRun:
+        """Step every sample for `n_ticks` (default: the scenario's) from rest.
+
+        `true_contour=False` skips the distance of the true position to the path (NaN in
+        the metrics), which costs about as much as the stepping itself.
+        """
+        unknown = set(keep) - set(SIGNALS)
+        if unknown:
+            raise ValueError(f"batch: unknown signals {sorted(unknown)} (of {SIGNALS})")
+        scn = self.scenario
+        t_count = scn.n_ticks if n_ticks is None else int(n_ticks)
+        s_count = self.size
+        traj = scn.trajectory
+        rows = np.minimum(np.arange(t_count), traj.n_ticks - 1)
+        pos_t = traj.position[rows]
+        tan_t = traj.tangent[rows]
+        dist_t = scn.disturbance_table().array
+        dist = np.zeros((t_count, 3))
+        m = min(t_count, len(dist_t))
+        dist[:m] = dist_t[:m]
+        exc = self.excitation
+        if exc is not None:
+            exc_t = np.zeros((t_count, 3))
+            m = min(t_count, exc.shape[1])
+            exc_t[:m] = exc[:, :m].T
+        stores = {name: np.zeros((t_count, 3, s_count), dtype=bool if name == "saturated"
+                                 else float) for name in keep if name != "contour_magnitude"}
+        if "contour_magnitude" in keep:
+            stores["contour_magnitude"] = np.zeros((t_count, s_count))
+        acc = _Metrics(scn, s_count, chunk_ticks if true_contour else 0)
+        zero3 = np.zeros((3, s_count))
+        res = self.resolution
+        quantised = res > 0
+        res_div = np.where(quantised, res, 1.0)
+        held = zero3
+        y_prev = zero3
+        diverged = np.zeros(s_count, bool)
+        step_every = max(1, t_count // 20)
+        t_start = time.perf_counter()
+        for k in range(t_count):
+            true = self.plant.output(zero3)
+            yd = true + dist[k][:, None]
+            y = np.where(quantised, np.floor(yd / res_div + 0.5) * res, yd)
+            pos = pos_t[k][:, None]
+            tan = tan_t[k]
+            e = pos - y
+            along = e[0] * tan[0] + e[1] * tan[1] + e[2] * tan[2]
+            ce = e - along * tan[:, None]
+            mag = np.sqrt(ce[0] * ce[0] + ce[1] * ce[1] + ce[2] * ce[2])
+            ff = self.cc.step(ce, zero3)[0] if self.cc is not None else zero3
+            if exc is not None:
+                ff = ff + exc_t[k][:, None]
+            u, sat = self.laws.step(e, ff)
+            diverged |= np.isnan(u).any(axis=0)
+            applied = u
+            if scn.delay_ticks:
+                applied, held = held, u
+            ua = _clip(applied, self.plant_limit)
+            if self.friction.any():
+                ua, y_prev = self._friction(ua, true, y_prev)
+            self.plant.update(ua)
+            acc.add(k, e, mag, sat, true)
+            for name, arr in stores.items():
+                arr[k] = {"true_position": true, "measured": y, "tracking": e, "contour": ce,
+                          "contour_magnitude": mag, "cc_correction": ff if self.cc else zero3,
+                          "effort": u, "saturated": sat}[name]
+            if progress is not None and k % step_every == 0:
+                progress(k, t_count)
+        elapsed = time.perf_counter() - t_start
+        if progress is not None:
+            progress(t_count, t_count)
+        signals = {name: (arr.transpose(1, 0) if arr.ndim == 2 else arr.transpose(2, 0, 1))
+                   for name, arr in stores.items()}
+        return BatchRun(t_count, pos_t, dist, signals, acc.result(t_count), diverged, elapsed)
+
+    def _friction(self, u: np.ndarray, y: np.ndarray, y_prev: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray]:
+        """`mill_plant.sim.AxisPlant._with_friction` on the axes that have friction."""
+        v = (y - y_prev) * self.scenario.rate_hz
+        stuck = np.abs(v) < self.f_stuck
+        moving = u - np.copysign(self.f_coulomb, v)
+        breaking = np.where(np.abs(u) <= self.f_static, 0.0, u - np.copysign(self.f_coulomb, u))
+        out = np.where(stuck, breaking, moving)
+        on = self.friction
+        return np.where(on, out, u), np.where(on, y, y_prev)
+
+
+class _Metrics:
+    """Running RMS / max / saturation per sample; the true contour error in chunks."""
+
+    def __init__(self, scn: Scenario, s_count: int, chunk: int) -> None:
+        self.sumsq = np.zeros((4, s_count))
+        self.peak = np.zeros((4, s_count))
+        self.sat = np.zeros((3, s_count))
+        self.true_sumsq = np.zeros(s_count)
+        self.true_peak = np.zeros(s_count)
+        self.path = scn.path
+        self.chunk = np.zeros((chunk, 3, s_count))
+        self.filled = 0
+
+    def add(self, k: int, e: np.ndarray, mag: np.ndarray, sat: np.ndarray,
+            true: np.ndarray) -> None:
+        v = np.concatenate([e, mag[None]])
+        self.sumsq += v * v
+        np.maximum(self.peak, np.abs(v), out=self.peak)
+        self.sat += sat
+        if len(self.chunk):
+            self.chunk[self.filled] = true
+            self.filled += 1
+            if self.filled == len(self.chunk):
+                self._flush()
+
+    def _flush(self) -> None:
+        f = self.filled
+        if not f:
+            return
+        s_count = self.chunk.shape[2]
+        pts = self.chunk[:f].transpose(0, 2, 1).reshape(-1, 3)
+        d = self.path.distance(pts).reshape(f, s_count)
+        self.true_sumsq += np.sum(d * d, axis=0)
+        np.maximum(self.true_peak, np.max(d, axis=0), out=self.true_peak)
+        self.filled = 0
+
+    def result(self, t_count: int) -> dict[str, dict[str, np.ndarray]]:
+        self._flush()
+        n = max(t_count, 1)
+        if not len(self.chunk):
+            self.true_sumsq[:] = np.nan
+            self.true_peak[:] = np.nan
+        rms = np.sqrt(self.sumsq / n) * UM
+        peak = self.peak * UM
+        return {
+            "rms_um": {**dict(zip(_METRIC_KEYS[:4], rms)),
+                       "true_contour": np.sqrt(self.true_sumsq / n) * UM},
+            "max_um": {**dict(zip(_METRIC_KEYS[:4], peak)), "true_contour": self.true_peak * UM},
+            "saturation_percent": dict(zip(AXES, 100.0 * self.sat / n)),
+        }
