@@ -111,6 +111,50 @@ class ScurveProfile:
         return s.reshape(shape), v.reshape(shape), a.reshape(shape), jk.reshape(shape)
 
 
+def change_phases(dv: np.ndarray, acceleration: float, jerk: float
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """Jerk and constant-acceleration phase durations (t_j, t_a) [s] of the time-optimal
+    speed change by |dv| [m/s] from rest acceleration to rest acceleration (a = 0 at both
+    ends): jerk +-j for t_j, acceleration held for t_a, jerk -+j for t_j."""
+    dv = np.abs(np.asarray(dv, dtype=float))
+    a, j = acceleration, jerk
+    reach = dv > a * a / j
+    t_j = np.where(reach, a / j, np.sqrt(dv / j))
+    t_a = np.where(reach, dv / a - a / j, 0.0)
+    return t_j, t_a
+
+
+def change_distance(v0: np.ndarray, v1: np.ndarray, acceleration: float, jerk: float
+                    ) -> np.ndarray:
+    """Distance [m] of the time-optimal jerk-limited speed change v0 -> v1 [m/s], a = 0 at
+    both ends: the profile is point-symmetric, so it is the mean speed times the duration."""
+    v0, v1 = np.asarray(v0, dtype=float), np.asarray(v1, dtype=float)
+    t_j, t_a = change_phases(v1 - v0, acceleration, jerk)
+    return 0.5 * (v0 + v1) * (2.0 * t_j + t_a)
+
+
+def reachable_speed(v0: float, length: float, acceleration: float, jerk: float) -> float:
+    """The highest speed [m/s] reachable from v0 [m/s] within ``length`` [m] (a = 0 at both
+    ends), closed form: the inverse of `change_distance` in its second argument."""
+    a, j = acceleration, jerk
+    if length <= 0.0:
+        return v0
+    # Without reaching a: (2 v0 + D) sqrt(D / j) = L; with x = sqrt(D / j):
+    # x^3 + p x + q = 0, p = 2 v0 / j, q = -L / j (one real root; sinh form, no cancellation).
+    p, q = 2.0 * v0 / j, -length / j
+    if p <= 0.0:
+        x = (-q) ** (1.0 / 3.0)
+    else:
+        r = math.sqrt(p / 3.0)
+        x = -2.0 * r * math.sinh(math.asinh(1.5 * q / (p * r)) / 3.0)
+    dv = j * x * x
+    if dv > a * a / j:
+        # a reached: (2 v0 + D)(D / a + a / j) = 2 L, a quadratic in D (stable root)
+        qa, qb, qc = 1.0 / a, a / j + 2.0 * v0 / a, 2.0 * v0 * a / j - 2.0 * length
+        dv = -2.0 * qc / (qb + math.sqrt(qb * qb - 4.0 * qa * qc))
+    return v0 + dv
+
+
 def plan_scurve(length: float, limits: ScurveLimits) -> ScurveProfile:
     """Plan the time-optimal rest-to-rest S-curve from s=0 to s=length [m] (closed form)."""
     length = float(length)

@@ -1,0 +1,400 @@
+"""A strict reader of the RS274/NGC subset a LinuxCNC user writes for this machine.
+
+Supported (as LinuxCNC reads them): G0 G1 G2 G3 (centre offsets I J K or R, full circles,
+helices and P turns in the active plane), G4 P (dwell, seconds), G17 G18 G19, G20 G21,
+G90 G91, G90.1 G91.1, G61, G64 [P], F (units per minute), S, M3 M4 M5, M2 M30, N, `( )` and
+`;` comments, case-insensitive words, spaces anywhere outside comments, `%` delimiter lines.
+Anything else (parameters `#`, expressions `[ ]`, O-words, canned cycles, tool offsets, other
+G/M codes, other letters) is refused with a `GcodeError` that names the word and the line.
+
+The result is a list of `Move`s in machine coordinates (metres): the program's coordinates
+converted to metres plus the work origin. The machine starts at machine zero (where the
+plant starts), so the first move starts there. Nothing here plans speeds.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["GcodeError", "Move", "Program", "parse_program", "ARC_TOLERANCE_ABS_M",
+           "ARC_TOLERANCE_REL", "ARC_TOLERANCE_MAX_M"]
+
+MM = 1e-3
+INCH = 25.4e-3
+# LinuxCNC's arc end-point rule (rs274ngc, interp_arc.cc): the end point's distance to the
+# centre may differ from the start's by at most 0.5 mm (0.05 in), and by more than
+# 0.005 mm (0.0005 in) only if that is within 0.1 % of the radius. Metric values here.
+ARC_TOLERANCE_MAX_M = 0.5e-3
+ARC_TOLERANCE_ABS_M = 0.005e-3
+ARC_TOLERANCE_REL = 1e-3
+# Two points closer than this [m] are the same point (zero-length moves, full circles).
+SAME_POINT_M = 1e-12
+
+_NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)")
+_LETTERS = set("GMNFSXYZIJKRP")
+_G_GROUPS = {  # modal group of each supported G code (LinuxCNC's numbering)
+    0.0: "motion", 1.0: "motion", 2.0: "motion", 3.0: "motion", 4.0: "non-modal",
+    17.0: "plane", 18.0: "plane", 19.0: "plane", 20.0: "units", 21.0: "units",
+    90.0: "distance", 91.0: "distance", 90.1: "arc distance", 91.1: "arc distance",
+    61.0: "path control", 64.0: "path control",
+}
+_M_GROUPS = {2.0: "stopping", 30.0: "stopping", 3.0: "spindle", 4.0: "spindle", 5.0: "spindle"}
+# plane -> (first axis, second axis, normal axis) indices; offsets letters in the plane
+_PLANES = {17: (0, 1, 2), 18: (2, 0, 1), 19: (1, 2, 0)}
+_OFFSET_LETTERS = {17: ("I", "J"), 18: ("K", "I"), 19: ("J", "K")}
+_AXIS_LETTERS = ("X", "Y", "Z")
+_OFFSET_OF_AXIS = {"I": 0, "J": 1, "K": 2}
+
+
+class GcodeError(ValueError):
+    """A refused program: `str()` is `NAME:LINE: message`."""
+
+    def __init__(self, name: str, line: int, message: str) -> None:
+        super().__init__(f"{name}:{line}: {message}")
+        self.line = line
+        self.message = message
+
+
+@dataclass(frozen=True)
+class Move:
+    """One motion of a program, machine coordinates in metres.
+
+    kind: 'rapid' (G0), 'line' (G1), 'arc' (G2/G3, helix if the end leaves the plane),
+    'dwell' (G4). feed_m_s: the programmed feed [m/s] (rapid: NaN, the planner's rapid feed).
+    Arcs: ``center`` in the plane of ``start``, ``normal`` the plane's unit normal,
+    ``sweep_rad`` signed by the right-hand rule about ``normal`` (G3 > 0, G2 < 0).
+    exact_stop: G61 in force (stop at the end of the move); tolerance_m: the G64 P tolerance
+    (0: none given, blend as fast as the geometry allows). spindle_rpm: signed speed in force
+    (M3 > 0, M4 < 0, M5 or no S: 0).
+    """
+
+    kind: str
+    line: int
+    start: np.ndarray
+    end: np.ndarray
+    feed_m_s: float
+    exact_stop: bool
+    tolerance_m: float
+    spindle_rpm: float
+    center: np.ndarray | None = None
+    normal: np.ndarray | None = None
+    sweep_rad: float = 0.0
+    dwell_s: float = 0.0
+
+
+@dataclass(frozen=True)
+class Program:
+    """A parsed program: its name (for messages), text, and moves."""
+
+    name: str
+    text: str
+    moves: list[Move] = field(default_factory=list)
+
+
+def _strip_comments(raw: str, name: str, lineno: int) -> str:
+    """The line without `( )` and `;` comments (no nesting, as in LinuxCNC)."""
+    out = []
+    i = 0
+    while i < len(raw):
+        ch = raw[i]
+        if ch == ";":
+            break
+        if ch == "(":
+            j = raw.find(")", i + 1)
+            if j < 0:
+                raise GcodeError(name, lineno, "unclosed comment '('")
+            if "(" in raw[i + 1:j]:
+                raise GcodeError(name, lineno, "nested comment '(' inside a comment")
+            i = j + 1
+            continue
+        if ch == ")":
+            raise GcodeError(name, lineno, "')' without '('")
+        out.append(ch)
+        i += 1
+    return "".join(out)
+
+
+def _words(code: str, name: str, lineno: int) -> list[tuple[str, float, str]]:
+    """(letter, value, as written) of each word of a comment-free line."""
+    text = "".join(code.split()).upper()
+    words = []
+    i = 0
+    while i < len(text):
+        letter = text[i]
+        if letter in "#[]":
+            raise GcodeError(name, lineno, f"unsupported: parameters and expressions "
+                                           f"('{letter}') are not part of the subset")
+        if not letter.isalpha():
+            raise GcodeError(name, lineno, f"unexpected character '{letter}'")
+        m = _NUMBER.match(text, i + 1)
+        if m is None:
+            nxt = text[i + 1:i + 2]
+            if nxt in ("#", "["):
+                raise GcodeError(name, lineno, f"unsupported: '{letter}{nxt}...': parameters "
+                                               "and expressions are not part of the subset")
+            raise GcodeError(name, lineno, f"word '{letter}' has no number")
+        word = text[i:m.end()]
+        if letter not in _LETTERS:
+            raise GcodeError(name, lineno, f"unsupported word '{word}'")
+        words.append((letter, float(m.group()), word))
+        i = m.end()
+    return words
+
+
+@dataclass
+class _State:
+    """The interpreter's modal state (LinuxCNC's start-up defaults)."""
+
+    position: np.ndarray
+    motion: float | None = None  # no motion mode until one is programmed
+    plane: int = 17
+    scale: float = MM  # G21
+    absolute: bool = True  # G90
+    arc_absolute: bool = False  # G91.1
+    exact_stop: bool = False  # G64
+    tolerance_m: float = 0.0
+    feed_m_s: float | None = None
+    spindle_speed: float = 0.0
+    spindle_dir: int = 0
+
+
+def parse_program(text: str, name: str = "program",
+                  origin_m: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> Program:
+    """Parse ``text``; ``origin_m``: machine coordinates [m] of the program's zero."""
+    if "\0" in text:
+        raise GcodeError(name, 1, "not a text file (NUL bytes)")
+    origin = np.asarray(origin_m, dtype=float)
+    st = _State(position=-origin)  # the machine starts at machine zero
+    moves: list[Move] = []
+    for lineno, raw in enumerate(text.splitlines(), start=1):
+        code = _strip_comments(raw, name, lineno).strip()
+        if not code or code == "%":
+            continue
+        if code.startswith("/"):
+            raise GcodeError(name, lineno, "unsupported: block delete '/'")
+        if _block(code, name, lineno, st, origin, moves):
+            break  # M2 / M30: the rest of the file is not read (as in LinuxCNC)
+    return Program(name, text, moves)
+
+
+def _block(code: str, name: str, lineno: int, st: _State, origin: np.ndarray,
+           moves: list[Move]) -> bool:
+    """Execute one block; True at program end."""
+    words = _words(code, name, lineno)
+    vals: dict[str, float] = {}
+    gcodes: dict[str, float] = {}
+    mcodes: dict[str, float] = {}
+
+    def err(msg: str) -> GcodeError:
+        return GcodeError(name, lineno, msg)
+
+    for letter, value, word in words:
+        if letter == "G":
+            g = round(value, 1)
+            if g not in _G_GROUPS:
+                raise err(f"unsupported word '{word}'")
+            group = _G_GROUPS[g]
+            if group in gcodes:
+                what = "two motion words" if group == "motion" else f"two {group} words"
+                raise err(f"{what} in one block (G{_fmt(gcodes[group])} and {word})")
+            gcodes[group] = g
+        elif letter == "M":
+            mv = round(value, 1)
+            if mv not in _M_GROUPS:
+                raise err(f"unsupported word '{word}'")
+            group = _M_GROUPS[mv]
+            if group in mcodes:
+                raise err(f"two {group} words in one block (M{_fmt(mcodes[group])} and {word})")
+            mcodes[group] = mv
+        else:
+            if letter in vals:
+                raise err(f"word '{letter}' twice in one block")
+            vals[letter] = value
+    if "motion" in gcodes and "non-modal" in gcodes:
+        raise err("G4 and a motion word in one block")
+    vals.pop("N", None)
+
+    # Order of execution as in LinuxCNC: feed, spindle speed, spindle, dwell, plane, units,
+    # distance modes, path control, motion, stop.
+    if "F" in vals:
+        if vals["F"] <= 0:
+            raise err(f"feed must be > 0, got F{_fmt(vals['F'])}")
+    if "S" in vals:
+        if vals["S"] < 0:
+            raise err(f"spindle speed must be >= 0, got S{_fmt(vals['S'])}")
+        st.spindle_speed = vals["S"]
+    if "spindle" in mcodes:
+        st.spindle_dir = {3.0: 1, 4.0: -1, 5.0: 0}[mcodes["spindle"]]
+    spindle_rpm = st.spindle_dir * st.spindle_speed
+    if "plane" in gcodes:
+        st.plane = int(gcodes["plane"])
+    if "units" in gcodes:
+        st.scale = INCH if gcodes["units"] == 20.0 else MM
+    if "F" in vals:
+        st.feed_m_s = vals["F"] * st.scale / 60.0  # units per minute (G94)
+    if "distance" in gcodes:
+        st.absolute = gcodes["distance"] == 90.0
+    if "arc distance" in gcodes:
+        st.arc_absolute = gcodes["arc distance"] == 90.1
+    p_used = False
+    if "path control" in gcodes:
+        st.exact_stop = gcodes["path control"] == 61.0
+        if gcodes["path control"] == 64.0 and "P" in vals:
+            if vals["P"] < 0:
+                raise err(f"G64 P must be >= 0, got P{_fmt(vals['P'])}")
+            st.tolerance_m = vals["P"] * st.scale
+            p_used = True
+        elif gcodes["path control"] == 64.0:
+            st.tolerance_m = 0.0
+    if "non-modal" in gcodes:  # G4
+        if "P" not in vals:
+            raise err("G4 needs P (dwell in seconds)")
+        if vals["P"] < 0:
+            raise err(f"dwell must be >= 0 s, got P{_fmt(vals['P'])}")
+        if any(k in vals for k in (*_AXIS_LETTERS, "I", "J", "K", "R")):
+            raise err("G4 takes no axis, offset or R words")
+        moves.append(Move("dwell", lineno, st.position + origin, st.position + origin, math.nan,
+                          True, st.tolerance_m, spindle_rpm, dwell_s=vals["P"]))
+        p_used = True
+    if "motion" in gcodes:
+        st.motion = gcodes["motion"]
+    axis_given = [a for a in _AXIS_LETTERS if a in vals]
+    arc_words = [k for k in ("I", "J", "K", "R") if k in vals]
+    if axis_given or ("motion" in gcodes and gcodes["motion"] in (2.0, 3.0)):
+        if st.motion is None:
+            raise err("axis words without a motion mode (G0, G1, G2 or G3)")
+        p_used = _motion(vals, st, origin, moves, lineno, spindle_rpm, err) or p_used
+    elif arc_words:
+        raise err(f"{arc_words[0]} without an arc (G2/G3) and its end point")
+    if "P" in vals and not p_used:
+        raise err("P without G4, G64 or an arc")
+    return "stopping" in mcodes
+
+
+def _fmt(v: float) -> str:
+    return f"{v:g}"
+
+
+def _motion(vals: dict[str, float], st: _State, origin: np.ndarray, moves: list[Move],
+            lineno: int, spindle_rpm: float, err) -> bool:
+    """Append the block's move; True if it used the P word (arc turns)."""
+    target = st.position.copy()
+    for i, a in enumerate(_AXIS_LETTERS):
+        if a in vals:
+            v = vals[a] * st.scale
+            target[i] = v if st.absolute else st.position[i] + v
+    g = st.motion
+    arc_words = [k for k in ("I", "J", "K", "R") if k in vals]
+    if g in (0.0, 1.0):
+        if arc_words:
+            raise err(f"{arc_words[0]} with G{_fmt(g)} (offsets and R belong to G2/G3)")
+        if g == 1.0 and st.feed_m_s is None:
+            raise err("G1 before any F (feed)")
+        if np.linalg.norm(target - st.position) > SAME_POINT_M:
+            kind = "rapid" if g == 0.0 else "line"
+            feed = math.nan if g == 0.0 else st.feed_m_s
+            moves.append(Move(kind, lineno, st.position + origin, target + origin, feed,  # type: ignore[arg-type]
+                              st.exact_stop, st.tolerance_m, spindle_rpm))
+        st.position = target
+        return False
+    if st.feed_m_s is None:
+        raise err(f"G{_fmt(g)} before any F (feed)")
+    center, sweep, used_p = _arc_geometry(vals, st, target, g == 3.0, err)
+    iu, iv, iw = _PLANES[st.plane]
+    normal = np.zeros(3)
+    normal[iw] = 1.0
+    moves.append(Move("arc", lineno, st.position + origin, target + origin, st.feed_m_s,
+                      st.exact_stop, st.tolerance_m, spindle_rpm, center=center + origin,
+                      normal=normal, sweep_rad=sweep))
+    st.position = target
+    return used_p
+
+
+def _arc_geometry(vals: dict[str, float], st: _State, target: np.ndarray, ccw: bool, err
+                  ) -> tuple[np.ndarray, float, bool]:
+    """Centre (program coordinates, in the start's plane) and signed sweep of an arc."""
+    iu, iv, iw = _PLANES[st.plane]
+    allowed = _OFFSET_LETTERS[st.plane]
+    start = st.position
+    for k in ("I", "J", "K"):
+        if k in vals and k not in allowed:
+            raise err(f"offset {k} is not in the active plane G{st.plane} (use "
+                      f"{' and '.join(allowed)})")
+    offsets = [k for k in allowed if k in vals]
+    if not any(a in vals for a in _AXIS_LETTERS):
+        raise err("arc without an end point (no axis word)")
+    su, sv = start[iu], start[iv]
+    eu, ev = target[iu], target[iv]
+    chord = math.hypot(eu - su, ev - sv)
+    turns = 1
+    used_p = False
+    if "P" in vals:
+        if vals["P"] != int(vals["P"]) or vals["P"] < 1:
+            raise err(f"arc P (turns) must be an integer >= 1, got P{_fmt(vals['P'])}")
+        turns = int(vals["P"])
+        used_p = True
+    if "R" in vals:
+        if offsets:
+            raise err("arc with both R and centre offsets")
+        r = vals["R"] * st.scale
+        if chord <= SAME_POINT_M:
+            raise err("R-form arc with its end point at its start point (zero length: use "
+                      "centre offsets for a full circle)")
+        if abs(r) < 0.5 * chord - ARC_TOLERANCE_ABS_M:
+            raise err(f"arc radius {abs(r) / st.scale:g} is smaller than half the chord "
+                      f"{0.5 * chord / st.scale:g}")
+        half = 0.5 * chord
+        h = math.sqrt(max(r * r - half * half, 0.0))
+        mu, mv = 0.5 * (su + eu), 0.5 * (sv + ev)
+        du, dv = (eu - su) / chord, (ev - sv) / chord
+        # centre to the left of the chord for (CCW, R>0) and (CW, R<0)
+        side = 1.0 if (ccw == (r > 0)) else -1.0
+        cu, cv = mu - side * h * dv, mv + side * h * du
+    else:
+        if not offsets:
+            raise err("arc with neither centre offsets (I J K) nor R")
+        ou = vals.get(allowed[0], 0.0) * st.scale
+        ov = vals.get(allowed[1], 0.0) * st.scale
+        if st.arc_absolute:
+            cu, cv = ou, ov
+        else:
+            cu, cv = su + ou, sv + ov
+        r_start = math.hypot(su - cu, sv - cv)
+        r_end = math.hypot(eu - cu, ev - cv)
+        if r_start <= SAME_POINT_M:
+            raise err("arc centre at its start point (zero radius)")
+        diff = abs(r_end - r_start)
+        if diff > ARC_TOLERANCE_MAX_M or (diff > ARC_TOLERANCE_ABS_M
+                                           and diff > ARC_TOLERANCE_REL * r_start):
+            raise err(f"arc end point is off its circle by {diff / st.scale:g} "
+                      f"{'in' if st.scale == INCH else 'mm'} (radius at start "
+                      f"{r_start / st.scale:g}, at end {r_end / st.scale:g}; allowed "
+                      "0.005 mm, or 0.1 % of the radius up to 0.5 mm)")
+        if chord > SAME_POINT_M:
+            # the centre moved onto the chord's bisector: a circle through both end points
+            mu, mv = 0.5 * (su + eu), 0.5 * (sv + ev)
+            du, dv = (eu - su) / chord, (ev - sv) / chord
+            along = (cu - mu) * (-dv) + (cv - mv) * du
+            cu, cv = mu - along * dv, mv + along * du
+    a0 = math.atan2(sv - cv, su - cu)
+    a1 = math.atan2(ev - cv, eu - cu)
+    sweep = a1 - a0
+    if ccw:
+        while sweep <= 0.0:
+            sweep += 2 * math.pi
+    else:
+        while sweep >= 0.0:
+            sweep -= 2 * math.pi
+    if chord <= SAME_POINT_M:
+        sweep = 2 * math.pi if ccw else -2 * math.pi  # full circle
+    sweep += math.copysign(2 * math.pi * (turns - 1), sweep)
+    if abs(sweep) * math.hypot(su - cu, sv - cv) <= SAME_POINT_M and \
+            abs(target[iw] - start[iw]) <= SAME_POINT_M:
+        raise err("zero-length arc")
+    center = start.copy()
+    center[iu], center[iv] = cu, cv
+    return center, sweep, used_p
