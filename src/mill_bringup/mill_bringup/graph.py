@@ -23,6 +23,7 @@ from typing import Any
 
 import yaml
 
+from mill_bringup.console import GraphError
 from mill_bringup.scenario import Scenario, stored_text
 from mill_common.contract import AXES
 from mill_control.hinf import shipped_controller_path
@@ -32,10 +33,6 @@ __all__ = ["NodeSpec", "plan", "run_graph", "executable_path", "ros_env", "Graph
            "start_processes", "stop_processes", "run_composed", "run_processes"]
 
 PLANTS = ("plant_sim", "axis_driver")
-
-
-class GraphError(RuntimeError):
-    """A node failed or the run did not complete."""
 
 
 @dataclass(frozen=True)

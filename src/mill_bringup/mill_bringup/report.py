@@ -6,13 +6,12 @@ import math
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from mill_bringup.bagio import RunData, read_run
+from mill_bringup.console import emit_json, finite_or_none, root_pairs
 from mill_bringup.metrics import SOURCE_RMS_UM, run_metrics
 from mill_bringup.scenario import path_of_scenario_text, scenario_name_of_text
 
-__all__ = ["metrics_of_bag", "format_table", "plot_run"]
+__all__ = ["metrics_of_bag", "format_table", "plot_run", "emit", "finite_or_none", "root_pairs"]
 
 
 def metrics_of_run(run: RunData) -> dict[str, Any]:
@@ -92,19 +91,9 @@ def plot_run(run: RunData, metrics: dict[str, Any], out_png: Path) -> Path:
     return out_png
 
 
-def root_pairs(roots: Any) -> list[list[float]]:
-    """Complex roots as [real, imag] pairs (JSON has no complex numbers)."""
-    return [[float(np.real(x)), float(np.imag(x))] for x in roots]
-
-
-def finite_or_none(obj: Any) -> Any:
-    """JSON has no NaN: replace non-finite floats by None, recursively."""
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: finite_or_none(v) for k, v in obj.items()}
-    if isinstance(obj, list):
-        return [finite_or_none(v) for v in obj]
-    if isinstance(obj, np.generic):
-        return finite_or_none(obj.item())
-    return obj
+def emit(results: dict[str, Any] | list[dict[str, Any]], as_json: bool) -> None:
+    """Run results on stdout: the JSON document alone, or the table beside the source's."""
+    if as_json:
+        emit_json(results)
+    else:
+        print(format_table(results if isinstance(results, list) else [results]))

@@ -1,51 +1,28 @@
-"""`millctl ident`: identify one axis from excitation bags (the source's chapter 2).
+"""Identification of one axis from excitation bags (the service behind `millctl ident`).
 
 Reads the applied command (V) and the encoder position (m) of the axis from each bag, the
 experiment (multisine period, repetitions, lines) from the scenario stored in the bag,
 averages the repetitions, fits the excited lines' response, refines in the time domain,
-reports eq. 2.2 fits, and writes a machine-model file with the identified axis.
+reports eq. 2.2 fits, and writes a machine-model file with the identified axes.
 """
 
 from __future__ import annotations
 
-import argparse
-import json
+from collections.abc import Mapping
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-__all__ = ["add_ident_parser", "identify_bags", "ident_document"]
-
-
-def add_ident_parser(sub: argparse._SubParsersAction) -> None:
-    s = sub.add_parser(
-        "ident", help="identify an axis's transfer function from excitation bags",
-        description="Estimate a continuous transfer function (um/V) of AXIS from bags of "
-        "excitation experiments (e.g. `millctl run ident_x --mode offline`): average the "
-        "repetitions, fit the excited lines, refine in the time domain; report eq. 2.2 fits "
-        "on identification and --verify data, in the time and frequency domains; write a "
-        "machine-model file with the identified axis (the other axes from --model).")
-    s.add_argument("bags", nargs="+", metavar="BAG", help="identification bag(s)")
-    s.add_argument("--verify", nargs="+", metavar="BAG", default=[],
-                   help="verification bag(s): same lines, other amplitudes")
-    s.add_argument("--axis", required=True, choices=("x", "y", "z"))
-    s.add_argument("--poles", type=int, required=True, help="number of poles")
-    s.add_argument("--zeros", type=int, required=True, help="number of zeros")
-    s.add_argument("--model", default=None,
-                   help="machine model the other axes are taken from (default: shipped)")
-    s.add_argument("--out", default=None,
-                   help="machine-model file to write (default: bags/identified_<axis>.yaml)")
-    s.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
-    s.add_argument("--json", action="store_true", help="print the results as JSON on stdout")
-    s.set_defaults(func=cmd_ident)
+__all__ = ["identify_bags", "ident_document", "write_identified_model", "plot_ident",
+           "format_ident", "fit_summary"]
 
 
 def _record(bag: Path, axis: str):
     """(Record, scenario) of one experiment bag for `axis`."""
     from mill_bringup.bagio import read_run
-    from mill_bringup.cli import UserError
+    from mill_bringup.console import UserError
     from mill_bringup.scenario import parse_scenario, scenario_name_of_text
     from mill_common import contract as c
     from mill_control.specs import ExcitationSpec
@@ -94,7 +71,7 @@ def _merge(records: list) -> Any:
 def identify_bags(bags: list[Path], verify: list[Path], axis: str, n_poles: int,
                   n_zeros: int):
     """IdentResult and the experiment's rate from bags (errors are one line)."""
-    from mill_bringup.cli import log
+    from mill_bringup.console import log
     from mill_plant.identification import identify
 
     log(f"ident {axis}: reading {len(bags) + len(verify)} bag(s)")
@@ -110,7 +87,7 @@ def identify_bags(bags: list[Path], verify: list[Path], axis: str, n_poles: int,
 
 def ident_document(res, axis: str) -> dict[str, Any]:
     """The JSON keys of `millctl ident --json` (num/den in um/V, roots in rad/s)."""
-    from mill_bringup.report import root_pairs as _pairs
+    from mill_bringup.console import root_pairs as _pairs
 
     lo, hi = res.band_rad_s
     return {
@@ -184,41 +161,30 @@ def plot_ident(res, axis: str, out_dir: Path) -> list[Path]:
     return paths
 
 
-def write_identified_model(res, axis: str, base_model: str | None, out: Path) -> Path:
-    """The base machine model with `axis` replaced by the identified transfer function."""
+def write_identified_model(fits: Mapping[str, Any], base_model: str | None, out: Path,
+                           description: str | None = None) -> Path:
+    """The base machine model with each axis of `fits` (axis -> IdentResult) replaced by its
+    identified transfer function (m/V), written atomically to `out` with the fits noted."""
     from mill_plant.model import MachineModel, load_machine_model, write_machine_model
 
     base = load_machine_model(base_model)
     axes = dict(base.axes)
-    axes[axis] = replace(axes[axis], num=tuple(float(c) for c in res.num),
-                         den=tuple(float(c) for c in res.den))
-    model = MachineModel(f"{base.description}; axis {axis} identified", axes, str(out))
-    fits = (f"fit id {res.fit_id_percent:.2f} % time / {res.fit_id_freq_percent:.2f} % freq"
+    notes = {}
+    for axis, res in fits.items():
+        axes[axis] = replace(axes[axis], num=tuple(float(c) for c in res.num),
+                             den=tuple(float(c) for c in res.den))
+        notes[axis] = [f"identified by millctl ident: {fit_summary(res)}"]
+    if description is None:
+        description = f"{base.description}; axis {''.join(fits)} identified"
+    model = MachineModel(description, axes, str(out))
+    return write_machine_model(model, out, model.description, notes)
+
+
+def fit_summary(res: Any) -> str:
+    """The eq. 2.2 fits of one identification in one line (percent)."""
+    return (f"fit id {res.fit_id_percent:.2f} % time / {res.fit_id_freq_percent:.2f} % freq"
             + (f", val {res.fit_val_percent:.2f} % / {res.fit_val_freq_percent:.2f} %"
                if res.fit_val_percent is not None else ""))
-    return write_machine_model(model, out, model.description,
-                               {axis: [f"identified by millctl ident: {fits}"]})
-
-
-def cmd_ident(args: argparse.Namespace) -> int:
-    from mill_bringup.cli import log
-    from mill_bringup.report import finite_or_none
-
-    res, _ = identify_bags([Path(b) for b in args.bags], [Path(b) for b in args.verify],
-                           args.axis, args.poles, args.zeros)
-    out = Path(args.out) if args.out else Path.cwd() / "bags" / f"identified_{args.axis}.yaml"
-    write_identified_model(res, args.axis, args.model, out)
-    log(f"ident {args.axis}: model written to {out}")
-    if not args.no_plots:
-        for png in plot_ident(res, args.axis, out.parent / f"{out.stem}_plots"):
-            log(f"plot: {png}")
-    doc = ident_document(res, args.axis)
-    doc["model_file"] = str(out)
-    if args.json:
-        print(json.dumps(finite_or_none(doc), indent=2))
-    else:
-        print(format_ident(doc))
-    return 0
 
 
 def format_ident(doc: dict[str, Any]) -> str:

@@ -1,0 +1,40 @@
+"""`millctl run SCENARIO --mode ...`: one scenario into a rosbag2 directory."""
+
+from __future__ import annotations
+
+import argparse
+
+ORDER = 10
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    from mill_bringup.runs import MODES
+
+    r = sub.add_parser("run", help="run a scenario into a rosbag2 directory",
+                       description="Run SCENARIO (a shipped name or a YAML path) and write "
+                       "bags/<name>/ (metadata.yaml, the .mcap file, summary.json, plots/).")
+    r.add_argument("scenario", help="shipped scenario name or YAML file")
+    r.add_argument("--mode", required=True, choices=MODES,
+                   help="graph: one process per node (the default way to run); composed: "
+                   "all nodes in one process; offline: the cores in one loop, no ROS")
+    r.add_argument("--realtime", action="store_true",
+                   help="sample on a wall timer at the control rate (graph/composed)")
+    r.add_argument("--plant", default="plant_sim", choices=("plant_sim", "axis_driver"),
+                   help="machine-side node: the simulator, or the lifecycle driver on its "
+                   "simulator backend")
+    r.add_argument("--domain-id", type=int, default=None,
+                   help="ROS_DOMAIN_ID for the nodes (default: the environment's)")
+    r.add_argument("--out", help="output bag directory (must not exist)")
+    r.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
+    r.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
+    r.set_defaults(func=cmd_run)
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from mill_bringup.report import emit
+    from mill_bringup.runs import run_scenario
+
+    summary = run_scenario(args.scenario, args.mode, args.out, plots=not args.no_plots,
+                           realtime=args.realtime, plant=args.plant, domain_id=args.domain_id)
+    emit(summary, args.json)
+    return 0

@@ -1,0 +1,31 @@
+"""`millctl thesis --mode ...`: the four source scenarios and the table beside the source's."""
+
+from __future__ import annotations
+
+import argparse
+
+ORDER = 20
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    from mill_bringup.runs import MODES
+
+    t = sub.add_parser("thesis", help="run the four source scenarios and print the table",
+                       description="Run thesis_ccpid, thesis_ccpid_disturbed, thesis_hinf and "
+                       "thesis_hinf_disturbed into bags/ and print their RMS errors beside the "
+                       "source's.")
+    t.add_argument("--mode", required=True, choices=MODES)
+    t.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID for the nodes")
+    t.add_argument("--bags", help="parent directory for the bags (default ./bags, replaced)")
+    t.add_argument("--json", action="store_true")
+    t.add_argument("--no-plots", action="store_true")
+    t.set_defaults(func=cmd_thesis)
+
+
+def cmd_thesis(args: argparse.Namespace) -> int:
+    from mill_bringup.report import emit
+    from mill_bringup.runs import run_thesis
+
+    emit(run_thesis(args.mode, args.bags, plots=not args.no_plots, domain_id=args.domain_id),
+         args.json)
+    return 0

@@ -1,0 +1,89 @@
+"""The console module (progress lines, JSON output) and the one-file-per-verb CLI layout."""
+
+from __future__ import annotations
+
+import ast
+import json
+from pathlib import Path
+
+import numpy as np
+
+from mill_bringup import cli, console
+from mill_bringup.verbs import verb_modules
+
+SRC = Path(__file__).resolve().parents[2] / "src" / "mill_bringup" / "mill_bringup"
+
+
+def _progress_lines(capsys, tty: bool, n: int = 1000) -> list[str]:
+    p = console.Progress("run", tty=tty)
+    step = max(1, n // 20)  # what the offline loop does
+    for k in range(0, n, step):
+        p(k, n)
+    p(n, n)
+    err = capsys.readouterr().err
+    return [s.split(":")[1].split("%")[0].strip() for s in err.replace("\r", "\n").split("\n")
+            if s]
+
+
+def test_progress_off_a_terminal_prints_each_quarter(capsys):
+    assert _progress_lines(capsys, tty=False) == ["0", "25", "50", "75", "100"]
+
+
+def test_progress_on_a_terminal_prints_each_tenth(capsys):
+    assert _progress_lines(capsys, tty=True) == [str(p) for p in range(0, 101, 10)]
+
+
+def test_progress_with_uneven_steps_prints_the_first_call_past_each_quarter(capsys):
+    # 1003 ticks: the loop reports k = 0, 50, 100, ... (4.99 % apart)
+    assert _progress_lines(capsys, tty=False, n=1003) == ["0", "29", "54", "79", "100"]
+
+
+def test_json_output_has_no_nan_and_plain_numbers(capsys):
+    console.emit_json({"a": [float("nan"), np.float64(2.5), np.int64(3), np.bool_(True)],
+                       "b": float("inf")})
+    assert json.loads(capsys.readouterr().out) == {"a": [None, 2.5, 3, True], "b": None}
+    assert console.root_pairs([1 + 2j, -3.0]) == [[1.0, 2.0], [-3.0, 0.0]]
+
+
+def test_verbs_register_in_help_order():
+    names = [m.__name__.rsplit(".", 1)[1] for m in verb_modules()]
+    first = ["run", "thesis", "report", "node", "recover", "synth", "ident", "commission"]
+    assert [n for n in names if n in first] == first  # later verbs may come between
+    sub = next(a for a in cli.build_parser()._actions if a.dest == "command")
+    assert list(sub.choices) == names
+
+
+def _imports(path: Path) -> set[str]:
+    """mill_bringup modules imported anywhere in `path` (module level or in functions)."""
+    out = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom) and node.module:
+            if node.module == "mill_bringup":
+                out |= {f"mill_bringup.{a.name}" for a in node.names}
+            elif node.module.startswith("mill_bringup."):
+                out.add(node.module)
+        elif isinstance(node, ast.Import):
+            out |= {a.name for a in node.names if a.name.startswith("mill_bringup.")}
+    return out
+
+
+def test_console_is_a_leaf_and_mill_bringup_has_no_import_cycle():
+    graph = {}
+    for f in SRC.rglob("*.py"):
+        rel = f.relative_to(SRC.parent).with_suffix("")
+        name = ".".join(rel.parts[:-1] if rel.name == "__init__" else rel.parts)
+        graph[name] = _imports(f) - {name}
+    assert graph["mill_bringup.console"] == set()
+    state: dict[str, int] = {}
+
+    def visit(m: str, stack: list[str]) -> None:
+        state[m] = 1
+        for d in sorted(graph.get(m, ())):
+            assert state.get(d) != 1, f"import cycle: {' -> '.join([*stack, m, d])}"
+            if d not in state:
+                visit(d, [*stack, m])
+        state[m] = 2
+
+    for m in sorted(graph):
+        if m not in state:
+            visit(m, [])
