@@ -22,6 +22,8 @@ inputs=$(cat requirements.txt constraints.txt scripts/setup.sh scripts/install_a
   | sha256sum | cut -d' ' -f1)
 stamp="$venv/.mill-setup-stamp"
 if [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$inputs" ]; then
+  # quick path; the ament layout is refreshed anyway (links files added to a package)
+  "$venv/bin/python" scripts/install_ament_layout.py
   exit 0
 fi
 

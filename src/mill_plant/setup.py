@@ -1,8 +1,14 @@
 import glob
+import os
 
 from setuptools import find_packages, setup
 
 PACKAGE = 'mill_plant'
+# Every file under the package's data directories ships under share/<package>/, so files
+# added later follow: config/ (machine models, controllers, weights), scenarios/, parts/.
+SHIPPED = [(os.path.join('share', PACKAGE, os.path.dirname(f)), [f])
+           for d in ('config', 'scenarios', 'parts')
+           for f in sorted(glob.glob(d + '/**/*', recursive=True)) if os.path.isfile(f)]
 
 setup(
     name=PACKAGE,
@@ -11,8 +17,7 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         ('share/' + PACKAGE, ['package.xml']),
-        ('share/' + PACKAGE + '/config', glob.glob('config/*.yaml')),
-    ],
+    ] + SHIPPED,
     install_requires=['setuptools'],
     zip_safe=True,
     maintainer='mill motion maintainers',

@@ -4,14 +4,15 @@ from __future__ import annotations
 
 import json
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
+from mill_bringup.graph import executable_path
+
 from .conftest import HINF
 
-MILLCTL = [str(Path(sys.prefix) / "bin" / "millctl")]
+MILLCTL = [str(executable_path("mill_bringup", "millctl"))]  # ament index, as ros2 run
 
 
 def millctl(*args: str, cwd: Path) -> subprocess.CompletedProcess:

@@ -7,7 +7,6 @@ import json
 import os
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -22,7 +21,7 @@ from mill_common import contract as c
 
 from .conftest import CCPID, HINF
 
-MILLCTL = str(Path(sys.prefix) / "bin" / "millctl")
+MILLCTL = str(graph.executable_path("mill_bringup", "millctl"))  # ament index
 EXECUTABLES = {
     "mill_trajectory": ["trajectory"],
     "mill_plant": ["plant_sim", "axis_driver"],

@@ -4,15 +4,15 @@ from __future__ import annotations
 
 import json
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from mill_bringup.graph import executable_path
 from mill_plant.model import load_machine_model
 
-MILLCTL = str(Path(sys.prefix) / "bin" / "millctl")
+MILLCTL = str(executable_path("mill_bringup", "millctl"))  # ament index, as ros2 run
 KEYS = {"fit_id_percent", "fit_val_percent", "fit_id_freq_percent", "fit_val_freq_percent",
         "num", "den", "poles", "zeros"}
 

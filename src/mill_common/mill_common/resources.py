@@ -11,11 +11,38 @@ from pathlib import Path
 from mill_common.config import ConfigError
 
 
+def share_roots(package: str, subdir: str) -> list[Path]:
+    """Where a package's shipped files of `subdir` can be, in lookup order.
+
+    First the package's share directory from the ament index
+    (`ament_index_python.get_package_share_directory`, as any ROS 2 package finds its
+    files: a colcon install, or the venv that scripts/setup.sh lays out), then this
+    interpreter's prefix (the venv, when AMENT_PREFIX_PATH is not set), then the source tree
+    beside this module (`src/<package>/<subdir>/`, for a checkout not yet set up).
+    """
+    roots: list[Path] = []
+    try:
+        from ament_index_python.packages import (
+            PackageNotFoundError,
+            get_package_share_directory,
+        )
+    except ImportError:  # the cores stay usable without the ROS wheels
+        pass
+    else:
+        try:
+            roots.append(Path(get_package_share_directory(package)) / subdir)
+        except (PackageNotFoundError, ValueError, OSError):  # OSError: no AMENT_PREFIX_PATH
+            pass
+    roots.append(Path(sys.prefix) / "share" / package / subdir)
+    roots.append(Path(__file__).resolve().parents[2] / package / subdir)
+    return roots
+
+
 def shipped_file(package: str, subdir: str, name: str, what: str, suffix: str = ".yaml") -> Path:
     """Resolve a shipped file by name (with or without its suffix), or a path to a file.
 
-    Looks in the package's source tree (`src/<package>/<subdir>/`) and in its installed
-    share directory (`<prefix>/share/<package>/<subdir>/`).
+    Looks in the package's installed share directory (`<prefix>/share/<package>/<subdir>/`,
+    found through the ament index) and then in its source tree (`src/<package>/<subdir>/`).
     """
     p = Path(name)
     if p.is_file():
@@ -23,10 +50,7 @@ def shipped_file(package: str, subdir: str, name: str, what: str, suffix: str = 
     if "/" in name:
         raise ConfigError(f"{what} not found: {name}")
     name = name.removesuffix(suffix)
-    roots = [
-        Path(__file__).resolve().parents[2] / package / subdir,
-        Path(sys.prefix) / "share" / package / subdir,
-    ]
+    roots = share_roots(package, subdir)
     for root in roots:
         p = root / f"{name}{suffix}"
         if p.is_file():
