@@ -28,6 +28,7 @@ setup(
         'console_scripts': [
             'plant_sim = mill_plant.plant_sim_node:main',
             'axis_driver = mill_plant.axis_driver_node:main',
+            'daq_emulator = mill_plant.daq_emulator:main',
         ],
     },
 )

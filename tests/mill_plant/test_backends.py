@@ -186,8 +186,8 @@ def test_make_backend():
     sim = MachineSim(MODEL, RATE, quiet())
     b = make_backend("sim", sim=sim)
     assert isinstance(b, SimBackend) and b.sim is sim
-    assert BACKENDS == {"sim": SimBackend}
-    with pytest.raises(ValueError, match=r"unknown backend 'nidaq'; known backends: sim"):
+    assert sorted(BACKENDS) == ["sim", "udp"] and BACKENDS["sim"] is SimBackend
+    with pytest.raises(ValueError, match=r"unknown backend .nidaq.; known backends: sim, udp"):
         make_backend("nidaq")
 
 

@@ -41,21 +41,31 @@ Fail-safe defaults
     brake released only while energised); software cannot make up for a wiring that fails
     unsafe.
 
-To add a backend, subclass `Backend` and add it to `BACKENDS` under a new name.
+To add a backend, subclass `Backend` and add it (or a factory) to `BACKENDS` under a new
+name. `udp` (`mill_plant.udp_backend`) reaches the machine through a datagram protocol, e.g.
+the DAQ emulator process (`mill_plant.daq_emulator`); it raises `BackendError` when the
+link is lost.
 """
 
 from __future__ import annotations
 
 import abc
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any
 
 from mill_plant.sim import MachineSim, Measurement
 
-__all__ = ["BACKENDS", "Backend", "SimBackend", "make_backend"]
+__all__ = ["BACKENDS", "Backend", "BackendError", "SimBackend", "make_backend"]
 
 Vec3 = tuple[float, float, float]
 ZERO: Vec3 = (0.0, 0.0, 0.0)
+
+
+class BackendError(RuntimeError):
+    """The backend lost its hardware (no reply, refused request, lost heartbeat): a fault.
+
+    Raised by the per-tick and enable calls; the machine is already in (or on its way to,
+    through the hardware's own watchdog) the safe state when it propagates."""
 
 
 class Backend(abc.ABC):
@@ -175,6 +185,16 @@ class SimBackend(Backend):
     def brake_engaged(self) -> bool:
         return self._brake
 
+    @property
+    def is_open(self) -> bool:
+        """True between `open()` and `close()`."""
+        return self._open
+
+    @property
+    def next_tick(self) -> int:
+        """The tick of the plant's current state (the next one to read)."""
+        return self._next_k
+
     # -- per tick ----------------------------------------------------------------------------
 
     def read_encoders(self, k: int) -> Vec3:
@@ -241,7 +261,14 @@ class SimBackend(Backend):
             raise RuntimeError("sim backend is not open (call open() in configure)")
 
 
-BACKENDS: dict[str, type[Backend]] = {"sim": SimBackend}
+def _udp_backend(**kwargs: Any) -> Backend:
+    """`udp`: the machine behind a DAQ (emulator) process (`mill_plant.udp_backend`)."""
+    from mill_plant.udp_backend import UdpBackend  # it imports this module
+
+    return UdpBackend(**kwargs)
+
+
+BACKENDS: dict[str, Callable[..., Backend]] = {"sim": SimBackend, "udp": _udp_backend}
 
 
 def make_backend(name: str, **kwargs: Any) -> Backend:

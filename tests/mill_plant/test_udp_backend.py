@@ -1,0 +1,175 @@
+"""The `udp` backend against the DAQ emulator process (real sockets, real processes)."""
+
+from __future__ import annotations
+
+import math
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from ament_index_python.packages import get_package_prefix
+
+from mill_plant import daq_protocol as p
+from mill_plant.backends import BackendError, SimBackend, make_backend
+from mill_plant.daq_emulator import machine_sim, parse_address
+from mill_plant.udp_backend import UdpBackend, query_status
+
+DIST = "[{type: noise, rms_um: 0.05, bandwidth_hz: 100}, {type: sinusoid, axes: [x, z], " \
+       "amplitude_um: 2.0, frequency_hz: 3.0}]"
+EMULATOR = str(Path(get_package_prefix("mill_plant")) / "lib" /
+               "mill_plant" / "daq_emulator")
+
+
+def start_emulator(*extra: str, hb_timeout_s: float = 0.25) -> tuple[subprocess.Popen, str]:
+    proc = subprocess.Popen(
+        [EMULATOR, "--bind", "127.0.0.1:0", "--seed", "7", "--n-ticks", "400",
+         "--disturbance", DIST, "--heartbeat-timeout-s", str(hb_timeout_s), *extra],
+        stderr=subprocess.PIPE, text=True)
+    assert proc.stderr is not None
+    line = proc.stderr.readline()  # "daq_emulator: listening on 127.0.0.1:PORT"
+    assert "listening on" in line, line + proc.stderr.read()
+    return proc, line.split()[-1]
+
+
+@pytest.fixture
+def emulator():
+    procs = []
+
+    def make(*extra: str, **kw):
+        proc, addr = start_emulator(*extra, **kw)
+        procs.append(proc)
+        return proc, addr
+
+    yield make
+    for proc in procs:
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+        proc.wait(10)
+
+
+def law(k: int, y) -> tuple[float, float, float]:
+    """A command sequence that depends on the readings (so any difference shows)."""
+    return (3.0 * math.sin(0.05 * k) - 1e5 * y[0], 2.0 * math.cos(0.03 * k) - 1e5 * y[1],
+            1.0 - 2e5 * y[2])
+
+
+def run(b, n: int) -> list[tuple]:
+    out = []
+    b.open()
+    b.enable_amplifiers()
+    b.release_brake()
+    for k in range(n):
+        y = b.read_encoders(k)
+        out.append((y, b.ground_truth(k)))
+        b.write_commands(k, law(k, y))
+    return out
+
+
+def reference(n: int) -> list[tuple]:
+    sim = machine_sim("machine_default", 1000.0, DIST, 400, 7)
+    return run(SimBackend(sim), n)
+
+
+def test_emulator_run_equals_the_in_process_simulator_bit_for_bit(emulator):
+    _, addr = emulator()
+    b = make_backend("udp", address=addr)
+    got = run(b, 300)
+    assert b.amplifiers_enabled and not b.brake_engaged
+    b.close()
+    assert got == reference(300)
+    assert not b.amplifiers_enabled and b.brake_engaged
+
+
+def test_repeated_requests_are_answered_from_the_cache_not_executed_twice(emulator):
+    _, addr = emulator("--loss-rate", "0.1")  # the emulator drops a tenth of its replies
+    b = UdpBackend(addr, timeout_s=0.02, attempts=8, loss_rate=0.1, loss_seed=3)
+    got = run(b, 150)
+    assert b.retries > 10 and b.failure is None
+    b.close()
+    assert got == reference(150)
+
+
+def test_killed_emulator_faults_the_next_exchange_quickly(emulator):
+    proc, addr = emulator()
+    b = UdpBackend(addr, timeout_s=0.05, attempts=3)
+    run(b, 10)
+    proc.kill()
+    proc.wait()
+    t0 = time.monotonic()
+    with pytest.raises(BackendError, match="DAQ link lost"):
+        for k in range(10, 1000):
+            b.write_commands(k, (0.0, 0.0, 0.0))
+            b.read_encoders(k + 1)
+    assert time.monotonic() - t0 < 3 * 0.05 + 0.5
+    assert not b.amplifiers_enabled and b.brake_engaged
+    with pytest.raises(BackendError):  # latched: every later call raises too
+        b.read_encoders(1000)
+    b.disable_amplifiers()  # never raises on a dead link
+    b.engage_brake()
+    b.close()
+
+
+def test_packet_loss_beyond_the_retries_faults(emulator):
+    _, addr = emulator()
+    b = UdpBackend(addr, timeout_s=0.02, attempts=2, loss_rate=0.6, loss_seed=1)
+    with pytest.raises(BackendError, match=r"no reply to \w+ of tick \d+ .*2 x 0.02 s"):
+        run(b, 1000)
+    assert b.failure is not None and not b.amplifiers_enabled
+    b.close()
+
+
+DRIVER = """
+import sys, time
+from mill_plant.udp_backend import UdpBackend
+b = UdpBackend(sys.argv[1])
+b.open(); b.enable_amplifiers(); b.release_brake(); b.read_encoders(0)
+print("active", flush=True)
+time.sleep(60)
+"""
+
+
+def test_emulator_disables_its_amplifiers_when_the_driver_heartbeat_stops(emulator):
+    emu, addr = emulator(hb_timeout_s=0.2)
+    driver = subprocess.Popen([sys.executable, "-c", DRIVER, addr], stdout=subprocess.PIPE,
+                              text=True)
+    assert driver.stdout is not None and driver.stdout.readline().strip() == "active"
+    time.sleep(0.3)  # longer than the heartbeat timeout: the heartbeat keeps it enabled
+    state, age = query_status(addr)
+    assert state.amplifiers_enabled and not state.brake_engaged and 0 <= age < 0.2
+    driver.kill()
+    driver.wait()
+    t0 = time.monotonic()
+    while query_status(addr)[0].amplifiers_enabled and time.monotonic() - t0 < 2.0:
+        time.sleep(0.01)
+    elapsed = time.monotonic() - t0
+    state, age = query_status(addr)
+    assert not state.amplifiers_enabled and state.brake_engaged and age == -1.0
+    assert elapsed < 0.2 + 0.3  # the heartbeat timeout plus scheduling slack
+    assert emu.poll() is None
+
+
+def test_protocol_round_trip_and_refusals():
+    m = p.Message(p.Kind.WRITE, 0xFFFFFFFF, -3, p.REPLY, p.pack_floats((1.0, -2.5, 3e-9)))
+    assert p.decode(p.encode(m)) == m
+    assert p.unpack_floats(p.decode(p.encode(m)).payload, 3) == (1.0, -2.5, 3e-9)
+    with pytest.raises(p.ProtocolError):
+        p.decode(b"MDAQ")
+    with pytest.raises(p.ProtocolError):
+        p.decode(b"XXXX" + bytes(16))
+    assert parse_address("[::1]:9") == ("::1", 9)
+    assert parse_address("198.18.0.1") == ("198.18.0.1", 47800)
+    with pytest.raises(ValueError, match="bad UDP address"):
+        parse_address("host:port")
+    with pytest.raises(ValueError, match="heartbeat timeout > period"):
+        UdpBackend("127.0.0.1:1", heartbeat_period_s=0.5, heartbeat_timeout_s=0.1)
+
+
+def test_emulator_refuses_bad_arguments_in_one_line():
+    res = subprocess.run([EMULATOR, "--bind", "127.0.0.1:0", "--model", "nope"],
+                         capture_output=True, text=True)
+    assert res.returncode == 2
+    assert res.stderr.strip().splitlines() == [res.stderr.strip()]
+    assert res.stderr.startswith("daq_emulator: error: unknown machine model 'nope'")
