@@ -138,12 +138,22 @@ def executable_path(package: str, executable: str) -> Path:
     return exe
 
 
-def ros_env(domain_id: int | None = None) -> dict[str, str]:
-    """The environment for the nodes: this venv's ament prefix, localhost-only discovery."""
+DISCOVERY_RANGES = ("LOCALHOST", "SUBNET", "SYSTEM_DEFAULT", "OFF")
+
+
+def ros_env(domain_id: int | None = None, discovery: str | None = "LOCALHOST"
+            ) -> dict[str, str]:
+    """The environment for the nodes: this venv's ament prefix; ROS_AUTOMATIC_DISCOVERY_RANGE
+    set to `discovery` (one of DISCOVERY_RANGES; None keeps the user's, as `millctl node`
+    does). ROS_STATIC_PEERS is always the user's."""
     env = dict(os.environ)
     env.setdefault("AMENT_PREFIX_PATH", sys.prefix)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    env.pop("ROS_LOCALHOST_ONLY", None)
+    if discovery is not None:
+        if discovery not in DISCOVERY_RANGES:
+            raise ValueError(f"discovery must be one of {', '.join(DISCOVERY_RANGES)}, "
+                             f"got {discovery!r}")
+        env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = discovery
+        env.pop("ROS_LOCALHOST_ONLY", None)
     if domain_id is not None:
         env["ROS_DOMAIN_ID"] = str(domain_id)
     env["PYTHONUNBUFFERED"] = "1"
@@ -187,11 +197,12 @@ def _tail(path: Path, n: int = 5) -> str:
     return " | ".join(lines[-n:])
 
 
-def start_processes(nodes: list[NodeSpec], workdir: Path, domain_id: int | None = None
+def start_processes(nodes: list[NodeSpec], workdir: Path, domain_id: int | None = None,
+                    discovery: str | None = "LOCALHOST"
                     ) -> tuple[dict[str, subprocess.Popen], dict[str, Path]]:
     """Start each node as its own process (output to <workdir>/<node>.log)."""
     params = _params_file(nodes, workdir / "params.yaml")
-    env = ros_env(domain_id)
+    env = ros_env(domain_id, discovery)
     procs: dict[str, subprocess.Popen] = {}
     logs: dict[str, Path] = {}
     try:
@@ -225,9 +236,10 @@ def _forward_progress(log: Path, offset: int, label: str) -> int:
 
 
 def run_processes(nodes: list[NodeSpec], workdir: Path, timeout_s: float,
-                  domain_id: int | None = None, label: str = "graph") -> None:
+                  domain_id: int | None = None, label: str = "graph",
+                  discovery: str | None = "LOCALHOST") -> None:
     """Start the nodes as processes; wait for the recorder to finish; stop the rest."""
-    procs, logs = start_processes(nodes, workdir, domain_id)
+    procs, logs = start_processes(nodes, workdir, domain_id, discovery)
     offset = 0
     try:
         recorder = procs["recorder"]
@@ -271,13 +283,14 @@ def node_class(package: str, executable: str) -> type:
 
 
 def run_composed(nodes: list[NodeSpec], timeout_s: float, domain_id: int | None = None,
-                 extra: Sequence[Callable[[], Any]] = ()) -> None:
+                 extra: Sequence[Callable[[], Any]] = (),
+                 discovery: str | None = "LOCALHOST") -> None:
     """All nodes in this process, one executor (plus `extra` node factories: tests)."""
     from rclpy.parameter import Parameter
 
     from mill_common import rosnode as rn
 
-    for k, v in ros_env(domain_id).items():
+    for k, v in ros_env(domain_id, discovery).items():
         if k.startswith("ROS_"):
             os.environ[k] = v
     made: list[Any] = []
@@ -319,8 +332,10 @@ def run_composed(nodes: list[NodeSpec], timeout_s: float, domain_id: int | None 
 
 def run_graph(scn: Scenario, bag_dir: Path, mode: str, realtime: bool = False,
               plant: str = "plant_sim", domain_id: int | None = None,
-              timeout_s: float | None = None) -> dict[str, Any]:
-    """Run the scenario through the graph into `bag_dir`; return the plant's run figures."""
+              timeout_s: float | None = None, discovery: str = "LOCALHOST"
+              ) -> dict[str, Any]:
+    """Run the scenario through the graph into `bag_dir`; return the plant's run figures
+    (`discovery`: the nodes' ROS_AUTOMATIC_DISCOVERY_RANGE)."""
     workdir = bag_dir.parent
     stats = workdir / "plant_stats.json"
     nodes = plan(scn, bag_dir, realtime, plant, stats)
@@ -328,9 +343,9 @@ def run_graph(scn: Scenario, bag_dir: Path, mode: str, realtime: bool = False,
         # generous: a shared 2-core machine runs the lockstep graph at 100-1500 ticks/s
         timeout_s = 60.0 + scn.n_ticks / (scn.rate_hz if realtime else 20.0)
     if mode == "graph":
-        run_processes(nodes, workdir, timeout_s, domain_id, label=scn.name)
+        run_processes(nodes, workdir, timeout_s, domain_id, label=scn.name, discovery=discovery)
     elif mode == "composed":
-        run_composed(nodes, timeout_s, domain_id)
+        run_composed(nodes, timeout_s, domain_id, discovery=discovery)
     else:
         raise ValueError(f"unknown mode {mode!r}")
     if not (bag_dir / "metadata.yaml").is_file():

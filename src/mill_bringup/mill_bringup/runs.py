@@ -25,8 +25,10 @@ def default_out(scenario: str) -> Path:
 
 def run_scenario(scenario: str, mode: str, out: str | None, plots: bool = True,
                  realtime: bool = False, plant: str = "plant_sim",
-                 domain_id: int | None = None) -> dict[str, Any]:
-    """Run one scenario into its bag directory; return its summary."""
+                 domain_id: int | None = None, discovery: str = "LOCALHOST"
+                 ) -> dict[str, Any]:
+    """Run one scenario into its bag directory; return its summary (`discovery`: the
+    nodes' ROS_AUTOMATIC_DISCOVERY_RANGE)."""
     from mill_bringup.gating import gate_scenario
     from mill_bringup.metrics import run_metrics
     from mill_bringup.output import staged_output
@@ -62,7 +64,8 @@ def run_scenario(scenario: str, mode: str, out: str | None, plots: bool = True,
             from mill_bringup.bagio import read_run
             from mill_bringup.graph import run_graph
 
-            extra["plant"] = run_graph(scn, work, mode, realtime, plant, domain_id)
+            extra["plant"] = run_graph(scn, work, mode, realtime, plant, domain_id,
+                                       discovery=discovery)
             elapsed = time.perf_counter() - t0
             extra["elapsed_s"] = elapsed
             extra["ticks_per_s"] = scn.n_ticks / elapsed

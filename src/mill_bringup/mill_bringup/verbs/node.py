@@ -13,7 +13,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     nd = sub.add_parser("node", help="start one node as `ros2 run PKG EXE` would",
                         description="Resolve <prefix>/lib/PKG/EXE through the ament index "
                         "(as ros2run does) and run it with the remaining arguments, e.g. "
-                        "`millctl node mill_control hinf_axis --ros-args -p axis:=y`.")
+                        "`millctl node mill_control hinf_axis --ros-args -p axis:=y`. The node "
+                        "gets the environment as it is: ROS_DOMAIN_ID, "
+                        "ROS_AUTOMATIC_DISCOVERY_RANGE and ROS_STATIC_PEERS are the user's "
+                        "(two hosts: SUBNET or static peers).")
     nd.add_argument("package")
     nd.add_argument("executable")
     nd.add_argument("node_args", nargs=argparse.REMAINDER,
@@ -28,5 +31,5 @@ def cmd_node(args: argparse.Namespace) -> int:
     exe = executable_path(args.package, args.executable)
     argv = [str(exe), *args.node_args]
     sys.stdout.flush()
-    os.execve(str(exe), argv, ros_env())
+    os.execve(str(exe), argv, ros_env(discovery=None))  # the user's discovery settings
     return 0  # not reached

@@ -24,6 +24,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "simulator backend")
     r.add_argument("--domain-id", type=int, default=None,
                    help="ROS_DOMAIN_ID for the nodes (default: the environment's)")
+    r.add_argument("--discovery", default="LOCALHOST",  # graph.DISCOVERY_RANGES (lazy import)
+                   choices=("LOCALHOST", "SUBNET", "SYSTEM_DEFAULT", "OFF"),
+                   help="ROS_AUTOMATIC_DISCOVERY_RANGE of the nodes (default LOCALHOST: a run "
+                   "stays on this host; ROS_STATIC_PEERS is passed on as set)")
     r.add_argument("--out", help="output bag directory (must not exist)")
     r.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
     r.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
@@ -35,6 +39,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     from mill_bringup.runs import run_scenario
 
     summary = run_scenario(args.scenario, args.mode, args.out, plots=not args.no_plots,
-                           realtime=args.realtime, plant=args.plant, domain_id=args.domain_id)
+                           realtime=args.realtime, plant=args.plant, domain_id=args.domain_id,
+                           discovery=args.discovery)
     emit(summary, args.json)
     return 0

@@ -1,0 +1,64 @@
+"""`millctl node` keeps the user's discovery settings; `millctl run` sets LOCALHOST unless
+`--discovery` says otherwise."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+
+from mill_bringup import graph
+
+MILLCTL = str(graph.executable_path("mill_bringup", "millctl"))
+
+
+def _environ(pid: int) -> dict[str, str]:
+    raw = Path(f"/proc/{pid}/environ").read_bytes().split(b"\0")
+    return dict(e.decode().split("=", 1) for e in raw if b"=" in e)
+
+
+def test_millctl_node_keeps_the_users_discovery_range_and_static_peers(domain_id):
+    # OFF + a loopback peer: nothing multicasts, wherever the test runs
+    env = {**os.environ, "ROS_DOMAIN_ID": str(domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": "OFF",
+           "ROS_STATIC_PEERS": "127.0.0.1"}
+    proc = subprocess.Popen([MILLCTL, "node", "mill_control", "hinf_axis", "--ros-args",
+                             "-p", "axis:=x"], env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+    try:
+        end = time.monotonic() + 20
+        while b"hinf_axis" not in Path(f"/proc/{proc.pid}/cmdline").read_bytes():
+            assert proc.poll() is None and time.monotonic() < end
+            time.sleep(0.05)
+        seen = _environ(proc.pid)  # the exec'ed node keeps the pid
+    finally:
+        proc.send_signal(signal.SIGINT)
+        out = proc.communicate(timeout=20)[0]
+    assert seen["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "OFF", out
+    assert seen["ROS_STATIC_PEERS"] == "127.0.0.1"
+    assert seen["ROS_DOMAIN_ID"] == str(domain_id)
+
+
+def test_run_environment_is_localhost_unless_told(monkeypatch):
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "SUBNET")
+    monkeypatch.setenv("ROS_STATIC_PEERS", "198.18.0.2")
+    monkeypatch.setenv("ROS_LOCALHOST_ONLY", "1")
+    env = graph.ros_env(42)
+    assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST" and env["ROS_DOMAIN_ID"] == "42"
+    assert "ROS_LOCALHOST_ONLY" not in env and env["ROS_STATIC_PEERS"] == "198.18.0.2"
+    assert graph.ros_env(discovery="SUBNET")["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SUBNET"
+    kept = graph.ros_env(discovery=None)
+    assert kept["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SUBNET" and kept["ROS_LOCALHOST_ONLY"] == "1"
+    with pytest.raises(ValueError, match="discovery must be one of LOCALHOST, SUBNET"):
+        graph.ros_env(discovery="subnet")
+
+
+def test_run_refuses_an_unknown_discovery_range(tmp_path):
+    res = subprocess.run([MILLCTL, "run", "thesis_hinf", "--mode", "graph", "--discovery",
+                          "WAN"], cwd=tmp_path, capture_output=True, text=True)
+    assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1
+    assert "--discovery: invalid choice: 'WAN'" in res.stderr
+    assert not (tmp_path / "bags").exists()
