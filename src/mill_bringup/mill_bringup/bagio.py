@@ -11,13 +11,14 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-from rosbags.highlevel import AnyReader
-from rosbags.typesys import Stores, get_types_from_msg, get_typestore
-from rosbags.typesys.store import Typestore
 
 from mill_common import contract as c
+
+if TYPE_CHECKING:
+    from rosbags.typesys.store import Typestore
 
 __all__ = ["RunData", "read_run", "typestore", "Encoder", "wire_form", "raw_messages",
            "compare_bags"]
@@ -37,6 +38,8 @@ def wire_form(data: bytes | memoryview) -> bytes:
 @lru_cache(maxsize=1)
 def typestore() -> Typestore:
     """The Jazzy typestore with mill_msgs registered."""
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
     ts = get_typestore(Stores.ROS2_JAZZY)
     types: dict = {}
     for name, text in c.msg_definitions().items():
@@ -138,77 +141,182 @@ class RunData:
     contour_magnitude: np.ndarray  # (N,) m
     cc_correction: np.ndarray | None  # (N,3) V
     faults: list[tuple[int, str, str, str]]  # (stamp, axis, code, detail)
+    setpoint_acceleration: np.ndarray | None = None  # (N,3) m/s^2 (read only when asked)
 
 
 def read_run(bagdir: str | Path, topics: Sequence[str] | None = None) -> RunData:
     """Read a run's bag written offline or by the graph recorder.
 
-    `topics` limits what is deserialised (the others read as NaN / None): /joint_states and
-    /mill/scenario are always read.
+    `topics` limits what is read (the others read as NaN / None): /joint_states and
+    /mill/scenario are always read. The project's own bags are read at array speed
+    (`bagread`: numpy over the chunk payloads); any other bag (compressed, other layouts,
+    no summary) through rosbags' AnyReader.
     """
     bagdir = Path(bagdir)
     if not (bagdir / "metadata.yaml").is_file():
         raise FileNotFoundError(f"not a rosbag2 directory (no metadata.yaml): {bagdir}")
-    per_topic: dict[str, list[tuple[int, object]]] = {}
-    with AnyReader([bagdir], default_typestore=typestore()) as reader:
-        wanted = None if topics is None else {*topics, c.JOINT_STATES.name, c.SCENARIO.name}
-        conns = [x for x in reader.connections if wanted is None or x.topic in wanted]
-        for conn, t_ns, raw in reader.messages(connections=conns):
-            per_topic.setdefault(conn.topic, []).append(
-                (t_ns, reader.deserialize(raw, conn.msgtype)))
-    scenario_msgs = per_topic.get(c.SCENARIO.name, [])
-    text = scenario_msgs[0][1].data if scenario_msgs else ""
-    base = per_topic.get(c.JOINT_STATES.name) or per_topic.get(c.SETPOINT.name)
-    if not base:
-        raise ValueError(f"{bagdir}: no {c.JOINT_STATES.name} or {c.SETPOINT.name} messages")
-    stamps = np.array(sorted({t for t, _ in base}), dtype=np.int64)
-    index = {int(t): i for i, t in enumerate(stamps)}
-    n = len(stamps)
+    wanted = None if topics is None else {*topics, c.JOINT_STATES.name, c.SCENARIO.name}
+    tables = _read_fast(bagdir, wanted)
+    if tables is None:
+        tables = _read_rosbags(bagdir, wanted)
+    return _assemble(bagdir, *tables)
 
-    def table(topic: str, fn, width: int = 3) -> np.ndarray | None:
-        msgs = per_topic.get(topic)
-        if not msgs:
+
+# per-tick topic -> (RunData column, layout field, component slice) for the tables
+_COLUMNS: dict[str, list[tuple[str, str]]] = {
+    c.SETPOINT.name: [("setpoint", "position"), ("setpoint_velocity", "velocity"),
+                      ("tangent", "tangent"), ("setpoint_acceleration", "acceleration")],
+    c.JOINT_STATES.name: [("measured", "position")],
+    c.CONTOUR_ERROR.name: [("tracking", "tracking_error"), ("contour", "contour_error"),
+                           ("contour_magnitude", "magnitude")],
+    c.TRUE_POSITION.name: [("true_position", "point")],
+    c.DISTURBANCE.name: [("disturbance", "vector")],
+    c.CC_CORRECTION.name: [("cc_correction", "vector")],
+    **{c.COMMANDS[a].name: [(f"effort_{a}", "effort"), (f"saturated_{a}", "saturated")]
+       for a in c.AXES},
+}
+# topic -> {field: (N, k) array} with the log times (N,)
+Tables = dict[str, tuple[np.ndarray, dict[str, np.ndarray]]]
+
+
+def _read_fast(bagdir: Path, wanted: set[str] | None
+               ) -> tuple[Tables, str, list[tuple[int, str, str, str]]] | None:
+    """The tables by numpy over the MCAP chunks, or None if the bag is not of that kind."""
+    from mill_bringup.bagread import cdr_strings, index_mcap
+    from mill_bringup.cdrlayout import LayoutMismatch, layout
+
+    files = sorted(bagdir.glob("*.mcap"))
+    if len(files) != 1:
+        return None
+    index = index_mcap(files[0])
+    if index is None:
+        return None
+    tables: Tables = {}
+    text = ""
+    faults: list[tuple[int, str, str, str]] = []
+    for topic, ch in index.channels.items():
+        if wanted is not None and topic not in wanted:
+            continue
+        known = {t.name: t.msgtype for t in (c.tick_topics(True) + [c.SCENARIO, c.FAULT])}
+        if topic not in known:
+            continue
+        if ch.msgtype != known[topic] or ch.encoding != "cdr":
             return None
-        out = np.full((n, width), np.nan)
-        for t, m in msgs:
-            i = index.get(int(t))
-            if i is not None:
-                out[i] = fn(m)
-        return out
+        try:
+            if topic == c.SCENARIO.name:
+                if len(ch.offsets):
+                    text = cdr_strings(index.payload(ch, 0), 1, False)[0]
+            elif topic == c.FAULT.name:
+                for i in range(len(ch.offsets)):
+                    axis, code, detail = cdr_strings(index.payload(ch, i), 3, True)
+                    faults.append((int(ch.times[i]), axis, code, detail))
+            else:
+                lay = layout(topic)
+                data = index.payloads(ch)
+                if lay is None or data is None or (len(data) and data.shape[1] != lay.size):
+                    return None
+                if len(data):
+                    tables[topic] = (ch.times, lay.decode(data)[1])
+        except (LayoutMismatch, ValueError, UnicodeDecodeError):
+            return None
+    return tables, text, faults
+
+
+def _read_rosbags(bagdir: Path, wanted: set[str] | None
+                  ) -> tuple[Tables, str, list[tuple[int, str, str, str]]]:
+    """The tables through rosbags' AnyReader (any bag it reads), message by message."""
+    from rosbags.highlevel import AnyReader
 
     def xyz(v: object) -> tuple[float, float, float]:
         return (v.x, v.y, v.z)
 
-    setpoint = table(c.SETPOINT.name, lambda m: xyz(m.position))
-    vel = table(c.SETPOINT.name, lambda m: xyz(m.velocity))
-    tan = table(c.SETPOINT.name, lambda m: xyz(m.tangent))
-    measured = table(c.JOINT_STATES.name, lambda m: m.position[:3])
+    fields = {
+        c.SETPOINT.name: lambda m: {"position": xyz(m.position), "velocity": xyz(m.velocity),
+                                    "tangent": xyz(m.tangent),
+                                    "acceleration": xyz(m.acceleration)},
+        c.JOINT_STATES.name: lambda m: {"position": tuple(m.position[:3])},
+        c.CONTOUR_ERROR.name: lambda m: {"tracking_error": xyz(m.tracking_error),
+                                         "contour_error": xyz(m.contour_error),
+                                         "magnitude": (m.magnitude,)},
+        c.TRUE_POSITION.name: lambda m: {"point": xyz(m.point)},
+        c.DISTURBANCE.name: lambda m: {"vector": xyz(m.vector)},
+        c.CC_CORRECTION.name: lambda m: {"vector": xyz(m.vector)},
+        **{c.COMMANDS[a].name: lambda m: {"effort": (m.effort,), "saturated": (m.saturated,)}
+           for a in c.AXES},
+    }
+    rows: dict[str, list[tuple[int, dict]]] = {}
+    text = ""
+    faults: list[tuple[int, str, str, str]] = []
+    with AnyReader([bagdir], default_typestore=typestore()) as reader:
+        conns = [x for x in reader.connections if wanted is None or x.topic in wanted]
+        for conn, t_ns, raw in reader.messages(connections=conns):
+            topic = conn.topic
+            if topic == c.SCENARIO.name:
+                if not text:
+                    text = reader.deserialize(raw, conn.msgtype).data
+            elif topic == c.FAULT.name:
+                m = reader.deserialize(raw, conn.msgtype)
+                faults.append((int(t_ns), m.axis, m.code, m.detail))
+            elif topic in fields:
+                rows.setdefault(topic, []).append(
+                    (int(t_ns), fields[topic](reader.deserialize(raw, conn.msgtype))))
+    tables: Tables = {}
+    for topic, msgs in rows.items():
+        times = np.array([t for t, _ in msgs], np.int64)
+        names = msgs[0][1].keys()
+        tables[topic] = (times, {k: np.array([f[k] for _, f in msgs], dtype=float)
+                                 .reshape(len(msgs), -1) for k in names})
+    return tables, text, faults
+
+
+def _assemble(bagdir: Path, tables: Tables, text: str,
+              faults: list[tuple[int, str, str, str]]) -> RunData:
+    """RunData on the stamps of /joint_states (or /mill/setpoint); NaN where a topic has no
+    message at a stamp."""
+    base = tables.get(c.JOINT_STATES.name) or tables.get(c.SETPOINT.name)
+    if base is None or not len(base[0]):
+        raise ValueError(f"{bagdir}: no {c.JOINT_STATES.name} or {c.SETPOINT.name} messages")
+    stamps = np.unique(base[0])
+    n = len(stamps)
+    cols: dict[str, np.ndarray] = {}
+    for topic, (times, values) in tables.items():
+        pos = np.searchsorted(stamps, times)
+        ok = pos < n
+        ok[ok] = stamps[pos[ok]] == times[ok]
+        for column, fname in _COLUMNS.get(topic, []):
+            v = np.asarray(values[fname])
+            v = v.reshape(len(times), -1)
+            width = v.shape[1]
+            out = np.full((n, width), np.nan)
+            out[pos[ok]] = v[ok]
+            cols[column] = out
+    nan3 = np.full((n, 3), np.nan)
+
+    def get(name: str) -> np.ndarray | None:
+        return cols.get(name)
+
     effort = np.full((n, 3), np.nan)
     sat = np.zeros((n, 3), bool)
     for j, a in enumerate(c.AXES):
-        for t, m in per_topic.get(c.COMMANDS[a].name, []):
-            i = index.get(int(t))
-            if i is not None:
-                effort[i, j] = m.effort
-                sat[i, j] = m.saturated
-    ce = table(c.CONTOUR_ERROR.name,
-               lambda m: (*xyz(m.tracking_error), *xyz(m.contour_error), m.magnitude), 7)
-    nan3 = np.full((n, 3), np.nan)
-    faults = [(int(t), m.axis, m.code, m.detail) for t, m in per_topic.get(c.FAULT.name, [])]
+        if f"effort_{a}" in cols:
+            effort[:, j] = cols[f"effort_{a}"][:, 0]
+            s = cols[f"saturated_{a}"][:, 0]
+            sat[:, j] = np.where(np.isnan(s), False, s != 0)
+    mag = get("contour_magnitude")
     return RunData(
-        name=bagdir.name, scenario_text=text, stamps_ns=stamps,
-        setpoint=setpoint if setpoint is not None else nan3.copy(),
-        setpoint_velocity=vel if vel is not None else nan3.copy(),
-        tangent=tan if tan is not None else nan3.copy(),
-        measured=measured if measured is not None else nan3.copy(),
-        true_position=table(c.TRUE_POSITION.name, lambda m: xyz(m.point)),
-        disturbance=table(c.DISTURBANCE.name, lambda m: xyz(m.vector)),
+        name=bagdir.name, scenario_text=text, stamps_ns=stamps.astype(np.int64),
+        setpoint=get("setpoint") if get("setpoint") is not None else nan3.copy(),
+        setpoint_velocity=(get("setpoint_velocity") if get("setpoint_velocity") is not None
+                           else nan3.copy()),
+        tangent=get("tangent") if get("tangent") is not None else nan3.copy(),
+        measured=get("measured") if get("measured") is not None else nan3.copy(),
+        true_position=get("true_position"), disturbance=get("disturbance"),
         effort=effort, saturated=sat,
-        tracking=ce[:, :3] if ce is not None else nan3.copy(),
-        contour=ce[:, 3:6] if ce is not None else nan3.copy(),
-        contour_magnitude=ce[:, 6] if ce is not None else np.full(n, np.nan),
-        cc_correction=table(c.CC_CORRECTION.name, lambda m: xyz(m.vector)),
-        faults=faults,
+        tracking=get("tracking") if get("tracking") is not None else nan3.copy(),
+        contour=get("contour") if get("contour") is not None else nan3.copy(),
+        contour_magnitude=mag[:, 0] if mag is not None else np.full(n, np.nan),
+        cc_correction=get("cc_correction"), faults=faults,
+        setpoint_acceleration=get("setpoint_acceleration"),
     )
 
 
@@ -216,6 +324,15 @@ def raw_messages(bagdir: str | Path) -> dict[str, list[tuple[int, bytes]]]:
     """Every message of a bag as (log time ns, serialized bytes), per topic, in log order.
 
     Every topic the bag has a connection for is a key, also when it holds no message."""
+    from mill_bringup.bagread import index_mcap
+
+    files = sorted(Path(bagdir).glob("*.mcap"))
+    index = index_mcap(files[0]) if len(files) == 1 else None
+    if index is not None:
+        return {topic: [(int(ch.times[i]), index.payload(ch, i)) for i in range(len(ch.times))]
+                for topic, ch in index.channels.items()}
+    from rosbags.highlevel import AnyReader
+
     out: dict[str, list[tuple[int, bytes]]] = {}
     with AnyReader([Path(bagdir)], default_typestore=typestore()) as reader:
         for conn in reader.connections:

@@ -13,8 +13,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mill_bringup.bagio import Encoder, RunData
-from mill_bringup.recording import BagRecorder
+from mill_bringup.bagio import RunData
+from mill_bringup.runbag import write_run_bag
 from mill_bringup.scenario import Scenario, stored_text
 from mill_common import contract as c
 from mill_control.contour import contour_error
@@ -59,6 +59,7 @@ class TickLog:
             tracking=np.array([t for t, _, _ in ce]), contour=np.array([e for _, e, _ in ce]),
             contour_magnitude=np.array([m for _, _, m in ce]),
             cc_correction=np.array(self.cc) if self.cc else None, faults=[],
+            setpoint_acceleration=sp[:, 2],
         )
 
 
@@ -101,21 +102,4 @@ def simulate(scn: Scenario, progress: Callable[[int, int], None] | None = None) 
 
 def write_bag(path, log: TickLog) -> None:
     """Write the run as a rosbag2 MCAP directory at `path` (which must not exist)."""
-    scn = log.scenario
-    topics = c.tick_topics(scn.cross_coupled) + [c.SCENARIO, c.FAULT]
-    enc = Encoder()
-    cmd_topics = [c.COMMANDS[a].name for a in c.AXES]
-    # the recorder node's writer; no periodic flushing needed for a file written at once
-    with BagRecorder(path, topics, flush_period_s=1e9, flush_messages=2**62, fsync="off") as bag:
-        bag.write(c.SCENARIO.name, scn.t0_ns, enc.string(stored_text(scn)))
-        for k in range(len(log.measured)):
-            t = c.stamp_ns(k, scn.rate_hz, scn.t0_ns)
-            bag.write(c.JOINT_STATES.name, t, enc.joint_state(t, log.measured[k]))
-            bag.write(c.SETPOINT.name, t, enc.setpoint(t, *log.setpoint[k]))
-            bag.write(c.CONTOUR_ERROR.name, t, enc.contour(t, *log.contour[k]))
-            if log.cc:
-                bag.write(c.CC_CORRECTION.name, t, enc.vector3_stamped(t, log.cc[k]))
-            for topic, (u, sat) in zip(cmd_topics, log.commands[k]):
-                bag.write(topic, t, enc.command(t, u, sat))
-            bag.write(c.DISTURBANCE.name, t, enc.vector3_stamped(t, log.disturbance[k]))
-            bag.write(c.TRUE_POSITION.name, t, enc.point_stamped(t, log.true[k]))
+    write_run_bag(path, log.to_run_data(), log.scenario.t0_ns)

@@ -9,8 +9,10 @@ the pending chunk and flushes it to the OS at least every `flush_period_s` of wa
 `flush_messages` messages, and `recover` turns such a killed bag into a valid one, keeping
 every message of every complete chunk.
 
-The rosbags internals this relies on (rosbags 0.11) are touched in one place only:
-`BagRecorder._flush_storage`.
+Messages are queued and go into the MCAP file in bulk (`mcap_chunks`: the records and chunks
+rosbags writes, byte for byte, without its per-message cost); `write_ticks` writes many ticks
+of fixed-layout messages at once (`cdrlayout`). The rosbags internals this relies on
+(rosbags 0.11) are touched in `mcap_chunks` only.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ from io import BytesIO
 from pathlib import Path
 from typing import Literal
 
+import numpy as np
 from mcap.data_stream import ReadDataStream
 from mcap.records import Channel, Chunk, Message, Schema
 from mcap.stream_reader import breakup_chunk
@@ -35,6 +38,7 @@ from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_
 from rosbags.typesys.store import Typestore
 
 from mill_bringup import bagio
+from mill_bringup.mcap_chunks import ChunkSink, RecordRun
 from mill_common import contract as c
 
 __all__ = [
@@ -173,6 +177,8 @@ class BagRecorder:
         self._writer = Writer(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
         self._writer.open()
         self._file = self._storage_file()
+        self._sink = ChunkSink(self._writer)
+        self._queue: list[tuple[int, int, bytes]] = []  # written, not yet in the chunk
         self._fsyncer = _Fsyncer(self._file.fileno()) if fsync == "thread" else None
         self._pending = 0
         self._last_flush = clock()
@@ -202,18 +208,19 @@ class BagRecorder:
     def _flush_storage(self) -> None:
         """Write the pending MCAP chunk to the file and the file's buffer to the OS.
 
-        rosbags 0.11 internals: `Writer.storage` is a `McapWriter`; its open chunk is
-        `storage.chunk` (`PendingChunk`: `.bio` a BytesIO of records, `.msgs` the per-channel
-        message index), which `storage.close_chunk()` writes as a Chunk record plus
-        MessageIndex records to `storage.bio` (the buffered MCAP file) and records its
-        ChunkIndex for the summary. Schema and Channel records also go into the open chunk,
-        so a chunk is closed only when it holds a message (an empty chunk would carry an
-        invalid time range); a topic without messages yet is thus not durable.
+        The open chunk is closed only when it holds a message (an empty chunk would carry an
+        invalid time range); schema and channel records also go into the open chunk, so a
+        topic without messages yet is not durable.
         """
-        storage = self._writer.storage
-        if storage.chunk.msgs:
-            storage.close_chunk()
-        storage.bio.flush()
+        self._drain_queue()
+        self._sink.close_chunk()
+        self._writer.storage.bio.flush()
+
+    def _drain_queue(self) -> None:
+        """Move the queued messages into the open chunk (in bulk, chunked as rosbags)."""
+        if self._queue:
+            self._sink.append(RecordRun.from_messages(self._queue))
+            self._queue = []
 
     # -- public API -----------------------------------------------------------------------
 
@@ -234,6 +241,7 @@ class BagRecorder:
             ts.register(get_types_from_msg(msgdef, msgtype))
         elif msgtype not in ts.fielddefs:
             raise ValueError(f"unknown message type {msgtype} for {name}: pass msgdef")
+        self._drain_queue()  # the channel record goes after the messages written so far
         self._conns[name] = self._writer.add_connection(name, msgtype, typestore=ts)
         self.counts[name] = 0
         self.durable_counts[name] = 0
@@ -246,9 +254,32 @@ class BagRecorder:
         conn = self._conns.get(topic)
         if conn is None:
             raise KeyError(f"topic {topic} was not added to the recorder")
-        self._writer.write(conn, t_ns, data)
+        self._queue.append((conn.id, t_ns, bytes(data)))
         self.counts[topic] += 1
         self._pending += 1
+        if self._pending >= self.flush_messages:
+            self.flush()
+        else:
+            self.flush_if_due()
+
+    def write_ticks(self, stamps_ns: np.ndarray,
+                    payloads: Sequence[tuple[str, np.ndarray]]) -> None:
+        """Write many ticks at once: for each tick k, in the order given, one message per
+        topic with log time `stamps_ns[k]` and payload row k of that topic's (n, size) uint8
+        array (`cdrlayout.Layout.encode`). The bytes equal n rounds of `write` calls; the
+        flush rules are checked after the block."""
+        if self._closed:
+            raise RuntimeError(f"{self.path}: recorder is closed")
+        missing = [t for t, _ in payloads if t not in self._conns]
+        if missing:
+            raise KeyError(f"topics {missing} were not added to the recorder")
+        self._drain_queue()
+        stamps = np.asarray(stamps_ns, np.int64)
+        self._sink.append(RecordRun.interleaved(
+            [(self._conns[t].id, stamps, p) for t, p in payloads]))
+        for t, _ in payloads:
+            self.counts[t] += len(stamps)
+        self._pending += len(stamps) * len(payloads)
         if self._pending >= self.flush_messages:
             self.flush()
         else:
@@ -287,6 +318,8 @@ class BagRecorder:
         if self._fsyncer is not None:
             self._fsyncer.stop()
         mcap_path = self._writer.storage.path
+        self._drain_queue()
+        self._sink.close_chunk()
         self._writer.close()
         self.durable_counts = dict(self.counts)
         if self._fsync_mode != "off":

@@ -1,0 +1,188 @@
+"""Fixed CDR layouts of the contract's per-tick messages: numpy arrays <-> wire bytes.
+
+Within one run every per-tick message type has a fixed serialized form: the frame id is
+`machine`, the JointState names are x, y, z and the arrays have three elements, so a
+message is a constant template with the stamp and a few float64 / bool fields at fixed
+offsets. A `Layout` is built from the CDR rules (XCDR1 little endian, what rclpy publishes
+and rosbags writes, padded to the wire form; tests check it against rosbags' serializer).
+`encode` writes N messages at once as an (N, size) uint8 array; `decode` reads them back
+and checks every template byte, so a message of another shape (other names, frame id,
+lengths) is refused, never misread.
+
+Units as on the topics (m, m/s, V); stamps in integer ns.
+"""
+
+from __future__ import annotations
+
+import struct
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from mill_common import contract as c
+
+__all__ = ["Layout", "layout", "layouts", "LayoutMismatch"]
+
+class LayoutMismatch(ValueError):
+    """Serialized messages that do not have the fixed layout."""
+
+
+@dataclass(frozen=True)
+class Layout:
+    """One message type's fixed wire form: `size` bytes, stamp at byte 4, fields at offsets."""
+
+    msgtype: str
+    template: bytes  # the message with stamp 0 and every field 0 / False
+    fields: dict[str, tuple[int, int, str]]  # name -> (byte offset, count, 'f8' | 'b1')
+
+    @property
+    def size(self) -> int:
+        return len(self.template)
+
+    @property
+    def dtype(self) -> np.dtype:
+        names, formats, offsets = ["sec", "nanosec"], ["<i4", "<u4"], [4, 8]
+        for name, (off, count, kind) in self.fields.items():
+            names.append(name)
+            formats.append(("<f8", (count,)) if kind == "f8" else "u1")
+            offsets.append(off)
+        return np.dtype({"names": names, "formats": formats, "offsets": offsets,
+                         "itemsize": self.size})
+
+    def _constant_mask(self) -> np.ndarray:
+        mask = np.ones(self.size, bool)
+        mask[4:12] = False
+        for off, count, kind in self.fields.values():
+            mask[off:off + (8 * count if kind == "f8" else 1)] = False
+        return mask
+
+    def encode(self, stamps_ns: np.ndarray, **values: np.ndarray) -> np.ndarray:
+        """(N, size) uint8: message k stamped stamps_ns[k] with each field's row k.
+
+        Every field must be given: float fields as (N, count) or (N,) arrays, bool fields
+        as (N,) arrays.
+        """
+        stamps = np.asarray(stamps_ns, dtype=np.int64)
+        n = len(stamps)
+        if set(values) != set(self.fields):
+            raise ValueError(f"{self.msgtype}: fields {sorted(values)} given, "
+                             f"{sorted(self.fields)} needed")
+        out = np.empty((n, self.size), np.uint8)
+        out[:] = np.frombuffer(self.template, np.uint8)
+        rec = out.view(self.dtype).reshape(n)
+        rec["sec"] = stamps // 1_000_000_000
+        rec["nanosec"] = stamps % 1_000_000_000
+        for name, (_, count, kind) in self.fields.items():
+            v = np.asarray(values[name])
+            if kind == "f8":
+                rec[name] = v.reshape(n, count)
+            else:
+                rec[name] = v.reshape(n).astype(bool)
+        return out
+
+    def decode(self, data: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """(stamps ns (N,), {field: (N, count) float or (N,) bool}) of (N, size) uint8 rows;
+        raises LayoutMismatch if any template byte differs."""
+        data = np.ascontiguousarray(data, dtype=np.uint8).reshape(-1, self.size)
+        mask = self._constant_mask()
+        tmpl = np.frombuffer(self.template, np.uint8)
+        if not np.array_equal(data[:, mask], np.broadcast_to(tmpl[mask], (len(data),
+                                                                          int(mask.sum())))):
+            raise LayoutMismatch(f"{self.msgtype}: messages do not have the fixed layout")
+        rec = data.view(self.dtype).reshape(len(data))
+        stamps = rec["sec"].astype(np.int64) * 1_000_000_000 + rec["nanosec"]
+        out: dict[str, np.ndarray] = {}
+        for name, (_, count, kind) in self.fields.items():
+            out[name] = (np.array(rec[name], dtype=float).reshape(len(data), count)
+                         if kind == "f8" else rec[name] != 0)
+        return stamps, out
+
+
+class _Cdr:
+    """A little-endian CDR (XCDR1, as rclpy/Fast DDS and rosbags write it) message builder
+    that records where each named field lands; alignment is relative to the body, after
+    the 4-byte encapsulation header."""
+
+    def __init__(self) -> None:
+        self.buf = bytearray(b"\x00\x01\x00\x00")
+        self.fields: dict[str, tuple[int, int, str]] = {}
+
+    def _align(self, n: int) -> None:
+        self.buf += b"\0" * (-(len(self.buf) - 4) % n)
+
+    def u32(self, v: int) -> None:
+        self._align(4)
+        self.buf += struct.pack("<I", v)
+
+    def string(self, text: str) -> None:
+        data = text.encode() + b"\0"
+        self.u32(len(data))
+        self.buf += data
+
+    def header(self) -> None:
+        self.buf += b"\0" * 8  # stamp: int32 sec, uint32 nanosec (at byte 4)
+        self.string(c.FRAME_ID)
+
+    def f64(self, name: str, count: int = 1) -> None:
+        self._align(8)
+        self.fields[name] = (len(self.buf), count, "f8")
+        self.buf += b"\0" * (8 * count)
+
+    def f64_seq(self, name: str | None, count: int) -> None:
+        self.u32(count)
+        if name is not None:
+            self.f64(name, count)
+        elif count:
+            raise ValueError("an unnamed sequence must be empty")
+
+    def boolean(self, name: str) -> None:
+        self.fields[name] = (len(self.buf), 1, "b1")
+        self.buf += b"\0"
+
+    def layout(self, msgtype: str) -> Layout:
+        self.buf += b"\0" * (-len(self.buf) % 4)  # the wire form (bagio.wire_form)
+        return Layout(msgtype, bytes(self.buf), dict(self.fields))
+
+
+def _stamped(msgtype: str, *fields: tuple[str, int]) -> Layout:
+    """A message of a Header and float64 groups (Point, Vector3: 3; float64: 1)."""
+    m = _Cdr()
+    m.header()
+    for name, count in fields:
+        m.f64(name, count)
+    return m.layout(msgtype)
+
+
+@lru_cache(maxsize=1)
+def layouts() -> dict[str, Layout]:
+    """The fixed layouts of the per-tick contract topics, by topic name."""
+    js = _Cdr()
+    js.header()
+    js.u32(len(c.AXES))
+    for a in c.AXES:
+        js.string(a)
+    js.f64_seq("position", 3)
+    js.f64_seq(None, 0)  # velocity
+    js.f64_seq(None, 0)  # effort
+    cmd = _Cdr()
+    cmd.header()
+    cmd.f64("effort")
+    cmd.boolean("saturated")
+    v3 = _stamped(c.DISTURBANCE.msgtype, ("vector", 3))
+    out = {
+        c.JOINT_STATES.name: js.layout(c.JOINT_STATES.msgtype),
+        c.SETPOINT.name: _stamped(c.SETPOINT.msgtype, ("position", 3), ("velocity", 3),
+                                  ("acceleration", 3), ("tangent", 3)),
+        c.CONTOUR_ERROR.name: _stamped(c.CONTOUR_ERROR.msgtype, ("tracking_error", 3),
+                                       ("contour_error", 3), ("magnitude", 1)),
+        c.CC_CORRECTION.name: v3, c.DISTURBANCE.name: v3,
+        c.TRUE_POSITION.name: _stamped(c.TRUE_POSITION.msgtype, ("point", 3)),
+    }
+    out.update({c.COMMANDS[a].name: cmd.layout(c.COMMANDS[a].msgtype) for a in c.AXES})
+    return out
+
+
+def layout(topic: str) -> Layout | None:
+    """The fixed layout of a per-tick contract topic, None for others."""
+    return layouts().get(topic)

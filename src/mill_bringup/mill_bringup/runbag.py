@@ -1,0 +1,73 @@
+"""A whole run's arrays into a rosbag2 MCAP bag at array speed (the offline bag writer).
+
+Every per-tick topic has a fixed CDR layout (`cdrlayout`), so the run's messages are encoded
+as numpy arrays, topic by topic, and written tick-major through `BagRecorder.write_ticks`:
+the file is byte for byte the one the per-message writer makes (the scenario string first,
+then per tick /joint_states, /mill/setpoint, /mill/contour_error, [/mill/cc_correction],
+the three commands, /mill/disturbance, /mill/true_position; faults after their tick).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from mill_bringup.bagio import Encoder, RunData
+from mill_bringup.cdrlayout import layout
+from mill_bringup.recording import BagRecorder
+from mill_common import contract as c
+
+__all__ = ["write_run_bag", "tick_payloads"]
+
+
+def tick_payloads(run: RunData) -> list[tuple[str, np.ndarray]]:
+    """(topic, (n, size) uint8 wire bytes) per per-tick topic, in write order."""
+    t = run.stamps_ns
+    acc = run.setpoint_acceleration
+    if acc is None:
+        raise ValueError("run has no setpoint acceleration (needed for /mill/setpoint)")
+
+    def enc(topic: c.Topic, **fields: np.ndarray) -> tuple[str, np.ndarray]:
+        lay = layout(topic.name)
+        assert lay is not None
+        return topic.name, lay.encode(t, **fields)
+
+    out = [enc(c.JOINT_STATES, position=run.measured),
+           enc(c.SETPOINT, position=run.setpoint, velocity=run.setpoint_velocity,
+               acceleration=acc, tangent=run.tangent),
+           enc(c.CONTOUR_ERROR, tracking_error=run.tracking, contour_error=run.contour,
+               magnitude=run.contour_magnitude)]
+    if run.cc_correction is not None:
+        out.append(enc(c.CC_CORRECTION, vector=run.cc_correction))
+    for j, a in enumerate(c.AXES):
+        out.append(enc(c.COMMANDS[a], effort=run.effort[:, j], saturated=run.saturated[:, j]))
+    if run.disturbance is not None:
+        out.append(enc(c.DISTURBANCE, vector=run.disturbance))
+    if run.true_position is not None:
+        out.append(enc(c.TRUE_POSITION, point=run.true_position))
+    return out
+
+
+def write_run_bag(path: str | Path, run: RunData, t0_ns: int) -> None:
+    """Write `run` as a rosbag2 MCAP directory at `path` (which must not exist); the
+    scenario string is logged at `t0_ns`."""
+    cross = run.cc_correction is not None
+    simulated = run.true_position is not None
+    topics = c.tick_topics(cross, simulated) + [c.SCENARIO, c.FAULT]
+    payloads = tick_payloads(run)
+    stamps = np.asarray(run.stamps_ns, np.int64)
+    faults = sorted(run.faults)
+    enc = Encoder()
+    # the recorder node's writer; no periodic flushing needed for a file written at once
+    with BagRecorder(path, topics, flush_period_s=1e9, flush_messages=2**62, fsync="off") as bag:
+        bag.write(c.SCENARIO.name, t0_ns, enc.string(run.scenario_text))
+        k = 0
+        for stamp, axis, code, detail in faults:
+            end = int(np.searchsorted(stamps, stamp, side="right"))  # ticks up to the fault's
+            if end > k:
+                bag.write_ticks(stamps[k:end], [(tp, p[k:end]) for tp, p in payloads])
+                k = end
+            bag.write(c.FAULT.name, stamp, enc.fault(stamp, axis, code, detail))
+        if k < len(stamps):
+            bag.write_ticks(stamps[k:], [(tp, p[k:]) for tp, p in payloads])
