@@ -62,3 +62,21 @@ def test_run_refuses_an_unknown_discovery_range(tmp_path):
     assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1
     assert "--discovery: invalid choice: 'WAN'" in res.stderr
     assert not (tmp_path / "bags").exists()
+
+
+def test_params_writes_the_graph_file_and_prints_one_command_per_node(tmp_path):
+    out = tmp_path / "p.yaml"
+    res = subprocess.run([MILLCTL, "params", "thesis_hinf", "--out", str(out), "--bag",
+                          str(tmp_path / "b")], capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr
+    names = [line.split()[4] for line in res.stdout.splitlines()]
+    assert names == ["__node:=recorder", "__node:=plant_sim", "__node:=trajectory",
+                     "__node:=contour_error"] + [f"__node:=hinf_axis_{a}" for a in "xyz"]
+    text = out.read_text()
+    assert str(tmp_path / "b") in text and "hinf_axis_z" in text
+    again = subprocess.run([MILLCTL, "params", "thesis_hinf", "--out", str(out)],
+                           capture_output=True, text=True)
+    assert again.returncode == 2 and again.stdout == ""
+    assert again.stderr.strip() == f"millctl: error: parameters file exists, refusing to " \
+                                   f"overwrite: {out}"
+    assert out.read_text() == text

@@ -24,13 +24,15 @@ from typing import Any
 import yaml
 
 from mill_bringup.console import GraphError
+from mill_bringup.rosenv import DISCOVERY_RANGES, executable_path, ros_env
 from mill_bringup.scenario import Scenario, stored_text
 from mill_common.contract import AXES
 from mill_control.hinf import shipped_controller_path
 from mill_control.specs import CcPidSpec, ExcitationSpec
 
 __all__ = ["NodeSpec", "plan", "run_graph", "executable_path", "ros_env", "GraphError",
-           "start_processes", "stop_processes", "run_composed", "run_processes"]
+           "start_processes", "stop_processes", "run_composed", "run_processes",
+           "write_params_file", "DISCOVERY_RANGES"]
 
 PLANTS = ("plant_sim", "axis_driver")
 
@@ -123,43 +125,6 @@ def plan(scn: Scenario, bag_dir: Path, realtime: bool = False, plant: str = "pla
 
 
 # -- processes ---------------------------------------------------------------------------
-def executable_path(package: str, executable: str) -> Path:
-    """`<prefix>/lib/<package>/<executable>` through the ament index, as ros2run does."""
-    from ament_index_python.packages import PackageNotFoundError, get_package_prefix
-
-    os.environ.setdefault("AMENT_PREFIX_PATH", sys.prefix)
-    try:
-        prefix = get_package_prefix(package)
-    except PackageNotFoundError:
-        raise FileNotFoundError(f"package '{package}' not found in the ament index") from None
-    exe = Path(prefix) / "lib" / package / executable
-    if not (exe.is_file() and os.access(exe, os.X_OK)):
-        raise FileNotFoundError(f"no executable '{executable}' in package '{package}' ({exe})")
-    return exe
-
-
-DISCOVERY_RANGES = ("LOCALHOST", "SUBNET", "SYSTEM_DEFAULT", "OFF")
-
-
-def ros_env(domain_id: int | None = None, discovery: str | None = "LOCALHOST"
-            ) -> dict[str, str]:
-    """The environment for the nodes: this venv's ament prefix; ROS_AUTOMATIC_DISCOVERY_RANGE
-    set to `discovery` (one of DISCOVERY_RANGES; None keeps the user's, as `millctl node`
-    does). ROS_STATIC_PEERS is always the user's."""
-    env = dict(os.environ)
-    env.setdefault("AMENT_PREFIX_PATH", sys.prefix)
-    if discovery is not None:
-        if discovery not in DISCOVERY_RANGES:
-            raise ValueError(f"discovery must be one of {', '.join(DISCOVERY_RANGES)}, "
-                             f"got {discovery!r}")
-        env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = discovery
-        env.pop("ROS_LOCALHOST_ONLY", None)
-    if domain_id is not None:
-        env["ROS_DOMAIN_ID"] = str(domain_id)
-    env["PYTHONUNBUFFERED"] = "1"
-    return env
-
-
 class _QuotingDumper(yaml.SafeDumper):
     """Quotes every string: rcl's parameter parser reads a bare `y` as a boolean."""
 
@@ -168,7 +133,7 @@ _QuotingDumper.add_representer(
     str, lambda d, s: d.represent_scalar("tag:yaml.org,2002:str", s, style="'"))
 
 
-def _params_file(nodes: list[NodeSpec], path: Path) -> Path:
+def write_params_file(nodes: list[NodeSpec], path: Path) -> Path:
     """One --params-file for all nodes (a section per node name)."""
     doc = {n.name: {"ros__parameters": n.params} for n in nodes}
     path.write_text(yaml.dump(doc, Dumper=_QuotingDumper, width=10_000))
@@ -201,7 +166,7 @@ def start_processes(nodes: list[NodeSpec], workdir: Path, domain_id: int | None 
                     discovery: str | None = "LOCALHOST"
                     ) -> tuple[dict[str, subprocess.Popen], dict[str, Path]]:
     """Start each node as its own process (output to <workdir>/<node>.log)."""
-    params = _params_file(nodes, workdir / "params.yaml")
+    params = write_params_file(nodes, workdir / "params.yaml")
     env = ros_env(domain_id, discovery)
     procs: dict[str, subprocess.Popen] = {}
     logs: dict[str, Path] = {}

@@ -26,7 +26,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def cmd_node(args: argparse.Namespace) -> int:
     """Replace this process by the node's executable, resolved through the ament index."""
-    from mill_bringup.graph import executable_path, ros_env
+    from mill_bringup.rosenv import executable_path, ros_env
 
     exe = executable_path(args.package, args.executable)
     argv = [str(exe), *args.node_args]

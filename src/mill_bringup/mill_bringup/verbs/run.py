@@ -8,6 +8,7 @@ ORDER = 10
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    from mill_bringup.rosenv import DISCOVERY_RANGES
     from mill_bringup.runs import MODES
 
     r = sub.add_parser("run", help="run a scenario into a rosbag2 directory",
@@ -24,8 +25,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "simulator backend")
     r.add_argument("--domain-id", type=int, default=None,
                    help="ROS_DOMAIN_ID for the nodes (default: the environment's)")
-    r.add_argument("--discovery", default="LOCALHOST",  # graph.DISCOVERY_RANGES (lazy import)
-                   choices=("LOCALHOST", "SUBNET", "SYSTEM_DEFAULT", "OFF"),
+    r.add_argument("--discovery", default="LOCALHOST", choices=DISCOVERY_RANGES,
                    help="ROS_AUTOMATIC_DISCOVERY_RANGE of the nodes (default LOCALHOST: a run "
                    "stays on this host; ROS_STATIC_PEERS is passed on as set)")
     r.add_argument("--out", help="output bag directory (must not exist)")
