@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 from ament_index_python.packages import get_package_prefix
 
 from mill_bringup import graph
@@ -39,6 +40,13 @@ def contract_topics(cross_coupled: bool) -> list[str]:
     return [t.name for t in c.tick_topics(cross_coupled)] + [c.SCENARIO.name]
 
 
+def offered_qos(bag: Path) -> dict[str, list]:
+    """topic -> offered_qos_profiles of metadata.yaml (every topic with messages)."""
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    return {t["topic_metadata"]["name"]: t["topic_metadata"]["offered_qos_profiles"]
+            for t in meta["topics_with_message_count"] if t["message_count"]}
+
+
 def test_executables_are_where_ros2_run_finds_them():
     for package, exes in EXECUTABLES.items():
         prefix = Path(get_package_prefix(package))
@@ -64,6 +72,8 @@ def test_lockstep_graph_bag_equals_offline_bag(tmp_path, scenario_file, domain_i
     assert on.returncode == 0, on.stderr
     cross = controller is CCPID
     assert compare_bags(tmp_path / "off", tmp_path / "on", contract_topics(cross)) == []
+    # offline bags store the QoS the graph's publishers offer, as the recorder discovers it
+    assert offered_qos(tmp_path / "off") == offered_qos(tmp_path / "on")
     summary = json.loads(on.stdout)
     # a scenario that really tracks: neither idle nor saturated
     for a in "xy":

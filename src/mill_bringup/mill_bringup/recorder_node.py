@@ -19,6 +19,7 @@ from pathlib import Path
 from rclpy.node import Node
 
 from mill_bringup.bagio import wire_form
+from mill_bringup.bagqos import discovered_qos
 from mill_bringup.recording import BagRecorder, stamp_of_cdr
 from mill_common import contract as c
 from mill_common import rosnode as rn
@@ -47,7 +48,10 @@ class RecorderNode(Node):
         self._progress_every = max(1, self.expected // 10)
         self._drain_until: float | None = None
         topics = c.tick_topics(cross, simulated) + [c.SCENARIO, c.FAULT, c.ESTOP]
-        self.bag = BagRecorder(out, topics)
+        # a topic enters the bag with its first message, with the QoS its publishers offer
+        # (as rosbag2 records it); topics without messages enter at the close
+        self._topics = {t.name: t for t in topics}
+        self.bag = BagRecorder(out)
         self.finished = False
         self._subs = []
         for topic in topics:
@@ -69,9 +73,26 @@ class RecorderNode(Node):
             self._ready_pub.publish(rn.MSG_TYPES["std_msgs/msg/Bool"](data=True))
             self._ready_timer.cancel()
 
+    def _add_topic(self, name: str) -> None:
+        """Register `name` with the offered QoS of its publishers, as discovered."""
+        try:
+            infos = self.get_publishers_info_by_topic(name)
+        except Exception:  # the context is already shut down (closing after SIGINT)
+            infos = []
+        offered = [discovered_qos(i.qos_profile) for i in infos]
+        self.bag.add_topic(name, self._topics[name].msgtype, offered_qos=offered)
+
+    def _close_bag(self) -> None:
+        for name in self._topics:
+            if name not in self.bag.counts:
+                self._add_topic(name)
+        self.bag.close()
+
     def on_raw(self, topic: str, data: bytes, stamped: bool) -> None:
         if self.finished:
             return
+        if topic not in self.bag.counts:
+            self._add_topic(topic)
         self.bag.write(topic, stamp_of_cdr(data) if stamped else self.t0_ns, wire_form(data))
         if not self.expected:
             return
@@ -94,7 +115,7 @@ class RecorderNode(Node):
             self._finish()
 
     def _finish(self) -> None:
-        self.bag.close()
+        self._close_bag()
         self.finished = True
         short = {t: n for t, n in self.bag.counts.items()
                  if t in self.tick_topics and n < self.expected}
@@ -103,7 +124,7 @@ class RecorderNode(Node):
 
     def on_shutdown(self) -> None:
         if not self.finished:
-            self.bag.close()
+            self._close_bag()
             self.finished = True
 
 

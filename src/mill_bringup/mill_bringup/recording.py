@@ -37,7 +37,7 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
-from mill_bringup import bagio
+from mill_bringup import bagio, bagqos
 from mill_bringup.mcap_chunks import ChunkSink, RecordRun
 from mill_common import contract as c
 
@@ -224,10 +224,13 @@ class BagRecorder:
 
     # -- public API -----------------------------------------------------------------------
 
-    def add_topic(self, name: str, msgtype: str, msgdef: str | None = None) -> None:
+    def add_topic(self, name: str, msgtype: str, msgdef: str | None = None,
+                  offered_qos: Sequence[Qos] | None = None) -> None:
         """Register a topic. Types known to `bagio.typestore()` (Jazzy + mill_msgs from
         their .msg files) need no `msgdef`; otherwise pass the type's .msg text (nested
-        non-Jazzy types must already be known)."""
+        non-Jazzy types must already be known). `offered_qos` goes into metadata.yaml's
+        `offered_qos_profiles`; None: what the graph offers on a contract topic
+        (`bagqos.contract_qos`), none on another."""
         if self._closed:
             raise RuntimeError(f"{self.path}: recorder is closed")
         if name in self._conns:
@@ -242,7 +245,11 @@ class BagRecorder:
         elif msgtype not in ts.fielddefs:
             raise ValueError(f"unknown message type {msgtype} for {name}: pass msgdef")
         self._drain_queue()  # the channel record goes after the messages written so far
-        self._conns[name] = self._writer.add_connection(name, msgtype, typestore=ts)
+        if offered_qos is None:
+            known = c.CONTRACT_TOPICS.get(name)
+            offered_qos = bagqos.contract_qos(known) if known is not None else []
+        self._conns[name] = self._writer.add_connection(name, msgtype, typestore=ts,
+                                                        offered_qos_profiles=offered_qos)
         self.counts[name] = 0
         self.durable_counts[name] = 0
 

@@ -49,6 +49,29 @@ RECORDER_READY = Topic("/mill/recorder/ready", "std_msgs/msg/Bool", per_tick=Fal
 SCENARIO = Topic("/mill/scenario", "std_msgs/msg/String", per_tick=False)
 
 
+@dataclass(frozen=True)
+class OfferedQos:
+    """The QoS a publisher offers, as DDS discovery reports it (and rosbag2 records it:
+    history and depth are not announced, so they read `unknown`, 0)."""
+
+    reliability: str = "reliable"  # or "best_effort"
+    durability: str = "transient_local"  # or "volatile"
+
+
+# Every contract topic has one publisher in the graph, offering RELIABLE + TRANSIENT_LOCAL
+# (depth 1000 per tick, 10 latched: see the nodes' QoS), except /clock (rclpy's default,
+# volatile) and the e-stop, which the graph only listens to.
+_OFFERED_EXCEPTIONS: dict[str, tuple[OfferedQos, ...]] = {
+    CLOCK.name: (OfferedQos(durability="volatile"),),
+    ESTOP.name: (),
+}
+
+
+def offered_qos(topic: Topic) -> tuple[OfferedQos, ...]:
+    """What the graph's publishers of `topic` offer (offline bags store this)."""
+    return _OFFERED_EXCEPTIONS.get(topic.name, (OfferedQos(),))
+
+
 def tick_topics(cross_coupled: bool, simulated: bool = True) -> list[Topic]:
     """The topics that carry exactly one message per tick in a run."""
     topics = [JOINT_STATES, SETPOINT, CONTOUR_ERROR]
@@ -59,6 +82,11 @@ def tick_topics(cross_coupled: bool, simulated: bool = True) -> list[Topic]:
         topics += [DISTURBANCE, TRUE_POSITION]
     return topics
 
+
+# Every topic of the contract by name.
+CONTRACT_TOPICS: dict[str, Topic] = {t.name: t for t in (
+    SETPOINT, JOINT_STATES, *COMMANDS.values(), CONTOUR_ERROR, CC_CORRECTION, DISTURBANCE,
+    TRUE_POSITION, FAULT, ESTOP, CLOCK, RECORDER_READY, SCENARIO)}
 
 MILL_MSG_TYPES = ("Setpoint", "AxisCommand", "ContourError", "Fault")
 
