@@ -1,0 +1,85 @@
+"""`path_viewer` node: the desired and the actual path as `nav_msgs/Path`, frame `machine`.
+
+- `mill/viewer/desired_path`: the scenario's path (from the scenario the plant publishes on
+  `mill/scenario`), once, latched (RELIABLE, TRANSIENT_LOCAL), so a viewer that joins late
+  still gets it;
+- `mill/viewer/actual_path`: the measured positions (`joint_states`) decimated to `rate_hz`
+  (default 20 Hz) of the run's own time, republished whenever it grows (latched too).
+In Foxglove, a 3D panel shows both paths (topics toggled in its panel settings); in RViz 2,
+set Fixed Frame to `machine` and add two Path displays. Names are relative, so
+`-r __ns:=/m1` moves the viewer with its graph.
+"""
+
+from __future__ import annotations
+
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Path as PathMsg
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from mill_bringup.scenario import parse_scenario, scenario_name_of_text
+from mill_bringup.viewer import MAX_ACTUAL_POSES, Decimator, desired_points
+from mill_common import contract as c
+from mill_common import rosnode as rn
+
+DESIRED_PATH = "mill/viewer/desired_path"
+ACTUAL_PATH = "mill/viewer/actual_path"
+VIEWER_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                        reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
+INPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                       reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.VOLATILE)
+
+
+def _pose(t_ns: int, p) -> PoseStamped:
+    ps = PoseStamped(header=rn.header(t_ns))
+    ps.pose.position.x, ps.pose.position.y, ps.pose.position.z = (float(v) for v in p)
+    ps.pose.orientation.w = 1.0
+    return ps
+
+
+class PathViewerNode(Node):
+    def __init__(self, name: str = "path_viewer", **kw) -> None:
+        super().__init__(name, **kw)
+        p = rn.Params(self)
+        self.out_hz = p.number("rate_hz", 20.0, "rate of the actual path's poses (Hz of the "
+                               "run's time)", positive=True)
+        self.pub_desired = self.create_publisher(PathMsg, DESIRED_PATH, VIEWER_QOS)
+        self.pub_actual = self.create_publisher(PathMsg, ACTUAL_PATH, VIEWER_QOS)
+        self.actual = PathMsg(header=rn.header(0))
+        self.decimator: Decimator | None = None
+        self.create_subscription(rn.msg_type(c.SCENARIO), c.SCENARIO.name.lstrip("/"),
+                                 self.on_scenario, rn.LATCHED_QOS)
+        self.create_subscription(rn.msg_type(c.JOINT_STATES), c.JOINT_STATES.name.lstrip("/"),
+                                 self.on_measurement, INPUT_QOS)
+
+    def on_scenario(self, msg) -> None:
+        if self.decimator is not None:
+            return
+        try:
+            scn = parse_scenario(msg.data, scenario_name_of_text(msg.data, "scenario"))
+        except ValueError as exc:  # ConfigError: a scenario this viewer cannot read
+            self.get_logger().error(f"cannot show the scenario's path: {exc}")
+            return
+        self.decimator = Decimator(scn.rate_hz, scn.t0_ns, self.out_hz)
+        t0 = scn.t0_ns
+        path = PathMsg(header=rn.header(t0), poses=[_pose(t0, q) for q in desired_points(scn)])
+        self.pub_desired.publish(path)
+        self.get_logger().info(f"desired path of {scn.name}: {len(path.poses)} poses; actual "
+                               f"path every {self.decimator.every} ticks")
+
+    def on_measurement(self, msg) -> None:
+        t = rn.stamp_of(msg)
+        if self.decimator is None or not self.decimator.keep(t):
+            return
+        poses = self.actual.poses
+        poses.append(_pose(t, msg.position))
+        if len(poses) > MAX_ACTUAL_POSES:
+            del poses[: len(poses) - MAX_ACTUAL_POSES]
+        self.actual.header.stamp = poses[-1].header.stamp
+        self.pub_actual.publish(self.actual)
+
+
+def main() -> int:
+    return rn.main_for(PathViewerNode, "path_viewer")
