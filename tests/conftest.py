@@ -14,6 +14,13 @@ os.environ.setdefault("AMENT_PREFIX_PATH", sys.prefix)
 _counter = itertools.count()
 
 
+@pytest.fixture(scope="session", autouse=True)
+def _private_cache(tmp_path_factory: pytest.TempPathFactory) -> None:
+    """The project's cache (gate verdicts, message definitions) in a fresh directory for
+    the session, inherited by every millctl started: tests never see a user's cache."""
+    os.environ["MILL_CACHE_DIR"] = str(tmp_path_factory.mktemp("mill-cache"))
+
+
 @pytest.fixture
 def domain_id() -> int:
     """A ROS domain id in 10..99 for this test (distinct within a run, pid-salted across

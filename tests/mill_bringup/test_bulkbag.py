@@ -17,10 +17,10 @@ from mcap.reader import make_reader
 from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
 
-from mill_bringup import bagio
+from mill_bringup import bagio, bagqos
 from mill_bringup.bagio import Encoder, RunData, _assemble, _read_rosbags, raw_messages, read_run
 from mill_bringup.bagread import cdr_strings, index_mcap
-from mill_bringup.cdrlayout import LayoutMismatch, layout, layouts
+from mill_bringup.cdrlayout import LayoutMismatch, fault_message, layout, layouts, string_message
 from mill_bringup.offline import simulate
 from mill_bringup.recording import BagRecorder
 from mill_bringup.runbag import write_run_bag
@@ -62,7 +62,8 @@ def rosbags_write(path: Path, topics: list[c.Topic], messages, close_every: int 
     messages, as the recorder's flushes do)."""
     w = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
     w.open()
-    conns = {t.name: w.add_connection(t.name, t.msgtype, typestore=bagio.typestore())
+    conns = {t.name: w.add_connection(t.name, t.msgtype, typestore=bagio.typestore(),
+                                      offered_qos_profiles=bagqos.contract_qos(t))
              for t in topics}
     for i, (topic, t, data) in enumerate(messages, 1):
         w.write(conns[topic], t, data)
@@ -245,3 +246,8 @@ def test_cdr_strings() -> None:
     with pytest.raises(ValueError):
         cdr_strings(b"\x01\x00\x00\x00" + enc.string("x")[4:], 1, False)
     assert set(layouts()) == {t.name for t in c.tick_topics(True)}
+    for text in ("", "x", "ab", "abc", "abcd", "# mill scenario: \u00e9t\u00e9\n"):
+        assert string_message(text) == enc.string(text)
+        for axis in ("", "y"):
+            assert fault_message(1_500_000_007, axis, text, text * 3) == enc.fault(
+                1_500_000_007, axis, text, text * 3)

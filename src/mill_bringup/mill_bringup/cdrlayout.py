@@ -22,7 +22,7 @@ import numpy as np
 
 from mill_common import contract as c
 
-__all__ = ["Layout", "layout", "layouts", "LayoutMismatch"]
+__all__ = ["Layout", "layout", "layouts", "LayoutMismatch", "string_message", "fault_message"]
 
 class LayoutMismatch(ValueError):
     """Serialized messages that do not have the fixed layout."""
@@ -186,3 +186,20 @@ def layouts() -> dict[str, Layout]:
 def layout(topic: str) -> Layout | None:
     """The fixed layout of a per-tick contract topic, None for others."""
     return layouts().get(topic)
+
+
+def string_message(text: str) -> bytes:
+    """A std_msgs/String in the wire form (what `bagio.Encoder.string` gives)."""
+    m = _Cdr()
+    m.string(text)
+    return m.layout("std_msgs/msg/String").template
+
+
+def fault_message(t_ns: int, axis: str, code: str, detail: str) -> bytes:
+    """A mill_msgs/Fault stamped t_ns in the wire form (what `bagio.Encoder.fault` gives)."""
+    m = _Cdr()
+    m.buf += struct.pack("<iI", *c.split_stamp(t_ns))
+    m.string(c.FRAME_ID)
+    for s in (axis, code, detail):
+        m.string(s)
+    return m.layout(c.FAULT.msgtype).template

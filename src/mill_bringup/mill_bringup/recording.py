@@ -39,6 +39,7 @@ from rosbags.typesys.store import Typestore
 
 from mill_bringup import bagio, bagqos
 from mill_bringup.mcap_chunks import ChunkSink, RecordRun
+from mill_bringup.msgdefs import connection_info
 from mill_common import contract as c
 
 __all__ = [
@@ -235,20 +236,26 @@ class BagRecorder:
             raise RuntimeError(f"{self.path}: recorder is closed")
         if name in self._conns:
             raise ValueError(f"topic {name} already added")
-        ts = bagio.typestore()
         if msgdef is not None:
+            ts = bagio.typestore()
             if self._local_ts is None:
                 self._local_ts = get_typestore(Stores.EMPTY)
                 self._local_ts.register(ts.fielddefs)
             ts = self._local_ts
             ts.register(get_types_from_msg(msgdef, msgtype))
-        elif msgtype not in ts.fielddefs:
-            raise ValueError(f"unknown message type {msgtype} for {name}: pass msgdef")
+            full, rihs01 = ts.generate_msgdef(msgtype, ros_version=2)[0], ts.hash_rihs01(msgtype)
+        else:
+            try:
+                full, rihs01 = connection_info(msgtype)  # cached: no typestore per run
+            except KeyError:
+                raise ValueError(f"unknown message type {msgtype} for {name}: pass msgdef"
+                                 ) from None
         self._drain_queue()  # the channel record goes after the messages written so far
         if offered_qos is None:
             known = c.CONTRACT_TOPICS.get(name)
             offered_qos = bagqos.contract_qos(known) if known is not None else []
-        self._conns[name] = self._writer.add_connection(name, msgtype, typestore=ts,
+        self._conns[name] = self._writer.add_connection(name, msgtype, msgdef=full,
+                                                        rihs01=rihs01,
                                                         offered_qos_profiles=offered_qos)
         self.counts[name] = 0
         self.durable_counts[name] = 0

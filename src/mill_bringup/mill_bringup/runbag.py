@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from mill_bringup.bagio import Encoder, RunData
-from mill_bringup.cdrlayout import layout
+from mill_bringup.bagio import RunData
+from mill_bringup.cdrlayout import fault_message, layout, string_message
 from mill_bringup.recording import BagRecorder
 from mill_common import contract as c
 
@@ -58,16 +58,15 @@ def write_run_bag(path: str | Path, run: RunData, t0_ns: int) -> None:
     payloads = tick_payloads(run)
     stamps = np.asarray(run.stamps_ns, np.int64)
     faults = sorted(run.faults)
-    enc = Encoder()
     # the recorder node's writer; no periodic flushing needed for a file written at once
     with BagRecorder(path, topics, flush_period_s=1e9, flush_messages=2**62, fsync="off") as bag:
-        bag.write(c.SCENARIO.name, t0_ns, enc.string(run.scenario_text))
+        bag.write(c.SCENARIO.name, t0_ns, string_message(run.scenario_text))
         k = 0
         for stamp, axis, code, detail in faults:
             end = int(np.searchsorted(stamps, stamp, side="right"))  # ticks up to the fault's
             if end > k:
                 bag.write_ticks(stamps[k:end], [(tp, p[k:end]) for tp, p in payloads])
                 k = end
-            bag.write(c.FAULT.name, stamp, enc.fault(stamp, axis, code, detail))
+            bag.write(c.FAULT.name, stamp, fault_message(stamp, axis, code, detail))
         if k < len(stamps):
             bag.write_ticks(stamps[k:], [(tp, p[k:]) for tp, p in payloads])

@@ -29,7 +29,7 @@ def run_scenario(scenario: str, mode: str, out: str | None, plots: bool = True,
                  ) -> dict[str, Any]:
     """Run one scenario into its bag directory; return its summary (`discovery`: the
     nodes' ROS_AUTOMATIC_DISCOVERY_RANGE)."""
-    from mill_bringup.gating import gate_scenario
+    from mill_bringup.gate_cache import cached_gate_scenario
     from mill_bringup.metrics import run_metrics
     from mill_bringup.output import staged_output
     from mill_bringup.report import plot_run
@@ -41,7 +41,7 @@ def run_scenario(scenario: str, mode: str, out: str | None, plots: bool = True,
         raise UserError(f"output directory exists, refusing to overwrite: {final}")
     if mode == "offline" and (realtime or plant != "plant_sim"):
         raise UserError("--realtime and --plant need --mode graph or composed")
-    gate = gate_scenario(scn)
+    gate = cached_gate_scenario(scn)
     for w in gate.warnings:
         log(f"gate warning: {w}")
     log(f"{scn.name}: {scn.n_ticks} ticks at {scn.rate_hz:g} Hz, "
@@ -55,11 +55,11 @@ def run_scenario(scenario: str, mode: str, out: str | None, plots: bool = True,
             extra["loop_elapsed_s"] = logged.elapsed_s
             extra["ticks_per_s"] = scn.n_ticks / logged.elapsed_s if logged.elapsed_s else None
             t1 = time.perf_counter()
-            from mill_bringup.offline import write_bag
+            from mill_bringup.runbag import write_run_bag
 
-            write_bag(work, logged)
-            extra["bag_write_s"] = time.perf_counter() - t1
             run = logged.to_run_data()
+            write_run_bag(work, run, scn.t0_ns)
+            extra["bag_write_s"] = time.perf_counter() - t1
         else:
             from mill_bringup.bagio import read_run
             from mill_bringup.graph import run_graph

@@ -20,7 +20,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-import scipy.linalg
 
 __all__ = ["ModalSystem", "Stepper", "modal_from_zpk", "modal_from_tf", "modal_from_ss"]
 
@@ -116,6 +115,8 @@ class ModalSystem:
         for blk in self.blocks:
             m = blk.order
             if method == "zoh":
+                import scipy.linalg  # here only: a report imports no scipy
+
                 em = np.zeros((m + 1, m + 1))
                 em[:m, :m] = blk.a * dt
                 em[:m, m] = blk.b * dt
@@ -322,6 +323,8 @@ def modal_from_ss(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: float) -> Moda
         raise ValueError("state-space matrices must be finite")
     if a.size == 0:
         return ModalSystem((), d)
+    import scipy.linalg
+
     _, (sca, _) = scipy.linalg.matrix_balance(a, permute=False, separate=True)
     a = a * (1.0 / sca)[:, None] * sca[None, :]
     b = b / sca

@@ -22,8 +22,6 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.linalg
-import scipy.optimize
 
 from mill_common.lti import ModalSystem
 
@@ -124,6 +122,8 @@ SS = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
 
 
 def _blockdiag(systems: list[SS]) -> SS:
+    import scipy.linalg  # (scipy imported where used: a cached gate imports none)
+
     a = scipy.linalg.block_diag(*[s[0] for s in systems])
     b = scipy.linalg.block_diag(*[s[1] for s in systems])
     c = scipy.linalg.block_diag(*[s[2] for s in systems])
@@ -144,6 +144,8 @@ def _closed_loop_a(plant: SS, ctrl: SS) -> np.ndarray:
 def _poles(a: np.ndarray) -> np.ndarray:
     if a.size == 0:
         return np.zeros(0, complex)
+    import scipy.linalg
+
     ab, _ = scipy.linalg.matrix_balance(a, permute=True)
     return np.linalg.eigvals(ab)
 
@@ -183,6 +185,8 @@ def _zstr(z: complex) -> str:
 def _margins(loop: Callable[[np.ndarray], np.ndarray], dt: float
              ) -> tuple[float, float, float, float]:
     """(GM dB, PM deg, gain crossover rad/s, phase crossover rad/s) of a SISO loop L(w)."""
+    import scipy.optimize
+
     wn = math.pi / dt
     w = np.geomspace(_W_MIN, wn, _GRID_POINTS)
     h = loop(w)
@@ -394,6 +398,8 @@ def _mimo_controller(axis_controllers: Mapping[str, ModalSystem], cc: ModalSyste
     their residue matrix: otherwise the non-minimal parallel realisation would keep
     hidden modes, e.g. poles at exactly z = 1, in the closed loop.
     """
+    import scipy.linalg
+
     nb = np.linalg.svd(tangent.reshape(1, 3))[2][1:].T  # (3, 2), nb nb^T = I - t t^T
     eye = np.eye(3)
     firsts: list[tuple[float, np.ndarray]] = []  # (pole, residue matrix 3x3)
