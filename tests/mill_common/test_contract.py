@@ -102,3 +102,13 @@ def test_msg_definitions_finds_mill_msgs():
     # every topic with a mill_msgs type has a definition
     types = {t.msgtype for t in tick_topics(True)} | {contract.FAULT.msgtype}
     assert {t for t in types if t.startswith("mill_msgs/")} == set(defs)
+
+
+def test_nodes_use_relative_names_that_resolve_to_the_contract_in_the_root_namespace():
+    for t in contract.CONTRACT_TOPICS.values():
+        if t is contract.CLOCK:
+            assert t.node_name == "/clock"
+        else:
+            assert t.name == "/" + t.node_name and not t.node_name.startswith("/")
+    assert contract.SETPOINT.node_name == "mill/setpoint"
+    assert contract.JOINT_STATES.node_name == "joint_states"

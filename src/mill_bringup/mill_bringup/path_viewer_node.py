@@ -49,9 +49,9 @@ class PathViewerNode(Node):
         self.pub_actual = self.create_publisher(PathMsg, ACTUAL_PATH, VIEWER_QOS)
         self.actual = PathMsg(header=rn.header(0))
         self.decimator: Decimator | None = None
-        self.create_subscription(rn.msg_type(c.SCENARIO), c.SCENARIO.name.lstrip("/"),
+        self.create_subscription(rn.msg_type(c.SCENARIO), c.SCENARIO.node_name,
                                  self.on_scenario, rn.LATCHED_QOS)
-        self.create_subscription(rn.msg_type(c.JOINT_STATES), c.JOINT_STATES.name.lstrip("/"),
+        self.create_subscription(rn.msg_type(c.JOINT_STATES), c.JOINT_STATES.node_name,
                                  self.on_measurement, INPUT_QOS)
 
     def on_scenario(self, msg) -> None:

@@ -27,9 +27,17 @@ DEFAULT_T0_NS = 1_000_000_000
 
 @dataclass(frozen=True)
 class Topic:
-    name: str
+    name: str  # the contract's name: what the root namespace resolves to, and the bag's name
     msgtype: str  # ROS 2 type name, e.g. 'mill_msgs/msg/Setpoint'
     per_tick: bool = True  # one message per control tick
+    global_name: bool = False  # the nodes use `name` as is (else relative: see node_name)
+
+    @property
+    def node_name(self) -> str:
+        """The name a node uses: relative (`mill/setpoint`), so `-r __ns:=/m1` moves the topic
+        to /m1/mill/setpoint; in the root namespace it resolves to `name`. /clock stays
+        global (ROS time sources subscribe to /clock)."""
+        return self.name if self.global_name else self.name.lstrip("/")
 
 
 SETPOINT = Topic("/mill/setpoint", "mill_msgs/msg/Setpoint")
@@ -41,7 +49,7 @@ DISTURBANCE = Topic("/mill/disturbance", "geometry_msgs/msg/Vector3Stamped")
 TRUE_POSITION = Topic("/mill/true_position", "geometry_msgs/msg/PointStamped")
 FAULT = Topic("/mill/fault", "mill_msgs/msg/Fault", per_tick=False)
 ESTOP = Topic("/mill/estop", "std_msgs/msg/Bool", per_tick=False)
-CLOCK = Topic("/clock", "rosgraph_msgs/msg/Clock")
+CLOCK = Topic("/clock", "rosgraph_msgs/msg/Clock", global_name=True)
 # The recorder says (latched) when every one of its subscriptions is matched: the plant
 # waits for it before the first sample, so a bag never misses the start of a topic.
 RECORDER_READY = Topic("/mill/recorder/ready", "std_msgs/msg/Bool", per_tick=False)
