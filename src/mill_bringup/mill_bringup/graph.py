@@ -35,6 +35,7 @@ __all__ = ["NodeSpec", "plan", "run_graph", "executable_path", "ros_env", "Graph
            "write_params_file", "DISCOVERY_RANGES"]
 
 PLANTS = ("plant_sim", "axis_driver")
+BACKENDS = ("sim", "udp")
 
 
 @dataclass(frozen=True)
@@ -68,10 +69,15 @@ def _multisine_yaml(ms) -> str:
 
 
 def plan(scn: Scenario, bag_dir: Path, realtime: bool = False, plant: str = "plant_sim",
-         stats_file: Path | None = None) -> list[NodeSpec]:
-    """The nodes of a scenario run and their parameters."""
+         stats_file: Path | None = None, backend: str = "sim",
+         daq_address: str = "127.0.0.1:47800") -> list[NodeSpec]:
+    """The nodes of a scenario run and their parameters (`backend`, `daq_address`: the
+    axis_driver's backend and, for `udp`, the DAQ's address)."""
     if plant not in PLANTS:
         raise ValueError(f"plant must be one of {', '.join(PLANTS)}, got {plant!r}")
+    if backend not in BACKENDS or (backend != "sim" and plant != "axis_driver"):
+        raise ValueError(f"backend must be one of {', '.join(BACKENDS)} (udp needs the "
+                         f"axis_driver plant), got {backend!r} with {plant}")
     rate, t0 = scn.rate_hz, scn.t0_ns
     cc = scn.cross_coupled
     limits = {a: scn.machine.axes[a].command_limit_v for a in AXES}
@@ -88,7 +94,9 @@ def plan(scn: Scenario, bag_dir: Path, realtime: bool = False, plant: str = "pla
         "lockstep_timeout_s": scn.safety.lockstep_timeout_s,
     }
     if plant == "axis_driver":
-        plant_params["backend"] = "sim"
+        plant_params.update(backend=backend, autostart=True)  # the runner activates it
+        if backend == "udp":
+            plant_params["address"] = daq_address
     nodes.append(NodeSpec("mill_plant", plant, plant, plant_params))
     lim = scn.limits
     nodes.append(NodeSpec("mill_trajectory", "trajectory", "trajectory", {
@@ -297,22 +305,35 @@ def run_composed(nodes: list[NodeSpec], timeout_s: float, domain_id: int | None 
 
 def run_graph(scn: Scenario, bag_dir: Path, mode: str, realtime: bool = False,
               plant: str = "plant_sim", domain_id: int | None = None,
-              timeout_s: float | None = None, discovery: str = "LOCALHOST"
-              ) -> dict[str, Any]:
+              timeout_s: float | None = None, discovery: str = "LOCALHOST",
+              backend: str = "sim") -> dict[str, Any]:
     """Run the scenario through the graph into `bag_dir`; return the plant's run figures
-    (`discovery`: the nodes' ROS_AUTOMATIC_DISCOVERY_RANGE)."""
+    (`discovery`: the nodes' ROS_AUTOMATIC_DISCOVERY_RANGE; `backend` `udp`: the driver
+    reaches a DAQ emulator process started for the run)."""
+    from mill_bringup.daq import start_emulator, stop_emulator
+
     workdir = bag_dir.parent
     stats = workdir / "plant_stats.json"
-    nodes = plan(scn, bag_dir, realtime, plant, stats)
+    nodes = plan(scn, bag_dir, realtime, plant, stats, backend)
+    if mode not in ("graph", "composed"):
+        raise ValueError(f"unknown mode {mode!r}")
     if timeout_s is None:
         # generous: a shared 2-core machine runs the lockstep graph at 100-1500 ticks/s
         timeout_s = 60.0 + scn.n_ticks / (scn.rate_hz if realtime else 20.0)
-    if mode == "graph":
-        run_processes(nodes, workdir, timeout_s, domain_id, label=scn.name, discovery=discovery)
-    elif mode == "composed":
-        run_composed(nodes, timeout_s, domain_id, discovery=discovery)
-    else:
-        raise ValueError(f"unknown mode {mode!r}")
+    emulator = None
+    if backend == "udp":
+        machine = next(n for n in nodes if n.package == "mill_plant")
+        emulator, address = start_emulator(machine.params, workdir)
+        nodes = plan(scn, bag_dir, realtime, plant, stats, backend, address)
+    try:
+        if mode == "graph":
+            run_processes(nodes, workdir, timeout_s, domain_id, label=scn.name,
+                          discovery=discovery)
+        else:
+            run_composed(nodes, timeout_s, domain_id, discovery=discovery)
+    finally:
+        if emulator is not None:
+            stop_emulator(emulator)
     if not (bag_dir / "metadata.yaml").is_file():
         raise GraphError("the recorder left no complete bag")
     return json.loads(stats.read_text()) if stats.is_file() else {}

@@ -16,6 +16,7 @@ the session (the driver must OPEN again), whatever the driver still believes.
 from __future__ import annotations
 
 import argparse
+import os
 import random
 import select
 import signal
@@ -218,6 +219,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="no driver heartbeat this long: amplifiers off, brake on")
     ap.add_argument("--loss-rate", type=float, default=0.0,
                     help="test only: drop this share of outgoing datagrams")
+    ap.add_argument("--port-file", default=None,
+                    help="write the bound address (host:port) to this file once listening")
     return ap
 
 
@@ -249,6 +252,11 @@ def main(argv: Sequence[str] | None = None) -> int:
                       args.heartbeat_timeout_s, args.loss_rate)
     bound = sock.getsockname()
     emu.log(f"listening on {bound[0]}:{bound[1]}")
+    if args.port_file:
+        tmp = f"{args.port_file}.tmp"
+        with open(tmp, "w", encoding="utf-8") as fh:
+            fh.write(f"{bound[0]}:{bound[1]}\n")
+        os.replace(tmp, args.port_file)
     try:
         emu.serve(until=lambda: stop["flag"])
     finally:

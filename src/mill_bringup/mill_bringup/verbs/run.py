@@ -23,6 +23,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     r.add_argument("--plant", default="plant_sim", choices=("plant_sim", "axis_driver"),
                    help="machine-side node: the simulator, or the lifecycle driver on its "
                    "simulator backend")
+    r.add_argument("--backend", default="sim", choices=("sim", "udp"),
+                   help="axis_driver's backend: the simulator in-process, or (udp) a DAQ "
+                   "emulator process reached over UDP on the loopback, started for the run")
     r.add_argument("--domain-id", type=int, default=None,
                    help="ROS_DOMAIN_ID for the nodes (default: the environment's)")
     r.add_argument("--discovery", default="LOCALHOST", choices=DISCOVERY_RANGES,
@@ -40,6 +43,6 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     summary = run_scenario(args.scenario, args.mode, args.out, plots=not args.no_plots,
                            realtime=args.realtime, plant=args.plant, domain_id=args.domain_id,
-                           discovery=args.discovery)
+                           discovery=args.discovery, backend=args.backend)
     emit(summary, args.json)
     return 0
