@@ -241,7 +241,7 @@ def main() -> int:
     rclpy.init(args=[], signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
     stop = {"flag": False}
 
-    def on_signal(signum, frame):  # noqa: ARG001
+    def on_signal(signum, frame):
         stop["flag"] = True
 
     for s in (signal.SIGINT, signal.SIGTERM):

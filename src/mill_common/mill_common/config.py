@@ -70,7 +70,7 @@ def load_yaml(path: str | Path, what: str = "file") -> tuple[Section, str]:
 def parse_yaml(text: str, where: str) -> Section:
     """Parse YAML text into a top-level Section (named `where` in messages)."""
     try:
-        data = yaml.load(text, Loader=_Loader)  # noqa: S506 - SafeLoader subclass
+        data = yaml.load(text, Loader=_Loader)  # a SafeLoader subclass: no arbitrary objects
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         at = f" at line {mark.line + 1}" if mark is not None else ""

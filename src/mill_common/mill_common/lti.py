@@ -20,6 +20,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 __all__ = ["ModalSystem", "Stepper", "modal_from_zpk", "modal_from_tf", "modal_from_ss"]
 
@@ -197,7 +198,7 @@ class Stepper:
             + (f"    X[:] = [{', '.join(upd)}]\n" if n else "    pass\n")
         )
         env: dict = {"X": self._x}
-        exec(compile(src, f"<stepper order {n}>", "exec"), env)  # noqa: S102 - generated here
+        exec(compile(src, f"<stepper order {n}>", "exec"), env)  # generated above, not user input
         self.output = env["output"]
         self.update = env["update"]
 
@@ -221,7 +222,7 @@ def _check_proper(nz: int, np_: int) -> None:
         raise ValueError(f"improper system: {nz} zeros > {np_} poles")
 
 
-def modal_from_zpk(zeros: Sequence[complex], poles: Sequence[complex], gain: float) -> ModalSystem:
+def modal_from_zpk(zeros: ArrayLike, poles: ArrayLike, gain: float) -> ModalSystem:
     """Continuous modal realisation of k prod(s - z) / prod(s - p).
 
     Complex zeros and poles must come in conjugate pairs. Residues are computed from the
@@ -295,7 +296,7 @@ def _dense_from_zpk(z: np.ndarray, p: np.ndarray, k: float) -> ModalSystem:
     return modal_from_ss(np.real(a), np.real(b), np.real(c), float(np.real(d[0, 0])))
 
 
-def modal_from_tf(num: Sequence[float], den: Sequence[float]) -> ModalSystem:
+def modal_from_tf(num: ArrayLike, den: ArrayLike) -> ModalSystem:
     """Continuous modal realisation of num(s)/den(s) (coefficients in descending powers)."""
     num = np.trim_zeros(np.asarray(num, dtype=float), "f")
     den = np.trim_zeros(np.asarray(den, dtype=float), "f")

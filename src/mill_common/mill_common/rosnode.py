@@ -299,7 +299,7 @@ def run_nodes(factories: Sequence[Callable[[], Node]], until: Callable[[], bool]
     nodes: list[Node] = []
     stop = {"flag": False}
 
-    def on_signal(signum, frame):  # noqa: ARG001
+    def on_signal(signum, frame):
         stop["flag"] = True
 
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}

@@ -7,6 +7,8 @@ The control law is the core's per-axis controller, the same object the offline l
 
 from __future__ import annotations
 
+from typing import Any
+
 from rclpy.node import Node
 
 from mill_common import contract as c
@@ -42,17 +44,22 @@ class AxisControllerNode(Node):
         self._out = rn.CommandOut()
         self.pub = self.create_publisher(rn.msg_type(c.COMMANDS[self.axis]),
                                          c.COMMANDS[self.axis].name, rn.TICK_QOS)
-        i = self.index
-        self.create_subscription(
-            rn.msg_type(c.JOINT_STATES), c.JOINT_STATES.name,
-            lambda m: self._input(rn.stamp_of(m), "y", m.position[i]), rn.TICK_QOS)
-        self.create_subscription(
-            rn.msg_type(c.SETPOINT), c.SETPOINT.name,
-            lambda m: self._input(rn.stamp_of(m), "r", rn.xyz(m.position)[i]), rn.TICK_QOS)
+        self.create_subscription(rn.msg_type(c.JOINT_STATES), c.JOINT_STATES.name,
+                                 self._on_joint_states, rn.TICK_QOS)
+        self.create_subscription(rn.msg_type(c.SETPOINT), c.SETPOINT.name, self._on_setpoint,
+                                 rn.TICK_QOS)
         if self.cross_coupled:
-            self.create_subscription(
-                rn.msg_type(c.CC_CORRECTION), c.CC_CORRECTION.name,
-                lambda m: self._input(rn.stamp_of(m), "c", rn.xyz(m.vector)[i]), rn.TICK_QOS)
+            self.create_subscription(rn.msg_type(c.CC_CORRECTION), c.CC_CORRECTION.name,
+                                     self._on_cc_correction, rn.TICK_QOS)
+
+    def _on_joint_states(self, m: Any) -> None:
+        self._input(rn.stamp_of(m), "y", m.position[self.index])
+
+    def _on_setpoint(self, m: Any) -> None:
+        self._input(rn.stamp_of(m), "r", rn.xyz(m.position)[self.index])
+
+    def _on_cc_correction(self, m: Any) -> None:
+        self._input(rn.stamp_of(m), "c", rn.xyz(m.vector)[self.index])
 
     def make_spec(self, p: rn.Params):  # pragma: no cover - overridden
         raise NotImplementedError
@@ -105,9 +112,10 @@ def multisine_from_yaml(text: str):
     from mill_plant.excitation import Multisine
 
     try:
-        fields = yaml.safe_load(text)
-        return Multisine(**{k: tuple(v) if isinstance(v, list) else v
-                            for k, v in fields.items()})
+        fields: dict[str, Any] = yaml.safe_load(text)
+        kwargs: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v
+                                  for k, v in fields.items()}
+        return Multisine(**kwargs)
     except (yaml.YAMLError, TypeError, ValueError, AttributeError) as exc:
         raise rn.ParameterError(f"parameter excitation: {exc}") from None
 

@@ -6,6 +6,8 @@ publishes /mill/contour_error and, when cross-coupled, /mill/cc_correction (V pe
 
 from __future__ import annotations
 
+from typing import Any
+
 from rclpy.node import Node
 
 from mill_common import contract as c
@@ -39,13 +41,16 @@ class ContourErrorNode(Node):
         self.cc_pub = (self.create_publisher(rn.msg_type(c.CC_CORRECTION),
                                              c.CC_CORRECTION.name, rn.TICK_QOS)
                        if self.cross_coupled else None)
-        self.create_subscription(
-            rn.msg_type(c.JOINT_STATES), c.JOINT_STATES.name,
-            lambda m: self._input(rn.stamp_of(m), "y", tuple(m.position[:3])), rn.TICK_QOS)
-        self.create_subscription(
-            rn.msg_type(c.SETPOINT), c.SETPOINT.name,
-            lambda m: self._input(rn.stamp_of(m), "r", (rn.xyz(m.position), rn.xyz(m.tangent))),
-            rn.TICK_QOS)
+        self.create_subscription(rn.msg_type(c.JOINT_STATES), c.JOINT_STATES.name,
+                                 self._on_joint_states, rn.TICK_QOS)
+        self.create_subscription(rn.msg_type(c.SETPOINT), c.SETPOINT.name, self._on_setpoint,
+                                 rn.TICK_QOS)
+
+    def _on_joint_states(self, m: Any) -> None:
+        self._input(rn.stamp_of(m), "y", tuple(m.position[:3]))
+
+    def _on_setpoint(self, m: Any) -> None:
+        self._input(rn.stamp_of(m), "r", (rn.xyz(m.position), rn.xyz(m.tangent)))
 
     def _input(self, t: int, name: str, value) -> None:
         got = self.join.add(t, name, value)
@@ -53,7 +58,7 @@ class ContourErrorNode(Node):
             return
         pos, tan = got["r"]
         ce = contour_error(pos, got["y"], tan)
-        if self.cc is not None:
+        if self.cc is not None and self.cc_pub is not None:
             self.cc_pub.publish(self._cc_out(t, self.cc.step(ce.contour)))
         self.pub.publish(self._out(t, ce.tracking, ce.contour, ce.magnitude))
 

@@ -7,7 +7,7 @@ tick), so the offline loop and the controller node add the same x_k.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterable
 from typing import Any
 
 __all__ = ["Excited"]
@@ -16,7 +16,7 @@ __all__ = ["Excited"]
 class Excited:
     """Wraps an axis controller (`step(error_m, feedforward_v) -> (u_v, saturated)`)."""
 
-    def __init__(self, law: Any, excitation_v: Sequence[float]) -> None:
+    def __init__(self, law: Any, excitation_v: Iterable[float]) -> None:
         self.law = law
         self._x = [float(v) for v in excitation_v]
         self._k = 0

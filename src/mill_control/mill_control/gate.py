@@ -151,7 +151,7 @@ def _poles(a: np.ndarray) -> np.ndarray:
 
 
 def _check_discrete(sys_: ModalSystem, dt: float, what: str) -> None:
-    if not sys_.is_discrete:
+    if sys_.dt is None:
         raise ValueError(f"{what} must be discrete (discretise at dt = {dt} s)")
     if not math.isclose(sys_.dt, dt, rel_tol=1e-9):
         raise ValueError(f"{what} has dt {sys_.dt} s, expected {dt} s")
@@ -268,7 +268,7 @@ def check_axis(plant_d: ModalSystem, controller_d: ModalSystem,
                thresholds: GateThresholds | None = None, axis: str = "?") -> GateReport:
     """Gate one axis: discrete plant (exact ZOH, m/V) with discrete controller (V/m)."""
     th = thresholds or GateThresholds()
-    dt = float(controller_d.dt) if controller_d.is_discrete else math.nan
+    dt = controller_d.dt if controller_d.dt is not None else math.nan
     _check_discrete(controller_d, dt, "controller")
     _check_discrete(plant_d, dt, "plant")
     plant, ctrl = plant_d.to_ss(), controller_d.to_ss()
@@ -306,7 +306,7 @@ def check_cross_coupled(plants: Mapping[str, ModalSystem],
         if ax not in plants or ax not in axis_controllers:
             raise ValueError(f"cross-coupled check needs plants and controllers for x, y, z "
                              f"(axis {ax} missing)")
-    dt = float(cc_controller.dt) if cc_controller.is_discrete else math.nan
+    dt = cc_controller.dt if cc_controller.dt is not None else math.nan
     _check_discrete(cc_controller, dt, "contour controller")
     for ax in axes:
         _check_discrete(plants[ax], dt, f"plant {ax}")

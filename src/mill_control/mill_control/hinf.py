@@ -190,7 +190,7 @@ class LtiAxisController:
         if not (math.isfinite(limit_v) and limit_v > 0):
             raise ValueError(f"limit_v must be positive and finite, got {limit_v}")
         dt = 1.0 / rate_hz
-        if system.is_discrete:
+        if system.dt is not None:
             if reduce_above_rad_s is not None:
                 raise ValueError("reduce the continuous controller, not a discrete one")
             if not math.isclose(system.dt, dt, rel_tol=1e-12):

@@ -223,7 +223,7 @@ def _sb10ad_worker(conn, p: tuple[np.ndarray, ...], gamma_factor: float,
         out = slycot.sb10ad(n, m, np_, 1, 1, g, a, b, c, d, job=4)
         conn.send(("ok", gopt, float(g), tuple(np.asarray(x) for x in out[1:5]),
                    np.asarray(out[9])))
-    except Exception as exc:  # noqa: BLE001 - reported to the parent
+    except Exception as exc:  # any failure is reported to the parent
         conn.send(("error", type(exc).__name__, str(exc).strip().replace("\n", " ")))
     finally:
         conn.close()
@@ -232,7 +232,8 @@ def _sb10ad_worker(conn, p: tuple[np.ndarray, ...], gamma_factor: float,
 def _run_limited(p: tuple[np.ndarray, ...], gamma_factor: float, gamma: float | None,
                  time_limit_s: float) -> tuple:
     methods = multiprocessing.get_all_start_methods()
-    ctx = multiprocessing.get_context("fork" if "fork" in methods else "spawn")
+    ctx = (multiprocessing.get_context("fork") if "fork" in methods
+           else multiprocessing.get_context("spawn"))
     parent, child = ctx.Pipe(duplex=False)
     proc = ctx.Process(target=_sb10ad_worker, args=(child, p, gamma_factor, gamma),
                        daemon=True)
@@ -277,7 +278,8 @@ class SynthesisResult:
         return self.controller.scaled(1e6)
 
 
-def _zpk(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: float) -> tuple[np.ndarray, ...]:
+def _zpk(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: float
+         ) -> tuple[np.ndarray, np.ndarray, float]:
     """Zeros (finite eigenvalues of the Rosenbrock pencil), poles and high-frequency gain."""
     n = a.shape[0]
     poles = np.linalg.eigvals(a)

@@ -88,8 +88,8 @@ class DisturbanceTable:
                 if a in term.axes:
                     table[:, i] += term.values(t, seed, i, j)
         self.array = table
-        self._rows = [tuple(float(v) for v in row) for row in table]
-        self._zero = (0.0, 0.0, 0.0)
+        self._rows = [(float(x), float(y), float(z)) for x, y, z in table]
+        self._zero: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def at(self, k: int) -> tuple[float, float, float]:
         """The disturbance of tick k (m) per axis."""

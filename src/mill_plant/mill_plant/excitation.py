@@ -18,6 +18,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from mill_common.lti import ModalSystem
 
@@ -110,7 +111,7 @@ class Multisine:
         return self._eval(np.arange(n, dtype=np.int64))
 
 
-def schroeder_phases(amplitudes: Sequence[float]) -> np.ndarray:
+def schroeder_phases(amplitudes: ArrayLike) -> np.ndarray:
     """Schroeder's low-crest-factor phases for lines with the given amplitudes (rad).
 
     phi_k = -2 pi sum_{l<k} (k - l) p_l, p_l the relative power of line l; for equal
@@ -146,8 +147,8 @@ def design_multisine(
     period_s: float | None = None,
     repetitions: int = 5,
     transient_periods: int = 1,
-    amplitudes_v: float | Sequence[float] | None = None,
-    position_amplitude_m: float | Sequence[float] | None = None,
+    amplitudes_v: ArrayLike | None = None,
+    position_amplitude_m: ArrayLike | None = None,
     plant: ModalSystem | None = None,
     kp_v_per_m: float | None = None,
     working_range_m: float = 2e-3,
@@ -202,7 +203,7 @@ def shape_for_position(
     plant: ModalSystem,
     kp_v_per_m: float,
     working_range_m: float = 2e-3,
-    position_amplitude_m: float | Sequence[float] | None = None,
+    position_amplitude_m: ArrayLike | None = None,
     command_limit_v: float = 10.0,
     min_position_amplitude_m: float = 2e-8,
     phases_for: str = "position",
@@ -222,7 +223,7 @@ def shape_for_position(
     Raises ValueError if the closed loop is unstable or the lines would end up smaller than
     min_position_amplitude_m (m).
     """
-    if plant.is_discrete and abs(plant.dt * ms.rate_hz - 1.0) > 1e-9:
+    if plant.dt is not None and abs(plant.dt * ms.rate_hz - 1.0) > 1e-9:
         raise ValueError(f"the discrete plant runs at {1 / plant.dt:g} Hz, the multisine at "
                          f"{ms.rate_hz:g} Hz")
     if not (working_range_m > 0 and command_limit_v > 0):

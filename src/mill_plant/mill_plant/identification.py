@@ -38,6 +38,7 @@ from typing import TYPE_CHECKING, NamedTuple
 import numpy as np
 import scipy.optimize
 import scipy.signal
+from numpy.typing import ArrayLike
 
 from mill_common.lti import ModalSystem, modal_from_tf
 
@@ -287,7 +288,7 @@ def _basis(u: np.ndarray, poles: np.ndarray, n_zeros: int, w_ref: float, dt: flo
     return np.column_stack(cols)
 
 
-def simulate_zoh(num: Sequence[float], den: Sequence[float], u: np.ndarray,
+def simulate_zoh(num: ArrayLike, den: ArrayLike, u: np.ndarray,
                  rate_hz: float) -> np.ndarray:
     """Output (m) of num/den (m/V) driven by u (V) held over each tick, from rest.
 
@@ -372,7 +373,7 @@ def _roots_matched(c: np.ndarray, ref: np.ndarray) -> np.ndarray:
     return out
 
 
-def refine_time_domain(num: Sequence[float], den: Sequence[float], u: Signal, y: Signal,
+def refine_time_domain(num: ArrayLike, den: ArrayLike, u: Signal, y: Signal,
                        rate_hz: float, initial_state: str = "rest",
                        w_ref: float | None = None, max_nfev: int = 400) -> TimeFit:
     """Output-error refinement: min ||y - y_sim|| over a stable model, y_sim the exact ZOH

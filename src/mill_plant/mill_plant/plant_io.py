@@ -21,8 +21,10 @@ import json
 import math
 import time
 from dataclasses import dataclass, field
+from functools import partial
 
 from rclpy.node import Node
+from rclpy.timer import Timer
 
 from mill_common import contract as c
 from mill_common import rosnode as rn
@@ -141,16 +143,16 @@ class PlantIO:
         self.pub_scn = mk(rn.msg_type(c.SCENARIO), c.SCENARIO.name, rn.LATCHED_QOS)
         self._cmd_subs = {
             a: node.create_subscription(rn.msg_type(c.COMMANDS[a]), c.COMMANDS[a].name,
-                                        lambda m, a=a: self.on_command(a, m), q)
+                                        partial(self.on_command, a), q)
             for a in c.AXES}
         node.create_subscription(rn.msg_type(c.SETPOINT), c.SETPOINT.name, self.on_setpoint, q)
         node.create_subscription(rn.msg_type(c.ESTOP), c.ESTOP.name, self.on_estop,
                                  rn.LATCHED_QOS)
         node.create_subscription(rn.msg_type(c.RECORDER_READY), c.RECORDER_READY.name,
                                  self.on_recorder_ready, rn.LATCHED_QOS)
-        self._graph_timer = None
-        self._rt_timer = None
-        self._watch_timer = None
+        self._graph_timer: Timer | None = None
+        self._rt_timer: Timer | None = None
+        self._watch_timer: Timer | None = None
 
     # -- start and stop ------------------------------------------------------------------
     def start(self) -> None:
@@ -202,9 +204,10 @@ class PlantIO:
             return
         if self.cfg.expect_recorder and not self._recorder_ready:
             return
-        self._graph_timer.cancel()
-        n.destroy_timer(self._graph_timer)
-        self._graph_timer = None
+        if self._graph_timer is not None:
+            self._graph_timer.cancel()
+            n.destroy_timer(self._graph_timer)
+            self._graph_timer = None
         n.get_logger().info("graph connected; sampling "
                             + ("in real time" if self.cfg.realtime else "in lockstep"))
         if self.cfg.realtime:
@@ -239,6 +242,7 @@ class PlantIO:
     def _apply(self, k: int, commands: tuple[float, float, float]) -> None:
         """Safety checks of tick k, then the commands to the backend; k advances."""
         t = self._t(k)
+        assert self._measured is not None  # _sample() of tick k came before
         fault = self.safety.check_measurement(k, self._measured, self._setpoints.pop(t, None))
         self._report(t, fault)
         out = []

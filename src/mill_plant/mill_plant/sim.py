@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 from mill_common.contract import AXES
 from mill_plant.disturbance import DisturbanceTable
-from mill_plant.model import AxisModel, MachineModel
+from mill_plant.model import AxisModel, Friction, MachineModel
 
 __all__ = ["AxisPlant", "MachineSim", "Measurement", "quantize"]
 
@@ -50,13 +50,12 @@ class AxisPlant:
         """Hold u over one period (clamped to the command limit); returns the applied u."""
         u = clamp(u_v, self.limit)
         if self.friction is not None:
-            u = self._with_friction(u)
+            u = self._with_friction(u, self.friction)
         self._stepper.update(u)
         return u
 
-    def _with_friction(self, u: float) -> float:
+    def _with_friction(self, u: float, f: Friction) -> float:
         """The command after stick-slip friction (velocity from the last two outputs)."""
-        f = self.friction
         y = self._stepper.output(0.0)
         v = (y - self._y_prev) * self._rate
         self._y_prev = y
@@ -100,5 +99,7 @@ class MachineSim:
     def apply(self, commands: tuple[float, float, float]) -> tuple[float, float, float]:
         """Apply this tick's commands (or the previous tick's, with one tick of delay)."""
         if self.delay_ticks:
-            commands, self._held = self._held, tuple(commands)
+            held = self._held
+            self._held = (commands[0], commands[1], commands[2])
+            commands = held
         return tuple(p.apply(u) for p, u in zip(self.axes, commands))  # type: ignore[return-value]

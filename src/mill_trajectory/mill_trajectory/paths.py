@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 _PERP_TOL = 1e-9  # relative tolerance for "start - center is perpendicular to normal"
 
@@ -58,7 +59,7 @@ class Path(ABC):
 class Line(Path):
     """Straight segment from ``start`` to ``end`` [m]."""
 
-    def __init__(self, start: Sequence[float], end: Sequence[float]) -> None:
+    def __init__(self, start: ArrayLike, end: ArrayLike) -> None:
         self.start = _vec3(start, "line: start")
         self.end = _vec3(end, "line: end")
         delta = self.end - self.start
@@ -95,9 +96,9 @@ class Arc(Path):
 
     def __init__(
         self,
-        center: Sequence[float],
-        start: Sequence[float],
-        normal: Sequence[float],
+        center: ArrayLike,
+        start: ArrayLike,
+        normal: ArrayLike,
         sweep_deg: float,
     ) -> None:
         self.center = _vec3(center, "arc: center")
@@ -187,7 +188,7 @@ class InclinedCircle(Arc):
         diameter: float,
         inclination_deg: float,
         axis: str = "x",
-        start: Sequence[float] = (0.0, 0.0, 0.0),
+        start: ArrayLike = (0.0, 0.0, 0.0),
     ) -> None:
         diameter = float(diameter)
         inclination_deg = float(inclination_deg)
@@ -213,7 +214,7 @@ class InclinedCircle(Arc):
 class Polyline(Path):
     """Straight segments between consecutive points [m], exact stop at every corner."""
 
-    def __init__(self, points: Sequence[Sequence[float]]) -> None:
+    def __init__(self, points: ArrayLike) -> None:
         pts = np.asarray(points, dtype=float)
         if pts.ndim != 2 or pts.shape[1] != 3 or pts.shape[0] < 2:
             raise ValueError(f"polyline: points must have shape (N>=2, 3), got {pts.shape}")
@@ -253,7 +254,7 @@ class Polyline(Path):
 _PLANES = {"xy": (0, 1), "yz": (1, 2), "xz": (0, 2)}
 
 
-def Square(side: float, start: Sequence[float] = (0.0, 0.0, 0.0), plane: str = "xy") -> Polyline:
+def Square(side: float, start: ArrayLike = (0.0, 0.0, 0.0), plane: str = "xy") -> Polyline:
     """Closed square Polyline of ``side`` [m]: start -> +u -> +u+v -> +v -> start.
 
     ``plane`` is 'xy', 'yz' or 'xz' (u is the first axis letter, v the second).
@@ -276,7 +277,7 @@ class Hold(Path):
     Its tangent is the +X unit vector, so the setpoint's tangent stays defined.
     """
 
-    def __init__(self, position: Sequence[float] = (0.0, 0.0, 0.0)) -> None:
+    def __init__(self, position: ArrayLike = (0.0, 0.0, 0.0)) -> None:
         self.position = _vec3(position, "hold: position")
         self.length = 0.0
 
@@ -317,7 +318,7 @@ def _check_value(key: str, value: Any) -> None:
             raise ValueError(f"path: key '{key}' must be a string, got {value!r}")
         return
     if isinstance(value, str):
-        raise ValueError(f"path: key '{key}' must be numeric, got {value!r}")  # noqa: TRY004
+        raise ValueError(f"path: key '{key}' must be numeric, got {value!r}")
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
@@ -331,7 +332,7 @@ def path_from_spec(spec: Mapping[str, Any]) -> Path:
     # ValueError (not TypeError) on purpose throughout: callers catch one error type.
     if not isinstance(spec, Mapping):
         kind = type(spec).__name__
-        raise ValueError(f"path: spec must be a mapping, got {kind}")  # noqa: TRY004
+        raise ValueError(f"path: spec must be a mapping, got {kind}")
     if "type" not in spec:
         raise ValueError(f"path: missing key 'type' (expected one of: {', '.join(sorted(_SPECS))})")
     kind = spec["type"]
