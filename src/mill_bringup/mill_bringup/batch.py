@@ -226,7 +226,7 @@ class LtiLawBank:
         self.limit = np.array([[law.limit_v for law in row] for row in laws]).T
         aw = np.array([[law.anti_windup for law in row] for row in laws]).T
         # the conditioning gain 1/D of each law; None there = hold the state while clamped
-        dinv = [[law._d_inv for law in row] for row in laws]  # noqa: SLF001
+        dinv = [[law._d_inv for law in row] for row in laws]
         self.d_inv = np.array([[v if v is not None else 0.0 for v in r] for r in dinv]).T
         self.correct = aw & np.array([[v is not None for v in r] for r in dinv]).T
         self.hold = aw & ~self.correct
@@ -255,7 +255,7 @@ def _law_bank(laws: list[list[object]]) -> tuple[object, np.ndarray | None]:
     kinds = {type(law) for row in inner for law in row}
     exc = None
     if any(isinstance(law, Excited) for row in laws for law in row):
-        tables = {tuple(law._x) for row in laws for law in row  # noqa: SLF001
+        tables = {tuple(law._x) for row in laws for law in row
                   if isinstance(law, Excited)}
         if len(tables) != 1 or not all(isinstance(law, Excited) == isinstance(laws[0][j], Excited)
                                        for row in laws for j, law in enumerate(row)):
@@ -336,7 +336,7 @@ class BatchLoop:
         self.cc = None
         if specs[0].cross_coupled:
             ccs = [build_cross_coupling(spec, rate, min(lims)) for spec, lims in zip(specs, limits)]
-            self.cc = PidBank([cc._pids for cc in ccs])  # noqa: SLF001
+            self.cc = PidBank([cc._pids for cc in ccs])
 
     @classmethod
     def from_scenario(cls, scn: Scenario, machines: Sequence[MachineModel] | None = None,

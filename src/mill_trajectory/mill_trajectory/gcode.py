@@ -288,6 +288,7 @@ def _motion(vals: dict[str, float], st: _State, origin: np.ndarray, moves: list[
             v = vals[a] * st.scale
             target[i] = v if st.absolute else st.position[i] + v
     g = st.motion
+    assert g is not None  # the caller refuses axis words without a motion mode
     arc_words = [k for k in ("I", "J", "K", "R") if k in vals]
     if g in (0.0, 1.0):
         if arc_words:

@@ -175,9 +175,10 @@ def build_pieces(program: Program, lim: MotionLimits) -> Pieces:
                     raw.dwell_s[i])
             out.stop_after[-1] = True
             continue
+        prev, here = (blend[i - 1] if i > 0 else None), blend[i]
         if raw.radius[i] == 0.0:
-            d_in = blend[i - 1][1] if i > 0 and blend[i - 1] else 0.0
-            d_out = blend[i][1] if blend[i] else 0.0
+            d_in = prev[1] if prev else 0.0
+            d_out = here[1] if here else 0.0
             keep = raw.length[i] - d_in - d_out
             if keep > 0.0:
                 out.add(raw.c[i] + d_in * raw.u[i], _ZERO, _ZERO, raw.u[i], 0.0, 0.0, keep,
@@ -185,8 +186,8 @@ def build_pieces(program: Program, lim: MotionLimits) -> Pieces:
         else:
             out.add(raw.c[i], raw.e1[i], raw.e2[i], raw.u[i], raw.radius[i], raw.omega[i],
                     raw.length[i], raw.vmax[i], raw.line[i])
-        if blend[i]:
-            r, d = blend[i]
+        if here:
+            r, d = here
             u1, u2 = raw.u[i], raw.u[i + 1]
             corner = raw.c[i + 1]
             q1 = corner - d * u1
