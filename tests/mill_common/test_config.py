@@ -72,7 +72,7 @@ def test_quantities_converted_to_si():
             "phase_deg: 90\nt_ms: 5\nspeed_m_s: 0.25\nlimit_v: 10\n")
     assert s.quantity("diameter", "length") == pytest.approx(0.005, rel=1e-15)
     assert s.quantity("feed", "velocity") == pytest.approx(0.001, rel=1e-15)
-    assert s.quantity("frequency", "frequency") == pytest.approx(4 * math.pi, rel=1e-15)
+    assert s.quantity("frequency", "angular_frequency") == pytest.approx(4 * math.pi, rel=1e-15)
     assert s.quantity("amp", "length") == pytest.approx(1e-4, rel=1e-15)
     assert s.quantity("phase", "angle") == pytest.approx(math.pi / 2, rel=1e-15)
     assert s.quantity("t", "time") == pytest.approx(0.005, rel=1e-15)
@@ -84,7 +84,7 @@ def test_quantities_converted_to_si():
 def test_unit_table_factors():
     assert UNITS["length"]["nm"] == 1e-9
     assert UNITS["velocity"]["mm_min"] * 60 == pytest.approx(1e-3, rel=1e-15)
-    assert UNITS["frequency"]["hz"] == pytest.approx(2 * math.pi, rel=1e-15)
+    assert UNITS["angular_frequency"]["hz"] == pytest.approx(2 * math.pi, rel=1e-15)
 
 
 def test_quantity_list_converted():
@@ -243,3 +243,12 @@ def test_config_error_is_value_error():
 def test_yaml12_leading_dot_floats():
     s = sec("a: -.5\nb: +.5\nc: .5e3\n")
     assert s.data == {"a": -0.5, "b": 0.5, "c": 500.0}
+
+
+def test_the_two_frequency_kinds_return_their_named_units():
+    """`angular_frequency` is read in rad/s, `frequency_hz` in Hz, from either key suffix."""
+    s = sec("a_hz: 2\nb_rad_s: 3\n")
+    assert s.quantity("a", "angular_frequency") == pytest.approx(4 * math.pi, rel=1e-15)
+    assert s.quantity("b", "frequency_hz") == pytest.approx(3 / (2 * math.pi), rel=1e-15)
+    assert s.key_path("a_hz") == "t.yaml.a_hz"
+    s.finish()

@@ -105,7 +105,7 @@ def test_noise_free_recovers_the_plant(noise_free):
     assert r.fit_id_freq_percent > 99.0 and r.fit_val_freq_percent > 99.0
     # the thesis's coefficients (um/V) come back
     assert r.num_um == pytest.approx(np.array(num) / UM, rel=1e-3)
-    assert r.den_um == pytest.approx(den, rel=1e-3)
+    assert r.den == pytest.approx(den, rel=1e-3)
     # band and plot data
     assert r.band_rad_s == pytest.approx((ms.frequencies_rad_s[0], ms.frequencies_rad_s[-1]))
     assert r.w.shape == r.g_meas.shape == r.g_model.shape == (len(ms.harmonics),)
@@ -269,9 +269,9 @@ def test_time_refinement_from_a_poor_start_and_free_initial_state():
     [-600.0, -0.28 + 2.07j, -0.28 - 2.07j],
 ])
 def test_stable_denominator_parametrisation_round_trip(poles):
-    from mill_plant.identification import _DenParam
+    from mill_plant.ident_output_error import StableDenominator
 
-    par = _DenParam(len(poles))
+    par = StableDenominator(len(poles))
     back = par.poles(par.from_poles(np.array(poles, complex), 1e-6))
     assert np.sort_complex(back) == pytest.approx(np.sort_complex(np.array(poles)), rel=1e-12)
     # any parameters give a stable denominator

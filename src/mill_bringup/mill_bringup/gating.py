@@ -25,7 +25,10 @@ _TANGENT_SAMPLES = 24
 
 @dataclass
 class ScenarioGate:
+    """The reports of one scenario: one per axis, then the 3-axis cross-coupled one (if any)."""
+
     reports: list[GateReport] = field(default_factory=list)
+    cross_coupled: GateReport | None = None  # also the last of `reports`
 
     @property
     def warnings(self) -> list[str]:
@@ -35,15 +38,25 @@ class ScenarioGate:
         return "\n".join(r.summary() for r in self.reports)
 
     def summary_dict(self) -> dict[str, Any]:
+        """JSON figures: `axes` of the single-axis loops; `cross_coupled_axes` (cross-coupled
+        scenarios only) of the 3-axis loop: worst over the tangent samples, one loop broken
+        at a time."""
+
+        def figures(r: GateReport) -> dict[str, Any]:
+            return {a: {"pole_radius": f.pole_radius, "gain_margin_db": f.gain_margin_db,
+                        "phase_margin_deg": f.phase_margin_deg,
+                        "crossover_rad_s": f.crossover_rad_s} for a, f in r.axes.items()}
+
         axes: dict[str, Any] = {}
         for r in self.reports:
-            for a, f in r.axes.items():
-                axes[a] = {"pole_radius": f.pole_radius, "gain_margin_db": f.gain_margin_db,
-                           "phase_margin_deg": f.phase_margin_deg,
-                           "crossover_rad_s": f.crossover_rad_s}
-        return {"ok": all(r.ok for r in self.reports),
-                "max_pole_radius": max((r.pole_radius for r in self.reports), default=0.0),
-                "axes": axes, "warnings": self.warnings}
+            if r is not self.cross_coupled:
+                axes.update(figures(r))
+        out = {"ok": all(r.ok for r in self.reports),
+               "max_pole_radius": max((r.pole_radius for r in self.reports), default=0.0),
+               "axes": axes, "warnings": self.warnings}
+        if self.cross_coupled is not None:
+            out["cross_coupled_axes"] = figures(self.cross_coupled)
+        return out
 
 
 def gate_scenario(scn: Scenario) -> ScenarioGate:
@@ -65,6 +78,7 @@ def gate_scenario(scn: Scenario) -> ScenarioGate:
     if isinstance(spec, CcPidSpec):
         tangents = scn.trajectory.tangent
         idx = np.linspace(0, len(tangents) - 1, _TANGENT_SAMPLES).round().astype(int)
-        gate.reports.append(enforce(check_cross_coupled(
-            plants, ctrls, pid_system(spec.contour, dt), np.asarray(tangents)[idx], scn.gate)))
+        gate.cross_coupled = enforce(check_cross_coupled(
+            plants, ctrls, pid_system(spec.contour, dt), np.asarray(tangents)[idx], scn.gate))
+        gate.reports.append(gate.cross_coupled)
     return gate

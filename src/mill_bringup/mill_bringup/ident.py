@@ -95,7 +95,7 @@ def ident_document(res, axis: str) -> dict[str, Any]:
         "fit_id_percent": res.fit_id_percent, "fit_val_percent": res.fit_val_percent,
         "fit_id_freq_percent": res.fit_id_freq_percent,
         "fit_val_freq_percent": res.fit_val_freq_percent,
-        "num": [float(c) for c in res.num_um], "den": [float(c) for c in res.den_um],
+        "num": [float(c) for c in res.num_um], "den": [float(c) for c in res.den],
         "poles": _pairs(res.poles), "zeros": _pairs(res.zeros),
         "pole_uncertainty": _pairs(res.pole_uncertainty),
         "zero_uncertainty": _pairs(res.zero_uncertainty),

@@ -40,14 +40,16 @@ _FLOAT_RE = re.compile(
 )
 _Loader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT_RE, list("-+0123456789."))
 
-# unit suffix -> factor to SI, per quantity kind
+# quantity kind -> {key suffix: factor to the kind's unit}. A kind's unit is the suffix with
+# factor 1: SI (m, m/s, s, rad/s, rad, V, V/m, ...), except `frequency_hz`, which is read in
+# Hz (signal design counts cycles); `angular_frequency` is the same quantity in rad/s.
 UNITS: dict[str, dict[str, float]] = {
     "length": {"m": 1.0, "mm": 1e-3, "um": 1e-6, "nm": 1e-9},
     "velocity": {"m_s": 1.0, "mm_s": 1e-3, "mm_min": 1e-3 / 60.0, "um_s": 1e-6},
     "acceleration": {"m_s2": 1.0, "mm_s2": 1e-3},
     "jerk": {"m_s3": 1.0, "mm_s3": 1e-3},
     "time": {"s": 1.0, "ms": 1e-3},
-    "frequency": {"rad_s": 1.0, "hz": 2.0 * math.pi},
+    "angular_frequency": {"rad_s": 1.0, "hz": 2.0 * math.pi},
     "angle": {"rad": 1.0, "deg": math.pi / 180.0},
     "voltage": {"v": 1.0},
     "frequency_hz": {"hz": 1.0, "rad_s": 1.0 / (2.0 * math.pi)},
@@ -93,7 +95,8 @@ class Section:
         self._used: set[str] = set()
 
     # -- plumbing -------------------------------------------------------------------
-    def _key(self, key: str) -> str:
+    def key_path(self, key: str) -> str:
+        """Where `key` of this section is, for messages (`file.section.key`)."""
         return f"{self.where}.{key}"
 
     def has(self, key: str) -> bool:
@@ -113,10 +116,10 @@ class Section:
         for spelling in spellings:
             hint = difflib.get_close_matches(spelling, unknown, n=1)
             if hint:
-                raise ConfigError(f"{self._key(hint[0])}: unknown key (did you mean "
+                raise ConfigError(f"{self.key_path(hint[0])}: unknown key (did you mean "
                                   f"'{spelling}'?)")
         options = f" ({', '.join(spellings)})" if len(spellings) > 1 else ""
-        raise ConfigError(f"{self._key(name)}: required key is missing{options}")
+        raise ConfigError(f"{self.key_path(name)}: required key is missing{options}")
 
     def finish(self) -> None:
         """Raise on keys that were never read."""
@@ -126,14 +129,14 @@ class Section:
             hint = difflib.get_close_matches(str(key), sorted(self._used), n=1)
             extra = f" (did you mean '{hint[0]}'?)" if hint else (
                 f" (expected one of: {', '.join(sorted(self._used))})" if self._used else "")
-            raise ConfigError(f"{self._key(key)}: unknown key{extra}")
+            raise ConfigError(f"{self.key_path(key)}: unknown key{extra}")
 
     # -- typed readers -------------------------------------------------------------
     def number(self, key: str, default: Any = _MISSING, *, min: float | None = None,
                max: float | None = None, positive: bool = False) -> float:
         """A finite float; `positive` requires > 0, min/max are inclusive bounds."""
         v = self._get(key, default)
-        return self._check_number(self._key(key), v, min, max, positive)
+        return self._check_number(self.key_path(key), v, min, max, positive)
 
     @staticmethod
     def _check_number(name: str, v: Any, lo: float | None, hi: float | None,
@@ -160,31 +163,32 @@ class Section:
     def integer(self, key: str, default: Any = _MISSING, *, min: int | None = None) -> int:
         v = self._get(key, default)
         if isinstance(v, bool) or not isinstance(v, int):
-            raise ConfigError(f"{self._key(key)}: expected an integer, got {_typename(v)} {v!r}")
+            raise ConfigError(
+                f"{self.key_path(key)}: expected an integer, got {_typename(v)} {v!r}")
         if min is not None and v < min:
-            raise ConfigError(f"{self._key(key)}: must be >= {min}, got {v}")
+            raise ConfigError(f"{self.key_path(key)}: must be >= {min}, got {v}")
         return v
 
     def boolean(self, key: str, default: Any = _MISSING) -> bool:
         v = self._get(key, default)
         if not isinstance(v, bool):
-            raise ConfigError(f"{self._key(key)}: expected true or false, got {v!r}")
+            raise ConfigError(f"{self.key_path(key)}: expected true or false, got {v!r}")
         return v
 
     def string(self, key: str, default: Any = _MISSING,
                choices: Iterable[str] | None = None) -> str:
         v = self._get(key, default)
         if not isinstance(v, str):
-            raise ConfigError(f"{self._key(key)}: expected a string, got {_typename(v)} {v!r}")
+            raise ConfigError(f"{self.key_path(key)}: expected a string, got {_typename(v)} {v!r}")
         if choices is not None and v not in (ch := tuple(choices)):
-            raise ConfigError(f"{self._key(key)}: {v!r} is not one of: {', '.join(ch)}")
+            raise ConfigError(f"{self.key_path(key)}: {v!r} is not one of: {', '.join(ch)}")
         return v
 
     def numbers(self, key: str, default: Any = _MISSING, *, length: int | None = None,
                 min_length: int = 0) -> list[float]:
         """A list of finite numbers."""
         v = self._get(key, default)
-        name = self._key(key)
+        name = self.key_path(key)
         if not isinstance(v, Sequence) or isinstance(v, str):
             raise ConfigError(f"{name}: expected a list of numbers, got {_typename(v)}")
         if length is not None and len(v) != length:
@@ -195,7 +199,7 @@ class Section:
 
     def section(self, key: str, default: Any = _MISSING) -> Section:
         v = self._get(key, default)
-        return Section({} if v is None else v, self._key(key))
+        return Section({} if v is None else v, self.key_path(key))
 
     def sections(self, key: str, default: Any = _MISSING) -> list[Section]:
         """A list of mappings."""
@@ -203,8 +207,8 @@ class Section:
         if v is None:
             return []
         if not isinstance(v, Sequence) or isinstance(v, str):
-            raise ConfigError(f"{self._key(key)}: expected a list, got {_typename(v)}")
-        return [Section(x, f"{self._key(key)}[{i}]") for i, x in enumerate(v)]
+            raise ConfigError(f"{self.key_path(key)}: expected a list, got {_typename(v)}")
+        return [Section(x, f"{self.key_path(key)}[{i}]") for i, x in enumerate(v)]
 
     def raw(self, key: str, default: Any = _MISSING) -> Any:
         return self._get(key, default)
@@ -221,7 +225,7 @@ class Section:
         if base in self.data:
             self._used.add(base)
             raise ConfigError(
-                f"{self._key(base)}: state the unit in the key, e.g. {base}_{next(iter(units))}"
+                f"{self.key_path(base)}: state the unit in the key, e.g. {base}_{next(iter(units))}"
                 f" (one of: {', '.join(f'{base}_{u}' for u in units)})")
         return found[0] if found else None
 
@@ -238,7 +242,7 @@ class Section:
         if hit is None:
             return default
         key, factor = hit
-        return self._check_number(self._key(key), self.data[key], None, None,
+        return self._check_number(self.key_path(key), self.data[key], None, None,
                                   kw.get("positive", False)) * factor
 
     def optional_quantity(self, base: str, kind: str, **kw: Any) -> float | None:

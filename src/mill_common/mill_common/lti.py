@@ -26,6 +26,11 @@ __all__ = ["ModalSystem", "Stepper", "modal_from_zpk", "modal_from_tf", "modal_f
 
 # Poles closer than this (relative) are treated as repeated.
 _REPEATED_RTOL = 1e-6
+# Roots given as conjugate pairs agree with their conjugates to this (relative): the
+# rounding of a printed or computed pair, far below any physical difference.
+_CONJUGATE_RTOL = 1e-9
+# A pole with |Im| <= _REAL_RTOL max(|p|, 1) is real (a 1x1 block).
+_REAL_RTOL = 1e-12
 
 
 @dataclass(frozen=True)
@@ -235,7 +240,8 @@ def modal_from_zpk(zeros: ArrayLike, poles: ArrayLike, gain: float) -> ModalSyst
         raise ValueError("zeros, poles and gain must be finite")
     _check_proper(len(z), len(p))
     for name, v in (("zeros", z), ("poles", p)):
-        if not np.allclose(np.sort_complex(v), np.sort_complex(v.conj()), rtol=1e-9, atol=0):
+        if not np.allclose(np.sort_complex(v), np.sort_complex(v.conj()), rtol=_CONJUGATE_RTOL,
+                           atol=0):
             raise ValueError(f"complex {name} must come in conjugate pairs")
     d = k if len(z) == len(p) else 0.0
     if len(p) == 0:
@@ -267,7 +273,7 @@ def _modal_from_residues(p: np.ndarray, residues: np.ndarray, d: float) -> Modal
         if done[i]:
             continue
         r = residues[i]
-        if abs(pi.imag) <= 1e-12 * max(abs(pi), 1.0):
+        if abs(pi.imag) <= _REAL_RTOL * max(abs(pi), 1.0):
             r = float(np.real(r))
             g = np.sqrt(abs(r)) or 1.0
             blocks.append(Block(np.array([[pi.real]]), np.array([g]), np.array([r / g])))

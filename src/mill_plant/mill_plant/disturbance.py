@@ -121,7 +121,7 @@ def parse_disturbances(sections: list[Section]) -> list[Term]:
         if kind == "sinusoid":
             term: Term = Sinusoid(
                 sec.quantity("amplitude", "length"),
-                sec.quantity("frequency", "frequency", positive=True),
+                sec.quantity("frequency", "angular_frequency", positive=True),
                 sec.quantity("phase", "angle", default=0.0),
                 _axes(sec))
         elif kind == "step":
@@ -134,8 +134,8 @@ def parse_disturbances(sections: list[Section]) -> list[Term]:
             rms = sec.quantity("rms", "length")
             if rms < 0:
                 raise ConfigError(f"{sec.where}.rms: must be >= 0")
-            term = Noise(rms, sec.quantity("bandwidth", "frequency", positive=True) / (2 * math.pi),
-                         _axes(sec))
+            band_hz = sec.quantity("bandwidth", "frequency_hz", positive=True)
+            term = Noise(rms, band_hz, _axes(sec))
         sec.finish()
         terms.append(term)
     return terms

@@ -25,6 +25,14 @@ from mill_common.lti import ModalSystem
 __all__ = ["Multisine", "design_multisine", "shape_for_position", "verification_of",
            "schroeder_phases"]
 
+# A period (s) is a whole number P of ticks when period * rate is within this of P (relative).
+_WHOLE_TICKS_RTOL = 1e-6
+# Slack (in harmonics) when rounding f_min / f0 up and f_max / f0 down: a band edge on a
+# harmonic (f_min = 0.05 Hz of a 20 s period) keeps that line despite rounding.
+_HARMONIC_SLACK = 1e-9
+# The discrete plant's dt must equal 1/rate to this (relative).
+_RATE_RTOL = 1e-9
+
 
 @dataclass(frozen=True)
 class Multisine:
@@ -167,12 +175,12 @@ def design_multisine(
         raise ValueError("n_lines must be >= 1")
     period_s = 1.0 / f_min_hz if period_s is None else float(period_s)
     p = int(round(period_s * rate_hz))
-    if p < 2 or abs(p - period_s * rate_hz) > 1e-6 * p:
+    if p < 2 or abs(p - period_s * rate_hz) > _WHOLE_TICKS_RTOL * p:
         raise ValueError(f"the period {period_s} s is not a whole number of ticks at "
                          f"{rate_hz} Hz")
     f0 = rate_hz / p
-    h_min = max(1, int(math.ceil(f_min_hz / f0 - 1e-9)))
-    h_max = min((p - 1) // 2, int(math.floor(f_max_hz / f0 + 1e-9)))
+    h_min = max(1, int(math.ceil(f_min_hz / f0 - _HARMONIC_SLACK)))
+    h_max = min((p - 1) // 2, int(math.floor(f_max_hz / f0 + _HARMONIC_SLACK)))
     harmonics = _log_harmonics(h_min, h_max, n_lines)
     if amplitudes_v is not None:
         a = np.broadcast_to(np.asarray(amplitudes_v, float), (n_lines,))
@@ -223,7 +231,7 @@ def shape_for_position(
     Raises ValueError if the closed loop is unstable or the lines would end up smaller than
     min_position_amplitude_m (m).
     """
-    if plant.dt is not None and abs(plant.dt * ms.rate_hz - 1.0) > 1e-9:
+    if plant.dt is not None and abs(plant.dt * ms.rate_hz - 1.0) > _RATE_RTOL:
         raise ValueError(f"the discrete plant runs at {1 / plant.dt:g} Hz, the multisine at "
                          f"{ms.rate_hz:g} Hz")
     if not (working_range_m > 0 and command_limit_v > 0):

@@ -34,7 +34,7 @@ def path_spec_from_section(sec: Section) -> dict[str, Any]:
     for key, value in sec.data.items():
         m = _LENGTH_KEY.match(str(key))
         if m:
-            spec[m["base"]] = _si_value(value, UNITS["length"][m["unit"]], sec._key(key))
+            spec[m["base"]] = _si_value(value, UNITS["length"][m["unit"]], sec.key_path(key))
         else:
             spec[key] = value
         sec.raw(key)
