@@ -49,10 +49,33 @@ class McapIndex:
     data: np.ndarray
     channels: dict[str, ChannelIndex]
 
+    def _rows(self, starts: np.ndarray, width: int) -> np.ndarray:
+        """(N, width) uint8: `width` bytes from each offset. Runs of equally spaced offsets
+        (a tick-major chunk) are copied as strided views, the rest gathered."""
+        n = len(starts)
+        out = np.empty((n, width), np.uint8)
+        if not n:
+            return out
+        step = np.diff(starts)
+        cuts = np.flatnonzero(step[1:] != step[:-1]) + 1  # a run ends where the step changes
+        bounds = np.concatenate([[0], cuts + 1, [n]]) if n > 2 else np.array([0, n])
+        data = self.data
+        for i, j in zip(bounds[:-1].tolist(), bounds[1:].tolist()):
+            if j - i == 0:
+                continue
+            base = int(starts[i])
+            stride = int(starts[i + 1] - base) if j - i > 1 else width
+            if stride <= 0 or base + stride * (j - i - 1) + width > len(data):
+                out[i:j] = data[starts[i:j, None] + np.arange(width)[None, :]]
+                continue
+            out[i:j] = np.lib.stride_tricks.as_strided(data[base:], shape=(j - i, width),
+                                                       strides=(stride, 1))
+        return out
+
     def record_lengths(self, ch: ChannelIndex) -> np.ndarray:
         """Payload sizes (bytes) of a channel's messages."""
-        idx = ch.offsets[:, None] + np.arange(1, 9)[None, :]
-        return self.data[idx].copy().view("<u8").reshape(-1).astype(np.int64) - 22
+        raw = self._rows(ch.offsets + 1, 8)
+        return raw.view("<u8").reshape(-1).astype(np.int64) - 22
 
     def payloads(self, ch: ChannelIndex) -> np.ndarray | None:
         """(N, size) uint8 payloads of a channel whose messages all have one size, else None."""
@@ -61,7 +84,7 @@ class McapIndex:
         sizes = self.record_lengths(ch)
         if np.any(sizes != sizes[0]):
             return None
-        return self.data[(ch.offsets + _HEAD)[:, None] + np.arange(int(sizes[0]))[None, :]]
+        return self._rows(ch.offsets + _HEAD, int(sizes[0]))
 
     def payload(self, ch: ChannelIndex, i: int) -> bytes:
         """Message i's payload bytes."""

@@ -15,6 +15,7 @@ Units as on the topics (m, m/s, V); stamps in integer ns.
 from __future__ import annotations
 
 import struct
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -49,6 +50,85 @@ class Layout:
             offsets.append(off)
         return np.dtype({"names": names, "formats": formats, "offsets": offsets,
                          "itemsize": self.size})
+
+    def _segments(self) -> tuple[str, list[tuple[str, object]]]:
+        """One struct format for the whole message and its items in order: ('const',
+        bytes) for template bytes, ('stamp', None) for sec+nanosec, ('field', name)."""
+        items: list[tuple[int, int, str, str | None, int]] = [(4, 8, "iI", None, 2)]
+        for name, (off, count, kind) in self.fields.items():
+            width = 8 * count if kind == "f8" else 1
+            items.append((off, width, f"{count}d" if kind == "f8" else "?", name, count))
+        items.sort()
+        fmt, order, pos = "<", [], 0
+        for off, width, code, name, _ in items:
+            if off > pos:
+                fmt += f"{off - pos}s"
+                order.append(("const", self.template[pos:off]))
+            fmt += code
+            order.append(("stamp", None) if name is None else ("field", name))
+            pos = off + width
+        if pos < self.size:
+            fmt += f"{self.size - pos}s"
+            order.append(("const", self.template[pos:]))
+        return fmt, order
+
+    def packer(self, *names: str) -> Callable[..., bytes]:
+        """`pack(t_ns, *values) -> bytes` of one message: the values of the fields `names`
+        (default: all, in layout order) flattened (a Vector3 field takes three floats)."""
+        fmt, order = self._segments()
+        names = names or tuple(self.fields)
+        counts = {n: self.fields[n][1] for n in names}
+        if set(names) != set(self.fields):
+            raise ValueError(f"{self.msgtype}: pack needs every field {sorted(self.fields)}")
+        starts, i = {}, 0
+        for n in names:
+            starts[n] = i
+            i += counts[n]
+        args = []
+        consts = {}
+        for kind, what in order:
+            if kind == "const":
+                consts[f"c{len(consts)}"] = what
+                args.append(f"c{len(consts) - 1}")
+            elif kind == "stamp":
+                args += ["t // 1000000000", "t % 1000000000"]
+            else:
+                args += [f"v[{starts[what] + j}]" for j in range(counts[what])]
+        src = f"def pack(t, *v):\n    return _s({', '.join(args)})\n"
+        env = {"_s": struct.Struct(fmt).pack, **consts}
+        exec(compile(src, f"<pack {self.msgtype}>", "exec"), env)  # noqa: S102
+        return env["pack"]
+
+    def unpacker(self, *names: str) -> Callable[[bytes], tuple]:
+        """`unpack(data) -> (t_ns, *values)`: the stamp and the given fields' values
+        (flattened) of one serialized message; checks the size and encapsulation only (a
+        subscriber's fixed-type topic), not every template byte."""
+        names = names or tuple(self.fields)
+        parts = ["<"]
+        pos = 4
+        offsets = sorted([(4, "iI", None)] + [
+            (self.fields[n][0], f"{self.fields[n][1]}d" if self.fields[n][2] == "f8" else "?",
+             n) for n in names])
+        for off, code, _name in offsets:
+            if off > pos:
+                parts.append(f"{off - pos}x")
+            parts.append(code)
+            pos = off + (8 if _name is None else struct.calcsize("<" + code))
+        fmt = "".join(parts)
+        st = struct.Struct(fmt)
+        size = self.size
+        msgtype = self.msgtype
+        order = [n for _, _, n in offsets if n is not None]
+        if tuple(order) != tuple(names):
+            raise ValueError(f"{msgtype}: unpack fields in layout order: {order}")
+
+        def unpack(data: bytes) -> tuple:
+            if len(data) < size - 3 or data[:2] != b"\x00\x01":
+                raise LayoutMismatch(f"{msgtype}: {len(data)} bytes, not the fixed layout")
+            sec, nsec, *vals = st.unpack_from(data, 4)
+            return (sec * 1_000_000_000 + nsec, *vals)
+
+        return unpack
 
     def _constant_mask(self) -> np.ndarray:
         mask = np.ones(self.size, bool)
