@@ -22,6 +22,7 @@ def test_ccpid_gates_each_axis_then_the_cross_coupled_loop():
     # README: gains read as V/mm: X crossover 58 rad/s, PM 90 deg; Y about 3 deg of PM
     assert round(x["crossover_rad_s"]) == 58 and round(x["phase_margin_deg"]) == 90
     assert round(y["phase_margin_deg"]) == 3
+    assert round(d["axes"]["z"]["crossover_rad_s"]) == 4  # "a slow Z loop (about 4 rad/s)"
     # the single-axis figures are not overwritten by the 3-axis loop's
     assert d["cross_coupled_axes"]["x"]["crossover_rad_s"] != x["crossover_rad_s"]
     assert d["max_pole_radius"] == max(r.pole_radius for r in gate.reports) < 1.0

@@ -23,6 +23,7 @@ from mill_bringup.metrics import run_metrics
 from mill_bringup.offline import simulate
 from mill_bringup.report import format_table
 from mill_bringup.scenario import load_scenario
+from mill_control.hinf import load_controller_file, shipped_controller_path
 
 REL = 1e-6  # relative tolerance of the golden figures (repeatable runs agree to the bit)
 README = Path(__file__).resolve().parents[2] / "README.md"
@@ -136,3 +137,13 @@ def test_metric_by_an_independent_route(thesis_runs):
     assert m["max_um"]["true_contour"] == pytest.approx(float(np.max(d)) * 1e6, rel=1e-9)
     sat = [sum(bool(s) for s in run.saturated[:, i]) / len(run.saturated) * 100 for i in range(3)]
     assert [m["saturation_percent"][a] for a in "xyz"] == pytest.approx(sat, rel=1e-12)
+
+
+def test_readme_figures_of_the_benchmark_set_up(thesis_runs):
+    """README: one revolution in 10.2 s (1.6 mm/s, 96 mm/min); Kz's gain near 75 rad/s is
+    about 0.2 V/um (why it saturates under the 75 rad/s disturbance)."""
+    scn = thesis_runs["thesis_hinf"][0]
+    assert round(scn.n_ticks / scn.rate_hz, 1) == 10.2
+    assert round(scn.limits.velocity * 60e3) == 96  # m/s -> mm/min
+    kz = load_controller_file(shipped_controller_path("published_hinf"))["z"]
+    assert round(abs(kz.freqresp(np.array([75.0]))[0]) * 1e-6, 1) == 0.2  # V/m -> V/um
