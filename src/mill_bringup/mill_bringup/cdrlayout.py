@@ -96,7 +96,7 @@ class Layout:
                 args += [f"v[{starts[what] + j}]" for j in range(counts[what])]
         src = f"def pack(t, *v):\n    return _s({', '.join(args)})\n"
         env = {"_s": struct.Struct(fmt).pack, **consts}
-        exec(compile(src, f"<pack {self.msgtype}>", "exec"), env)  # noqa: S102
+        exec(compile(src, f"<pack {self.msgtype}>", "exec"), env)  # generated above, not user input
         return env["pack"]
 
     def unpacker(self, *names: str) -> Callable[[bytes], tuple]:
