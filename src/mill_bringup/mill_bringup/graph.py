@@ -24,7 +24,7 @@ from typing import Any
 import yaml
 
 from mill_bringup.console import GraphError
-from mill_bringup.rosenv import DISCOVERY_RANGES, executable_path, ros_env
+from mill_bringup.rosenv import DISCOVERY_RANGES, check_namespace, executable_path, ros_env
 from mill_bringup.scenario import Scenario, stored_text
 from mill_common.contract import AXES
 from mill_control.hinf import shipped_controller_path
@@ -141,9 +141,10 @@ _QuotingDumper.add_representer(
     str, lambda d, s: d.represent_scalar("tag:yaml.org,2002:str", s, style="'"))
 
 
-def write_params_file(nodes: list[NodeSpec], path: Path) -> Path:
-    """One --params-file for all nodes (a section per node name)."""
-    doc = {n.name: {"ros__parameters": n.params} for n in nodes}
+def write_params_file(nodes: list[NodeSpec], path: Path, namespace: str = "") -> Path:
+    """One --params-file for all nodes (a section per node, under `namespace`)."""
+    doc = {f"{check_namespace(namespace)}/{n.name}" if namespace else n.name:
+           {"ros__parameters": n.params} for n in nodes}
     path.write_text(yaml.dump(doc, Dumper=_QuotingDumper, width=10_000))
     return path
 
@@ -171,10 +172,12 @@ def _tail(path: Path, n: int = 5) -> str:
 
 
 def start_processes(nodes: list[NodeSpec], workdir: Path, domain_id: int | None = None,
-                    discovery: str | None = "LOCALHOST"
+                    discovery: str | None = "LOCALHOST", namespace: str = ""
                     ) -> tuple[dict[str, subprocess.Popen], dict[str, Path]]:
-    """Start each node as its own process (output to <workdir>/<node>.log)."""
-    params = write_params_file(nodes, workdir / "params.yaml")
+    """Start each node as its own process (output to <workdir>/<node>.log), in `namespace`
+    ("" = the root) if given."""
+    params = write_params_file(nodes, workdir / "params.yaml", namespace)
+    ns = ["-r", f"__ns:={namespace}"] if namespace else []
     env = ros_env(domain_id, discovery)
     procs: dict[str, subprocess.Popen] = {}
     logs: dict[str, Path] = {}
@@ -184,7 +187,7 @@ def start_processes(nodes: list[NodeSpec], workdir: Path, domain_id: int | None 
             logs[n.name] = workdir / f"{n.name}.log"
             with open(logs[n.name], "wb") as log:
                 procs[n.name] = subprocess.Popen(
-                    [str(exe), "--ros-args", "-r", f"__node:={n.name}",
+                    [str(exe), "--ros-args", "-r", f"__node:={n.name}", *ns,
                      "--params-file", str(params)],
                     env=env, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
     except BaseException:
@@ -210,9 +213,9 @@ def _forward_progress(log: Path, offset: int, label: str) -> int:
 
 def run_processes(nodes: list[NodeSpec], workdir: Path, timeout_s: float,
                   domain_id: int | None = None, label: str = "graph",
-                  discovery: str | None = "LOCALHOST") -> None:
+                  discovery: str | None = "LOCALHOST", namespace: str = "") -> None:
     """Start the nodes as processes; wait for the recorder to finish; stop the rest."""
-    procs, logs = start_processes(nodes, workdir, domain_id, discovery)
+    procs, logs = start_processes(nodes, workdir, domain_id, discovery, namespace)
     offset = 0
     try:
         recorder = procs["recorder"]
@@ -257,7 +260,7 @@ def node_class(package: str, executable: str) -> type:
 
 def run_composed(nodes: list[NodeSpec], timeout_s: float, domain_id: int | None = None,
                  extra: Sequence[Callable[[], Any]] = (),
-                 discovery: str | None = "LOCALHOST") -> None:
+                 discovery: str | None = "LOCALHOST", namespace: str = "") -> None:
     """All nodes in this process, one executor (plus `extra` node factories: tests)."""
     from rclpy.parameter import Parameter
 
@@ -271,8 +274,8 @@ def run_composed(nodes: list[NodeSpec], timeout_s: float, domain_id: int | None 
     def factory(n: NodeSpec):
         def make():
             cls = node_class(n.package, n.executable)
-            node = cls(n.name, parameter_overrides=[Parameter(k, value=v)
-                                                    for k, v in n.params.items()])
+            node = cls(n.name, namespace=check_namespace(namespace) or None,
+                       parameter_overrides=[Parameter(k, value=v) for k, v in n.params.items()])
             made.append(node)
             return node
         return make
@@ -306,10 +309,10 @@ def run_composed(nodes: list[NodeSpec], timeout_s: float, domain_id: int | None 
 def run_graph(scn: Scenario, bag_dir: Path, mode: str, realtime: bool = False,
               plant: str = "plant_sim", domain_id: int | None = None,
               timeout_s: float | None = None, discovery: str = "LOCALHOST",
-              backend: str = "sim") -> dict[str, Any]:
+              backend: str = "sim", namespace: str = "") -> dict[str, Any]:
     """Run the scenario through the graph into `bag_dir`; return the plant's run figures
     (`discovery`: the nodes' ROS_AUTOMATIC_DISCOVERY_RANGE; `backend` `udp`: the driver
-    reaches a DAQ emulator process started for the run)."""
+    reaches a DAQ emulator process started for the run; `namespace`: of every node)."""
     from mill_bringup.daq import start_emulator, stop_emulator
 
     workdir = bag_dir.parent
@@ -328,9 +331,9 @@ def run_graph(scn: Scenario, bag_dir: Path, mode: str, realtime: bool = False,
     try:
         if mode == "graph":
             run_processes(nodes, workdir, timeout_s, domain_id, label=scn.name,
-                          discovery=discovery)
+                          discovery=discovery, namespace=namespace)
         else:
-            run_composed(nodes, timeout_s, domain_id, discovery=discovery)
+            run_composed(nodes, timeout_s, domain_id, discovery=discovery, namespace=namespace)
     finally:
         if emulator is not None:
             stop_emulator(emulator)

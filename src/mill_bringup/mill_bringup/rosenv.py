@@ -7,10 +7,11 @@ exactly as `ros2 run` does; `ros_env` is the environment of the nodes a run star
 from __future__ import annotations
 
 import os
+import re
 import sys
 from pathlib import Path
 
-__all__ = ["DISCOVERY_RANGES", "executable_path", "ros_env"]
+__all__ = ["DISCOVERY_RANGES", "check_namespace", "executable_path", "ros_env"]
 
 
 def executable_path(package: str, executable: str) -> Path:
@@ -48,3 +49,11 @@ def ros_env(domain_id: int | None = None, discovery: str | None = "LOCALHOST"
         env["ROS_DOMAIN_ID"] = str(domain_id)
     env["PYTHONUNBUFFERED"] = "1"
     return env
+
+
+def check_namespace(namespace: str) -> str:
+    """`namespace` if it is "" (the root) or a valid absolute ROS namespace, e.g. /m1."""
+    if namespace and not re.fullmatch(r"(/[A-Za-z_][A-Za-z0-9_]*)+", namespace):
+        raise ValueError(f"namespace must be absolute, e.g. /m1 (letters, digits, _), "
+                         f"got {namespace!r}")
+    return namespace

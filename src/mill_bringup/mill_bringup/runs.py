@@ -26,7 +26,7 @@ def default_out(scenario: str) -> Path:
 def run_scenario(scenario: str, mode: str, out: str | None, plots: bool = True,
                  realtime: bool = False, plant: str = "plant_sim",
                  domain_id: int | None = None, discovery: str = "LOCALHOST",
-                 backend: str = "sim") -> dict[str, Any]:
+                 backend: str = "sim", namespace: str = "") -> dict[str, Any]:
     """Run one scenario into its bag directory; return its summary (`discovery`: the
     nodes' ROS_AUTOMATIC_DISCOVERY_RANGE)."""
     from mill_bringup.gate_cache import cached_gate_scenario
@@ -43,6 +43,10 @@ def run_scenario(scenario: str, mode: str, out: str | None, plots: bool = True,
         raise UserError("--realtime and --plant need --mode graph or composed")
     if backend != "sim" and plant != "axis_driver":
         raise UserError(f"--backend {backend} needs --plant axis_driver")
+    if namespace:
+        from mill_bringup.rosenv import check_namespace
+
+        check_namespace(namespace)
     gate = cached_gate_scenario(scn)
     for w in gate.warnings:
         log(f"gate warning: {w}")
@@ -67,7 +71,8 @@ def run_scenario(scenario: str, mode: str, out: str | None, plots: bool = True,
             from mill_bringup.graph import run_graph
 
             extra["plant"] = run_graph(scn, work, mode, realtime, plant, domain_id,
-                                       discovery=discovery, backend=backend)
+                                       discovery=discovery, backend=backend,
+                                       namespace=namespace)
             elapsed = time.perf_counter() - t0
             extra["elapsed_s"] = elapsed
             extra["ticks_per_s"] = scn.n_ticks / elapsed

@@ -26,6 +26,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     r.add_argument("--backend", default="sim", choices=("sim", "udp"),
                    help="axis_driver's backend: the simulator in-process, or (udp) a DAQ "
                    "emulator process reached over UDP on the loopback, started for the run")
+    r.add_argument("--namespace", default="",
+                   help="ROS namespace of every node, e.g. /m1 (topics are relative: /m1/"
+                   "mill/setpoint ...; the bag keeps the contract's names)")
     r.add_argument("--domain-id", type=int, default=None,
                    help="ROS_DOMAIN_ID for the nodes (default: the environment's)")
     r.add_argument("--discovery", default="LOCALHOST", choices=DISCOVERY_RANGES,
@@ -43,6 +46,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     summary = run_scenario(args.scenario, args.mode, args.out, plots=not args.no_plots,
                            realtime=args.realtime, plant=args.plant, domain_id=args.domain_id,
-                           discovery=args.discovery, backend=args.backend)
+                           discovery=args.discovery, backend=args.backend,
+                           namespace=args.namespace)
     emit(summary, args.json)
     return 0
