@@ -110,6 +110,13 @@ def test_shipped_x_experiment_meets_the_targets(tmp_path):
     assert fast == pytest.approx(-0.2173, rel=0.05)
     assert doc["fit_val_percent"] >= 95.0
     assert np.isfinite(doc["fit_val_freq_percent"])
+    # README (examples/ident_effects.py), row 10nm, to its printed precision
+    poles = sorted(complex(*p).real for p in doc["poles"])
+    assert [f"{v:.5f}" for v in (*poles, complex(*doc["zeros"][0]).real)] == [
+        "-0.21733", "-0.00947", "-0.02440"]
+    assert [f"{doc[k]:.2f}" for k in ("fit_id_percent", "fit_val_percent",
+                                      "fit_id_freq_percent", "fit_val_freq_percent")] == [
+        "100.00", "100.00", "99.89", "99.89"]
 
 
 def test_commission_one_axis_end_to_end(tmp_path):
