@@ -73,7 +73,8 @@ def test_lockstep_graph_bag_equals_offline_bag(tmp_path, scenario_file, domain_i
     cross = controller is CCPID
     assert compare_bags(tmp_path / "off", tmp_path / "on", contract_topics(cross)) == []
     # offline bags store the QoS the graph's publishers offer, as the recorder discovers it
-    assert offered_qos(tmp_path / "off") == offered_qos(tmp_path / "on")
+    on_qos = offered_qos(tmp_path / "on")
+    assert offered_qos(tmp_path / "off") == {t: on_qos[t] for t in contract_topics(cross)}
     summary = json.loads(on.stdout)
     # a scenario that really tracks: neither idle nor saturated
     for a in "xy":

@@ -55,6 +55,8 @@ CLOCK = Topic("/clock", "rosgraph_msgs/msg/Clock", global_name=True)
 RECORDER_READY = Topic("/mill/recorder/ready", "std_msgs/msg/Bool", per_tick=False)
 # The scenario itself, stored once in every bag (YAML text).
 SCENARIO = Topic("/mill/scenario", "std_msgs/msg/String", per_tick=False)
+# Each node's status once per second of its clock (diagnostic_msgs; graph runs only).
+DIAGNOSTICS = Topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", per_tick=False)
 
 
 @dataclass(frozen=True)
@@ -67,10 +69,11 @@ class OfferedQos:
 
 
 # Every contract topic has one publisher in the graph, offering RELIABLE + TRANSIENT_LOCAL
-# (depth 1000 per tick, 10 latched: see the nodes' QoS), except /clock (rclpy's default,
-# volatile) and the e-stop, which the graph only listens to.
+# (depth 1000 per tick, 10 latched: see the nodes' QoS), except /clock and /diagnostics
+# (depth 10, volatile) and the e-stop, which the graph only listens to.
 _OFFERED_EXCEPTIONS: dict[str, tuple[OfferedQos, ...]] = {
     CLOCK.name: (OfferedQos(durability="volatile"),),
+    DIAGNOSTICS.name: (OfferedQos(durability="volatile"),),
     ESTOP.name: (),
 }
 
@@ -94,7 +97,7 @@ def tick_topics(cross_coupled: bool, simulated: bool = True) -> list[Topic]:
 # Every topic of the contract by name.
 CONTRACT_TOPICS: dict[str, Topic] = {t.name: t for t in (
     SETPOINT, JOINT_STATES, *COMMANDS.values(), CONTOUR_ERROR, CC_CORRECTION, DISTURBANCE,
-    TRUE_POSITION, FAULT, ESTOP, CLOCK, RECORDER_READY, SCENARIO)}
+    TRUE_POSITION, FAULT, ESTOP, CLOCK, RECORDER_READY, SCENARIO, DIAGNOSTICS)}
 
 MILL_MSG_TYPES = ("Setpoint", "AxisCommand", "ContourError", "Fault")
 
