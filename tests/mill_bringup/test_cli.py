@@ -85,8 +85,10 @@ def test_unknown_scenario_and_help(tmp_path):
     for sub in ("run", "report", "thesis", "synth"):
         h = millctl(sub, "--help", cwd=tmp_path)
         assert h.returncode == 0 and "usage: millctl" in h.stdout
-    r = millctl("run", "thesis_hinf", cwd=tmp_path)
-    assert r.returncode == 2 and "--mode" in r.stderr
+    # without --mode, run runs the node graph (the README's way to run)
+    from mill_bringup.cli import build_parser
+
+    assert build_parser().parse_args(["run", "thesis_hinf"]).mode == "graph"
 
 
 def test_synth_writes_a_controller_file_that_a_scenario_runs(tmp_path, scenario_file):

@@ -14,7 +14,8 @@ from mcap.reader import make_reader
 from rosbags.highlevel import AnyReader
 
 from mill_bringup import bagio
-from mill_bringup.recording import BagRecorder, header_stamped, recover, stamp_of_cdr
+from mill_bringup.recording import BagRecorder, header_stamped, stamp_of_cdr
+from mill_bringup.recovery import BagComplete, RecoverError, recover
 from mill_common import contract as c
 
 TOPICS = c.tick_topics(cross_coupled=True, simulated=True)  # 9 messages per tick
@@ -108,7 +109,7 @@ def test_close_gives_valid_bag_identical_bytes_and_stamps(tmp_path: Path):
     assert rec.counts == {topic: len(v) for topic, v in written.items()} | {"/mill/extra": 0}
     assert read_any(bagdir) == written
     assert read_mcap(bagdir) == written
-    with pytest.raises(ValueError, match="bag is complete, nothing to recover"):
+    with pytest.raises(BagComplete, match="bag is complete, nothing to recover"):
         recover(bagdir)
     with pytest.raises(RuntimeError, match="closed"):
         rec.write(c.JOINT_STATES.name, 0, b"")
@@ -171,23 +172,23 @@ def test_flush_by_wall_time_and_recover_truncated(tmp_path: Path):
             for topic, t, data in tick_messages(enc, k):
                 want.setdefault(topic, []).append((t, data))
         assert got == want
-        with pytest.raises(ValueError, match="complete"):
+        with pytest.raises(BagComplete, match="complete"):
             recover(victim)
     rec.close()
 
 
 def test_recover_rejects_non_bags(tmp_path: Path):
-    with pytest.raises(FileNotFoundError):
+    with pytest.raises(RecoverError, match="no such bag directory"):
         recover(tmp_path / "missing")
     (tmp_path / "file").write_text("x")
-    with pytest.raises(NotADirectoryError):
+    with pytest.raises(RecoverError, match="is a file"):
         recover(tmp_path / "file")
     (tmp_path / "empty").mkdir()
-    with pytest.raises(ValueError, match="MCAP directory"):
+    with pytest.raises(RecoverError, match="MCAP directory"):
         recover(tmp_path / "empty")
     (tmp_path / "junk").mkdir()
     (tmp_path / "junk" / "junk.mcap").write_bytes(b"not an mcap file")
-    with pytest.raises(ValueError, match="bad magic"):
+    with pytest.raises(RecoverError, match="bad magic"):
         recover(tmp_path / "junk")
     assert (tmp_path / "junk" / "junk.mcap").read_bytes() == b"not an mcap file"
 

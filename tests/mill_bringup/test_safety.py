@@ -1,6 +1,6 @@
-"""Safety of the node graph, end to end (real rclpy, real DDS, real bags): a killed controller
-in real time trips the watchdog; NaN / inf commands, the following error, the travel limits
-and the e-stop trip in lockstep. Every trip must show in the bag as a /mill/fault, stop the
+"""Safety of the node graph, end to end (real rclpy, real DDS, real bags): NaN / inf commands,
+the following error, the travel limits and the e-stop trip in lockstep (a killed controller:
+test_killed.py). Every trip must show in the bag as a /mill/fault, stop the
 trajectory (setpoint held at rest) and put the machine in its safe state: amplifiers
 disabled through the backend and the brake engaged (the simulated plant then stops moving:
 its true position is frozen), 0 V written.
@@ -16,7 +16,6 @@ import json
 import math
 import os
 import re
-import time
 from pathlib import Path
 
 import numpy as np
@@ -135,104 +134,7 @@ def assert_plant_faults(stats: dict, codes: list[str]) -> None:
     assert stats["faults"] == codes
 
 
-# -- real time, separate processes: a killed controller ------------------------------------
-KILL_RATE_HZ = 200  # 5 ms period: ample for the Python graph on a shared machine
-KILL_WATCHDOG = 50
-
-
-def _kill_run(tmp_path: Path, domain: int) -> tuple[Scenario, RunData, dict, dict]:
-    """One real-time run on the axis_driver (sim backend): SIGKILL `hinf_axis_y` mid-run,
-    stop everything once the plant reports the trip."""
-    scn = scenario(f"safety: {{watchdog_ticks: {KILL_WATCHDOG}}}\n",
-                   **{"rate_hz: 1000": f"rate_hz: {KILL_RATE_HZ}",
-                      "diameter_mm: 1": "diameter_mm: 10",  # about 8 s of motion
-                      "inclination_deg: 45": "inclination_deg: 0"})
-    tmp_path.mkdir(parents=True, exist_ok=True)
-    bag, stats_file = tmp_path / "bag", tmp_path / "stats.json"
-    nodes = graph.plan(scn, bag, realtime=True, plant="axis_driver", stats_file=stats_file)
-    procs, logs = graph.start_processes(nodes, tmp_path, domain)
-    plant_log = logs["axis_driver"]
-
-    def wait_for(text: str, timeout_s: float) -> None:
-        end = time.monotonic() + timeout_s
-        while text not in plant_log.read_text(errors="replace"):
-            for name, p in procs.items():
-                if name != "hinf_axis_y" and p.poll() is not None:
-                    raise AssertionError(f"{name} exited ({p.returncode}): "
-                                         f"{logs[name].read_text(errors='replace')[-2000:]}")
-            assert time.monotonic() < end, f"no {text!r} in the plant log within {timeout_s} s"
-            time.sleep(0.05)
-
-    try:
-        wait_for("graph connected", 90)
-        # "graph connected" is the plant's view only: a match between two other processes
-        # (e.g. recorder and a controller) can take one more discovery announcement (3 s)
-        # here; transient-local history then fills the bag in. Kill well after that.
-        time.sleep(4.0)
-        pre_kill = plant_log.read_text(errors="replace")
-        procs["hinf_axis_y"].kill()
-        procs["hinf_axis_y"].wait(10)
-        wait_for("FAULT WATCHDOG y:", 60)
-        time.sleep(1.0)  # let some ticks after the trip reach the bag
-    finally:
-        graph.stop_processes(list(procs.values()))
-    assert procs["hinf_axis_y"].returncode == -9
-    for name, p in procs.items():
-        if name != "hinf_axis_y":
-            assert p.returncode == 0, f"{name}: {p.returncode}"
-    info = {"faults_before_kill": "FAULT " in pre_kill}
-    return scn, read_run(bag), json.loads(stats_file.read_text()), info
-
-
-def _healthy_before_kill(run: RunData, scn: Scenario, info: dict) -> str:
-    """Why the run cannot show the kill's effect ("" = it can): something tripped before the
-    kill (a stalled machine: late commands count as misses), or a topic never reached the
-    recorder (a DDS match between two processes still missing when the kill came)."""
-    if info["faults_before_kill"]:
-        return "a fault before the kill"
-    present = np.isfinite(np.c_[run.effort, run.setpoint, run.true_position]).any(axis=0)
-    if not present.all():
-        return "a tick topic missing from the bag"
-    last_y = np.nonzero(np.isfinite(run.effort[:, 1]))[0][-1]
-    if any(tick_of(scn, t) <= tick_of(scn, int(run.stamps_ns[last_y])) for t, *_ in run.faults):
-        return "a fault before the last y command"
-    return ""
-
-
-def test_killed_controller_trips_the_watchdog_in_real_time(tmp_path, safety_domain):
-    """SIGKILL the y controller mid-run, in real time: WATCHDOG on y within watchdog_ticks of
-    y's last command, in the bag; the machine in its safe state; the trajectory stopped."""
-    why: list[str] = []
-    started = time.monotonic()
-    for attempt in range(3):
-        if attempt and time.monotonic() - started > 45:
-            break
-        scn, run, stats, info = _kill_run(tmp_path / f"try{attempt}", safety_domain)
-        problem = _healthy_before_kill(run, scn, info)
-        if not problem:
-            break
-        why.append(f"{problem} (faults {faults_of(run, scn)})")
-        print(f"attempt {attempt}: {why[-1]}")  # shown with -rP or on failure
-    if problem:
-        pytest.skip(f"no real-time run fit to show the kill: {'; '.join(why)}")
-    faults = faults_of(run, scn)
-    y_cmd = np.isfinite(run.effort[:, 1])
-    last_y = tick_of(scn, int(run.stamps_ns[np.nonzero(y_cmd)[0][-1]]))
-    wd = [f for f in faults if f[1:3] == ("y", "WATCHDOG")]
-    assert len(wd) == 1, faults
-    k_trip, _, _, detail = wd[0]
-    assert f"(limit {KILL_WATCHDOG})" in detail and f"at tick {k_trip}" in detail
-    # The plant counts a miss for every tick closed without that tick's y command, so the
-    # trip comes at most watchdog_ticks after the last command (earlier if the last ones were
-    # late); +1 if the kill cut the last command's delivery to the recorder only.
-    assert 0 < k_trip - last_y <= KILL_WATCHDOG + 1, (k_trip, last_y)
-    first = faults[0][0]
-    assert_safe_state(run, scn, stats, frozen_from=min(first, k_trip))
-    assert "WATCHDOG" in stats["faults"]
-    assert_trajectory_stopped(run, scn, first, within_ticks=None)
-    # the other axes kept being controlled up to the trip
-    i = row(run, scn, k_trip)
-    assert np.isfinite(run.effort[:i, [0, 2]]).mean() > 0.9
+# -- a killed controller (real time and lockstep, separate processes): test_killed.py
 
 
 # -- lockstep, composed in this process ----------------------------------------------------

@@ -7,7 +7,8 @@ Reading: `read_run` turns any run's bag (offline or graph) into per-tick numpy a
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import contextlib
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -15,6 +16,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from mill_bringup.console import UserError
 from mill_common import contract as c
 
 if TYPE_CHECKING:
@@ -144,6 +146,55 @@ class RunData:
     setpoint_acceleration: np.ndarray | None = None  # (N,3) m/s^2 (read only when asked)
 
 
+class BagError(UserError):
+    """A bag that cannot be read (truncated, empty, not MCAP, a bad metadata.yaml): one line."""
+
+
+@contextlib.contextmanager
+def readable(bagdir: Path) -> Iterator[None]:
+    """Turn rosbags' read errors inside the block into one BagError line naming the bag."""
+    from rosbags.highlevel import AnyReaderError
+    from rosbags.rosbag2 import ReaderError
+
+    try:
+        yield
+    except (AnyReaderError, ReaderError) as exc:
+        hint = "" if (bagdir / "metadata.yaml").is_file() else "; no metadata.yaml"
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise BagError(f"cannot read bag {bagdir}: {first}{hint} (a killed recorder's bag: "
+                       "millctl recover)") from None
+
+
+def check_metadata(bagdir: Path) -> None:
+    """A rosbag2 metadata.yaml that other tools can read too (the fast reader does not need
+    it, a user's other tools do): refused with one BagError line otherwise."""
+    import yaml
+
+    try:
+        doc = yaml.safe_load((bagdir / "metadata.yaml").read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise BagError(f"cannot read bag {bagdir}: bad metadata.yaml: {first}") from None
+    if not isinstance(doc, dict) or not isinstance(doc.get("rosbag2_bagfile_information"),
+                                                    dict):
+        raise BagError(f"cannot read bag {bagdir}: metadata.yaml has no "
+                       "rosbag2_bagfile_information")
+
+
+def scenario_text(bagdir: str | Path) -> str:
+    """The /mill/scenario text of a bag ("" if none), without reading the other topics."""
+    from rosbags.highlevel import AnyReader
+
+    bagdir = Path(bagdir)
+    if not (bagdir / "metadata.yaml").is_file():
+        raise BagError(f"not a rosbag2 directory (no metadata.yaml): {bagdir}")
+    with readable(bagdir), AnyReader([bagdir], default_typestore=typestore()) as reader:
+        conns = [x for x in reader.connections if x.topic == c.SCENARIO.name]
+        for conn, _, raw in reader.messages(connections=conns):
+            return reader.deserialize(raw, conn.msgtype).data
+    return ""
+
+
 def read_run(bagdir: str | Path, topics: Sequence[str] | None = None) -> RunData:
     """Read a run's bag written offline or by the graph recorder.
 
@@ -154,7 +205,8 @@ def read_run(bagdir: str | Path, topics: Sequence[str] | None = None) -> RunData
     """
     bagdir = Path(bagdir)
     if not (bagdir / "metadata.yaml").is_file():
-        raise FileNotFoundError(f"not a rosbag2 directory (no metadata.yaml): {bagdir}")
+        raise BagError(f"not a rosbag2 directory (no metadata.yaml): {bagdir}")
+    check_metadata(bagdir)
     wanted = None if topics is None else {*topics, c.JOINT_STATES.name, c.SCENARIO.name}
     tables = _read_fast(bagdir, wanted)
     if tables is None:
@@ -247,7 +299,7 @@ def _read_rosbags(bagdir: Path, wanted: set[str] | None
     rows: dict[str, list[tuple[int, dict]]] = {}
     text = ""
     faults: list[tuple[int, str, str, str]] = []
-    with AnyReader([bagdir], default_typestore=typestore()) as reader:
+    with readable(bagdir), AnyReader([bagdir], default_typestore=typestore()) as reader:
         conns = [x for x in reader.connections if wanted is None or x.topic in wanted]
         for conn, t_ns, raw in reader.messages(connections=conns):
             topic = conn.topic
@@ -275,7 +327,7 @@ def _assemble(bagdir: Path, tables: Tables, text: str,
     message at a stamp."""
     base = tables.get(c.JOINT_STATES.name) or tables.get(c.SETPOINT.name)
     if base is None or not len(base[0]):
-        raise ValueError(f"{bagdir}: no {c.JOINT_STATES.name} or {c.SETPOINT.name} messages")
+        raise BagError(f"{bagdir}: no {c.JOINT_STATES.name} or {c.SETPOINT.name} messages")
     stamps = np.unique(base[0])
     n = len(stamps)
     cols: dict[str, np.ndarray] = {}
@@ -334,7 +386,8 @@ def raw_messages(bagdir: str | Path) -> dict[str, list[tuple[int, bytes]]]:
     from rosbags.highlevel import AnyReader
 
     out: dict[str, list[tuple[int, bytes]]] = {}
-    with AnyReader([Path(bagdir)], default_typestore=typestore()) as reader:
+    with readable(Path(bagdir)), AnyReader([Path(bagdir)], default_typestore=typestore()
+                                           ) as reader:
         for conn in reader.connections:
             out.setdefault(conn.topic, [])
         for conn, t_ns, raw in reader.messages():

@@ -40,6 +40,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     except USER_ERRORS as exc:
         print(f"millctl: error: {exc}", file=sys.stderr)
         return 2
+    except Exception as exc:
+        from mill_bringup.errors import user_errors
+
+        if not isinstance(exc, user_errors()):
+            raise
+        print(f"millctl: error: {exc}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print("millctl: interrupted", file=sys.stderr)
         return 130

@@ -23,10 +23,11 @@ class GraphError(RuntimeError):
     """A node failed or a graph run did not complete (one line, exit status 2)."""
 
 
-# Reported as `millctl: error: <message>` with exit status 2, never as a traceback.
-# ValueError covers ConfigError, GateError and the cores' argument checks.
+# Reported as `millctl: error: <message>` with exit status 2, never as a traceback; the
+# cores' own error types (ConfigError, GateError, ...) are added by name in
+# mill_bringup.errors. A bare ValueError is a bug and keeps its traceback.
 USER_ERRORS: tuple[type[BaseException], ...] = (UserError, GraphError, FileExistsError,
-                                               FileNotFoundError, ValueError)
+                                               FileNotFoundError)
 
 
 def log(msg: str) -> None:

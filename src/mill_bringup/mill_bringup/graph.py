@@ -9,6 +9,7 @@ tick, then stops every node cleanly (SIGINT) and leaves the bag.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import os
@@ -17,25 +18,32 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import yaml
 
 from mill_bringup.console import GraphError
+from mill_bringup.output import KeepStaged
+from mill_bringup.recording import FAULT_LINE
 from mill_bringup.rosenv import DISCOVERY_RANGES, check_namespace, executable_path, ros_env
 from mill_bringup.scenario import Scenario, stored_text
 from mill_common.contract import AXES
 from mill_control.hinf import shipped_controller_path
 from mill_control.specs import CcPidSpec, ExcitationSpec
 
-__all__ = ["NodeSpec", "plan", "run_graph", "executable_path", "ros_env", "GraphError",
-           "start_processes", "stop_processes", "run_composed", "run_processes",
+__all__ = ["NodeSpec", "NodeExit", "plan", "run_graph", "executable_path", "ros_env",
+           "GraphError", "start_processes", "stop_processes", "run_composed", "run_processes",
            "write_params_file", "DISCOVERY_RANGES"]
 
 PLANTS = ("plant_sim", "axis_driver")
 BACKENDS = ("sim", "udp")
+
+
+class RecorderDied(GraphError, KeepStaged):
+    """The recorder ended without closing its bag: what it wrote is kept in the staging
+    directory for `millctl recover`."""
 
 
 @dataclass(frozen=True)
@@ -171,76 +179,164 @@ def _tail(path: Path, n: int = 5) -> str:
     return " | ".join(lines[-n:])
 
 
+def _pdeathsig_setup(parent_pid: int) -> Callable[[], None]:
+    """The child's set-up between fork and exec: SIGTERM when the runner dies (the node
+    closes cleanly: the recorder its bag), and at once if the runner died already."""
+    import ctypes
+
+    libc = ctypes.CDLL(None, use_errno=True)
+
+    def setup() -> None:
+        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
+        if os.getppid() != parent_pid:
+            os.kill(os.getpid(), signal.SIGTERM)
+
+    return setup
+
+
+_PR_SET_PDEATHSIG = 1
+
+
 def start_processes(nodes: list[NodeSpec], workdir: Path, domain_id: int | None = None,
                     discovery: str | None = "LOCALHOST", namespace: str = ""
                     ) -> tuple[dict[str, subprocess.Popen], dict[str, Path]]:
     """Start each node as its own process (output to <workdir>/<node>.log), in `namespace`
-    ("" = the root) if given."""
+    ("" = the root) if given, all in one new process group (a terminal's Ctrl-C reaches the
+    runner, which stops them in order), each with a parent-death signal: nodes never outlive
+    their runner, even after a SIGKILL."""
     params = write_params_file(nodes, workdir / "params.yaml", namespace)
     ns = ["-r", f"__ns:={namespace}"] if namespace else []
-    env = ros_env(domain_id, discovery)
+    # the runner's pid (rosnode.RUNNER_PID_ENV): a node whose runner died exits at once
+    env = {**ros_env(domain_id, discovery), "MILL_RUNNER_PID": str(os.getpid())}
     procs: dict[str, subprocess.Popen] = {}
     logs: dict[str, Path] = {}
+    setup = _pdeathsig_setup(os.getpid())
+    group = 0  # the first node leads the run's process group
     try:
         for n in nodes:
             exe = executable_path(n.package, n.executable)
             logs[n.name] = workdir / f"{n.name}.log"
             with open(logs[n.name], "wb") as log:
-                procs[n.name] = subprocess.Popen(
+                p = procs[n.name] = subprocess.Popen(
                     [str(exe), "--ros-args", "-r", f"__node:={n.name}", *ns,
                      "--params-file", str(params)],
-                    env=env, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+                    env=env, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                    process_group=group, preexec_fn=setup)
+            group = group or p.pid
     except BaseException:
         stop_processes(list(procs.values()))
         raise
     return procs, logs
 
 
-def _forward_progress(log: Path, offset: int, label: str) -> int:
-    """Print the recorder's new `progress` lines to stderr; return the new file offset."""
-    try:
-        with open(log, "rb") as fh:
-            fh.seek(offset)
-            chunk = fh.read()
-    except OSError:
-        return offset
-    end = chunk.rfind(b"\n") + 1
-    for line in chunk[:end].decode(errors="replace").splitlines():
-        if line.startswith("progress "):
-            print(f"{label}: {line[len('progress '):]}", file=sys.stderr, flush=True)
-    return offset + end
+def _signal_name(status: int | None) -> str:
+    if status is not None and status < 0:
+        with contextlib.suppress(ValueError):
+            return f"status {status} ({signal.Signals(-status).name})"
+    return f"status {status}"
+
+
+@dataclass
+class NodeExit:
+    """A node that ended before the run did (not by the runner's stop)."""
+
+    name: str
+    status: int | None
+    detail: str  # the last lines of its log
+
+    def describe(self) -> str:
+        return f"node {self.name} exited with {_signal_name(self.status)}" + (
+            f": {self.detail}" if self.detail else "")
+
+
+@dataclass
+class _Watch:
+    """What the runner reads from the recorder's log: progress lines, recorded faults."""
+
+    label: str
+    offset: int = 0
+    faults: list[str] = field(default_factory=list)
+
+    def read(self, log: Path) -> None:
+        try:
+            with open(log, "rb") as fh:
+                fh.seek(self.offset)
+                chunk = fh.read()
+        except OSError:
+            return
+        end = chunk.rfind(b"\n") + 1
+        for line in chunk[:end].decode(errors="replace").splitlines():
+            if line.startswith("progress "):
+                print(f"{self.label}: {line[len('progress '):]}", file=sys.stderr, flush=True)
+            elif line.startswith(FAULT_LINE):
+                self.faults.append(line[len(FAULT_LINE):])
+        self.offset += end
+
+
+def _recorder_failed(status: int | None, log: Path) -> GraphError:
+    """A refusal or a write error of the recorder (its one `recorder: error:` line), or its
+    death (the bag so far kept for `millctl recover`)."""
+    lines = [ln for ln in _tail(log, 50).split(" | ") if ": error: " in ln]
+    if status in (1, 2) and lines:
+        return GraphError(lines[-1])
+    return RecorderDied(f"recorder exited with {_signal_name(status)}: {_tail(log, 3)}; "
+                        "what it recorded is kept for `millctl recover`")
 
 
 def run_processes(nodes: list[NodeSpec], workdir: Path, timeout_s: float,
                   domain_id: int | None = None, label: str = "graph",
-                  discovery: str | None = "LOCALHOST", namespace: str = "") -> None:
-    """Start the nodes as processes; wait for the recorder to finish; stop the rest."""
+                  discovery: str | None = "LOCALHOST", namespace: str = "",
+                  fault_wait_s: float = 10.0, after_fault_s: float = 1.0) -> list[NodeExit]:
+    """Start the nodes as processes; wait for the recorder to finish; stop the rest.
+
+    A node refusing its parameters (status 2) is a GraphError. Any other node that dies
+    mid-run (a killed controller) ends the run once the plant's watchdog fault has been
+    recorded (`after_fault_s` later, so the bag holds the safe state too), or `fault_wait_s`
+    after the death if no fault comes; the recorder then closes the bag (SIGINT), which is
+    kept, and the dead nodes are returned. The recorder itself dying is a GraphError."""
     procs, logs = start_processes(nodes, workdir, domain_id, discovery, namespace)
-    offset = 0
+    watch = _Watch(label)
+    died: dict[str, NodeExit] = {}
+    died_at = fault_at = 0.0
     try:
         recorder = procs["recorder"]
         deadline = time.monotonic() + timeout_s
         while recorder.poll() is None:
-            offset = _forward_progress(logs["recorder"], offset, label)
+            watch.read(logs["recorder"])
+            now = time.monotonic()
             for name, p in procs.items():
-                if name != "recorder" and p.poll() is not None:
-                    raise GraphError(f"node {name} exited with status {p.returncode}: "
-                                     f"{_tail(logs[name])}")
-            if time.monotonic() > deadline:
+                if name == "recorder" or name in died or p.poll() is None:
+                    continue
+                if p.returncode == 2 and not died:  # a one-line parameter refusal
+                    raise GraphError(f"node {name} exited with status 2: {_tail(logs[name])}")
+                died[name] = NodeExit(name, p.returncode, _tail(logs[name], 2))
+                print(f"{label}: {died[name].describe()}", file=sys.stderr, flush=True)
+                died_at = died_at or now
+            if died:
+                if watch.faults and not fault_at:
+                    fault_at = now
+                no_plant = any(n in PLANTS for n in died)
+                if (fault_at and now - fault_at >= after_fault_s) or no_plant or (
+                        not fault_at and now - died_at > fault_wait_s):
+                    break
+            if now > deadline:
                 raise GraphError(f"run did not complete within {timeout_s:.0f} s "
                                  f"(recorder: {_tail(logs['recorder'], 2)})")
             time.sleep(0.05)
-        if recorder.returncode != 0:
-            raise GraphError(f"recorder exited with status {recorder.returncode}: "
-                             f"{_tail(logs['recorder'])}")
+        if recorder.poll() is not None and recorder.returncode != 0:
+            raise _recorder_failed(recorder.returncode, logs["recorder"])
     finally:
         stop_processes(list(procs.values()))
+    watch.read(logs["recorder"])
+    if recorder.returncode not in (0, -signal.SIGINT, 130):
+        raise _recorder_failed(recorder.returncode, logs["recorder"])
     bad = {name: p.returncode for name, p in procs.items()
-           if p.returncode not in (0, -signal.SIGINT, 130)}
-    if bad:
+           if name not in died and p.returncode not in (0, -signal.SIGINT, 130)}
+    if bad and not died:
         name = next(iter(bad))
-        raise GraphError(f"node {name} did not stop cleanly (status {bad[name]}): "
+        raise GraphError(f"node {name} did not stop cleanly ({_signal_name(bad[name])}): "
                          f"{_tail(logs[name])}")
+    return list(died.values())
 
 
 def node_class(package: str, executable: str) -> type:
@@ -324,19 +420,28 @@ def run_graph(scn: Scenario, bag_dir: Path, mode: str, realtime: bool = False,
         # generous: a shared 2-core machine runs the lockstep graph at 100-1500 ticks/s
         timeout_s = 60.0 + scn.n_ticks / (scn.rate_hz if realtime else 20.0)
     emulator = None
+    exits: list[NodeExit] = []
     if backend == "udp":
         machine = next(n for n in nodes if n.package == "mill_plant")
         emulator, address = start_emulator(machine.params, workdir)
         nodes = plan(scn, bag_dir, realtime, plant, stats, backend, address)
     try:
         if mode == "graph":
-            run_processes(nodes, workdir, timeout_s, domain_id, label=scn.name,
-                          discovery=discovery, namespace=namespace)
+            # a dead controller trips the plant's watchdog: wait that long, and some more
+            watchdog_s = (scn.safety.watchdog_ticks / scn.rate_hz if realtime
+                          else scn.safety.lockstep_timeout_s)
+            exits = run_processes(nodes, workdir, timeout_s, domain_id, label=scn.name,
+                                  discovery=discovery, namespace=namespace,
+                                  fault_wait_s=watchdog_s + 5.0)
         else:
             run_composed(nodes, timeout_s, domain_id, discovery=discovery, namespace=namespace)
     finally:
         if emulator is not None:
             stop_emulator(emulator)
     if not (bag_dir / "metadata.yaml").is_file():
-        raise GraphError("the recorder left no complete bag")
-    return json.loads(stats.read_text()) if stats.is_file() else {}
+        raise RecorderDied("the recorder left no complete bag")
+    figures = json.loads(stats.read_text()) if stats.is_file() else {}
+    if exits:
+        figures["node_exits"] = [{"node": e.name, "status": e.status, "detail": e.detail,
+                                  "message": e.describe()} for e in exits]
+    return figures

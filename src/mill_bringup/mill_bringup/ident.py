@@ -19,26 +19,35 @@ __all__ = ["identify_bags", "ident_document", "write_identified_model", "plot_id
            "format_ident", "fit_summary"]
 
 
-def _record(bag: Path, axis: str):
-    """(Record, scenario) of one experiment bag for `axis`."""
-    from mill_bringup.bagio import read_run
+def _experiment(bag: Path, axis: str):
+    """(scenario, ExcitationSpec) of an experiment bag for `axis`, from its scenario message
+    alone (the data is not read): refuses a bag that is no experiment on `axis`."""
+    from mill_bringup.bagio import scenario_text
     from mill_bringup.console import UserError
     from mill_bringup.scenario import parse_scenario, scenario_name_of_text
-    from mill_common import contract as c
     from mill_control.specs import ExcitationSpec
-    from mill_plant.identification import Record
 
-    if not (bag / "metadata.yaml").is_file():
-        raise UserError(f"not a rosbag2 directory (no metadata.yaml): {bag}")
-    run = read_run(bag, topics=[c.COMMANDS[axis].name])
-    if not run.scenario_text:
+    text = scenario_text(bag)
+    if not text:
         raise UserError(f"{bag}: the bag holds no scenario, so no experiment description")
-    scn = parse_scenario(run.scenario_text, scenario_name_of_text(run.scenario_text, bag.name))
+    scn = parse_scenario(text, scenario_name_of_text(text, bag.name))
     spec = scn.controller
     if not isinstance(spec, ExcitationSpec):
         raise UserError(f"{bag}: not an excitation experiment (controller {spec.kind})")
     if spec.axis != axis:
         raise UserError(f"{bag}: the experiment excites axis {spec.axis}, not {axis}")
+    return scn, spec
+
+
+def _record(bag: Path, axis: str):
+    """(Record, scenario) of one experiment bag for `axis`."""
+    from mill_bringup.bagio import read_run
+    from mill_bringup.console import UserError
+    from mill_common import contract as c
+    from mill_plant.identification import Record
+
+    scn, spec = _experiment(bag, axis)
+    run = read_run(bag, topics=[c.COMMANDS[axis].name])
     i = "xyz".index(axis)
     u, y = run.effort[:, i], run.measured[:, i]
     if not (np.all(np.isfinite(u)) and np.all(np.isfinite(y))):
@@ -74,14 +83,21 @@ def identify_bags(bags: list[Path], verify: list[Path], axis: str, n_poles: int,
     from mill_bringup.console import log
     from mill_plant.identification import identify
 
+    for b in [*bags, *verify]:  # every bag's experiment checked before any data is read
+        _experiment(b, axis)
     log(f"ident {axis}: reading {len(bags) + len(verify)} bag(s)")
     recs, scns = zip(*(_record(b, axis) for b in bags))
     rec = _merge(list(recs))
     vrec = _merge([_record(b, axis)[0] for b in verify]) if verify else None
     rate = scns[0].rate_hz
     log(f"ident {axis}: fitting {n_poles} poles, {n_zeros} zeros to {len(rec.harmonics)} lines")
-    res = identify(rec.u, rec.y, rate, rec.period_ticks, rec.repetitions,
-                   rec.transient_periods, rec.harmonics, n_poles, n_zeros, verify=vrec)
+    try:
+        res = identify(rec.u, rec.y, rate, rec.period_ticks, rec.repetitions,
+                       rec.transient_periods, rec.harmonics, n_poles, n_zeros, verify=vrec)
+    except ValueError as exc:  # the identification's checks of the user's orders and data
+        from mill_bringup.console import UserError
+
+        raise UserError(f"ident {axis}: {exc}") from None
     return res, scns[0]
 
 

@@ -12,6 +12,7 @@ finishes `drain_s` seconds after it holds `expected_ticks` measurements.
 
 from __future__ import annotations
 
+import contextlib
 import sys
 import time
 from pathlib import Path
@@ -20,7 +21,8 @@ from rclpy.node import Node
 
 from mill_bringup.bagio import wire_form
 from mill_bringup.bagqos import discovered_qos
-from mill_bringup.recording import BagRecorder, stamp_of_cdr
+from mill_bringup.bagread import cdr_strings
+from mill_bringup.recording import FAULT_LINE, BagRecorder, stamp_of_cdr
 from mill_common import contract as c
 from mill_common import rosnode as rn
 
@@ -51,7 +53,12 @@ class RecorderNode(Node):
         # a topic enters the bag with its first message, with the QoS its publishers offer
         # (as rosbag2 records it); topics without messages enter at the close
         self._topics = {t.name: t for t in topics}
-        self.bag = BagRecorder(out)
+        self.error = ""  # why the recording failed (a write error), "" = it did not
+        try:
+            self.bag = BagRecorder(out)
+        except OSError as exc:
+            raise rn.ParameterError(f"parameter output: cannot write {out}: "
+                                    f"{exc.strerror or exc}") from None
         self.finished = False
         self._subs = []
         for topic in topics:
@@ -60,7 +67,7 @@ class RecorderNode(Node):
                 rn.msg_type(topic), topic.name,
                 lambda data, name=topic.name, stamped=stamped: self.on_raw(name, data, stamped),
                 rn.RECORDER_QOS, raw=True)))
-        self.create_timer(0.2, self.bag.flush_if_due)
+        self.create_timer(0.2, self._flush_if_due)
         self._ready_pub = self.create_publisher(rn.msg_type(c.RECORDER_READY),
                                                 c.RECORDER_READY.name, rn.LATCHED_QOS)
         self._required = {t.name for t in c.tick_topics(cross, simulated)} | {c.SCENARIO.name}
@@ -88,12 +95,41 @@ class RecorderNode(Node):
                 self._add_topic(name)
         self.bag.close()
 
+    def _flush_if_due(self) -> None:
+        if self.finished:
+            return
+        try:
+            self.bag.flush_if_due()
+        except OSError as exc:
+            self._fail(exc)
+
+    def _fail(self, exc: OSError) -> None:
+        """A full or read-only file system: one error line, then the node stops."""
+        self.error = f"cannot write {self.bag.path}: {exc.strerror or exc}"
+        print(f"recorder: error: {self.error}", file=sys.stderr, flush=True)
+        self.finished = True
+        with contextlib.suppress(OSError):
+            self.bag.close()
+
+    def _announce_fault(self, data: bytes) -> None:
+        """One log line per recorded fault: the runner ends a run whose node died on it."""
+        axis, code, detail = cdr_strings(bytes(data), 3, True)
+        print(f"{FAULT_LINE}{code} {axis or '-'} {stamp_of_cdr(data)}: {detail}",
+              file=sys.stderr, flush=True)
+
     def on_raw(self, topic: str, data: bytes, stamped: bool) -> None:
         if self.finished:
             return
-        if topic not in self.bag.counts:
-            self._add_topic(topic)
-        self.bag.write(topic, stamp_of_cdr(data) if stamped else self.t0_ns, wire_form(data))
+        try:
+            if topic not in self.bag.counts:
+                self._add_topic(topic)
+            self.bag.write(topic, stamp_of_cdr(data) if stamped else self.t0_ns,
+                           wire_form(data))
+        except OSError as exc:
+            self._fail(exc)
+            return
+        if topic == c.FAULT.name:
+            self._announce_fault(data)
         if not self.expected:
             return
         n = self.bag.counts[topic]
@@ -115,7 +151,11 @@ class RecorderNode(Node):
             self._finish()
 
     def _finish(self) -> None:
-        self._close_bag()
+        try:
+            self._close_bag()
+        except OSError as exc:
+            self._fail(exc)
+            return
         self.finished = True
         short = {t: n for t, n in self.bag.counts.items()
                  if t in self.tick_topics and n < self.expected}
@@ -124,7 +164,10 @@ class RecorderNode(Node):
 
     def on_shutdown(self) -> None:
         if not self.finished:
-            self._close_bag()
+            try:
+                self._close_bag()
+            except OSError as exc:
+                self._fail(exc)
             self.finished = True
 
 
@@ -135,5 +178,6 @@ def main() -> int:
         holder.append(RecorderNode())
         return holder[0]
 
-    return rn.run_nodes([factory], until=lambda: bool(holder) and holder[0].finished,
-                        args=sys.argv)
+    status = rn.run_nodes([factory], until=lambda: bool(holder) and holder[0].finished,
+                          args=sys.argv)
+    return status or (1 if holder and holder[0].error else 0)

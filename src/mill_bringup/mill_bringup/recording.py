@@ -7,7 +7,7 @@ in memory and writes the summary, footer and metadata.yaml only on close, so a k
 recorder would lose the open chunk and leave an unreadable bag. The recorder therefore closes
 the pending chunk and flushes it to the OS at least every `flush_period_s` of wall time or
 `flush_messages` messages, and `recover` turns such a killed bag into a valid one, keeping
-every message of every complete chunk.
+every message of every complete chunk (`recovery` holds that half).
 
 Messages are queued and go into the MCAP file in bulk (`mcap_chunks`: the records and chunks
 rosbags writes, byte for byte, without its per-message cost); `write_ticks` writes many ticks
@@ -23,18 +23,13 @@ import struct
 import threading
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
-from io import BytesIO
 from pathlib import Path
 from typing import Literal
 
 import numpy as np
-from mcap.data_stream import ReadDataStream
-from mcap.records import Channel, Chunk, Message, Schema
-from mcap.stream_reader import breakup_chunk
 from rosbags.interfaces import Nodetype, Qos
 from rosbags.rosbag2 import StoragePlugin, Writer
-from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
 from mill_bringup import bagio, bagqos
@@ -42,26 +37,13 @@ from mill_bringup.mcap_chunks import ChunkSink, RecordRun
 from mill_bringup.msgdefs import connection_info
 from mill_common import contract as c
 
-__all__ = [
-    "BagRecorder",
-    "RecoverResult",
-    "header_stamped",
-    "recover",
-    "stamp_of_cdr",
-]
+__all__ = ["FAULT_LINE", "BagRecorder", "fsync_path", "header_stamped", "stamp_of_cdr"]
+
+FAULT_LINE = "fault recorded: "  # the recorder node's log line for each /mill/fault written
 
 _CDR_LE = b"\x00\x01"
 _STAMP = struct.Struct("<iI")  # builtin_interfaces/Time: int32 sec, uint32 nanosec
-_MAGIC = b"\x89MCAP0\r\n"
 _STAMPED_FIRST = ("std_msgs/msg/Header", "builtin_interfaces/msg/Time")
-
-# MCAP opcodes (https://mcap.dev/spec)
-_OP_FOOTER = 0x02
-_OP_SCHEMA = 0x03
-_OP_CHANNEL = 0x04
-_OP_MESSAGE = 0x05
-_OP_CHUNK = 0x06
-_OP_DATA_END = 0x0F
 
 
 def stamp_of_cdr(data: bytes | memoryview) -> int:
@@ -125,7 +107,7 @@ class _Fsyncer:
         self._thread.join()
 
 
-def _fsync_path(path: Path) -> None:
+def fsync_path(path: Path) -> None:
     """fsync a file or directory by path (durability of a closed file and of renames)."""
     fd = os.open(path, os.O_RDONLY)
     try:
@@ -337,9 +319,9 @@ class BagRecorder:
         self._writer.close()
         self.durable_counts = dict(self.counts)
         if self._fsync_mode != "off":
-            _fsync_path(mcap_path)
-            _fsync_path(self.path / "metadata.yaml")
-            _fsync_path(self.path)
+            fsync_path(mcap_path)
+            fsync_path(self.path / "metadata.yaml")
+            fsync_path(self.path)
 
     @property
     def closed(self) -> bool:
@@ -351,216 +333,3 @@ class BagRecorder:
     def __exit__(self, *exc: object) -> None:
         # Close (not abort) also on an exception: what was recorded stays readable.
         self.close()
-
-
-# -- recovery -------------------------------------------------------------------------------
-
-
-@dataclass
-class RecoverResult:
-    """What `recover` restored. Times in ns (log times); `start_ns`/`end_ns` are None if no
-    message was recovered."""
-
-    path: Path
-    counts: dict[str, int]
-    start_ns: int | None
-    end_ns: int | None
-    broken_path: Path  # the original MCAP file, kept inside the recovered directory
-    discarded_bytes: int  # bytes not scanned: a partly written tail (or a summary section)
-    stop_reason: str  # why the scan stopped: 'end of file', 'truncated record', ...
-    types: dict[str, str] = field(default_factory=dict)  # topic -> msgtype
-    skipped_topics: list[str] = field(default_factory=list)  # schemaless channels (kept in
-    # the .broken file only; rosbags never writes such channels)
-
-    @property
-    def duration_s(self) -> float:
-        """Recovered time span in s."""
-        return 0.0 if self.start_ns is None else (self.end_ns - self.start_ns) / 1e9
-
-
-def _mcap_file(bagdir: Path) -> Path:
-    if not bagdir.exists():
-        raise FileNotFoundError(f"no such bag directory: {bagdir}")
-    if not bagdir.is_dir():
-        raise NotADirectoryError(f"not a rosbag2 directory: {bagdir}")
-    files = sorted(bagdir.glob("*.mcap"))
-    if len(files) != 1:
-        raise ValueError(f"not a single-file rosbag2 MCAP directory ({len(files)} *.mcap "
-                         f"files): {bagdir}")
-    return files[0]
-
-
-def _is_complete(mcap_path: Path) -> bool:
-    """True if the MCAP file ends with its footer and closing magic."""
-    size = mcap_path.stat().st_size
-    if size < 2 * len(_MAGIC) + 29:
-        return False
-    with mcap_path.open("rb") as f:
-        f.seek(size - len(_MAGIC) - 29)
-        tail = f.read()
-    return tail[0] == _OP_FOOTER and tail[-len(_MAGIC):] == _MAGIC
-
-
-def _scan(mcap_path: Path):
-    """Yield the Schema, Channel and Message records of a (possibly truncated) MCAP file in
-    order, the messages of complete chunks only; finally return (end offset of the last
-    complete record, stop reason)."""
-    size = mcap_path.stat().st_size
-    with mcap_path.open("rb") as f:
-        if f.read(len(_MAGIC)) != _MAGIC:
-            raise ValueError(f"not an MCAP file (bad magic): {mcap_path}")
-        good = f.tell()
-        while True:
-            head = f.read(9)
-            if not head:
-                return good, "end of file"
-            if len(head) < 9:
-                return good, "truncated record"
-            op, length = head[0], int.from_bytes(head[1:], "little")
-            if length > size - f.tell():
-                return good, "truncated record"
-            body = f.read(length)
-            if op in (_OP_DATA_END, _OP_FOOTER):
-                return good, "data end"
-            try:
-                stream = ReadDataStream(BytesIO(body))
-                if op == _OP_SCHEMA:
-                    records = [Schema.read(stream)]
-                elif op == _OP_CHANNEL:
-                    records = [Channel.read(stream)]
-                elif op == _OP_MESSAGE:
-                    records = [Message.read(stream, length)]
-                elif op == _OP_CHUNK:
-                    records = breakup_chunk(Chunk.read(stream), validate_crc=True)
-                else:
-                    records = []
-            except Exception as exc:  # a corrupt record: keep what came before it
-                return good, f"corrupt record (opcode 0x{op:02x}): {exc}"
-            yield from records
-            good = f.tell()
-
-
-def _types_of(schema: Schema) -> dict:
-    """The parsed types (the type and its dependencies) of one MCAP schema, as AnyReader
-    parses them."""
-    text = schema.data.decode()
-    if schema.encoding == "ros2msg":
-        return get_types_from_msg(text, schema.name)
-    if schema.encoding == "ros2idl":
-        typs: dict = {}
-        sep = "=" * 80 + "\n"
-        parts = text.split(sep)[1:] if text.startswith(f"{sep}IDL: ") else [text]
-        for part in parts:
-            typs.update(get_types_from_idl(part.split("\n", 1)[1] if part.startswith("IDL: ")
-                                           else part))
-        return typs
-    raise ValueError(f"schema {schema.name}: unsupported encoding {schema.encoding!r}")
-
-
-def _qos(channel: Channel) -> list[Qos]:
-    text = channel.metadata.get("offered_qos_profiles", "")
-    if not text:
-        return []
-    from rosbags.rosbag2.metadata import parse_qos  # not re-exported by rosbags.rosbag2
-
-    try:
-        return parse_qos(text)
-    except Exception:  # QoS is informative only; never fail a recovery on it
-        return []
-
-
-def recover(bagdir: str | Path) -> RecoverResult:
-    """Make a killed recorder's rosbag2 MCAP directory readable again.
-
-    Scans the MCAP file (no summary/footer, no metadata.yaml) record by record, keeps
-    every message of every complete chunk (a trailing, partly written record is dropped),
-    and writes a fresh rosbag2 MCAP bag with rosbags' Writer: same topics, types, message
-    definitions, QoS and log times. The new bag is built beside the old one, then swapped in
-    by renames; the original file is kept inside the new directory as `<name>.mcap.broken`
-    (rosbag2 readers ignore it; delete it once the recovered bag is checked), so nothing
-    readable is ever lost, even if the scan stopped at a corrupt record. During the swap the
-    directory is absent for the time of two renames; an interruption there leaves both
-    versions beside it as `.<name>.recover-*`.
-
-    Raises FileNotFoundError / NotADirectoryError / ValueError if `bagdir` is not a
-    single-file MCAP bag directory, and ValueError("bag is complete, nothing to recover")
-    if metadata.yaml exists and the MCAP file has its footer.
-    """
-    bagdir = Path(bagdir).absolute()
-    mcap_path = _mcap_file(bagdir)
-    if (bagdir / "metadata.yaml").is_file() and _is_complete(mcap_path):
-        raise ValueError(f"{bagdir}: bag is complete, nothing to recover")
-
-    work = bagdir.parent / f".{bagdir.name}.recover-new"
-    old = bagdir.parent / f".{bagdir.name}.recover-old"
-    for p in (work, old):
-        if p.exists():
-            raise FileExistsError(f"{p} exists (an interrupted recovery?); inspect and remove")
-    work.mkdir()
-    newbag = work / bagdir.name
-    counts: dict[str, int] = {}
-    types: dict[str, str] = {}
-    start_ns: int | None = None
-    end_ns: int | None = None
-    skipped: list[str] = []
-    try:
-        writer = Writer(newbag, version=9, storage_plugin=StoragePlugin.MCAP)
-        writer.open()
-        ts = get_typestore(Stores.EMPTY)  # for the type hashes (RIHS01) of the schemas
-        schemas: dict[int, Schema] = {}
-        conns: dict[int, object] = {}
-        topic_of: dict[int, str] = {}
-        scan = _scan(mcap_path)
-        while True:
-            try:
-                rec = next(scan)
-            except StopIteration as stop:
-                good_end, reason = stop.value
-                break
-            if isinstance(rec, Message):
-                conn = conns.get(rec.channel_id)
-                if conn is None:
-                    continue  # a message of an unknown channel: not readable anyway
-                writer.write(conn, rec.log_time, rec.data)
-                counts[topic_of[rec.channel_id]] += 1
-                start_ns = rec.log_time if start_ns is None else min(start_ns, rec.log_time)
-                end_ns = rec.log_time if end_ns is None else max(end_ns, rec.log_time)
-            elif isinstance(rec, Schema):
-                schemas[rec.id] = rec
-            elif isinstance(rec, Channel) and rec.id not in conns:
-                schema = schemas.get(rec.schema_id)
-                if schema is None:  # schemaless: no rosbag2 connection possible
-                    skipped.append(rec.topic)
-                    continue
-                if schema.name not in ts.fielddefs:
-                    ts.register(_types_of(schema))
-                conns[rec.id] = writer.add_connection(
-                    rec.topic, schema.name, msgdef=schema.data.decode(),
-                    rihs01=ts.hash_rihs01(schema.name),
-                    serialization_format=rec.message_encoding, offered_qos_profiles=_qos(rec))
-                topic_of[rec.id] = rec.topic
-                counts.setdefault(rec.topic, 0)
-                types[rec.topic] = schema.name
-        writer.close()
-        _fsync_path(newbag / f"{newbag.name}.mcap")
-        _fsync_path(newbag / "metadata.yaml")
-        _fsync_path(newbag)
-    except BaseException:
-        shutil.rmtree(work, ignore_errors=True)
-        raise
-
-    # Swap: bagdir -> old, new -> bagdir, then the broken file into the new bag.
-    bagdir.rename(old)
-    newbag.rename(bagdir)
-    broken = bagdir / f"{mcap_path.name}.broken"
-    (old / mcap_path.name).rename(broken)
-    for leftover in old.iterdir():  # e.g. a stray metadata.yaml.tmp: keep it, renamed
-        leftover.rename(bagdir / f"{leftover.name}.broken")
-    old.rmdir()
-    work.rmdir()
-    _fsync_path(bagdir)
-    _fsync_path(bagdir.parent)
-    return RecoverResult(
-        path=bagdir, counts=counts, start_ns=start_ns, end_ns=end_ns, broken_path=broken,
-        discarded_bytes=broken.stat().st_size - good_end, stop_reason=reason, types=types,
-        skipped_topics=skipped)

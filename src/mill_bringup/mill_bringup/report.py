@@ -33,6 +33,14 @@ def _f(v: float, width: int = 8) -> str:
     return f"{v:{width}.2f}" if math.isfinite(v) else f"{'-':>{width}}"
 
 
+def _fault_mark(result: dict[str, Any]) -> str:
+    """`  FAULT: WATCHDOG y, ...` after the row of a run that ended by a fault."""
+    from mill_bringup.faults import fault_codes
+
+    codes = fault_codes(result)
+    return f"  FAULT: {', '.join(codes)}" if codes else ""
+
+
 def format_table(results: list[dict[str, Any]]) -> str:
     """RMS errors (um) per run, with the source's figures beside the thesis scenarios."""
     head = (f"{'scenario':<24} {'':<7} {'Ex':>8} {'Ey':>8} {'Ez':>8} {'Ec':>8} "
@@ -44,7 +52,7 @@ def format_table(results: list[dict[str, Any]]) -> str:
         lines.append(
             f"{r['scenario']:<24} {'ours':<7} {_f(rms['x'])} {_f(rms['y'])} {_f(rms['z'])} "
             f"{_f(rms['contour'])} {_f(rms['true_contour'])} {_f(sat['x'], 7)} "
-            f"{_f(sat['y'], 7)} {_f(sat['z'], 7)}")
+            f"{_f(sat['y'], 7)} {_f(sat['z'], 7)}" + _fault_mark(r))
         src = SOURCE_RMS_UM.get(r["scenario"])
         if src:
             lines.append(f"{'':<24} {'source':<7} " + " ".join(_f(v) for v in src))

@@ -7,38 +7,37 @@ import time
 from pathlib import Path
 from typing import Any
 
+from mill_bringup.budget import DEFAULT_MAX_TICKS
 from mill_bringup.console import Progress, UserError, finite_or_none, log
 
-__all__ = ["THESIS_SCENARIOS", "MODES", "default_out", "run_scenario", "run_thesis",
-           "simulate_offline"]
+__all__ = ["THESIS_SCENARIOS", "MODES", "run_scenario", "run_thesis", "simulate_offline"]
 
 THESIS_SCENARIOS = ("thesis_ccpid", "thesis_ccpid_disturbed", "thesis_hinf",
                     "thesis_hinf_disturbed")
 MODES = ("graph", "composed", "offline")
 
 
-def default_out(scenario: str) -> Path:
-    """bags/<name> in the working directory (name: the shipped name or the file's stem)."""
-    name = Path(scenario).stem if scenario.endswith((".yaml", ".yml")) else scenario
-    return Path.cwd() / "bags" / name
-
-
 def run_scenario(scenario: str, mode: str, out: str | None, plots: bool = True,
                  realtime: bool = False, plant: str = "plant_sim",
                  domain_id: int | None = None, discovery: str = "LOCALHOST",
-                 backend: str = "sim", namespace: str = "") -> dict[str, Any]:
-    """Run one scenario into its bag directory; return its summary (`discovery`: the
-    nodes' ROS_AUTOMATIC_DISCOVERY_RANGE)."""
+                 backend: str = "sim", namespace: str = "",
+                 max_ticks: int = DEFAULT_MAX_TICKS) -> dict[str, Any]:
+    """Run one scenario into its bag directory; return its summary (its `faults` and
+    `node_exits` say whether it ended by a fault: see `faults`; `discovery`: the nodes'
+    ROS_AUTOMATIC_DISCOVERY_RANGE).
+
+    The output (`bags/<stem>/` or `out`: see `output`) and the arguments are checked first,
+    then the scenario (its tick count against `max_ticks`, its bag against the free disk),
+    then the gate; only then is anything allocated or started."""
+    from mill_bringup.budget import bag_bytes, check_disk
     from mill_bringup.gate_cache import cached_gate_scenario
     from mill_bringup.metrics import run_metrics
-    from mill_bringup.output import staged_output
+    from mill_bringup.output import check_output, default_output, staged_output
     from mill_bringup.report import plot_run
-    from mill_bringup.scenario import load_scenario
+    from mill_bringup.scenario import load_scenario, scenario_path
 
-    scn = load_scenario(scenario)
-    final = Path(out) if out else default_out(scenario)
-    if out and final.exists():
-        raise UserError(f"output directory exists, refusing to overwrite: {final}")
+    if mode not in MODES:
+        raise UserError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
     if mode == "offline" and (realtime or plant != "plant_sim"):
         raise UserError("--realtime and --plant need --mode graph or composed")
     if backend != "sim" and plant != "axis_driver":
@@ -47,13 +46,18 @@ def run_scenario(scenario: str, mode: str, out: str | None, plots: bool = True,
         from mill_bringup.rosenv import check_namespace
 
         check_namespace(namespace)
+    check_domain_id(domain_id)
+    explicit = out is not None
+    final = check_output(out if out is not None else default_output(scenario), explicit)
+    scn = load_scenario(scenario, max_ticks=max_ticks)
+    check_disk(final, bag_bytes(scn.n_ticks, scn.cross_coupled, len(scn.text)))
     gate = cached_gate_scenario(scn)
     for w in gate.warnings:
         log(f"gate warning: {w}")
     log(f"{scn.name}: {scn.n_ticks} ticks at {scn.rate_hz:g} Hz, "
         f"{scn.controller.kind} controller, mode {mode}"
         + (", real time" if realtime else "") + (f", {plant}" if mode != "offline" else ""))
-    with staged_output(final, explicit=out is not None) as work:
+    with staged_output(final, explicit, inputs=[scenario_path(scenario)], log=log) as work:
         t0 = time.perf_counter()
         extra: dict[str, Any] = {}
         if mode == "offline":
@@ -73,6 +77,7 @@ def run_scenario(scenario: str, mode: str, out: str | None, plots: bool = True,
             extra["plant"] = run_graph(scn, work, mode, realtime, plant, domain_id,
                                        discovery=discovery, backend=backend,
                                        namespace=namespace)
+            extra["node_exits"] = extra["plant"].pop("node_exits", [])
             elapsed = time.perf_counter() - t0
             extra["elapsed_s"] = elapsed
             extra["ticks_per_s"] = scn.n_ticks / elapsed
@@ -93,14 +98,24 @@ def run_scenario(scenario: str, mode: str, out: str | None, plots: bool = True,
 
 def run_thesis(mode: str, bags: str | None, plots: bool = True,
                domain_id: int | None = None) -> list[dict[str, Any]]:
-    """The four source scenarios into `bags`/<name> (default bags/<name>, replaced)."""
-    results = []
-    for name in THESIS_SCENARIOS:
-        out = str(Path(bags) / name) if bags else None
-        if out and Path(out).exists():
-            raise UserError(f"output directory exists, refusing to overwrite: {out}")
-        results.append(run_scenario(name, mode, out, plots=plots, domain_id=domain_id))
-    return results
+    """The four source scenarios into `bags`/<name> (default bags/<name>, replaced); every
+    output is checked before the first run starts."""
+    from mill_bringup.output import check_output, default_output
+
+    outs = [str(Path(bags) / name) if bags else None for name in THESIS_SCENARIOS]
+    for name, out in zip(THESIS_SCENARIOS, outs):
+        check_output(Path(out) if out else default_output(name), explicit=out is not None)
+    return [run_scenario(name, mode, out, plots=plots, domain_id=domain_id)
+            for name, out in zip(THESIS_SCENARIOS, outs)]
+
+
+MAX_DOMAIN_ID = 232  # ROS 2 on Linux: 0..232 (port arithmetic of DDS)
+
+
+def check_domain_id(domain_id: int | None) -> None:
+    """Refuse a ROS domain id outside 0..232 before any node starts."""
+    if domain_id is not None and not 0 <= domain_id <= MAX_DOMAIN_ID:
+        raise UserError(f"--domain-id: must be in 0..{MAX_DOMAIN_ID}, got {domain_id}")
 
 
 def simulate_offline(scn: Any) -> Any:

@@ -7,12 +7,16 @@ leave the machine's soft travel limits are refused with one line naming the key.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
+from mill_bringup.budget import DEFAULT_MAX_TICKS, MAX_RATE_HZ, check_ticks
 from mill_common.config import ConfigError, Section, load_yaml, parse_yaml
-from mill_common.contract import AXES, DEFAULT_T0_NS
+from mill_common.contract import AXES, DEFAULT_T0_NS, period_ns
 from mill_common.resources import shipped_file
 from mill_control.gate import GateThresholds
 from mill_control.specs import ControllerSpec, ExcitationSpec, parse_controller
@@ -21,7 +25,7 @@ from mill_plant.model import MachineModel, load_machine_model
 from mill_trajectory.paths import Hold, path_from_spec
 from mill_trajectory.paths import Path as MillPath
 from mill_trajectory.sampler import SampledTrajectory, check_travel, sample_path
-from mill_trajectory.scurve import ScurveLimits
+from mill_trajectory.scurve import ScurveLimits, plan_scurve
 from mill_trajectory.spec import path_spec_from_section
 
 __all__ = ["Scenario", "load_scenario", "parse_scenario", "scenario_path", "shipped_scenarios",
@@ -82,18 +86,56 @@ def stored_text(scn: Scenario) -> str:
     return f"# mill scenario: {scn.name}\n{scn.text}"
 
 
-def load_scenario(name_or_path: str) -> Scenario:
+def load_scenario(name_or_path: str, max_ticks: int = DEFAULT_MAX_TICKS) -> Scenario:
     """Load, validate and plan a scenario (shipped name or YAML path)."""
     p = scenario_path(name_or_path)
     _, text = load_yaml(p, "scenario")
-    return parse_scenario(text, p.stem)
+    return parse_scenario(text, p.stem, max_ticks)
 
 
-def parse_scenario(text: str, name: str) -> Scenario:
+def _motion_ticks(path: MillPath, limits: ScurveLimits, rate: float, settle_ticks: int) -> int:
+    """The tick count `sample_path` gives, from the S-curve durations alone (no tables)."""
+    try:
+        durations = [plan_scurve(seg.length, limits).duration for seg in path.segments()]
+    except OverflowError:  # limits so small that the motion time overflows a float
+        return math.inf  # type: ignore[return-value]
+    motion_s = float(np.cumsum([0.0, *durations])[-1])
+    n = motion_s * rate + 1 + settle_ticks
+    return math.ceil(motion_s * rate) + 1 + settle_ticks if n < 2**62 else n  # type: ignore[return-value]
+
+
+def _check_geometry(path: MillPath, machine: MachineModel, where: str) -> None:
+    """The travel limits on the path's geometry (4097 points per segment), before any table
+    is sampled: a path far outside is refused at once."""
+    lo = np.array([machine.axes[a].travel_min_m for a in AXES])
+    hi = np.array([machine.axes[a].travel_max_m for a in AXES])
+    for seg in path.segments():
+        p, _, _ = seg.evaluate(np.linspace(0.0, seg.length, 4097))
+        pmin, pmax = p.min(axis=0), p.max(axis=0)
+        for i, a in enumerate(AXES):
+            if pmin[i] < lo[i] or pmax[i] > hi[i]:
+                far, bound = (pmin[i], lo[i]) if pmin[i] < lo[i] else (pmax[i], hi[i])
+                raise ConfigError(f"{where}: path leaves the travel limits: {a} reaches "
+                                  f"{far * 1e3:.3f} mm {'<' if far < bound else '>'} "
+                                  f"{bound * 1e3:.3f} mm")
+
+
+def _check_stamps(t0_ns: int, n_ticks: int, period_ns: int, where: str) -> None:
+    """Every stamp must fit a builtin_interfaces/Time (int32 seconds)."""
+    last_s = (t0_ns + (n_ticks - 1) * period_ns) / 1e9
+    if last_s >= 2**31:
+        raise ConfigError(f"{where}.t0_s: the last tick would be stamped {last_s:.3g} s, "
+                          f"beyond the {2**31 - 1} s a ROS time holds")
+
+
+def parse_scenario(text: str, name: str, max_ticks: int = DEFAULT_MAX_TICKS) -> Scenario:
     top = parse_yaml(text, name)
     top.string("description", "")
-    rate = top.number("rate_hz", positive=True)
-    t0_ns = round(top.quantity("t0", "time", default=DEFAULT_T0_NS / 1e9) * 1e9)
+    rate = top.number("rate_hz", positive=True, max=MAX_RATE_HZ)
+    t0_s = top.quantity("t0", "time", default=DEFAULT_T0_NS / 1e9)
+    if not 0 < t0_s < 2**31:
+        raise ConfigError(f"{name}.t0: must be > 0 and below {2**31} s, got {t0_s:g} s")
+    t0_ns = round(t0_s * 1e9)
     if t0_ns <= 0:
         raise ConfigError(f"{name}.t0: must be > 0 (a zero stamp reads as no time yet)")
     seed = top.integer("seed", 0, min=0)
@@ -120,7 +162,19 @@ def parse_scenario(text: str, name: str) -> Scenario:
     duration = top.optional_quantity("duration", "time", positive=True)
     if settle < 0:
         raise ConfigError(f"{name}.settle: must be >= 0")
+    if settle * rate >= max_ticks:
+        check_ticks(settle * rate, max_ticks, f"{name}.settle")
     settle_ticks = round(settle * rate)
+    _check_geometry(path, machine, name)
+    motion_ticks = _motion_ticks(path, limits, rate, settle_ticks)
+    check_ticks(motion_ticks, max_ticks, f"{name}: the path at these limits")
+    if duration is not None and duration * rate > max_ticks:
+        check_ticks(duration * rate, max_ticks, f"{name}.duration")
+    n_ticks = motion_ticks if duration is None else round(duration * rate)
+    if isinstance(controller, ExcitationSpec) and duration is None:
+        n_ticks = max(n_ticks, controller.signal.n_ticks)  # the whole experiment
+    check_ticks(n_ticks, max_ticks, f"{name}.duration" if duration is not None else name)
+    _check_stamps(t0_ns, n_ticks, period_ns(rate), name)
     traj = sample_path(path, limits, rate, extra_ticks=settle_ticks)
     lower = [machine.axes[a].travel_min_m for a in AXES]
     upper = [machine.axes[a].travel_max_m for a in AXES]
@@ -128,9 +182,8 @@ def parse_scenario(text: str, name: str) -> Scenario:
         check_travel(traj, lower, upper)
     except ValueError as exc:
         raise ConfigError(f"{name}: {exc}") from None
-    n_ticks = traj.n_ticks if duration is None else round(duration * rate)
-    if isinstance(controller, ExcitationSpec) and duration is None:
-        n_ticks = max(n_ticks, controller.signal.n_ticks)  # the whole experiment
+    if duration is None:
+        n_ticks = max(n_ticks, traj.n_ticks)
     gate = _gate_thresholds(top.section("gate", {}))
     safety = _safety(top.section("safety", {}))
     top.finish()

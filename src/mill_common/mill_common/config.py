@@ -40,6 +40,32 @@ _FLOAT_RE = re.compile(
 )
 _Loader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT_RE, list("-+0123456789."))
 
+
+class _DuplicateKey(Exception):
+    def __init__(self, key: Any, first: int, second: int) -> None:
+        super().__init__(f"duplicate key {key!r} (lines {first} and {second})")
+
+
+def _mapping_without_duplicates(loader: _Loader, node: yaml.MappingNode,
+                                deep: bool = False) -> dict:
+    """A YAML mapping; a key given twice is refused (PyYAML keeps the last silently)."""
+    seen: dict[Any, int] = {}
+    for key_node, _ in node.value:
+        key = loader.construct_object(key_node, deep=True)
+        line = key_node.start_mark.line + 1
+        if isinstance(key, (str, int, float, bool)) and key in seen:
+            raise _DuplicateKey(key, seen[key], line)
+        if isinstance(key, (str, int, float, bool)):
+            seen[key] = line
+    return loader.construct_mapping(node, deep=deep)
+
+
+_Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG,
+                        _mapping_without_duplicates)
+
+# unit suffix -> factor to SI, per quantity kind
+
+
 # quantity kind -> {key suffix: factor to the kind's unit}. A kind's unit is the suffix with
 # factor 1: SI (m, m/s, s, rad/s, rad, V, V/m, ...), except `frequency_hz`, which is read in
 # Hz (signal design counts cycles); `angular_frequency` is the same quantity in rad/s.
@@ -77,6 +103,8 @@ def parse_yaml(text: str, where: str) -> Section:
         mark = getattr(exc, "problem_mark", None)
         at = f" at line {mark.line + 1}" if mark is not None else ""
         raise ConfigError(f"{where}: invalid YAML{at}: {getattr(exc, 'problem', exc)}") from None
+    except _DuplicateKey as exc:
+        raise ConfigError(f"{where}: {exc}") from None
     return Section(data, where)
 
 

@@ -14,6 +14,7 @@ still gets it; depth 1000: a second of 1 kHz data in flight before anything is d
 from __future__ import annotations
 
 import math
+import os
 import signal
 import sys
 from collections.abc import Callable, Sequence
@@ -288,6 +289,9 @@ def make_executor():
     return EventsExecutor()
 
 
+RUNNER_PID_ENV = "MILL_RUNNER_PID"  # the graph runner's pid, in its nodes' environment
+
+
 def run_nodes(factories: Sequence[Callable[[], Node]], until: Callable[[], bool] | None = None,
               args: Sequence[str] | None = None) -> int:
     """Init rclpy, build the nodes, spin until shutdown (SIGINT/SIGTERM) or `until()`.
@@ -298,6 +302,7 @@ def run_nodes(factories: Sequence[Callable[[], Node]], until: Callable[[], bool]
                signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
     nodes: list[Node] = []
     stop = {"flag": False}
+    runner = os.environ.get(RUNNER_PID_ENV, "")  # set by the graph runner for its nodes
 
     def on_signal(signum, frame):
         stop["flag"] = True
@@ -330,6 +335,13 @@ def run_nodes(factories: Sequence[Callable[[], Node]], until: Callable[[], bool]
             closer = getattr(n, "on_shutdown", None)
             if closer is not None:
                 closer()
+        if runner and str(os.getppid()) != runner:
+            # the runner died (its parent-death signal brought us here): the nodes have put
+            # the machine safe and closed the bag; skip the slow DDS teardown, which can take
+            # seconds on a loaded machine, so that no node outlives its runner by long
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(0)
         for n in nodes:
             executor.remove_node(n)
             n.destroy_node()

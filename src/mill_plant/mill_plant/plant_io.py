@@ -213,6 +213,7 @@ class PlantIO:
         if self.cfg.realtime:
             self._rt_timer = n.create_timer(1.0 / self.cfg.rate_hz, self._realtime_tick)
         else:
+            self._last_progress = time.monotonic()  # the watchdog counts from tick 0
             self._watch_timer = n.create_timer(0.1, self._lockstep_watchdog)
             self._sample()
 

@@ -6,16 +6,45 @@
 
 from __future__ import annotations
 
+import difflib
 import math
 import re
 from typing import Any
 
 from mill_common.config import UNITS, ConfigError, Section
-from mill_trajectory.paths import path_from_spec
+from mill_trajectory.paths import _SPECS, path_from_spec
 
 __all__ = ["path_spec_from_section"]
 
 _LENGTH_KEY = re.compile(r"^(?P<base>.+)_(?P<unit>m|mm|um|nm)$")
+# path keys that are lengths: a file gives them with a unit suffix, never bare
+_LENGTHS = frozenset({"start", "end", "center", "diameter", "points", "side", "position"})
+
+
+def _file_keys(kind: Any) -> list[str]:
+    """The keys a file may give for a path type (lengths as `<name>_mm`), for messages."""
+    required, optional, _ = _SPECS.get(kind, ((), {}, None))
+    return sorted(f"{k}_mm" if k in _LENGTHS else k for k in {"type", *required, *optional})
+
+
+def _check_keys(sec: Section) -> None:
+    """Bare length keys are refused with the suffixed spelling; unknown keys are listed
+    against the names a file may use."""
+    kind = sec.data.get("type")
+    names = _file_keys(kind) if kind in _SPECS else []
+    for key in sec.data:
+        key = str(key)
+        m = _LENGTH_KEY.match(key)
+        base = m["base"] if m else key
+        if key in _LENGTHS:
+            raise ConfigError(f"{sec._key(key)}: a length needs its unit in the key (did you "
+                              f"mean '{key}_mm'? one of: "
+                              f"{', '.join(f'{key}_{u}' for u in UNITS['length'])})")
+        if names and (base if m else key) not in {n.removesuffix("_mm") for n in names}:
+            hint = difflib.get_close_matches(key, names, n=1)
+            raise ConfigError(f"{sec._key(key)}: unknown key"
+                              + (f" (did you mean '{hint[0]}'?)" if hint else
+                                 f" (expected one of: {', '.join(names)})"))
 
 
 def _si_value(v: Any, factor: float, where: str) -> Any:
@@ -30,6 +59,7 @@ def _si_value(v: Any, factor: float, where: str) -> Any:
 
 def path_spec_from_section(sec: Section) -> dict[str, Any]:
     """Path keys with length units (`diameter_mm`, `start_mm`) converted to SI base keys."""
+    _check_keys(sec)
     spec: dict[str, Any] = {}
     for key, value in sec.data.items():
         m = _LENGTH_KEY.match(str(key))

@@ -34,6 +34,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def cmd_ident(args: argparse.Namespace) -> int:
+    from mill_bringup.console import UserError
     from mill_bringup.ident import (
         format_ident,
         ident_document,
@@ -41,10 +42,17 @@ def cmd_ident(args: argparse.Namespace) -> int:
         plot_ident,
         write_identified_model,
     )
+    from mill_bringup.output import check_writable_file
 
+    if args.poles < 1:
+        raise UserError(f"--poles: must be >= 1, got {args.poles}")
+    if not 0 <= args.zeros < args.poles:
+        raise UserError(f"--zeros: must be in 0..{args.poles - 1} (a strictly proper model), "
+                        f"got {args.zeros}")
+    out = Path(args.out) if args.out else Path.cwd() / "bags" / f"identified_{args.axis}.yaml"
+    check_writable_file(out)
     res, _ = identify_bags([Path(b) for b in args.bags], [Path(b) for b in args.verify],
                            args.axis, args.poles, args.zeros)
-    out = Path(args.out) if args.out else Path.cwd() / "bags" / f"identified_{args.axis}.yaml"
     write_identified_model({args.axis: res}, args.model, out)
     log(f"ident {args.axis}: model written to {out}")
     if not args.no_plots:

@@ -26,9 +26,11 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def cmd_node(args: argparse.Namespace) -> int:
     """Replace this process by the node's executable, resolved through the ament index."""
+    from mill_bringup.ros_args import check_ros_args
     from mill_bringup.rosenv import executable_path, ros_env
 
     exe = executable_path(args.package, args.executable)
+    check_ros_args(args.node_args)
     argv = [str(exe), *args.node_args]
     sys.stdout.flush()
     os.execve(str(exe), argv, ros_env(discovery=None))  # the user's discovery settings

@@ -11,27 +11,32 @@ ORDER = 50
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    rc = sub.add_parser("recover", help="make a killed recorder's bag readable",
+    rc = sub.add_parser("recover", help="make a killed run's bag readable",
                         description="Rebuild a rosbag2 MCAP directory whose recorder was "
-                        "killed (no metadata.yaml, no MCAP summary) from its complete chunks; "
-                        "the recorder flushes every 0.5 s, so at most that is lost.")
-    rc.add_argument("bag", metavar="BAGDIR")
+                        "killed (no metadata.yaml, no MCAP summary) from its complete chunks "
+                        "(the recorder flushes every 0.5 s, so at most that is lost); or, for "
+                        "a run's destination, the staged run a killed millctl left beside it "
+                        "(.NAME.tmp-*), moved into place.")
+    rc.add_argument("bag", metavar="BAGDIR", nargs="?",
+                    help="the bag directory or the run's destination; with --list: the "
+                    "directory to look in (default ./bags)")
+    rc.add_argument("--list", action="store_true",
+                    help="list the staging directories killed runs left")
     rc.add_argument("--json", action="store_true")
     rc.set_defaults(func=cmd_recover)
 
 
 def cmd_recover(args: argparse.Namespace) -> int:
-    from mill_bringup.recording import recover
+    from mill_bringup.console import UserError
+    from mill_bringup.recovery import list_stale, recover_destination, recovered_document
 
-    res = recover(Path(args.bag))
-    doc = {"bag": str(res.path), "counts": res.counts, "duration_s": res.duration_s,
-           "stop_reason": res.stop_reason, "discarded_bytes": res.discarded_bytes,
-           "broken_file": str(res.broken_path)}
+    if args.list:
+        return list_stale(Path(args.bag or "bags"), args.json)
+    if not args.bag:
+        raise UserError("recover: give BAGDIR (or --list)")
+    doc = recovered_document(recover_destination(args.bag))
     if args.json:
         emit_json(doc)
     else:
-        n = sum(res.counts.values())
-        print(f"recovered {n} messages on {len(res.counts)} topics, {res.duration_s:.3f} s "
-              f"of log time, into {res.path} (scan stopped: {res.stop_reason}; original kept "
-              f"as {res.broken_path.name})")
+        print(doc["message"])
     return 0

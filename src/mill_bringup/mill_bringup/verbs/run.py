@@ -8,6 +8,7 @@ ORDER = 10
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    from mill_bringup.budget import DEFAULT_MAX_TICKS
     from mill_bringup.rosenv import DISCOVERY_RANGES
     from mill_bringup.runs import MODES
 
@@ -15,8 +16,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                        description="Run SCENARIO (a shipped name or a YAML path) and write "
                        "bags/<name>/ (metadata.yaml, the .mcap file, summary.json, plots/).")
     r.add_argument("scenario", help="shipped scenario name or YAML file")
-    r.add_argument("--mode", required=True, choices=MODES,
-                   help="graph: one process per node (the default way to run); composed: "
+    r.add_argument("--mode", default="graph", choices=MODES,
+                   help="graph (default): one process per node, the way to run; composed: "
                    "all nodes in one process; offline: the cores in one loop, no ROS")
     r.add_argument("--realtime", action="store_true",
                    help="sample on a wall timer at the control rate (graph/composed)")
@@ -35,18 +36,22 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="ROS_AUTOMATIC_DISCOVERY_RANGE of the nodes (default LOCALHOST: a run "
                    "stays on this host; ROS_STATIC_PEERS is passed on as set)")
     r.add_argument("--out", help="output bag directory (must not exist)")
+    r.add_argument("--max-ticks", type=int, default=DEFAULT_MAX_TICKS,
+                   help="refuse a run of more ticks than this (default %(default)s)")
     r.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
     r.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
     r.set_defaults(func=cmd_run)
 
 
 def cmd_run(args: argparse.Namespace) -> int:
+    from mill_bringup.console import log
+    from mill_bringup.faults import report_faults
     from mill_bringup.report import emit
     from mill_bringup.runs import run_scenario
 
     summary = run_scenario(args.scenario, args.mode, args.out, plots=not args.no_plots,
                            realtime=args.realtime, plant=args.plant, domain_id=args.domain_id,
                            discovery=args.discovery, backend=args.backend,
-                           namespace=args.namespace)
+                           namespace=args.namespace, max_ticks=args.max_ticks)
     emit(summary, args.json)
-    return 0
+    return report_faults([summary], log)

@@ -35,6 +35,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def cmd_synth(args: argparse.Namespace) -> int:
+    from mill_bringup.output import check_writable_file
     from mill_bringup.synth import synthesize_axes
     from mill_plant.model import load_machine_model
 
@@ -44,8 +45,14 @@ def cmd_synth(args: argparse.Namespace) -> int:
         raise UserError(f"output file exists (use --force to replace it): {out}")
     if args.gamma_factor is not None and not args.gamma_factor >= 1.0:
         raise UserError(f"--gamma-factor must be >= 1, got {args.gamma_factor}")
-    doc = synthesize_axes(load_machine_model(args.model), args.weights, axes, out,
-                          args.gamma_factor, args.time_limit_s, args.rate_hz)
+    if not args.time_limit_s > 0:
+        raise UserError(f"--time-limit-s must be > 0, got {args.time_limit_s}")
+    check_writable_file(out)
+    try:
+        doc = synthesize_axes(load_machine_model(args.model), args.weights, axes, out,
+                              args.gamma_factor, args.time_limit_s, args.rate_hz)
+    except TimeoutError as exc:  # the synthesis's own time limit
+        raise UserError(str(exc)) from None
     if args.json:
         emit_json({"file": str(out), "axes": doc})
     else:

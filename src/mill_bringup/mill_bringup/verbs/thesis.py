@@ -23,9 +23,12 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def cmd_thesis(args: argparse.Namespace) -> int:
+    from mill_bringup.console import log
+    from mill_bringup.faults import report_faults
     from mill_bringup.report import emit
     from mill_bringup.runs import run_thesis
 
-    emit(run_thesis(args.mode, args.bags, plots=not args.no_plots, domain_id=args.domain_id),
-         args.json)
-    return 0
+    results = run_thesis(args.mode, args.bags, plots=not args.no_plots,
+                         domain_id=args.domain_id)
+    emit(results, args.json)
+    return report_faults(results, log)

@@ -1,0 +1,73 @@
+"""A run's size before anything is allocated: its tick count, its bag's bytes, the free disk.
+
+`check_ticks` refuses a run above the tick ceiling (`DEFAULT_MAX_TICKS`, `--max-ticks`);
+`bag_bytes` is the size of the run's MCAP file, from the exact CDR size of one tick's messages
+plus the MCAP record and index overhead; `check_disk` refuses a run whose bag would not fit
+in the free space of the output's file system (`shutil.disk_usage`). Each refusal is one
+line naming the limit.
+"""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+from mill_common import contract as c
+from mill_common.config import ConfigError
+
+__all__ = ["DEFAULT_MAX_TICKS", "MAX_RATE_HZ", "BudgetError", "bag_bytes", "check_disk",
+           "check_ticks"]
+
+DEFAULT_MAX_TICKS = 20_000_000
+MAX_RATE_HZ = 1e6  # a 1 us period; stamps are integer ns
+_MCAP_PER_MESSAGE = 31 + 16  # Message record header + its MessageIndex entry (bytes)
+_FIXED_BYTES = 2 * 1024 * 1024  # schemas, chunk and summary records, metadata, summary, plots
+
+
+class BudgetError(ConfigError):
+    """A run larger than a limit (ticks, disk): one line for the user (exit status 2)."""
+
+
+def check_ticks(n_ticks: float, max_ticks: int, what: str) -> None:
+    """Refuse 0 ticks and more than `max_ticks`; `what` says where the count comes from."""
+    if n_ticks < 1:
+        raise BudgetError(f"{what} gives {n_ticks:.0f} ticks: a run needs at least 1")
+    if n_ticks > max_ticks:
+        raise BudgetError(f"{what} gives {n_ticks:.3g} ticks, above the limit of "
+                          f"{max_ticks:.3g} ticks (--max-ticks raises it)")
+
+
+def _tick_message_bytes(cross_coupled: bool) -> int:
+    from mill_bringup.bagio import Encoder
+
+    enc, t, v = Encoder(), c.DEFAULT_T0_NS, (0.0, 0.0, 0.0)
+    msgs = [enc.joint_state(t, v), enc.setpoint(t, v, v, v, v), enc.contour(t, v, v, 0.0),
+            enc.vector3_stamped(t, v), enc.point_stamped(t, v)]
+    msgs += [enc.command(t, 0.0, False)] * len(c.AXES)
+    if cross_coupled:
+        msgs.append(enc.vector3_stamped(t, v))
+    return sum(len(m) + _MCAP_PER_MESSAGE for m in msgs)
+
+
+def bag_bytes(n_ticks: int, cross_coupled: bool, scenario_bytes: int = 0) -> int:
+    """Bytes of a run's output (MCAP file, metadata, summary, plots), an upper estimate."""
+    return n_ticks * _tick_message_bytes(cross_coupled) + scenario_bytes + _FIXED_BYTES
+
+
+def _human(n: float) -> str:
+    for unit in ("B", "kB", "MB", "GB", "TB"):
+        if n < 1000 or unit == "TB":
+            return f"{n:.0f} {unit}" if unit == "B" else f"{n:.1f} {unit}"
+        n /= 1000
+    return f"{n:.1f} TB"
+
+
+def check_disk(final: Path, need_bytes: int) -> None:
+    """Refuse a run whose output would not fit in the free space where `final` goes."""
+    probe = Path(final).absolute()
+    while not probe.exists():
+        probe = probe.parent
+    free = shutil.disk_usage(probe).free
+    if need_bytes > free:
+        raise BudgetError(f"{final}: the run needs about {_human(need_bytes)}, "
+                          f"{_human(free)} free (No space left on device)")

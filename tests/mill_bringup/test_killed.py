@@ -1,0 +1,220 @@
+"""Killed processes during `millctl run --mode graph` (real processes, real DDS, real bags).
+
+- A controller killed (SIGKILL) mid-run, lockstep and real time: the plant's watchdog trips
+  (safe state: amplifiers off, brake on), the fault is published and recorded, the recorder
+  finishes the bag with every tick up to the fault and the fault itself, summary.json lists
+  it, and millctl exits 3 naming the fault and the killed node. The bag is kept.
+- millctl killed (SIGKILL): within 2 s no node of its run is left (process group + parent
+  death signal), and `millctl recover bags/NAME` restores the staged bag.
+
+Pass/fail counts ticks from the bag's stamps (the bound is counted from the fault's tick,
+not from wall time); wall time only bounds the waiting. These tests never skip.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mill_bringup.bagio import read_run
+from mill_bringup.scenario import parse_scenario
+from mill_common import contract as c
+
+from .conftest import short_scenario
+
+pytestmark = pytest.mark.safety
+
+MILLCTL = str(Path(sys.prefix) / "bin" / "millctl")
+
+
+def _children(pid: int) -> dict[int, str]:
+    """pid -> command line of the direct children of `pid`."""
+    out = {}
+    for task in os.listdir(f"/proc/{pid}/task"):
+        with open(f"/proc/{pid}/task/{task}/children") as fh:
+            for child in fh.read().split():
+                try:
+                    with open(f"/proc/{child}/cmdline", "rb") as cf:
+                        out[int(child)] = cf.read().replace(b"\0", b" ").decode()
+                except FileNotFoundError:
+                    pass
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
+
+
+class Run:
+    """`millctl run` of a scenario file in `cwd`, its stderr read line by line."""
+
+    def __init__(self, cwd: Path, name: str, text: str, domain: int, *args: str) -> None:
+        (cwd / f"{name}.yaml").write_text(text)
+        self.name, self.cwd = name, cwd
+        self.proc = subprocess.Popen(
+            [MILLCTL, "run", f"{name}.yaml", "--no-plots", "--domain-id", str(domain), *args],
+            cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        self.err: list[str] = []
+
+    def wait_for_progress(self, ticks: int, timeout_s: float = 120) -> None:
+        """Until the recorder reports holding at least `ticks` ticks."""
+        end = time.monotonic() + timeout_s
+        for line in self.proc.stderr:
+            self.err.append(line)
+            if line.startswith(f"{self.name}: ") and "/" in line and "ticks" in line:
+                done = int(line.split(": ", 1)[1].split("/")[0])
+                if done >= ticks:
+                    return
+            assert time.monotonic() < end, "".join(self.err)
+        raise AssertionError(f"millctl ended first: {''.join(self.err)}")
+
+    def kill_node(self, node: str) -> None:
+        pids = [p for p, cmd in _children(self.proc.pid).items() if f"__node:={node}" in cmd]
+        assert len(pids) == 1, _children(self.proc.pid)
+        os.kill(pids[0], signal.SIGKILL)
+
+    def finish(self, timeout_s: float = 120) -> tuple[int, str, str]:
+        out, rest = self.proc.communicate(timeout=timeout_s)
+        return self.proc.returncode, out, "".join(self.err) + rest
+
+
+def _tick(scn, stamp: int) -> int:
+    k, rem = divmod(stamp - scn.t0_ns, c.period_ns(scn.rate_hz))
+    assert rem == 0
+    return k
+
+
+def _check_killed_run(cwd: Path, name: str, status: int, err: str) -> tuple:
+    """What every killed-controller run must show; returns (scn, run, summary, trip tick,
+    last y command tick)."""
+    assert status == 3, err
+    assert "Traceback" not in err
+    assert f"millctl: fault: {name}: WATCHDOG y: " in err, err
+    assert f"millctl: fault: {name}: node hinf_axis_y exited with status -9 (SIGKILL)" in err
+    assert err.rstrip().splitlines()[-1].startswith("millctl: run ended by a fault "
+                                                    "(WATCHDOG y, NODE_EXIT hinf_axis_y)")
+    bag = cwd / "bags" / name
+    assert (bag / "metadata.yaml").is_file(), "the bag is the evidence: it is kept"
+    assert not list((cwd / "bags").glob(".*")), "staging or lock left behind"
+    summary = json.loads((bag / "summary.json").read_text())
+    assert [(f["code"], f["axis"]) for f in summary["faults"]] == [("WATCHDOG", "y")]
+    assert [e["node"] for e in summary["node_exits"]] == ["hinf_axis_y"]
+    safe = summary["plant"]["safe_state"]
+    assert (safe["amplifiers_enabled"], safe["brake_engaged"]) == (False, True)
+    run = read_run(bag)
+    scn = parse_scenario(run.scenario_text.split("\n", 1)[1], name)
+    (t_fault, axis, code, detail), = run.faults
+    k_trip = _tick(scn, t_fault)
+    y_cmd = np.nonzero(np.isfinite(run.effort[:, 1]))[0]
+    last_y = _tick(scn, int(run.stamps_ns[y_cmd[-1]]))
+    # every tick up to the fault is in the bag: measured, setpoint, and x and z commanded
+    ticks = [_tick(scn, int(t)) for t in run.stamps_ns]
+    assert ticks[: k_trip + 1] == list(range(k_trip + 1))
+    upto = run.stamps_ns <= t_fault
+    assert np.isfinite(run.measured[upto]).all() and np.isfinite(run.setpoint[upto]).all()
+    assert np.isfinite(run.effort[upto][:-1][:, [0, 2]]).all()
+    assert np.isfinite(run.effort[: np.searchsorted(run.stamps_ns, t_fault), 1]).all() or \
+        last_y < k_trip
+    return scn, run, summary, k_trip, last_y, detail
+
+
+def test_killed_controller_in_lockstep_trips_the_watchdog_and_keeps_the_bag(tmp_path,
+                                                                            domain_id):
+    """Lockstep: the plant waits for y's command of the tick after y's last one; after
+    lockstep_timeout_s it trips WATCHDOG on y stamped exactly that tick."""
+    name = "killed_lockstep"
+    run = Run(tmp_path, name, short_scenario(extra="safety: {lockstep_timeout_s: 1.5}\n"),
+              domain_id)
+    run.wait_for_progress(90)
+    run.kill_node("hinf_axis_y")
+    status, _, err = run.finish()
+    scn, bag, _, k_trip, last_y, detail = _check_killed_run(tmp_path, name, status, err)
+    assert k_trip == last_y + 1, (k_trip, last_y)
+    assert detail == f"y: no command for tick {k_trip} within 1.5 s (lockstep)"
+    assert len(bag.stamps_ns) == k_trip + 1  # nothing after the fault: the loop waits
+
+
+KILL_WATCHDOG = 1000  # 1 s of ticks without any command: a stall of the shared machine is
+# shorter (late commands are held and counted, and do not feed the watchdog's count)
+KILL_AT = 800
+
+
+def test_killed_controller_in_real_time_trips_the_watchdog_and_keeps_the_bag(tmp_path,
+                                                                             domain_id):
+    """Real time on the axis_driver: WATCHDOG on y at most watchdog_ticks after y's last
+    command (counted in ticks from the fault's stamp), the machine in its safe state (the
+    simulated plant frozen from the trip on), the trajectory stopped and held, the other
+    axes controlled up to the trip, and no fault before the kill."""
+    name = "killed_realtime"
+    text = short_scenario(extra=f"safety: {{watchdog_ticks: {KILL_WATCHDOG}}}\n")
+    for old, new in (("diameter_mm: 1", "diameter_mm: 4"),  # about 3 s of motion
+                     ("inclination_deg: 45", "inclination_deg: 0")):
+        text = text.replace(old, new)
+    run = Run(tmp_path, name, text, domain_id, "--realtime", "--plant", "axis_driver")
+    run.wait_for_progress(KILL_AT)
+    run.kill_node("hinf_axis_y")
+    status, _, err = run.finish()
+    scn, bag, summary, k_trip, last_y, detail = _check_killed_run(tmp_path, name, status,
+                                                                  err)
+    assert summary["plant"]["safe_state"]["outputs_v"] == [0.0, 0.0, 0.0]
+    assert f"(limit {KILL_WATCHDOG}) at tick {k_trip}" in detail
+    # Counted from the fault's tick: the plant restarts its count at the tick y's last
+    # command arrived (its stamp or later: a late command still counts as alive) and trips
+    # watchdog_ticks later. So no y command is stamped in the watchdog_ticks before the trip,
+    # and the trip is late only by the last command's latency (a fraction of a second even
+    # on a loaded machine; allowed: one more watchdog period).
+    assert k_trip - last_y >= KILL_WATCHDOG, (k_trip, last_y)
+    assert k_trip - last_y <= 2 * KILL_WATCHDOG, (k_trip, last_y)
+    assert last_y >= KILL_AT - KILL_WATCHDOG
+    i = int(np.searchsorted(bag.stamps_ns, scn.t0_ns + k_trip * c.period_ns(scn.rate_hz)))
+    true = bag.true_position[i:]
+    true = true[np.isfinite(true).all(axis=1)]
+    assert len(true) >= 3 and (true == true[0]).all(), "the machine moved after the trip"
+    vel, pos = bag.setpoint_velocity[i:], bag.setpoint[i:]
+    ok = np.isfinite(vel).all(axis=1)
+    assert (vel[ok][-1] == 0).all() and (pos[ok][-3:] == pos[ok][-1]).all(), \
+        "the trajectory did not stop"
+    assert np.isfinite(bag.effort[:i, [0, 2]]).mean() > 0.9
+
+
+def test_millctl_killed_leaves_no_node_and_recover_restores_the_staged_bag(tmp_path,
+                                                                          domain_id):
+    """SIGKILL of millctl mid graph run: every node of the run is gone within 2 s (they die
+    with their runner), the staged bag is found by `recover --list` and restored by
+    `millctl recover bags/NAME`, which says where it put it."""
+    name = "runner_killed"
+    run = Run(tmp_path, name, short_scenario(extra="duration_s: 30\n"), domain_id)
+    run.wait_for_progress(600)
+    nodes = _children(run.proc.pid)
+    assert len(nodes) == 7, nodes
+    run.proc.kill()
+    killed_at = time.monotonic()
+    run.proc.wait(10)
+    while any(_alive(p) for p in nodes) and time.monotonic() - killed_at < 10:
+        time.sleep(0.01)
+    gone_after_s = time.monotonic() - killed_at
+    print(f"nodes gone {gone_after_s:.2f} s after the runner's SIGKILL")
+    assert not [nodes[p] for p in nodes if _alive(p)]
+    assert gone_after_s < 2.0
+    listed = subprocess.run([MILLCTL, "recover", "--list"], cwd=tmp_path, capture_output=True,
+                            text=True, timeout=60)
+    assert listed.returncode == 0 and f".{name}.tmp-" in listed.stdout, listed
+    rec = subprocess.run([MILLCTL, "recover", f"bags/{name}"], cwd=tmp_path,
+                         capture_output=True, text=True, timeout=60)
+    assert rec.returncode == 0, rec.stderr
+    assert f"into {tmp_path / 'bags' / name}" in rec.stdout
+    bag = read_run(tmp_path / "bags" / name)
+    assert len(bag.stamps_ns) >= 600  # what the recorder held when the runner died
+    assert not list((tmp_path / "bags").glob(".*.tmp-*"))
