@@ -255,7 +255,7 @@ def _call(argv: list[str], cwd: Path, sub: bool) -> tuple[int, str]:
                 status = cli.main(argv)
             except SystemExit as exc:  # argparse
                 status = int(exc.code or 0)
-            except BaseException:  # noqa: BLE001 - what the user would see
+            except BaseException:  # what the user would see: a traceback
                 import traceback
 
                 err.write(traceback.format_exc())

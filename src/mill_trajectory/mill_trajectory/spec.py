@@ -37,12 +37,12 @@ def _check_keys(sec: Section) -> None:
         m = _LENGTH_KEY.match(key)
         base = m["base"] if m else key
         if key in _LENGTHS:
-            raise ConfigError(f"{sec._key(key)}: a length needs its unit in the key (did you "
+            raise ConfigError(f"{sec.key_path(key)}: a length needs its unit in the key (did you "
                               f"mean '{key}_mm'? one of: "
                               f"{', '.join(f'{key}_{u}' for u in UNITS['length'])})")
         if names and (base if m else key) not in {n.removesuffix("_mm") for n in names}:
             hint = difflib.get_close_matches(key, names, n=1)
-            raise ConfigError(f"{sec._key(key)}: unknown key"
+            raise ConfigError(f"{sec.key_path(key)}: unknown key"
                               + (f" (did you mean '{hint[0]}'?)" if hint else
                                  f" (expected one of: {', '.join(names)})"))
 
