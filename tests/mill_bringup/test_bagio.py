@@ -75,3 +75,8 @@ def test_compare_bags_fails_on_a_contract_topic_absent_from_both(tmp_path):
     # a recorded topic without messages (no fault) is present and equal in both
     assert raw_messages(tmp_path / "a")[c.FAULT.name] == []
     assert compare_bags(tmp_path / "a", tmp_path / "b", [c.FAULT.name]) == []
+    # absent from one bag only: named as such
+    cc = parse_scenario(short_scenario(CCPID, "duration_s: 0.05\n"), "cc")
+    write_bag(tmp_path / "cc", simulate(cc))
+    assert compare_bags(tmp_path / "a", tmp_path / "cc", [c.CC_CORRECTION.name]) == [
+        "/mill/cc_correction: absent from the first bag"]
