@@ -251,3 +251,27 @@ def test_cdr_strings() -> None:
         for axis in ("", "y"):
             assert fault_message(1_500_000_007, axis, text, text * 3) == enc.fault(
                 1_500_000_007, axis, text, text * 3)
+
+
+def test_pack_and_unpack_one_message() -> None:
+    """The per-message packers (raw publishing) give rosbags' bytes; unpack reads them."""
+    enc = Encoder()
+    t = 1_234_567_891_000
+    v = [0.1 * i - 0.5 for i in range(12)]
+    cases = {
+        c.JOINT_STATES.name: (v[:3], enc.joint_state(t, v[:3])),
+        c.SETPOINT.name: (v, enc.setpoint(t, v[0:3], v[3:6], v[6:9], v[9:12])),
+        c.CONTOUR_ERROR.name: (v[:7], enc.contour(t, v[0:3], v[3:6], v[6])),
+        c.CC_CORRECTION.name: (v[:3], enc.vector3_stamped(t, v[:3])),
+        c.TRUE_POSITION.name: (v[:3], enc.point_stamped(t, v[:3])),
+        c.COMMANDS["z"].name: ([-7.5, True], enc.command(t, -7.5, True)),
+    }
+    for topic, (values, want) in cases.items():
+        lay = layout(topic)
+        assert lay.packer()(t, *values) == want, topic
+        assert list(lay.unpacker()(want)) == [t, *values], topic
+    sp = layout(c.SETPOINT.name)
+    assert sp.unpacker("position", "tangent")(cases[c.SETPOINT.name][1]) == (t, *v[0:3],
+                                                                             *v[9:12])
+    with pytest.raises(LayoutMismatch):
+        sp.unpacker()(cases[c.JOINT_STATES.name][1][:40])
