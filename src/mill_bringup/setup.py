@@ -28,6 +28,7 @@ setup(
         'console_scripts': [
             'millctl = mill_bringup.cli:main',
             'recorder = mill_bringup.recorder_node:main',
+            'manager = mill_bringup.manager_node:main',
             'path_viewer = mill_bringup.path_viewer_node:main',
         ],
     },

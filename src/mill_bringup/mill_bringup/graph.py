@@ -35,7 +35,7 @@ from mill_control.specs import CcPidSpec, ExcitationSpec
 
 __all__ = ["NodeSpec", "NodeExit", "plan", "run_graph", "executable_path", "ros_env",
            "GraphError", "start_processes", "stop_processes", "run_composed", "run_processes",
-           "write_params_file", "DISCOVERY_RANGES"]
+           "write_params_file", "DISCOVERY_RANGES", "plan_manager"]
 
 PLANTS = ("plant_sim", "axis_driver")
 BACKENDS = ("sim", "udp")
@@ -138,6 +138,19 @@ def plan(scn: Scenario, bag_dir: Path, realtime: bool = False, plant: str = "pla
                          "anti_windup": spec.anti_windup})
             nodes.append(NodeSpec("mill_control", "hinf_axis", f"hinf_axis_{a}", base))
     return nodes
+
+
+def plan_manager(scn: Scenario, bag_dir: Path, realtime: bool = False,
+                 stats_file: Path | None = None) -> list[NodeSpec]:
+    """The controller-manager run: the recorder and one `manager` node that steps the whole
+    loop and publishes every contract topic (`mill_bringup.manager_node`)."""
+    return [NodeSpec("mill_bringup", "recorder", "recorder", {
+                "output": str(bag_dir), "cross_coupled": scn.cross_coupled, "simulated": True,
+                "expected_ticks": scn.n_ticks, "t0_ns": scn.t0_ns,
+                "drain_s": 1.0 if realtime else 0.0}),
+            NodeSpec("mill_bringup", "manager", "manager", {
+                "scenario_text": stored_text(scn), "realtime": realtime,
+                "stats_file": str(stats_file or "")})]
 
 
 # -- processes ---------------------------------------------------------------------------
@@ -341,6 +354,7 @@ def run_processes(nodes: list[NodeSpec], workdir: Path, timeout_s: float,
 
 def node_class(package: str, executable: str) -> type:
     """The node class behind an executable, for composed runs."""
+    from mill_bringup.manager_node import ManagerNode
     from mill_bringup.recorder_node import RecorderNode
     from mill_control.axis_node import HinfAxisNode, PidAxisNode
     from mill_control.contour_node import ContourErrorNode
@@ -348,7 +362,7 @@ def node_class(package: str, executable: str) -> type:
     from mill_plant.plant_sim_node import PlantSimNode
     from mill_trajectory.trajectory_node import TrajectoryNode
 
-    return {"recorder": RecorderNode, "plant_sim": PlantSimNode,
+    return {"recorder": RecorderNode, "manager": ManagerNode, "plant_sim": PlantSimNode,
             "axis_driver": AxisDriverNode, "trajectory": TrajectoryNode,
             "contour_error": ContourErrorNode, "hinf_axis": HinfAxisNode,
             "pid_axis": PidAxisNode}[executable]
@@ -413,8 +427,11 @@ def run_graph(scn: Scenario, bag_dir: Path, mode: str, realtime: bool = False,
 
     workdir = bag_dir.parent
     stats = workdir / "plant_stats.json"
-    nodes = plan(scn, bag_dir, realtime, plant, stats, backend)
-    if mode not in ("graph", "composed"):
+    if mode == "manager":
+        nodes = plan_manager(scn, bag_dir, realtime, stats)
+    else:
+        nodes = plan(scn, bag_dir, realtime, plant, stats, backend)
+    if mode not in ("graph", "composed", "manager"):
         raise ValueError(f"unknown mode {mode!r}")
     if timeout_s is None:
         # generous: a shared 2-core machine runs the lockstep graph at 100-1500 ticks/s
@@ -426,7 +443,7 @@ def run_graph(scn: Scenario, bag_dir: Path, mode: str, realtime: bool = False,
         emulator, address = start_emulator(machine.params, workdir)
         nodes = plan(scn, bag_dir, realtime, plant, stats, backend, address)
     try:
-        if mode == "graph":
+        if mode in ("graph", "manager"):
             # a dead controller trips the plant's watchdog: wait that long, and some more
             watchdog_s = (scn.safety.watchdog_ticks / scn.rate_hz if realtime
                           else scn.safety.lockstep_timeout_s)

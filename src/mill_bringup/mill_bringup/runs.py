@@ -14,7 +14,7 @@ __all__ = ["THESIS_SCENARIOS", "MODES", "run_scenario", "run_thesis", "simulate_
 
 THESIS_SCENARIOS = ("thesis_ccpid", "thesis_ccpid_disturbed", "thesis_hinf",
                     "thesis_hinf_disturbed")
-MODES = ("graph", "composed", "offline")
+MODES = ("graph", "composed", "offline", "manager")
 
 
 def run_scenario(scenario: str, mode: str, out: str | None, plots: bool = True,
@@ -40,6 +40,9 @@ def run_scenario(scenario: str, mode: str, out: str | None, plots: bool = True,
         raise UserError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
     if mode == "offline" and (realtime or plant != "plant_sim"):
         raise UserError("--realtime and --plant need --mode graph or composed")
+    if mode == "manager" and plant != "plant_sim":
+        raise UserError("--plant needs --mode graph or composed (the manager simulates the "
+                        "machine itself)")
     if backend != "sim" and plant != "axis_driver":
         raise UserError(f"--backend {backend} needs --plant axis_driver")
     if namespace:

@@ -18,7 +18,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     r.add_argument("scenario", help="shipped scenario name or YAML file")
     r.add_argument("--mode", default="graph", choices=MODES,
                    help="graph (default): one process per node, the way to run; composed: "
-                   "all nodes in one process; offline: the cores in one loop, no ROS")
+                   "all nodes in one process; offline: the cores in one loop, no ROS; "
+                   "manager: one node steps the whole loop and publishes every topic")
     r.add_argument("--realtime", action="store_true",
                    help="sample on a wall timer at the control rate (graph/composed)")
     r.add_argument("--plant", default="plant_sim", choices=("plant_sim", "axis_driver"),

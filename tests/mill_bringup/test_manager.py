@@ -1,0 +1,57 @@
+"""Controller-manager mode: one node steps the loop and publishes every contract topic; its
+bag equals the offline bag (and so the graph's and the composed one's)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+from pathlib import Path
+
+import pytest
+import yaml
+
+from mill_bringup import graph
+from mill_bringup.bagio import compare_bags
+from mill_common import contract as c
+
+from .conftest import CCPID, HINF
+
+MILLCTL = str(graph.executable_path("mill_bringup", "millctl"))
+
+
+def millctl(*args: str, cwd: Path) -> subprocess.CompletedProcess:
+    return subprocess.run([MILLCTL, *args], cwd=cwd, capture_output=True, text=True,
+                          timeout=300)
+
+
+def offered_qos(bag: Path) -> dict[str, list]:
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    return {t["topic_metadata"]["name"]: t["topic_metadata"]["offered_qos_profiles"]
+            for t in meta["topics_with_message_count"] if t["message_count"]}
+
+
+@pytest.mark.parametrize("controller", [HINF, CCPID], ids=["hinf", "ccpid"])
+def test_manager_bag_equals_offline_bag(tmp_path, scenario_file, domain_id, controller):
+    scn = scenario_file("mgr", controller=controller,
+                        extra="disturbance:\n  - {type: noise, rms_um: 1, bandwidth_hz: 40}\n")
+    off = millctl("run", str(scn), "--mode", "offline", "--out", str(tmp_path / "off"),
+                  "--no-plots", cwd=tmp_path)
+    assert off.returncode == 0, off.stderr
+    on = millctl("run", str(scn), "--mode", "manager", "--out", str(tmp_path / "on"),
+                 "--no-plots", "--json", "--domain-id", str(domain_id), cwd=tmp_path)
+    assert on.returncode == 0, on.stderr
+    cross = controller is CCPID
+    topics = [t.name for t in c.tick_topics(cross)] + [c.SCENARIO.name]
+    assert compare_bags(tmp_path / "off", tmp_path / "on", topics) == []
+    assert offered_qos(tmp_path / "off") == offered_qos(tmp_path / "on")
+    summary = json.loads(on.stdout)
+    assert summary["mode"] == "manager"
+    assert summary["plant"]["ticks"] == summary["n_ticks"] > 800
+    assert summary["plant"]["deadline_misses"] == {"x": 0, "y": 0, "z": 0}
+
+
+def test_manager_refuses_another_plant(tmp_path, scenario_file):
+    r = millctl("run", str(scenario_file()), "--mode", "manager", "--plant", "axis_driver",
+                "--out", str(tmp_path / "x"), cwd=tmp_path)
+    assert r.returncode == 2 and r.stderr.strip().splitlines()[-1].startswith("millctl: error:")
+    assert not (tmp_path / "x").exists()
