@@ -328,7 +328,7 @@ def run_processes(nodes: list[NodeSpec], workdir: Path, timeout_s: float,
             if died:
                 if watch.faults and not fault_at:
                     fault_at = now
-                no_plant = any(n in PLANTS for n in died)
+                no_plant = any(n in PLANTS or n == "manager" for n in died)  # no machine left
                 if (fault_at and now - fault_at >= after_fault_s) or no_plant or (
                         not fault_at and now - died_at > fault_wait_s):
                     break
