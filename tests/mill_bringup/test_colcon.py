@@ -25,6 +25,10 @@ PACKAGES = ("mill_msgs", "mill_common", "mill_plant", "mill_control", "mill_traj
 pytestmark = pytest.mark.colcon
 
 
+def _default_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _build_env() -> dict[str, str]:
     """The venv alone (what the README's commands set): no outer install, no old overlay."""
     env = {k: v for k, v in os.environ.items()
@@ -108,9 +112,12 @@ def test_hinf_axis_from_the_install_starts_with_defaults_and_axis_y(colcon_insta
 def test_millctl_run_graph_from_the_install(colcon_install, domain_id, tmp_path):
     ws, env = colcon_install
     millctl = ws / "install" / "mill_bringup" / "lib" / "mill_bringup" / "millctl"
+    # SIGINT as from a terminal: its default action even where this test's shell ignores it
+    # (a background job's children inherit SIGINT ignored)
     proc = subprocess.Popen([str(millctl), "run", "thesis_hinf", "--mode", "graph",
                              "--no-plots", "--domain-id", str(domain_id)], cwd=tmp_path,
-                            env=env, stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+                            env=env, stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
+                            preexec_fn=_default_sigint)
     lines = []
     try:
         assert proc.stderr is not None
