@@ -80,3 +80,8 @@ def test_params_writes_the_graph_file_and_prints_one_command_per_node(tmp_path):
     assert again.stderr.strip() == f"millctl: error: parameters file exists, refusing to " \
                                    f"overwrite: {out}"
     assert out.read_text() == text
+    # without --bag: the run's default bag, bags/<name> under the current directory
+    res = subprocess.run([MILLCTL, "params", "thesis_hinf", "--out", "p2.yaml"], cwd=tmp_path,
+                         capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr
+    assert str(tmp_path / "bags" / "thesis_hinf") in (tmp_path / "p2.yaml").read_text()

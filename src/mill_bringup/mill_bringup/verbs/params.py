@@ -28,7 +28,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def cmd_params(args: argparse.Namespace) -> int:
     from mill_bringup.gating import gate_scenario
     from mill_bringup.graph import plan, write_params_file
-    from mill_bringup.runs import default_out
+    from mill_bringup.output import default_output
     from mill_bringup.scenario import load_scenario
 
     out = Path(args.out)
@@ -36,7 +36,7 @@ def cmd_params(args: argparse.Namespace) -> int:
         raise UserError(f"parameters file exists, refusing to overwrite: {out}")
     scn = load_scenario(args.scenario)
     gate_scenario(scn)
-    bag = Path(args.bag).resolve() if args.bag else default_out(args.scenario)
+    bag = Path(args.bag).resolve() if args.bag else default_output(args.scenario)
     stats = bag.parent / f"{bag.name}_plant_stats.json"
     nodes = plan(scn, bag, args.realtime, args.plant, stats)
     write_params_file(nodes, out)
