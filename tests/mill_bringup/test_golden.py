@@ -96,6 +96,8 @@ def _readme_rows() -> dict[str, list[str]]:
 
 def test_readme_table_prints_the_golden_values():
     rows = _readme_rows()
+    missing = sorted(set(rows) - set(GOLDEN))
+    assert not missing, f"README rows without golden figures (add them to GOLDEN): {missing}"
     assert sorted(rows) == sorted(GOLDEN)
     for name, printed in rows.items():
         g = GOLDEN[name]
