@@ -14,7 +14,6 @@ import io
 import os
 import shutil
 import subprocess
-import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,11 +22,12 @@ import pytest
 
 from mill_bringup import cli
 from mill_bringup.output import destination_lock
+from mill_bringup.rosenv import executable_path
 
 from .conftest import short_scenario
 from .small_fs import tmpfs
 
-MILLCTL = str(Path(sys.prefix) / "bin" / "millctl")
+MILLCTL = str(executable_path("mill_bringup", "millctl"))  # ament index, as ros2 run
 
 
 @dataclass(frozen=True)

@@ -17,7 +17,6 @@ import json
 import os
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -25,6 +24,7 @@ import numpy as np
 import pytest
 
 from mill_bringup.bagio import read_run
+from mill_bringup.rosenv import executable_path
 from mill_bringup.scenario import parse_scenario
 from mill_common import contract as c
 
@@ -32,7 +32,7 @@ from .conftest import short_scenario
 
 pytestmark = pytest.mark.safety
 
-MILLCTL = str(Path(sys.prefix) / "bin" / "millctl")
+MILLCTL = str(executable_path("mill_bringup", "millctl"))  # ament index, as ros2 run
 
 
 def _children(pid: int) -> dict[int, str]:

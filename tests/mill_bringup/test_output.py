@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -20,10 +19,11 @@ from mill_bringup.output import (
     stale_staged_runs,
 )
 from mill_bringup.recovery import RecoverError, recover_destination
+from mill_bringup.rosenv import executable_path
 
 from .conftest import short_scenario
 
-MILLCTL = str(Path(sys.prefix) / "bin" / "millctl")
+MILLCTL = str(executable_path("mill_bringup", "millctl"))  # ament index, as ros2 run
 
 
 @pytest.mark.parametrize(("scenario", "stem"), [
