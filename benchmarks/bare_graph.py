@@ -21,6 +21,7 @@ stops before the plant's callback for the last commands (as in the project's tim
 
     .venv/bin/python benchmarks/bare_graph.py ROLE --ticks N [--result FILE]
     ROLE: plant trajectory contour axis_x axis_y axis_z counter | composed (all 7, one process)
+          | manager (with a counter process: the controller-manager mode's plumbing)
 """
 
 from __future__ import annotations
@@ -220,7 +221,71 @@ class Counter(Node):
             self.done_s = time.monotonic()
 
 
+class BareManager(Node):
+    """The manager mode's plumbing: once the counter is ready, n ticks of the 8 per-tick
+    topics and /clock published raw back to back (fixed payloads, stamp per tick), waiting
+    for the counter's acknowledgements every 500 ticks, in a thread; writes the timing
+    (with the process CPU per tick) to --result."""
+
+    def __init__(self, n: int, result: str | None) -> None:
+        super().__init__("manager")
+        import threading
+
+        from mill_bringup.cdrlayout import layout
+
+        self.n, self.result = n, result
+        self.ready = False
+        topics = c.tick_topics(False, True)
+        types = {"sensor_msgs/msg/JointState": JointState, "mill_msgs/msg/Setpoint": Setpoint,
+                 "mill_msgs/msg/ContourError": ContourError,
+                 "mill_msgs/msg/AxisCommand": AxisCommand,
+                 "geometry_msgs/msg/Vector3Stamped": Vector3Stamped,
+                 "geometry_msgs/msg/PointStamped": PointStamped}
+        self.pubs = [(self.create_publisher(types[t.msgtype], t.name, TICK_QOS),
+                      layout(t.name).packer(),
+                      sum(count for _, count, _ in layout(t.name).fields.values()))
+                     for t in topics]
+        self.pub_clock = self.create_publisher(Clock, c.CLOCK.name, 10)
+        self.create_subscription(Bool, c.RECORDER_READY.name, self.on_ready, LATCHED_QOS)
+        self.thread = threading.Thread(target=self.run, daemon=True)
+        self.create_timer(0.02, self.start)
+
+    def on_ready(self, msg: Bool) -> None:
+        self.ready = bool(msg.data)
+
+    def start(self) -> None:
+        if self.ready and not self.thread.is_alive() and not getattr(self, "done", False):
+            self.done = True
+            self.thread.start()
+
+    def run(self) -> None:
+        import struct
+
+        from rclpy.duration import Duration
+
+        clock = struct.Struct("<4siI")
+        cpu0 = time.process_time()
+        first = time.monotonic()
+        for k in range(self.n):
+            t = T0_NS + k * PERIOD_NS
+            self.pub_clock.publish(clock.pack(b"\x00\x01\x00\x00", t // 1_000_000_000,
+                                              t % 1_000_000_000))
+            for pub, pack, nvals in self.pubs:
+                pub.publish(pack(t, *([0.0] * nvals)))
+            if (k + 1) % 500 == 0 or k + 1 == self.n:
+                for pub, _, _ in self.pubs:
+                    while not pub.wait_for_all_acked(Duration(seconds=1.0)):
+                        pass
+        last = time.monotonic()
+        if self.result:
+            with open(self.result, "w") as fh:
+                json.dump({"ticks": self.n, "first_s": first, "last_s": last,
+                           "cpu_s_per_tick": (time.process_time() - cpu0) / self.n}, fh)
+
+
 def build(role: str, n: int, result: str | None) -> Node:
+    if role == "manager":
+        return BareManager(n, result)
     if role == "plant":
         return Plant(n, result)
     if role == "trajectory":
@@ -234,7 +299,7 @@ def build(role: str, n: int, result: str | None) -> Node:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("role", choices=(*ROLES, "composed"))
+    ap.add_argument("role", choices=(*ROLES, "composed", "manager"))
     ap.add_argument("--ticks", type=int, required=True)
     ap.add_argument("--result", help="plant: write the timing JSON here")
     args = ap.parse_args()

@@ -20,7 +20,8 @@ from mill_bringup import graph
 from mill_bringup.graph import GraphError, plan, ros_env, start_processes, stop_processes
 from mill_bringup.scenario import load_scenario
 
-__all__ = ["GraphError", "log", "project_graph", "project_composed", "bare", "short_scenario"]
+__all__ = ["GraphError", "log", "project_graph", "project_composed", "project_manager", "bare",
+           "busy_process", "short_scenario"]
 
 HERE = Path(__file__).resolve().parent
 BARE = HERE / "bare_graph.py"
@@ -135,8 +136,35 @@ def project_composed(scn_arg: str, work: Path, domain: int, timeout_s: float,
     return t
 
 
+def project_manager(scn_arg: str, work: Path, domain: int, timeout_s: float,
+                    realtime: bool = False) -> dict:
+    """`millctl run --mode manager` (the recorder and the manager node, two processes); the
+    manager's own figures (summary.json's `plant`: ticks, wall_s from tick 0 to the last
+    acknowledgement, cpu_s_per_tick, deadline_misses, latency)."""
+    t0 = time.monotonic()
+    cmd = [sys.executable, "-m", "mill_bringup.cli", "run", scn_arg, "--mode", "manager",
+           "--out", str(work / "bag"), "--no-plots", "--json", "--domain-id", str(domain),
+           *(["--realtime"] if realtime else [])]
+    p = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s, cwd=work)
+    if p.returncode != 0:
+        raise GraphError(f"project manager: status {p.returncode}: "
+                         f"{p.stderr.strip().splitlines()[-1:]}")
+    plant = json.loads(p.stdout)["plant"]
+    return {"ticks": plant["ticks"], "first_s": 0.0, "last_s": plant["wall_s"],
+            "ticks_per_s": plant["ticks"] / plant["wall_s"],
+            "wall_ticks_per_s": plant["ticks"] / (time.monotonic() - t0),
+            "cpu_s_per_tick": plant["cpu_s_per_tick"], "plant": plant}
+
+
+def busy_process() -> subprocess.Popen:
+    """One process that keeps one core busy (the load of the real-time benchmarks)."""
+    return subprocess.Popen([sys.executable, "-c", "while True: pass"],
+                            stdin=subprocess.DEVNULL)
+
+
 def bare(mode: str, n: int, work: Path, domain: int, timeout_s: float) -> dict:
-    roles = BARE_ROLES if mode == "graph" else ("composed",)
+    roles = (BARE_ROLES if mode == "graph" else ("counter", "manager") if mode == "manager"
+             else ("composed",))
     env = ros_env(domain)
     result = work / "timing.json"
     procs, logs = {}, {}
@@ -148,7 +176,7 @@ def bare(mode: str, n: int, work: Path, domain: int, timeout_s: float) -> dict:
     except BaseException:
         stop_processes(list(procs.values()))
         raise
-    finish = ["counter"] if mode == "graph" else ["composed"]
+    finish = ["counter"] if mode in ("graph", "manager") else ["composed"]
     _wait(procs, logs, finish, timeout_s, f"baseline {mode}", result)
     return _timing(result, f"baseline {mode}")
 

@@ -16,7 +16,11 @@ runs; project and baseline alternate. The project runs in ROS domain --domain-id
 baseline in [1], with localhost-only discovery (`mill_bringup.graph.ros_env`).
 
     .venv/bin/python benchmarks/graph_ticks.py [--scenario thesis_hinf] [--ticks N]
-        [--repeat 2] [--modes graph,composed] [--domain-ids 231,232]
+        [--repeat 2] [--modes graph,composed,manager] [--domain-ids 231,232]
+
+In `manager` mode (`millctl run --mode manager`: the manager node and the recorder) the
+baseline is `bare_graph.py manager`: the same publishers and pacing with fixed payloads
+beside the same counter; the manager's CPU time per tick is printed too.
 """
 
 from __future__ import annotations
@@ -27,7 +31,15 @@ import tempfile
 import time
 from pathlib import Path
 
-from benchlib import GraphError, bare, log, project_composed, project_graph, short_scenario
+from benchlib import (
+    GraphError,
+    bare,
+    log,
+    project_composed,
+    project_graph,
+    project_manager,
+    short_scenario,
+)
 
 from mill_bringup.scenario import load_scenario
 
@@ -42,14 +54,14 @@ def main() -> int:
                     help="cut the scenario to N ticks (a copy with duration_s)")
     ap.add_argument("--repeat", type=int, default=2, help="runs of each; best is kept")
     ap.add_argument("--modes", default="graph,composed",
-                    help="comma-separated: graph, composed (default both)")
+                    help="comma-separated: graph, composed, manager (default graph,composed)")
     ap.add_argument("--domain-ids", default="231,232",
                     help="ROS_DOMAIN_ID of the project's runs and of the baseline's")
     ap.add_argument("--keep", action="store_true", help="keep the work directory (logs, bags)")
     args = ap.parse_args()
     modes = [m.strip() for m in args.modes.split(",") if m.strip()]
-    if not modes or any(m not in ("graph", "composed") for m in modes):
-        ap.error("--modes takes graph and/or composed")
+    if not modes or any(m not in ("graph", "composed", "manager") for m in modes):
+        ap.error("--modes takes graph, composed and/or manager")
     try:
         dom_project, dom_bare = (int(x) for x in args.domain_ids.split(","))
     except ValueError:
@@ -76,6 +88,8 @@ def main() -> int:
                         r = bare(mode, n, work, dom_bare, timeout_s)
                     elif mode == "graph":
                         r = project_graph(scn_arg, work, dom_project, timeout_s)
+                    elif mode == "manager":
+                        r = project_manager(scn_arg, work, dom_project, timeout_s)
                     else:
                         r = project_composed(scn_arg, work, dom_project, timeout_s)
                     if r["ticks"] != n:
@@ -98,10 +112,15 @@ def main() -> int:
           f"{'project incl. start-up':>22}")
     for mode in modes:
         p, b = best[(mode, "project")], best[(mode, "baseline")]
-        layout = "7 processes" if mode == "graph" else "1 process, 7 nodes"
+        layout = {"graph": "7 processes", "composed": "1 process, 7 nodes",
+                  "manager": "manager + recorder processes"}[mode]
+        cpu = ""
+        if mode == "manager":
+            cpu = (f"; CPU per tick {p['cpu_s_per_tick'] * 1e3:.3f} ms (bare "
+                   f"{b.get('cpu_s_per_tick', float('nan')) * 1e3:.3f} ms)")
         print(f"{mode:<10} {p['ticks_per_s']:>12,.0f} {b['ticks_per_s']:>12,.0f} "
               f"{p['ticks_per_s'] / b['ticks_per_s']:>7.2f}   "
-              f"{p['wall_ticks_per_s']:>22,.0f}   ({layout})")
+              f"{p['wall_ticks_per_s']:>22,.0f}   ({layout}{cpu})")
     return 0
 
 

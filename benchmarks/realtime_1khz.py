@@ -27,7 +27,15 @@ import tempfile
 import time
 from pathlib import Path
 
-from benchlib import GraphError, log, project_composed, project_graph, short_scenario
+from benchlib import (
+    GraphError,
+    busy_process,
+    log,
+    project_composed,
+    project_graph,
+    project_manager,
+    short_scenario,
+)
 
 from mill_bringup.scenario import load_scenario
 from mill_common.contract import AXES
@@ -61,8 +69,12 @@ def main() -> int:
                     help="real-time seconds of the scenario (default 5)")
     ap.add_argument("--scenario", default="thesis_hinf",
                     help="shipped scenario name or YAML file (default thesis_hinf)")
-    ap.add_argument("--mode", default="graph", choices=("graph", "composed"),
-                    help="graph: one process per node (default); composed: one process")
+    ap.add_argument("--mode", default="graph", choices=("graph", "composed", "manager"),
+                    help="graph: one process per node (default); composed: one process; "
+                    "manager: the manager node (and the recorder)")
+    ap.add_argument("--load", action="store_true",
+                    help="keep one core busy with one extra process during all of it "
+                    "(baselines included)")
     ap.add_argument("--domain-id", type=int, default=231, help="ROS_DOMAIN_ID of the graph")
     ap.add_argument("--keep", action="store_true", help="keep the work directory (logs, bag)")
     args = ap.parse_args()
@@ -70,6 +82,7 @@ def main() -> int:
         ap.error("--seconds must be in [0.1, 120]")
 
     tmp = Path(tempfile.mkdtemp(prefix="realtime_1khz."))
+    load = None
     try:
         rate = load_scenario(args.scenario).rate_hz
         n = round(args.seconds * rate)
@@ -77,17 +90,24 @@ def main() -> int:
         scn = load_scenario(scn_arg)
         log(f"{scn.name}: {n} slots at {rate:g} Hz; baseline, {args.mode} (domain "
             f"{args.domain_id}), baseline (work dir {tmp})")
+        load = busy_process() if args.load else None
         before = sleep_loop(n, rate)
         log(f"  baseline before: {before['missed_pct']:.2f}% of slots missed")
         work = tmp / "graph"
         work.mkdir()
         t0 = time.monotonic()
-        runner = project_graph if args.mode == "graph" else project_composed
+        runner = {"graph": project_graph, "composed": project_composed,
+                  "manager": project_manager}[args.mode]
         run = runner(scn_arg, work, args.domain_id, 120.0 + 5 * args.seconds, realtime=True)
         log(f"  {args.mode}: done in {time.monotonic() - t0:.1f} s with start-up")
         after = sleep_loop(n, rate)
+        if load is not None:
+            load.kill()
+            load.wait()
         log(f"  baseline after: {after['missed_pct']:.2f}% of slots missed")
     except (GraphError, ValueError) as exc:
+        if load is not None:
+            load.kill()
         log(f"realtime_1khz: error: {exc} (work dir kept: {tmp})")
         return 1
     if not args.keep:
@@ -110,9 +130,10 @@ def main() -> int:
         return "  ".join(f"{a} {d[a]:6.2f}" for a in AXES)
 
     w = 46
-    layout = "7 processes" if args.mode == "graph" else "1 process, 7 nodes"
+    layout = {"graph": "7 processes", "composed": "1 process, 7 nodes",
+              "manager": "manager + recorder"}[args.mode]
     print(f"scenario {scn.name}: {n} ticks at {rate:g} Hz in real time, {args.mode} mode "
-          f"({layout})")
+          f"({layout})" + (", one busy process beside it" if args.load else ""))
     print(f"{'project: deadline misses, % of ticks':<{w}} {axes(miss_pct)}")
     print(f"{'project: slots skipped by the timer':<{w}} {skipped} of {slots} "
           f"({100.0 * skipped / slots:.2f}%)")

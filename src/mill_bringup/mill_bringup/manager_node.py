@@ -66,6 +66,7 @@ class ManagerNode(Node):
         self.finished = False
         self.ready = not self.expect_recorder
         self.figures: dict = {}
+        self._ack_wait_s = 0.0  # lockstep: time spent waiting for the recorder (s)
         mk = self.create_publisher
         tick_topics = c.tick_topics(self.scn.cross_coupled)
         self._tick_pubs = {t.name: mk(rn.msg_type(t), t.name, rn.TICK_QOS) for t in tick_topics}
@@ -112,10 +113,12 @@ class ManagerNode(Node):
             self._pub_fault.publish(fault_message(ts, axis, code, detail))
 
     def _wait_acked(self) -> None:
+        t0 = time.monotonic()
         for pub in self._tick_pubs.values():
             while not self._halt.is_set() and not pub.wait_for_all_acked(
                     timeout=rclpy_duration(1.0)):
                 pass
+        self._ack_wait_s += time.monotonic() - t0
 
     # -- the loop thread ----------------------------------------------------------------
     def _run(self) -> None:
@@ -155,7 +158,7 @@ class ManagerNode(Node):
             "ticks": loop.k, "deadline_misses": {a: misses for a in c.AXES},
             "latency_p50_s": pct(0.5), "latency_p99_s": pct(0.99),
             "cpu_s_per_tick": cpu / max(loop.k, 1),
-            "wall_s": time.monotonic() - wall0,
+            "wall_s": time.monotonic() - wall0, "ack_wait_s": self._ack_wait_s,
         }
         if self.stats_file:
             with open(self.stats_file, "w", encoding="utf-8") as fh:
