@@ -38,15 +38,11 @@ def check_ticks(n_ticks: float, max_ticks: int, what: str) -> None:
 
 
 def _tick_message_bytes(cross_coupled: bool) -> int:
-    from mill_bringup.bagio import Encoder
+    # the per-tick messages' fixed CDR sizes (cdrlayout: rosbags' bytes, no typestore)
+    from mill_bringup.cdrlayout import layout
 
-    enc, t, v = Encoder(), c.DEFAULT_T0_NS, (0.0, 0.0, 0.0)
-    msgs = [enc.joint_state(t, v), enc.setpoint(t, v, v, v, v), enc.contour(t, v, v, 0.0),
-            enc.vector3_stamped(t, v), enc.point_stamped(t, v)]
-    msgs += [enc.command(t, 0.0, False)] * len(c.AXES)
-    if cross_coupled:
-        msgs.append(enc.vector3_stamped(t, v))
-    return sum(len(m) + _MCAP_PER_MESSAGE for m in msgs)
+    return sum(layout(t.name).size + _MCAP_PER_MESSAGE  # type: ignore[union-attr]
+               for t in c.tick_topics(cross_coupled))
 
 
 def bag_bytes(n_ticks: int, cross_coupled: bool, scenario_bytes: int = 0) -> int:
