@@ -68,16 +68,13 @@ class RecordRun:
         if not messages:
             return cls.empty()
         pack = _HEAD_STRUCT.pack
-        parts = []
-        lengths = np.empty(len(messages), np.int64)
-        for i, (cid, t, data) in enumerate(messages):
-            parts.append(pack(_OP_MESSAGE, 22 + len(data), cid, 0, t, t))
-            parts.append(data)
-            lengths[i] = _HEAD + len(data)
+        blob = b"".join([part for cid, t, data in messages
+                         for part in (pack(_OP_MESSAGE, 22 + len(data), cid, 0, t, t), data)])
+        sizes = np.array([len(m[2]) for m in messages], np.int64) + _HEAD
         starts = np.zeros(len(messages), np.int64)
-        np.cumsum(lengths[:-1], out=starts[1:])
-        blob = np.frombuffer(b"".join(parts), np.uint8)
-        return cls(blob, starts, np.array([m[0] for m in messages], np.int64),
+        np.cumsum(sizes[:-1], out=starts[1:])
+        return cls(np.frombuffer(blob, np.uint8), starts,
+                   np.array([m[0] for m in messages], np.int64),
                    np.array([m[1] for m in messages], np.int64))
 
     @classmethod

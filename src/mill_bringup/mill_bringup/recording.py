@@ -244,19 +244,19 @@ class BagRecorder:
 
     def write(self, topic: str, t_ns: int, data: bytes | memoryview) -> None:
         """Write one serialized message with log time `t_ns` (ns; use `stamp_of_cdr(data)`
-        for header-stamped messages); flushes when due."""
+        for header-stamped messages); flushes when due. (The recorder node calls this ten
+        times per tick: kept to a queue append and two counters.)"""
         if self._closed:
             raise RuntimeError(f"{self.path}: recorder is closed")
         conn = self._conns.get(topic)
         if conn is None:
             raise KeyError(f"topic {topic} was not added to the recorder")
-        self._queue.append((conn.id, t_ns, bytes(data)))
+        self._queue.append((conn.id, t_ns, data if type(data) is bytes else bytes(data)))
         self.counts[topic] += 1
         self._pending += 1
-        if self._pending >= self.flush_messages:
+        if (self._pending >= self.flush_messages
+                or self._clock() - self._last_flush >= self.flush_period_s):
             self.flush()
-        else:
-            self.flush_if_due()
 
     def write_ticks(self, stamps_ns: np.ndarray,
                     payloads: Sequence[tuple[str, np.ndarray]]) -> None:
