@@ -46,57 +46,38 @@ class MotionLimits:
 
 @dataclass
 class Pieces:
-    """Column arrays, one row per piece (see the module docstring for the helix form)."""
+    """Column arrays, one row per piece (see the module docstring for the helix form):
+    c, e1, e2, u (n, 3); radius [m], omega [rad/m], length [m], vmax [m/s], dwell_s [s],
+    stop_after (bool), line (program line) (n,); warnings: the planner's, one line each."""
 
-    c: list[np.ndarray] = field(default_factory=list)
-    e1: list[np.ndarray] = field(default_factory=list)
-    e2: list[np.ndarray] = field(default_factory=list)
-    u: list[np.ndarray] = field(default_factory=list)
-    radius: list[float] = field(default_factory=list)
-    omega: list[float] = field(default_factory=list)  # rad/m
-    length: list[float] = field(default_factory=list)
-    vmax: list[float] = field(default_factory=list)
-    stop_after: list[bool] = field(default_factory=list)
-    dwell_s: list[float] = field(default_factory=list)
-    line: list[int] = field(default_factory=list)
+    c: np.ndarray
+    e1: np.ndarray
+    e2: np.ndarray
+    u: np.ndarray
+    radius: np.ndarray
+    omega: np.ndarray
+    length: np.ndarray
+    vmax: np.ndarray
+    stop_after: np.ndarray
+    dwell_s: np.ndarray
+    line: np.ndarray
     warnings: list[str] = field(default_factory=list)
-
-    def add(self, c, e1, e2, u, radius: float, omega: float, length: float, vmax: float,
-            line: int, dwell_s: float = 0.0) -> None:
-        self.c.append(np.asarray(c, dtype=float))
-        self.e1.append(np.asarray(e1, dtype=float))
-        self.e2.append(np.asarray(e2, dtype=float))
-        self.u.append(np.asarray(u, dtype=float))
-        self.radius.append(float(radius))
-        self.omega.append(float(omega))
-        self.length.append(float(length))
-        self.vmax.append(float(vmax))
-        self.stop_after.append(False)
-        self.dwell_s.append(float(dwell_s))
-        self.line.append(line)
 
     def __len__(self) -> int:
         return len(self.length)
 
-
-_ZERO = np.zeros(3)
-
-
-def _curve_speed(rho: float, lim: MotionLimits) -> float:
-    """Speed limit [m/s] on a curve of radius of curvature rho [m]: v^2/rho <= a, v^3/rho^2 <= j."""
-    return min(math.sqrt(lim.acceleration * rho), (lim.jerk * rho * rho) ** (1.0 / 3.0))
+    def take(self, order: np.ndarray) -> Pieces:
+        cols = {f: getattr(self, f)[order] for f in _COLUMNS}
+        return Pieces(**cols, warnings=self.warnings)
 
 
-def _feed(mv: Move, lim: MotionLimits, warned: set[int], out: Pieces, name: str) -> float:
-    if mv.kind == "rapid":
-        return lim.rapid
-    if mv.feed_m_s > lim.feed * (1.0 + 1e-12):
-        if mv.line not in warned:
-            warned.add(mv.line)
-            out.warnings.append(f"{name}:{mv.line}: F {mv.feed_m_s * 6e4:g} mm/min is above the "
-                                f"feed limit {lim.feed * 6e4:g} mm/min: clipped")
-        return lim.feed
-    return mv.feed_m_s
+_COLUMNS = ("c", "e1", "e2", "u", "radius", "omega", "length", "vmax", "stop_after", "dwell_s",
+            "line")
+
+
+def _curve_speed(rho: np.ndarray, lim: MotionLimits) -> np.ndarray:
+    """Speed limit [m/s] on curves of radius of curvature rho [m]: v^2/rho <= a, v^3/rho^2 <= j."""
+    return np.minimum(np.sqrt(lim.acceleration * rho), np.cbrt(lim.jerk * rho * rho))
 
 
 def _arc_form(mv: Move) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float, float,
@@ -115,93 +96,117 @@ def _arc_form(mv: Move) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
     return c, e1, e2, n * (rise / length), r, mv.sweep_rad / length, length
 
 
-def _direction_at(pieces: Pieces, i: int, at_end: bool) -> np.ndarray:
-    s = pieces.length[i] if at_end else 0.0
-    r, w = pieces.radius[i], pieces.omega[i]
-    return r * w * (-math.sin(w * s) * pieces.e1[i] + math.cos(w * s) * pieces.e2[i]) + pieces.u[i]
+def _rows(n: int) -> dict[str, np.ndarray]:
+    z3 = np.zeros((n, 3))
+    return {"c": z3.copy(), "e1": z3.copy(), "e2": z3.copy(), "u": z3.copy(),
+            "radius": np.zeros(n), "omega": np.zeros(n), "length": np.zeros(n),
+            "vmax": np.zeros(n), "stop_after": np.zeros(n, bool), "dwell_s": np.zeros(n),
+            "line": np.zeros(n, int)}
+
+
+def _raw_pieces(program: Program, lim: MotionLimits) -> tuple[dict[str, np.ndarray], list[str]]:
+    """One piece per move, before corners are blended (lines vectorised, arcs one by one)."""
+    moves = program.moves
+    n = len(moves)
+    raw = _rows(n)
+    kind = np.array([m.kind for m in moves])
+    start = np.array([m.start for m in moves]).reshape(n, 3)
+    end = np.array([m.end for m in moves]).reshape(n, 3)
+    feed = np.array([m.feed_m_s for m in moves])
+    raw["line"] = np.array([m.line for m in moves], dtype=int)
+    raw["dwell_s"] = np.array([m.dwell_s for m in moves])
+    raw["c"] = start.copy()
+    straight = (kind == "line") | (kind == "rapid")
+    d = end - start
+    length = np.linalg.norm(d, axis=1)
+    raw["length"] = np.where(straight, length, 0.0)
+    raw["u"][straight] = d[straight] / length[straight, None]
+    warnings = []
+    too_fast = (kind != "rapid") & (kind != "dwell") & (feed > lim.feed * (1.0 + 1e-12))
+    for i in np.flatnonzero(too_fast):
+        warnings.append(f"{program.name}:{moves[i].line}: F {feed[i] * 6e4:g} mm/min is above "
+                        f"the feed limit {lim.feed * 6e4:g} mm/min: clipped")
+    vmax = np.where(kind == "rapid", lim.rapid, np.minimum(np.nan_to_num(feed), lim.feed))
+    for i in np.flatnonzero(kind == "arc"):
+        c, e1, e2, u, r, w, arc_len = _arc_form(moves[i])
+        raw["c"][i], raw["e1"][i], raw["e2"][i], raw["u"][i] = c, e1, e2, u
+        raw["radius"][i], raw["omega"][i], raw["length"][i] = r, w, arc_len
+        vmax[i] = min(vmax[i], float(_curve_speed(np.array(1.0 / (r * w * w)), lim)))
+    raw["vmax"] = np.where(kind == "dwell", 0.0, vmax)
+    return raw, warnings
+
+
+def _directions(raw: dict[str, np.ndarray], at_end: bool) -> np.ndarray:
+    s = raw["length"] if at_end else np.zeros(len(raw["length"]))
+    r, w = raw["radius"][:, None], raw["omega"][:, None]
+    th = w * s[:, None]
+    return r * w * (-np.sin(th) * raw["e1"] + np.cos(th) * raw["e2"]) + raw["u"]
 
 
 def build_pieces(program: Program, lim: MotionLimits) -> Pieces:
     """The program's moves as pieces with blends, speed limits and stops."""
-    out = Pieces()
-    warned: set[int] = set()
     moves = program.moves
-    # Per move: its raw piece (index into out) before corner trimming.
-    raw = Pieces()
-    for mv in moves:
-        if mv.kind == "dwell":
-            raw.add(mv.start, _ZERO, _ZERO, _ZERO, 0.0, 0.0, 0.0, 0.0, mv.line, mv.dwell_s)
-        elif mv.kind in ("rapid", "line"):
-            d = mv.end - mv.start
-            length = float(np.linalg.norm(d))
-            raw.add(mv.start, _ZERO, _ZERO, d / length, 0.0, 0.0, length,
-                    _feed(mv, lim, warned, out, program.name), mv.line)
-        else:
-            c, e1, e2, u, r, w, length = _arc_form(mv)
-            rho = 1.0 / (r * w * w)
-            raw.add(c, e1, e2, u, r, w, length,
-                    min(_feed(mv, lim, warned, out, program.name), _curve_speed(rho, lim)),
-                    mv.line)
-    n = len(raw)
-    stop = [True] * n  # stop at the end of move i
-    blend: list[tuple[float, float] | None] = [None] * n  # (radius, tangent distance) at end i
-    cos_stop = math.cos(math.radians(lim.stop_turn_deg))
-    for i in range(n - 1):
-        a, b = moves[i], moves[i + 1]
-        if a.exact_stop or a.kind == "dwell" or b.kind == "dwell":
-            continue
-        d1 = _direction_at(raw, i, True)
-        d2 = _direction_at(raw, i + 1, False)
-        cos_t = float(np.clip(d1 @ d2, -1.0, 1.0))
-        turn = math.acos(cos_t)
-        lines = a.kind in ("rapid", "line") and b.kind in ("rapid", "line")
-        if turn <= COLLINEAR_RAD or (not lines and turn <= TANGENT_RAD):
-            stop[i] = False
-            continue
-        if not lines or cos_t < cos_stop:
-            continue
-        half = 0.5 * turn
-        d_max = 0.5 * min(raw.length[i], raw.length[i + 1])
-        r = d_max / math.tan(half)
-        if a.tolerance_m > 0.0:
-            r = min(r, a.tolerance_m * math.cos(half) / (1.0 - math.cos(half)))
-        blend[i] = (r, r * math.tan(half))
-        stop[i] = False
-    for i in range(n):
-        if raw.dwell_s[i] > 0.0 or raw.length[i] == 0.0:
-            # a dwell keeps the direction it arrived with (the setpoint's tangent stays defined)
-            tangent = _direction_at(out, len(out) - 1, True) if len(out) else np.eye(3)[0]
-            out.add(raw.c[i], _ZERO, _ZERO, tangent, 0.0, 0.0, 0.0, 0.0, raw.line[i],
-                    raw.dwell_s[i])
-            out.stop_after[-1] = True
-            continue
-        prev, here = (blend[i - 1] if i > 0 else None), blend[i]
-        if raw.radius[i] == 0.0:
-            d_in = prev[1] if prev else 0.0
-            d_out = here[1] if here else 0.0
-            keep = raw.length[i] - d_in - d_out
-            if keep > 0.0:
-                out.add(raw.c[i] + d_in * raw.u[i], _ZERO, _ZERO, raw.u[i], 0.0, 0.0, keep,
-                        raw.vmax[i], raw.line[i])
-        else:
-            out.add(raw.c[i], raw.e1[i], raw.e2[i], raw.u[i], raw.radius[i], raw.omega[i],
-                    raw.length[i], raw.vmax[i], raw.line[i])
-        if here:
-            r, d = here
-            u1, u2 = raw.u[i], raw.u[i + 1]
-            corner = raw.c[i + 1]
-            q1 = corner - d * u1
-            inward = (u2 - u1) / np.linalg.norm(u2 - u1)
-            center = corner + inward * (r / math.cos(0.5 * math.acos(float(np.clip(
-                u1 @ u2, -1.0, 1.0)))))
-            e1 = (q1 - center) / r
-            normal = np.cross(u1, u2)
-            normal /= np.linalg.norm(normal)
-            turn = math.acos(float(np.clip(u1 @ u2, -1.0, 1.0)))
-            vmax = min(raw.vmax[i], raw.vmax[i + 1], _curve_speed(r, lim))
-            out.add(center, e1, np.cross(normal, e1), _ZERO, r, 1.0 / r, r * turn, vmax,
-                    raw.line[i + 1])
-        out.stop_after[-1] = stop[i] if i < n else True
+    raw, warnings = _raw_pieces(program, lim)
+    n = len(moves)
+    kind = np.array([m.kind for m in moves])
+    straight = (kind == "line") | (kind == "rapid")
+    dwell = kind == "dwell"
+    # corners between move i and i + 1
+    d1, d2 = _directions(raw, True)[:-1], _directions(raw, False)[1:]
+    cos_t = np.clip(np.einsum("ij,ij->i", d1, d2), -1.0, 1.0)
+    turn = np.arccos(cos_t)
+    lines = straight[:-1] & straight[1:]
+    exact = np.array([m.exact_stop for m in moves[:-1]], dtype=bool) | dwell[:-1] | dwell[1:]
+    passing = ~exact & ((turn <= COLLINEAR_RAD) | (~lines & (turn <= TANGENT_RAD)))
+    blended = ~exact & ~passing & lines & (cos_t >= math.cos(math.radians(lim.stop_turn_deg)))
+    half = 0.5 * turn
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = 0.5 * np.minimum(raw["length"][:-1], raw["length"][1:]) / np.tan(half)
+        tol = np.array([m.tolerance_m for m in moves[:-1]])
+        # deviation of the blend's middle from the corner: R (1/cos(h) - 1) <= P, with
+        # 1 - cos(h) written 2 sin^2(h/2) (exact for tiny turns)
+        r_tol = tol * np.cos(half) / (2.0 * np.sin(0.5 * half) ** 2)
+        r = np.where(tol > 0.0, np.minimum(r, r_tol), r)
+    r = np.where(blended, r, 0.0)
+    dist = r * np.tan(half)  # where each blend leaves and joins its lines
+    stop = np.ones(n, bool)
+    stop[:-1] = ~(passing | blended)
+    # main pieces: lines trimmed by their blends
+    d_in = np.concatenate([[0.0], dist])
+    d_out = np.concatenate([dist, [0.0]])
+    main = _rows(n)
+    for key in _COLUMNS:
+        main[key] = raw[key].copy()
+    main["c"] = np.where(straight[:, None], raw["c"] + d_in[:, None] * raw["u"], raw["c"])
+    main["length"] = np.where(straight, raw["length"] - d_in - d_out, raw["length"])
+    main["stop_after"] = stop & np.concatenate([~blended, [True]])
+    keep = ~straight | (main["length"] > 0.0)
+    # dwell pieces keep the direction they arrived with (the tangent stays defined)
+    arrive = np.concatenate([[np.eye(3)[0]], _directions(raw, True)[:-1]])
+    for i in np.flatnonzero(dwell):
+        main["u"][i] = main["u"][i - 1] if i > 0 and dwell[i - 1] else arrive[i]
+    main["stop_after"][dwell] = True
+    # blend pieces
+    b = np.flatnonzero(blended)
+    blend = _rows(len(b))
+    u1, u2 = raw["u"][b], raw["u"][b + 1]
+    corner = raw["c"][b + 1]
+    rb = r[b]
+    inward = (u2 - u1) / np.linalg.norm(u2 - u1, axis=1)[:, None]
+    center = corner + inward * (rb / np.cos(half[b]))[:, None]
+    e1 = (corner - dist[b][:, None] * u1 - center) / rb[:, None]
+    normal = np.cross(u1, u2)
+    normal /= np.linalg.norm(normal, axis=1)[:, None]
+    blend["c"], blend["e1"], blend["e2"] = center, e1, np.cross(normal, e1)
+    blend["radius"], blend["omega"], blend["length"] = rb, 1.0 / rb, rb * turn[b]
+    blend["vmax"] = np.minimum(np.minimum(raw["vmax"][b], raw["vmax"][b + 1]),
+                               _curve_speed(rb, lim))
+    blend["line"] = raw["line"][b + 1]
+    # interleave: move i's piece, then the blend at its end
+    keys = np.concatenate([2 * np.flatnonzero(keep), 2 * b + 1])
+    cols = {k: np.concatenate([main[k][keep], blend[k]]) for k in _COLUMNS}
+    order = np.argsort(keys, kind="stable")
+    out = Pieces(**cols, warnings=warnings).take(order)
     if len(out):
         out.stop_after[-1] = True
     return out
