@@ -48,7 +48,8 @@ class ClosedLoop:
     def __init__(self, scn: Scenario) -> None:
         rate = scn.rate_hz
         self.scenario = scn
-        self.sim = MachineSim(scn.machine, rate, scn.disturbance_table(), scn.delay_ticks)
+        self.sim = MachineSim(scn.machine, rate, scn.disturbance_table(), scn.delay_ticks,
+                              scn.input_load())
         self.table = TrajectoryTable(scn.trajectory)
         limits = [scn.machine.axes[a].command_limit_v for a in c.AXES]
         self.axes = tuple(build_axis_controller(scn.controller, a, rate, lim)

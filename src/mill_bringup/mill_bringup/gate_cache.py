@@ -87,7 +87,9 @@ def gate_key(scn: Scenario) -> str | None:
         h.update(shipped_controller_path(spec.file).read_bytes())
     elif isinstance(spec, CcPidSpec):
         h.update(repr(spec).encode())
-        h.update(np.ascontiguousarray(scn.trajectory.tangent, dtype=float).tobytes())
+        from mill_bringup.gating import gate_tangents
+
+        h.update(np.ascontiguousarray(gate_tangents(scn)).tobytes())  # what the gate checks
     elif isinstance(spec, ExcitationSpec):
         h.update(repr(("excitation", spec.hold)).encode())
     else:

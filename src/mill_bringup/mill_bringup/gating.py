@@ -76,9 +76,15 @@ def gate_scenario(scn: Scenario) -> ScenarioGate:
     for a in AXES:
         gate.reports.append(enforce(check_axis(plants[a], ctrls[a], scn.gate, axis=a)))
     if isinstance(spec, CcPidSpec):
-        tangents = scn.trajectory.tangent
-        idx = np.linspace(0, len(tangents) - 1, _TANGENT_SAMPLES).round().astype(int)
         gate.cross_coupled = enforce(check_cross_coupled(
-            plants, ctrls, pid_system(spec.contour, dt), np.asarray(tangents)[idx], scn.gate))
+            plants, ctrls, pid_system(spec.contour, dt), gate_tangents(scn), scn.gate))
         gate.reports.append(gate.cross_coupled)
     return gate
+
+
+def gate_tangents(scn: Scenario) -> np.ndarray:
+    """The path tangents the cross-coupled loop is checked on, (n, 3): evenly spaced ticks
+    (indexing evaluates a lazily sampled program at those ticks only)."""
+    tangents = scn.trajectory.tangent
+    idx = np.linspace(0, len(tangents) - 1, _TANGENT_SAMPLES).round().astype(int)
+    return np.asarray(tangents[idx], dtype=float)

@@ -59,7 +59,7 @@ def _si_path_yaml(spec: dict[str, Any]) -> str:
     out = {}
     for k, v in spec.items():
         out[f"{k}_m" if isinstance(v, (float, list)) and k not in ("normal",) and
-            not k.endswith("_deg") else k] = v
+            not k.endswith(("_deg", "_percent")) else k] = v
     return yaml.safe_dump(out, default_flow_style=True, width=10_000).strip()
 
 
@@ -111,6 +111,7 @@ def plan(scn: Scenario, bag_dir: Path, realtime: bool = False, plant: str = "pla
         "rate_hz": rate, "t0_ns": t0, "path": _si_path_yaml(scn.path_spec),
         "feed_m_s": lim.velocity, "acceleration_m_s2": lim.acceleration,
         "jerk_m_s3": lim.jerk, "settle_ticks": scn.settle_ticks,
+        "rapid_m_s": scn.path_limits.rapid if scn.path_limits else 0.0,
         "model": scn.machine.source}))
     spec = scn.controller
     if isinstance(spec, ExcitationSpec):

@@ -66,7 +66,8 @@ class TickLog:
 def simulate(scn: Scenario, progress: Callable[[int, int], None] | None = None) -> TickLog:
     """Run the scenario's closed loop for its n_ticks; return what each tick published."""
     rate = scn.rate_hz
-    sim = MachineSim(scn.machine, rate, scn.disturbance_table(), scn.delay_ticks)
+    sim = MachineSim(scn.machine, rate, scn.disturbance_table(), scn.delay_ticks,
+                     scn.input_load())
     table = TrajectoryTable(scn.trajectory)
     limits = [scn.machine.axes[a].command_limit_v for a in c.AXES]
     cx, cy, cz = (build_axis_controller(scn.controller, a, rate, lim)

@@ -63,7 +63,7 @@ def writable_error(exc: OSError, where: Path) -> OutputError | None:
 def default_output(scenario: str, cwd: Path | None = None) -> Path:
     """`<cwd>/bags/<stem>`: the scenario's file name without directories and suffix."""
     stem = Path(scenario).name
-    for suffix in (".yaml", ".yml"):
+    for suffix in (".yaml", ".yml", ".ngc"):
         if stem.endswith(suffix) and len(stem) > len(suffix):
             stem = stem[: -len(suffix)]
     if stem in ("", ".", ".."):

@@ -9,6 +9,7 @@ from typing import Any
 from mill_bringup.bagio import RunData, read_run
 from mill_bringup.console import emit_json, finite_or_none, root_pairs
 from mill_bringup.metrics import SOURCE_RMS_UM, run_metrics
+from mill_bringup.part_table import format_parts, part_of_run
 from mill_bringup.scenario import path_of_scenario_text, scenario_name_of_text
 
 __all__ = ["metrics_of_bag", "format_table", "plot_run", "emit", "finite_or_none", "root_pairs"]
@@ -19,6 +20,9 @@ def metrics_of_run(run: RunData) -> dict[str, Any]:
     path = path_of_scenario_text(run.scenario_text) if run.scenario_text else None
     m = run_metrics(run, path)
     m["scenario"] = name
+    part = part_of_run(run, run.scenario_text) if run.scenario_text else None
+    if part is not None:
+        m["part"] = part
     return m
 
 
@@ -56,7 +60,8 @@ def format_table(results: list[dict[str, Any]]) -> str:
         src = SOURCE_RMS_UM.get(r["scenario"])
         if src:
             lines.append(f"{'':<24} {'source':<7} " + " ".join(_f(v) for v in src))
-    return "\n".join(lines)
+    parts = format_parts(results)
+    return "\n".join(lines) + ("\n" + parts if parts else "")
 
 
 def plot_run(run: RunData, metrics: dict[str, Any], out_png: Path) -> Path:

@@ -10,7 +10,8 @@ from typing import Any
 from mill_bringup.budget import DEFAULT_MAX_TICKS
 from mill_bringup.console import Progress, UserError, finite_or_none, log
 
-__all__ = ["THESIS_SCENARIOS", "MODES", "run_scenario", "run_thesis", "simulate_offline"]
+__all__ = ["THESIS_SCENARIOS", "MODES", "run_scenario", "run_thesis", "run_cuts",
+           "simulate_offline"]
 
 THESIS_SCENARIOS = ("thesis_ccpid", "thesis_ccpid_disturbed", "thesis_hinf",
                     "thesis_hinf_disturbed")
@@ -21,8 +22,11 @@ def run_scenario(scenario: str, mode: str, out: str | None, plots: bool = True,
                  realtime: bool = False, plant: str = "plant_sim",
                  domain_id: int | None = None, discovery: str = "LOCALHOST",
                  backend: str = "sim", namespace: str = "",
-                 max_ticks: int = DEFAULT_MAX_TICKS) -> dict[str, Any]:
-    """Run one scenario into its bag directory; return its summary (its `faults` and
+                 max_ticks: int = DEFAULT_MAX_TICKS,
+                 feed_override_percent: float | None = None) -> dict[str, Any]:
+    """Run one scenario (or a part program PART.ngc, with the `program_default` scenario;
+    `feed_override_percent` scales a program's F words) into its bag directory; return its
+    summary (its `faults` and
     `node_exits` say whether it ended by a fault: see `faults`; `discovery`: the nodes'
     ROS_AUTOMATIC_DISCOVERY_RANGE).
 
@@ -34,7 +38,7 @@ def run_scenario(scenario: str, mode: str, out: str | None, plots: bool = True,
     from mill_bringup.metrics import run_metrics
     from mill_bringup.output import check_output, default_output, staged_output
     from mill_bringup.report import plot_run
-    from mill_bringup.scenario import load_scenario, scenario_path
+    from mill_bringup.scenario import load_program, load_scenario, scenario_path
 
     if mode not in MODES:
         raise UserError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
@@ -52,7 +56,13 @@ def run_scenario(scenario: str, mode: str, out: str | None, plots: bool = True,
     check_domain_id(domain_id)
     explicit = out is not None
     final = check_output(out if out is not None else default_output(scenario), explicit)
-    scn = load_scenario(scenario, max_ticks=max_ticks)
+    if scenario.endswith(".ngc"):
+        scn = load_program(scenario, feed_override_percent, max_ticks=max_ticks)
+    else:
+        scn = load_scenario(scenario, max_ticks=max_ticks,
+                            feed_override_percent=feed_override_percent)
+    for w in scn.warnings:
+        log(f"warning: {w}")
     check_disk(final, bag_bytes(scn.n_ticks, scn.cross_coupled, len(scn.text)))
     gate = cached_gate_scenario(scn)
     for w in gate.warnings:
@@ -86,6 +96,10 @@ def run_scenario(scenario: str, mode: str, out: str | None, plots: bool = True,
             extra["ticks_per_s"] = scn.n_ticks / elapsed
             run = read_run(work)
         summary = run_metrics(run, scn.path)
+        if scn.program is not None:
+            from mill_bringup.part_metrics import part_metrics
+
+            summary["part"] = part_metrics(run, scn.program, scn.rate_hz, scn.tool_diameter_m)
         summary.update({
             "scenario": scn.name, "mode": mode, "realtime": realtime, "rate_hz": scn.rate_hz,
             "duration_s": scn.n_ticks / scn.rate_hz, "controller": scn.controller.kind,
@@ -110,6 +124,22 @@ def run_thesis(mode: str, bags: str | None, plots: bool = True,
         check_output(Path(out) if out else default_output(name), explicit=out is not None)
     return [run_scenario(name, mode, out, plots=plots, domain_id=domain_id)
             for name, out in zip(THESIS_SCENARIOS, outs)]
+
+
+def run_cuts(mode: str, bags: str | None, plots: bool = True, domain_id: int | None = None,
+             feed_override_percent: float | None = None) -> list[dict[str, Any]]:
+    """The four chapter 4 cuts into `bags`/<name> (default bags/<name>, replaced); every
+    output is checked before the first run starts; a feed override (percent, LinuxCNC's)
+    shortens them for a quick look."""
+    from mill_bringup.output import check_output, default_output
+    from mill_bringup.part_table import CUT_SCENARIOS
+
+    outs = [str(Path(bags) / name) if bags else None for name in CUT_SCENARIOS]
+    for name, out in zip(CUT_SCENARIOS, outs):
+        check_output(Path(out) if out else default_output(name), explicit=out is not None)
+    return [run_scenario(name, mode, out, plots=plots, domain_id=domain_id,
+                         feed_override_percent=feed_override_percent)
+            for name, out in zip(CUT_SCENARIOS, outs)]
 
 
 MAX_DOMAIN_ID = 232  # ROS 2 on Linux: 0..232 (port arithmetic of DDS)

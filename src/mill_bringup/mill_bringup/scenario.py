@@ -13,23 +13,37 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import yaml
 
 from mill_bringup.budget import DEFAULT_MAX_TICKS, MAX_RATE_HZ, check_ticks
 from mill_common.config import ConfigError, Section, load_yaml, parse_yaml
+from mill_common.config import _Loader as YamlLoader
 from mill_common.contract import AXES, DEFAULT_T0_NS, period_ns
 from mill_common.resources import shipped_file
 from mill_control.gate import GateThresholds
 from mill_control.specs import ControllerSpec, ExcitationSpec, parse_controller
+from mill_plant.cutting import Cutting, InputLoad, input_load
 from mill_plant.disturbance import DisturbanceTable, Term, check_rate, parse_disturbances
 from mill_plant.model import MachineModel, load_machine_model
-from mill_trajectory.paths import Hold, path_from_spec
+from mill_trajectory.gcode import Program
+from mill_trajectory.paths import Hold
 from mill_trajectory.paths import Path as MillPath
-from mill_trajectory.sampler import SampledTrajectory, check_travel, sample_path
+from mill_trajectory.planning import (
+    PathLimits,
+    Trajectory,
+    plan,
+    program_block,
+    program_spindle_rpm,
+    read_limits,
+    read_path,
+    setpoint_arrays,
+)
+from mill_trajectory.sampler import check_travel, sample_path
 from mill_trajectory.scurve import ScurveLimits, plan_scurve
-from mill_trajectory.spec import path_spec_from_section
 
 __all__ = ["Scenario", "load_scenario", "parse_scenario", "scenario_path", "shipped_scenarios",
-           "path_of_scenario_text", "scenario_name_of_text", "stored_text"]
+           "path_of_scenario_text", "program_of_scenario_text", "scenario_name_of_text",
+           "stored_text", "load_program"]
 
 @dataclass(frozen=True)
 class Scenario:
@@ -46,10 +60,14 @@ class Scenario:
     limits: ScurveLimits
     controller: ControllerSpec
     disturbances: list[Term]
-    trajectory: SampledTrajectory
+    trajectory: Trajectory
     gate: GateThresholds
     settle_ticks: int  # ticks at rest appended to the motion
     safety: SafetyConfig
+    path_limits: PathLimits | None = None  # limits incl. the rapid feed (G-code programs)
+    program: Program | None = None  # the part program of a `path: {type: gcode}` scenario
+    warnings: tuple[str, ...] = ()  # the planner's (feeds clipped to the limit)
+    tool_diameter_m: float | None = None  # for the groove edges of the part metrics
 
     @property
     def cross_coupled(self) -> bool:
@@ -57,6 +75,14 @@ class Scenario:
 
     def disturbance_table(self) -> DisturbanceTable:
         return DisturbanceTable(self.disturbances, self.rate_hz, self.n_ticks, self.seed)
+
+    def input_load(self) -> InputLoad | None:
+        """The cutting load [V] at the plant input per tick (None without `type: cutting`)."""
+        if not any(isinstance(t, Cutting) for t in self.disturbances):
+            return None
+        pos, vel = setpoint_arrays(self.trajectory, self.n_ticks)
+        return input_load(self.disturbances, self.rate_hz, pos, vel,
+                          program_spindle_rpm(self.program))
 
 
 def scenario_path(name: str) -> Path:
@@ -70,8 +96,13 @@ def shipped_scenarios() -> list[str]:
 
 
 def path_of_scenario_text(text: str) -> MillPath:
-    """The geometric path of a scenario's YAML text (as stored in a bag)."""
-    return path_from_spec(path_spec_from_section(parse_yaml(text, "scenario").section("path")))
+    """The geometric path of a scenario's YAML text (as stored in a bag: G-code included)."""
+    return read_path(parse_yaml(text, "scenario"), None).curve
+
+
+def program_of_scenario_text(text: str) -> Program | None:
+    """The part program a stored scenario carries (None if its path is not G-code)."""
+    return read_path(parse_yaml(text, "scenario"), None).program
 
 
 def scenario_name_of_text(text: str, default: str) -> str:
@@ -82,15 +113,46 @@ def scenario_name_of_text(text: str, default: str) -> str:
 
 
 def stored_text(scn: Scenario) -> str:
-    """The scenario text as stored in bags: its name on a comment line, then the YAML."""
+    """The scenario text as stored in bags: its name on a comment line, then the YAML (with
+    the part program under `program:` when the path is G-code: a bag is complete)."""
     return f"# mill scenario: {scn.name}\n{scn.text}"
 
 
-def load_scenario(name_or_path: str, max_ticks: int = DEFAULT_MAX_TICKS) -> Scenario:
-    """Load, validate and plan a scenario (shipped name or YAML path)."""
+def load_scenario(name_or_path: str, max_ticks: int = DEFAULT_MAX_TICKS,
+                  feed_override_percent: float | None = None) -> Scenario:
+    """Load, validate and plan a scenario (shipped name or YAML path); a feed override [%]
+    (G-code paths only) goes into the scenario text, so the nodes and the bag see it."""
     p = scenario_path(name_or_path)
     _, text = load_yaml(p, "scenario")
-    return parse_scenario(text, p.stem, max_ticks)
+    if feed_override_percent is not None:
+        text = _with_path_keys(text, p.stem, {"feed_override_percent": feed_override_percent})
+    return parse_scenario(text, p.stem, max_ticks, p.resolve().parent)
+
+
+def load_program(program: str, feed_override_percent: float | None = None,
+                 max_ticks: int = DEFAULT_MAX_TICKS) -> Scenario:
+    """A part program run with the shipped `program_default` scenario (named after the
+    program's file); the program file must exist."""
+    prog = Path(program)
+    if not prog.is_file():
+        raise ConfigError(f"program not found: {program}")
+    p = scenario_path("program_default")
+    _, text = load_yaml(p, "scenario")
+    keys: dict[str, Any] = {"file": str(prog.resolve())}
+    if feed_override_percent is not None:
+        keys["feed_override_percent"] = feed_override_percent
+    return parse_scenario(_with_path_keys(text, prog.stem, keys), prog.stem, max_ticks,
+                          p.parent)
+
+
+def _with_path_keys(text: str, name: str, keys: dict[str, Any]) -> str:
+    """The scenario text with keys of its `path:` replaced (re-dumped: comments are lost)."""
+    doc = yaml.load(text, Loader=YamlLoader) or {}  # the strict loader's number syntax
+    path = doc.get("path")
+    if not isinstance(path, dict) or path.get("type") != "gcode":
+        raise ConfigError(f"{name}.path: a feed override needs `type: gcode`")
+    path.update(keys)
+    return yaml.safe_dump(doc, sort_keys=False, width=10_000)
 
 
 def _motion_ticks(path: MillPath, limits: ScurveLimits, rate: float, settle_ticks: int) -> int:
@@ -128,7 +190,9 @@ def _check_stamps(t0_ns: int, n_ticks: int, period_ns: int, where: str) -> None:
                           f"beyond the {2**31 - 1} s a ROS time holds")
 
 
-def parse_scenario(text: str, name: str, max_ticks: int = DEFAULT_MAX_TICKS) -> Scenario:
+def parse_scenario(text: str, name: str, max_ticks: int = DEFAULT_MAX_TICKS,
+                   base_dir: Path | None = None) -> Scenario:
+    """Validate and plan a scenario text; G-code files are relative to `base_dir`."""
     top = parse_yaml(text, name)
     top.string("description", "")
     rate = top.number("rate_hz", positive=True, max=MAX_RATE_HZ)
@@ -144,16 +208,13 @@ def parse_scenario(text: str, name: str, max_ticks: int = DEFAULT_MAX_TICKS) -> 
         raise ConfigError(f"{name}.delay_ticks: must be 0 or 1, got {delay}")
     machine = load_machine_model(top.string("machine", "machine_default"))
 
-    path_spec = path_spec_from_section(top.section("path"))
-    path = path_from_spec(path_spec)
+    planned = read_path(top, base_dir)
+    path, path_spec = planned.curve, planned.spec
     if isinstance(path, Hold) and not top.has("limits"):
-        limits = ScurveLimits(1.0, 1.0, 1.0)  # nothing moves: any limits do
+        path_limits = PathLimits(1.0, 1.0, 1.0, 1.0)  # nothing moves: any limits do
     else:
-        lim = top.section("limits")
-        limits = ScurveLimits(lim.quantity("feed", "velocity", positive=True),
-                              lim.quantity("acceleration", "acceleration", positive=True),
-                              lim.quantity("jerk", "jerk", positive=True))
-        lim.finish()
+        path_limits = read_limits(top.section("limits"))
+    limits = path_limits.scurve()
     controller = parse_controller(top.section("controller"), rate, machine)
     disturbances = parse_disturbances(top.sections("disturbance", []))
     check_rate(disturbances, rate)
@@ -165,8 +226,17 @@ def parse_scenario(text: str, name: str, max_ticks: int = DEFAULT_MAX_TICKS) -> 
     if settle * rate >= max_ticks:
         check_ticks(settle * rate, max_ticks, f"{name}.settle")
     settle_ticks = round(settle * rate)
-    _check_geometry(path, machine, name)
-    motion_ticks = _motion_ticks(path, limits, rate, settle_ticks)
+    lower = [machine.axes[a].travel_min_m for a in AXES]
+    upper = [machine.axes[a].travel_max_m for a in AXES]
+    if planned.program is None:
+        _check_geometry(path, machine, name)
+        motion_ticks = _motion_ticks(path, limits, rate, settle_ticks)
+    else:  # a program plans in proportion to its length and samples lazily
+        try:
+            program_traj = plan(planned, path_limits, rate, settle_ticks, lower, upper)
+        except ValueError as exc:  # its messages name the program's file and line
+            raise ConfigError(str(exc)) from None
+        motion_ticks = program_traj.n_ticks
     check_ticks(motion_ticks, max_ticks, f"{name}: the path at these limits")
     if duration is not None and duration * rate > max_ticks:
         check_ticks(duration * rate, max_ticks, f"{name}.duration")
@@ -175,20 +245,26 @@ def parse_scenario(text: str, name: str, max_ticks: int = DEFAULT_MAX_TICKS) -> 
         n_ticks = max(n_ticks, controller.signal.n_ticks)  # the whole experiment
     check_ticks(n_ticks, max_ticks, f"{name}.duration" if duration is not None else name)
     _check_stamps(t0_ns, n_ticks, period_ns(rate), name)
-    traj = sample_path(path, limits, rate, extra_ticks=settle_ticks)
-    lower = [machine.axes[a].travel_min_m for a in AXES]
-    upper = [machine.axes[a].travel_max_m for a in AXES]
-    try:
-        check_travel(traj, lower, upper)
-    except ValueError as exc:
-        raise ConfigError(f"{name}: {exc}") from None
+    if planned.program is None:
+        traj: Trajectory = sample_path(path, limits, rate, extra_ticks=settle_ticks)
+        try:
+            check_travel(traj, lower, upper)
+        except ValueError as exc:
+            raise ConfigError(f"{name}: {exc}") from None
+    else:
+        traj = program_traj
     if duration is None:
         n_ticks = max(n_ticks, traj.n_ticks)
+    tool = top.optional_quantity("tool_diameter", "length", positive=True)
     gate = _gate_thresholds(top.section("gate", {}))
     safety = _safety(top.section("safety", {}))
     top.finish()
+    if planned.program is not None and not top.has("program"):
+        text = text.rstrip("\n") + "\n" + program_block(planned)  # the bag carries it
+    warnings = tuple(getattr(traj, "warnings", ()))
     return Scenario(name, text, rate, t0_ns, seed, delay, n_ticks, machine, path, path_spec,
-                    limits, controller, disturbances, traj, gate, settle_ticks, safety)
+                    limits, controller, disturbances, traj, gate, settle_ticks, safety,
+                    path_limits, planned.program, warnings, tool)
 
 
 @dataclass(frozen=True)

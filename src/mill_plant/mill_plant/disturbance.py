@@ -16,6 +16,7 @@ import numpy as np
 
 from mill_common.config import ConfigError, Section
 from mill_common.contract import AXES
+from mill_plant.cutting import Cutting, parse_cutting
 
 __all__ = ["Sinusoid", "Step", "Ramp", "Noise", "DisturbanceTable", "parse_disturbances",
            "check_rate"]
@@ -72,7 +73,7 @@ class Noise:
         return amp * np.sin(2 * math.pi * f[None, :] * t[:, None] + ph[None, :]).sum(axis=1)
 
 
-Term = Sinusoid | Step | Ramp | Noise
+Term = Sinusoid | Step | Ramp | Noise | Cutting  # Cutting: at the plant input (cutting.py)
 
 
 class DisturbanceTable:
@@ -84,6 +85,8 @@ class DisturbanceTable:
         t = np.arange(n_ticks, dtype=float) / rate_hz
         table = np.zeros((n_ticks, 3))
         for j, term in enumerate(self.terms):
+            if isinstance(term, Cutting):
+                continue  # a load at the plant input, not an output disturbance
             for i, a in enumerate(AXES):
                 if a in term.axes:
                     table[:, i] += term.values(t, seed, i, j)
@@ -114,12 +117,15 @@ def _axes(sec: Section) -> tuple[str, ...]:
 
 
 def parse_disturbances(sections: list[Section]) -> list[Term]:
-    """Disturbance terms from scenario entries (`type: sinusoid|step|noise`)."""
+    """Disturbance terms from scenario entries (`type: sinusoid|step|ramp|noise|cutting`)."""
     terms: list[Term] = []
     for sec in sections:
-        kind = sec.string("type", choices=("sinusoid", "step", "ramp", "noise"))
-        if kind == "sinusoid":
-            term: Term = Sinusoid(
+        kind = sec.string("type", choices=("sinusoid", "step", "ramp", "noise", "cutting"))
+        term: Term
+        if kind == "cutting":
+            term = parse_cutting(sec)
+        elif kind == "sinusoid":
+            term = Sinusoid(
                 sec.quantity("amplitude", "length"),
                 sec.quantity("frequency", "angular_frequency", positive=True),
                 sec.quantity("phase", "angle", default=0.0),

@@ -30,10 +30,16 @@ from mill_common import contract as c
 from mill_common import rosnode as rn
 from mill_common.config import ConfigError, parse_yaml
 from mill_plant.backends import Backend
+from mill_plant.cutting import Cutting, InputLoad, input_load
 from mill_plant.disturbance import DisturbanceTable, parse_disturbances
 from mill_plant.model import MachineModel, load_machine_model
 from mill_plant.safety import Fault, SafetyLimits, SafetySupervisor, safe_state
 from mill_plant.sim import MachineSim
+from mill_trajectory.planning import (
+    program_spindle_rpm,
+    setpoint_arrays,
+    trajectory_of_scenario_text,
+)
 
 
 @dataclass
@@ -63,7 +69,23 @@ class PlantConfig:
         except ConfigError as exc:
             raise rn.ParameterError(f"parameter disturbance: {exc}") from None
         table = DisturbanceTable(terms, self.rate_hz, self.n_ticks or 1, self.seed)
-        return MachineSim(self.model, self.rate_hz, table, self.delay_ticks)
+        return MachineSim(self.model, self.rate_hz, table, self.delay_ticks,
+                          self._cutting_load(terms))
+
+    def _cutting_load(self, terms: list) -> InputLoad | None:
+        """The cutting load from the setpoints ahead: the trajectory of the scenario text
+        (the same planner as the trajectory node; simulation only)."""
+        if not any(isinstance(t, Cutting) for t in terms):
+            return None
+        if not self.scenario_text or not self.n_ticks:
+            raise rn.ParameterError("parameter disturbance: a cutting load needs "
+                                    "scenario_text (its path) and n_ticks")
+        try:
+            traj, program = trajectory_of_scenario_text(self.scenario_text, self.rate_hz)
+        except (ConfigError, ValueError) as exc:
+            raise rn.ParameterError(f"parameter scenario_text: {exc}") from None
+        pos, vel = setpoint_arrays(traj, self.n_ticks)
+        return input_load(terms, self.rate_hz, pos, vel, program_spindle_rpm(program))
 
 
 def declare_plant_params(node: Node) -> PlantConfig:

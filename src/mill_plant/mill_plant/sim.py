@@ -12,6 +12,7 @@ import math
 from dataclasses import dataclass
 
 from mill_common.contract import AXES
+from mill_plant.cutting import InputLoad
 from mill_plant.disturbance import DisturbanceTable
 from mill_plant.model import AxisModel, Friction, MachineModel
 
@@ -46,9 +47,12 @@ class AxisPlant:
         """True position y_k (m); the ZOH model of a strictly proper plant has no feedthrough."""
         return self._stepper.output(0.0)
 
-    def apply(self, u_v: float) -> float:
-        """Hold u over one period (clamped to the command limit); returns the applied u."""
+    def apply(self, u_v: float, load_v: float = 0.0) -> float:
+        """Hold u over one period (clamped to the command limit), plus a load [V] that acts
+        at the plant input beyond the amplifier (cutting forces); returns the plant's input."""
         u = clamp(u_v, self.limit)
+        if load_v:
+            u += load_v
         if self.friction is not None:
             u = self._with_friction(u, self.friction)
         self._stepper.update(u)
@@ -81,7 +85,7 @@ class MachineSim:
     """The three axes with disturbance and encoders, advanced one tick at a time."""
 
     def __init__(self, model: MachineModel, rate_hz: float, disturbance: DisturbanceTable,
-                 delay_ticks: int = 0) -> None:
+                 delay_ticks: int = 0, load: InputLoad | None = None) -> None:
         if delay_ticks not in (0, 1):
             raise ValueError("delay_ticks must be 0 or 1")
         self.axes = [AxisPlant(model.axes[a], rate_hz) for a in AXES]
@@ -89,8 +93,11 @@ class MachineSim:
         self.delay_ticks = delay_ticks
         self._held = (0.0, 0.0, 0.0)
         self._res = [model.axes[a].encoder_resolution_m for a in AXES]
+        self.load = load  # volts at the plant input per tick (cutting), None = none
+        self._k = 0
 
     def measure(self, k: int) -> Measurement:
+        self._k = k
         true = tuple(p.output() for p in self.axes)
         d = self.disturbance.at(k)
         meas = tuple(quantize(y + di, r) for y, di, r in zip(true, d, self._res))
@@ -102,4 +109,8 @@ class MachineSim:
             held = self._held
             self._held = (commands[0], commands[1], commands[2])
             commands = held
+        if self.load is not None:
+            load = self.load.at(self._k)
+            return tuple(p.apply(u, f) for p, u, f in  # type: ignore[return-value]
+                         zip(self.axes, commands, load))
         return tuple(p.apply(u) for p, u in zip(self.axes, commands))  # type: ignore[return-value]

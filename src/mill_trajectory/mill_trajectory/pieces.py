@@ -36,9 +36,10 @@ class MotionLimits:
     acceleration: float
     jerk: float
     stop_turn_deg: float = 120.0
+    feed_scale: float = 1.0  # feed override (LinuxCNC's, as a factor): F x scale, then clipped
 
     def __post_init__(self) -> None:
-        for name in ("feed", "rapid", "acceleration", "jerk", "stop_turn_deg"):
+        for name in ("feed", "rapid", "acceleration", "jerk", "stop_turn_deg", "feed_scale"):
             v = float(getattr(self, name))
             if not math.isfinite(v) or v <= 0.0:
                 raise ValueError(f"planner: {name} must be finite and > 0, got {v!r}")
@@ -112,7 +113,7 @@ def _raw_pieces(program: Program, lim: MotionLimits) -> tuple[dict[str, np.ndarr
     kind = np.array([m.kind for m in moves])
     start = np.array([m.start for m in moves]).reshape(n, 3)
     end = np.array([m.end for m in moves]).reshape(n, 3)
-    feed = np.array([m.feed_m_s for m in moves])
+    feed = np.array([m.feed_m_s for m in moves]) * lim.feed_scale
     raw["line"] = np.array([m.line for m in moves], dtype=int)
     raw["dwell_s"] = np.array([m.dwell_s for m in moves])
     raw["c"] = start.copy()

@@ -6,6 +6,7 @@ import gc
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -93,12 +94,20 @@ def sample_path(
 
 
 class TrajectoryTable:
-    """O(1) per-tick lookup of a SampledTrajectory as Python float 3-tuples."""
+    """O(1) per-tick lookup of a SampledTrajectory as Python float 3-tuples.
 
-    def __init__(self, traj: SampledTrajectory) -> None:
+    A trajectory that samples itself lazily (`streaming.ProgramTrajectory`: it has its own
+    `setpoint(k)`) is passed through: its chunks are evaluated as the ticks ask for them.
+    """
+
+    def __init__(self, traj: SampledTrajectory | Any) -> None:
         self.traj = traj
         self.n_ticks = traj.n_ticks
         self.rate_hz = traj.rate_hz
+        lazy = getattr(traj, "setpoint", None)
+        if lazy is not None:
+            self.setpoint = lazy  # type: ignore[method-assign]
+            return
         cols = (traj.position, traj.velocity, traj.acceleration, traj.tangent)
         # Millions of small tuples: pausing the cyclic GC makes this several times faster.
         gc_was_enabled = gc.isenabled()

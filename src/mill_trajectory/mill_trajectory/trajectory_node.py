@@ -12,10 +12,8 @@ from mill_common import contract as c
 from mill_common import rosnode as rn
 from mill_common.config import ConfigError, parse_yaml
 from mill_plant.model import load_machine_model
-from mill_trajectory.paths import path_from_spec
-from mill_trajectory.sampler import TrajectoryTable, check_travel, sample_path
-from mill_trajectory.scurve import ScurveLimits
-from mill_trajectory.spec import path_spec_from_section
+from mill_trajectory.planning import PathLimits, plan_from_spec, spec_from_section
+from mill_trajectory.sampler import TrajectoryTable
 
 DEFAULT_PATH = ("{type: inclined_circle, diameter_mm: 5, inclination_deg: 45, axis: x, "
                 "start_mm: [0, 0, 0]}")
@@ -28,19 +26,21 @@ class TrajectoryNode(Node):
         self.rate_hz = p.number("rate_hz", 1000.0, "control rate (Hz)", positive=True)
         self.t0_ns = p.integer("t0_ns", c.DEFAULT_T0_NS, "stamp of tick 0 (ns)", lo=1)
         path_text = p.string("path", DEFAULT_PATH, "path as YAML (scenario `path:` syntax)")
-        limits = ScurveLimits(
-            p.number("feed_m_s", 1.6e-3, "velocity limit along the path (m/s)", positive=True),
-            p.number("acceleration_m_s2", 5e-3, "acceleration limit (m/s^2)", positive=True),
-            p.number("jerk_m_s3", 5e-2, "jerk limit (m/s^3)", positive=True))
+        feed = p.number("feed_m_s", 1.6e-3, "velocity limit along the path (m/s)", positive=True)
+        acc = p.number("acceleration_m_s2", 5e-3, "acceleration limit (m/s^2)", positive=True)
+        jerk = p.number("jerk_m_s3", 5e-2, "jerk limit (m/s^3)", positive=True)
+        rapid = p.number("rapid_m_s", 0.0, "G0 speed of part programs (m/s); 0 = the feed",
+                         lo=0.0)
+        limits = PathLimits(feed, acc, jerk, rapid or feed)
         settle = p.integer("settle_ticks", 0, "ticks at rest appended to the motion")
         model = load_machine_model(p.string("model", "machine_default", "machine model file"))
         try:
-            path = path_from_spec(path_spec_from_section(parse_yaml(path_text, "path")))
-        except ConfigError as exc:
+            traj = plan_from_spec(spec_from_section(parse_yaml(path_text, "path")), limits,
+                                  self.rate_hz, settle,
+                                  [model.axes[a].travel_min_m for a in c.AXES],
+                                  [model.axes[a].travel_max_m for a in c.AXES])
+        except (ConfigError, ValueError) as exc:
             raise rn.ParameterError(f"parameter path: {exc}") from None
-        traj = sample_path(path, limits, self.rate_hz, extra_ticks=settle)
-        check_travel(traj, [model.axes[a].travel_min_m for a in c.AXES],
-                     [model.axes[a].travel_max_m for a in c.AXES])
         self.table = TrajectoryTable(traj)
         self.period_ns = c.period_ns(self.rate_hz)
         self._held: tuple | None = None

@@ -15,7 +15,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     r = sub.add_parser("run", help="run a scenario into a rosbag2 directory",
                        description="Run SCENARIO (a shipped name or a YAML path) and write "
                        "bags/<name>/ (metadata.yaml, the .mcap file, summary.json, plots/).")
-    r.add_argument("scenario", help="shipped scenario name or YAML file")
+    r.add_argument("scenario", help="shipped scenario name, YAML file, or a part program "
+                   "PART.ngc (run with the program_default scenario)")
     r.add_argument("--mode", default="graph", choices=MODES,
                    help="graph (default): one process per node, the way to run; composed: "
                    "all nodes in one process; offline: the cores in one loop, no ROS; "

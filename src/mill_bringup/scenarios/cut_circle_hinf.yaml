@@ -1,0 +1,31 @@
+description: "Source chapter 4: the 5 mm circle cut (parts/circle_5mm.ngc), H-infinity (published controllers), cutting load"
+rate_hz: 1000
+seed: 0
+machine: machine_default
+path:
+  type: gcode
+  file: ../parts/circle_5mm.ngc   # 4 mm/min, S35000 M3, in the YZ plane (G19)
+  origin_mm: [0, 0, 0]
+limits:                      # the machine's limits along the path (as program_default)
+  feed_mm_min: 120
+  rapid_mm_min: 120
+  acceleration_mm_s2: 5
+  jerk_mm_s3: 50
+controller:
+  type: hinf
+  file: published_hinf
+  discretization: tustin
+  reduce_above_rad_s: null
+  anti_windup: false
+disturbance:
+  - type: cutting            # slotting with a 2-flute end mill along X (see README)
+    flutes: 2
+    kt_n_mm2: 1500           # tangential and radial cutting coefficients (aluminium, assumed)
+    kr_n_mm2: 600
+    ploughing_n_mm: 2        # radial edge force per mm of depth of a tooth that forms no chip
+    min_chip_um: 0.5         # minimum chip thickness (about 1/3 of a 1.5 um edge radius)
+    force_to_volts_v_per_n: 0.1  # not identified in the source: a 10 N/V drive (README)
+    spindle_axis: x
+    surface_mm: 0            # the work surface along the spindle axis
+tool_diameter_mm: 0.5        # not stated in the source: a typical micro end mill
+settle_s: 0.5
