@@ -231,7 +231,7 @@ class BareManager(Node):
         super().__init__("manager")
         import threading
 
-        from mill_bringup.cdrlayout import layout
+        from mill_common.wire import layout
 
         self.n, self.result = n, result
         self.ready = False

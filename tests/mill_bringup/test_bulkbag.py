@@ -20,12 +20,12 @@ from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, W
 from mill_bringup import bagio, bagqos
 from mill_bringup.bagio import Encoder, RunData, _assemble, _read_rosbags, raw_messages, read_run
 from mill_bringup.bagread import cdr_strings, index_mcap
-from mill_bringup.cdrlayout import LayoutMismatch, fault_message, layout, layouts, string_message
 from mill_bringup.offline import simulate
 from mill_bringup.recording import BagRecorder
 from mill_bringup.runbag import write_run_bag
 from mill_bringup.scenario import parse_scenario
 from mill_common import contract as c
+from mill_common.wire import LayoutMismatch, fault_message, layout, layouts, string_message
 
 from .conftest import CCPID, short_scenario
 

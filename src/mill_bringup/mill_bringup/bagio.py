@@ -235,7 +235,7 @@ def _read_fast(bagdir: Path, wanted: set[str] | None
                ) -> tuple[Tables, str, list[tuple[int, str, str, str]]] | None:
     """The tables by numpy over the MCAP chunks, or None if the bag is not of that kind."""
     from mill_bringup.bagread import cdr_strings, index_mcap
-    from mill_bringup.cdrlayout import LayoutMismatch, layout
+    from mill_common.wire import LayoutMismatch, layout
 
     files = sorted(bagdir.glob("*.mcap"))
     if len(files) != 1:

@@ -4,7 +4,7 @@
 chunk's MessageIndex records with `numpy.frombuffer`: per channel, every message's log time
 and byte offset in the file, without touching the messages. `payloads` then gathers one
 channel's payloads as an (N, size) uint8 array when they all have the same size, which
-`cdrlayout.Layout.decode` turns into field arrays. Strings (the scenario, faults) are decoded
+`mill_common.wire.Layout.decode` turns into field arrays. Strings (the scenario, faults) are decoded
 here by hand. No rosbags, no per-message Python.
 
 `index_mcap` returns None for what it does not read (no summary, i.e. a killed recorder's

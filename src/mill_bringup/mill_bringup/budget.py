@@ -38,8 +38,8 @@ def check_ticks(n_ticks: float, max_ticks: int, what: str) -> None:
 
 
 def _tick_message_bytes(cross_coupled: bool) -> int:
-    # the per-tick messages' fixed CDR sizes (cdrlayout: rosbags' bytes, no typestore)
-    from mill_bringup.cdrlayout import layout
+    # the per-tick messages' fixed CDR sizes (mill_common.wire: rosbags' bytes)
+    from mill_common.wire import layout
 
     return sum(layout(t.name).size + _MCAP_PER_MESSAGE  # type: ignore[union-attr]
                for t in c.tick_topics(cross_coupled))

@@ -6,7 +6,7 @@ objects, in the same order, as the offline loop) and publishes every contract to
 three commands, /mill/disturbance, /mill/true_position, /mill/fault, /mill/scenario) for
 the recorder and for viewers. Nothing of the loop crosses DDS, so a tick costs the loop's
 arithmetic plus ten publishes; the messages are serialized by the fixed layouts
-(`cdrlayout`) and published raw, the bytes every other mode records.
+(`mill_common.wire`) and published raw, the bytes every other mode records.
 
 - Lockstep (default): ticks run back to back once the recorder is ready; every `ack_every`
   ticks the node waits until the recorder has acknowledged everything published (the
@@ -31,12 +31,12 @@ import time
 
 from rclpy.node import Node
 
-from mill_bringup.cdrlayout import fault_message, layout, string_message
 from mill_bringup.closed_loop import ClosedLoop, Tick
 from mill_bringup.scenario import parse_scenario, scenario_name_of_text
 from mill_common import contract as c
 from mill_common import rosnode as rn
 from mill_common.config import ConfigError
+from mill_common.wire import fault_message, layout, string_message
 
 __all__ = ["ManagerNode", "main"]
 

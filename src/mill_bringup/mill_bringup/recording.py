@@ -11,7 +11,7 @@ every message of every complete chunk (`recovery` holds that half).
 
 Messages are queued and go into the MCAP file in bulk (`mcap_chunks`: the records and chunks
 rosbags writes, byte for byte, without its per-message cost); `write_ticks` writes many ticks
-of fixed-layout messages at once (`cdrlayout`). The rosbags internals this relies on
+of fixed-layout messages at once (`mill_common.wire`). The rosbags internals this relies on
 (rosbags 0.11) are touched in `mcap_chunks` only.
 """
 
@@ -262,7 +262,7 @@ class BagRecorder:
                     payloads: Sequence[tuple[str, np.ndarray]]) -> None:
         """Write many ticks at once: for each tick k, in the order given, one message per
         topic with log time `stamps_ns[k]` and payload row k of that topic's (n, size) uint8
-        array (`cdrlayout.Layout.encode`). The bytes equal n rounds of `write` calls; the
+        array (`mill_common.wire.Layout.encode`). The bytes equal n rounds of `write` calls; the
         flush rules are checked after the block."""
         if self._closed:
             raise RuntimeError(f"{self.path}: recorder is closed")

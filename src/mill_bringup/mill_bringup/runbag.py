@@ -1,6 +1,6 @@
 """A whole run's arrays into a rosbag2 MCAP bag at array speed (the offline bag writer).
 
-Every per-tick topic has a fixed CDR layout (`cdrlayout`), so the run's messages are encoded
+Every per-tick topic has a fixed CDR layout (`mill_common.wire`), so the run's messages are encoded
 as numpy arrays, topic by topic, and written tick-major through `BagRecorder.write_ticks`:
 the file is byte for byte the one the per-message writer makes (the scenario string first,
 then per tick /joint_states, /mill/setpoint, /mill/contour_error, [/mill/cc_correction],
@@ -14,9 +14,9 @@ from pathlib import Path
 import numpy as np
 
 from mill_bringup.bagio import RunData
-from mill_bringup.cdrlayout import fault_message, layout, string_message
 from mill_bringup.recording import BagRecorder
 from mill_common import contract as c
+from mill_common.wire import fault_message, layout, string_message
 
 __all__ = ["write_run_bag", "tick_payloads"]
 

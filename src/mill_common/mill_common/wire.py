@@ -18,6 +18,7 @@ import struct
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import Any
 
 import numpy as np
 
@@ -43,7 +44,9 @@ class Layout:
 
     @property
     def dtype(self) -> np.dtype:
-        names, formats, offsets = ["sec", "nanosec"], ["<i4", "<u4"], [4, 8]
+        names: list[str] = ["sec", "nanosec"]
+        formats: list[Any] = ["<i4", "<u4"]
+        offsets = [4, 8]
         for name, (off, count, kind) in self.fields.items():
             names.append(name)
             formats.append(("<f8", (count,)) if kind == "f8" else "u1")
@@ -51,7 +54,7 @@ class Layout:
         return np.dtype({"names": names, "formats": formats, "offsets": offsets,
                          "itemsize": self.size})
 
-    def _segments(self) -> tuple[str, list[tuple[str, object]]]:
+    def _segments(self) -> tuple[str, list[tuple[str, bytes | str | None]]]:
         """One struct format for the whole message and its items in order: ('const',
         bytes) for template bytes, ('stamp', None) for sec+nanosec, ('field', name)."""
         items: list[tuple[int, int, str, str | None, int]] = [(4, 8, "iI", None, 2)]
@@ -59,13 +62,14 @@ class Layout:
             width = 8 * count if kind == "f8" else 1
             items.append((off, width, f"{count}d" if kind == "f8" else "?", name, count))
         items.sort()
-        fmt, order, pos = "<", [], 0
-        for off, width, code, name, _ in items:
+        fmt, pos = "<", 0
+        order: list[tuple[str, bytes | str | None]] = []
+        for off, width, code, fname, _ in items:
             if off > pos:
                 fmt += f"{off - pos}s"
                 order.append(("const", self.template[pos:off]))
             fmt += code
-            order.append(("stamp", None) if name is None else ("field", name))
+            order.append(("stamp", None) if fname is None else ("field", fname))
             pos = off + width
         if pos < self.size:
             fmt += f"{self.size - pos}s"
@@ -80,12 +84,13 @@ class Layout:
         counts = {n: self.fields[n][1] for n in names}
         if set(names) != set(self.fields):
             raise ValueError(f"{self.msgtype}: pack needs every field {sorted(self.fields)}")
-        starts, i = {}, 0
+        starts: dict[str, int] = {}
+        i = 0
         for n in names:
             starts[n] = i
             i += counts[n]
-        args = []
-        consts = {}
+        args: list[str] = []
+        consts: dict[str, Any] = {}
         for kind, what in order:
             if kind == "const":
                 consts[f"c{len(consts)}"] = what
@@ -93,11 +98,13 @@ class Layout:
             elif kind == "stamp":
                 args += ["t // 1000000000", "t % 1000000000"]
             else:
-                args += [f"v[{starts[what] + j}]" for j in range(counts[what])]
+                field = str(what)
+                args += [f"v[{starts[field] + j}]" for j in range(counts[field])]
         src = f"def pack(t, *v):\n    return _s({', '.join(args)})\n"
-        env = {"_s": struct.Struct(fmt).pack, **consts}
+        env: dict[str, Any] = {"_s": struct.Struct(fmt).pack, **consts}
         exec(compile(src, f"<pack {self.msgtype}>", "exec"), env)  # generated above, not user input
-        return env["pack"]
+        pack: Callable[..., bytes] = env["pack"]
+        return pack
 
     def unpacker(self, *names: str) -> Callable[[bytes], tuple]:
         """`unpack(data) -> (t_ns, *values)`: the stamp and the given fields' values
@@ -106,7 +113,7 @@ class Layout:
         names = names or tuple(self.fields)
         parts = ["<"]
         pos = 4
-        offsets = sorted([(4, "iI", None)] + [
+        offsets: list[tuple[int, str, str | None]] = sorted([(4, "iI", None)] + [
             (self.fields[n][0], f"{self.fields[n][1]}d" if self.fields[n][2] == "f8" else "?",
              n) for n in names])
         for off, code, _name in offsets:
