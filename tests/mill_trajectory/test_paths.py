@@ -185,3 +185,13 @@ def test_path_from_spec_errors(spec: dict, message: str) -> None:
         path_from_spec(spec)
     assert str(err.value).startswith(message)
     assert "\n" not in str(err.value)
+
+
+def test_names_curve_and_square_class() -> None:
+    """Issue 12's names: the base class is `Curve` (pathlib owns `Path`), `Square` a class."""
+    from mill_trajectory import paths
+
+    assert not hasattr(paths, "Path")
+    sq = Square(0.002, plane="yz")
+    assert isinstance(sq, Polyline) and isinstance(sq, paths.Curve)
+    assert repr(sq) == "Square(side=0.002, start=[0.0, 0.0, 0.0], plane='yz')"

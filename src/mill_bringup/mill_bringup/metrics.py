@@ -15,7 +15,7 @@ import numpy as np
 
 from mill_bringup.bagio import RunData
 from mill_common.contract import AXES
-from mill_trajectory.paths import Path as MillPath
+from mill_trajectory.paths import Curve
 
 __all__ = ["run_metrics", "SOURCE_RMS_UM"]
 
@@ -40,7 +40,7 @@ def _max(v: np.ndarray) -> float:
     return float(np.max(np.abs(v))) * UM if v.size else float("nan")
 
 
-def run_metrics(run: RunData, path: MillPath | None) -> dict[str, Any]:
+def run_metrics(run: RunData, path: Curve | None) -> dict[str, Any]:
     """RMS and max errors (um) and saturation (%) of one run."""
     series = {a: run.tracking[:, i] for i, a in enumerate(AXES)}
     series["contour"] = run.contour_magnitude

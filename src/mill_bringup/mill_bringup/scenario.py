@@ -26,8 +26,7 @@ from mill_plant.cutting import Cutting, InputLoad, input_load
 from mill_plant.disturbance import DisturbanceTable, Term, check_rate, parse_disturbances
 from mill_plant.model import MachineModel, load_machine_model
 from mill_trajectory.gcode import Program
-from mill_trajectory.paths import Hold
-from mill_trajectory.paths import Path as MillPath
+from mill_trajectory.paths import Curve, Hold
 from mill_trajectory.planning import (
     PathLimits,
     Trajectory,
@@ -55,7 +54,7 @@ class Scenario:
     delay_ticks: int
     n_ticks: int
     machine: MachineModel
-    path: MillPath
+    path: Curve
     path_spec: dict[str, Any]  # SI path spec (for rebuilding the path from a bag)
     limits: ScurveLimits
     controller: ControllerSpec
@@ -95,7 +94,7 @@ def shipped_scenarios() -> list[str]:
     return sorted(p.stem for p in d.glob("*.yaml"))
 
 
-def path_of_scenario_text(text: str) -> MillPath:
+def path_of_scenario_text(text: str) -> Curve:
     """The geometric path of a scenario's YAML text (as stored in a bag: G-code included)."""
     return read_path(parse_yaml(text, "scenario"), None).curve
 
@@ -155,7 +154,7 @@ def _with_path_keys(text: str, name: str, keys: dict[str, Any]) -> str:
     return yaml.safe_dump(doc, sort_keys=False, width=10_000)
 
 
-def _motion_ticks(path: MillPath, limits: ScurveLimits, rate: float, settle_ticks: int) -> int:
+def _motion_ticks(path: Curve, limits: ScurveLimits, rate: float, settle_ticks: int) -> int:
     """The tick count `sample_path` gives, from the S-curve durations alone (no tables)."""
     try:
         durations = [plan_scurve(seg.length, limits).duration for seg in path.segments()]
@@ -166,7 +165,7 @@ def _motion_ticks(path: MillPath, limits: ScurveLimits, rate: float, settle_tick
     return math.ceil(motion_s * rate) + 1 + settle_ticks if n < 2**62 else n  # type: ignore[return-value]
 
 
-def _check_geometry(path: MillPath, machine: MachineModel, where: str) -> None:
+def _check_geometry(path: Curve, machine: MachineModel, where: str) -> None:
     """The travel limits on the path's geometry (4097 points per segment), before any table
     is sampled: a path far outside is refused at once."""
     lo = np.array([machine.axes[a].travel_min_m for a in AXES])

@@ -1,4 +1,8 @@
-"""Path primitives parametrised by arc length s [m]; positions in metres."""
+"""Curves (path primitives) parametrised by arc length s [m]; positions in metres.
+
+`Curve` is the base class (not `Path`: that name belongs to pathlib); `Square` is a
+`Polyline` closed over its four corners.
+"""
 
 from __future__ import annotations
 
@@ -35,7 +39,7 @@ def _points(points: np.ndarray) -> np.ndarray:
     return q
 
 
-class Path(ABC):
+class Curve(ABC):
     """A geometric curve p(s), s in [0, length] [m]."""
 
     length: float
@@ -48,7 +52,7 @@ class Path(ABC):
     def distance(self, points: np.ndarray) -> np.ndarray:
         """Return the exact Euclidean distance [m] of each (N, 3) point to the curve."""
 
-    def segments(self) -> list[Path]:
+    def segments(self) -> list[Curve]:
         """Pieces traversed with an exact stop between them (a primitive returns [self])."""
         return [self]
 
@@ -56,7 +60,7 @@ class Path(ABC):
         return np.clip(np.asarray(s, dtype=float).reshape(-1), 0.0, self.length)
 
 
-class Line(Path):
+class Line(Curve):
     """Straight segment from ``start`` to ``end`` [m]."""
 
     def __init__(self, start: ArrayLike, end: ArrayLike) -> None:
@@ -86,7 +90,7 @@ class Line(Path):
         return f"Line(start={self.start.tolist()}, end={self.end.tolist()})"
 
 
-class Arc(Path):
+class Arc(Curve):
     """Circular arc from ``start`` around ``center`` in the plane with normal ``normal``.
 
     Positive ``sweep_deg`` turns counter-clockwise by the right-hand rule about ``normal``;
@@ -211,7 +215,7 @@ class InclinedCircle(Arc):
         )
 
 
-class Polyline(Path):
+class Polyline(Curve):
     """Straight segments between consecutive points [m], exact stop at every corner."""
 
     def __init__(self, points: ArrayLike) -> None:
@@ -244,7 +248,7 @@ class Polyline(Path):
     def distance(self, points: np.ndarray) -> np.ndarray:
         return np.min([line.distance(points) for line in self.lines], axis=0)
 
-    def segments(self) -> list[Path]:
+    def segments(self) -> list[Curve]:
         return list(self.lines)
 
     def __repr__(self) -> str:
@@ -254,24 +258,32 @@ class Polyline(Path):
 _PLANES = {"xy": (0, 1), "yz": (1, 2), "xz": (0, 2)}
 
 
-def Square(side: float, start: ArrayLike = (0.0, 0.0, 0.0), plane: str = "xy") -> Polyline:
-    """Closed square Polyline of ``side`` [m]: start -> +u -> +u+v -> +v -> start.
+class Square(Polyline):
+    """Closed square of ``side`` [m]: start -> +u -> +u+v -> +v -> start, exact stop at every
+    corner.
 
     ``plane`` is 'xy', 'yz' or 'xz' (u is the first axis letter, v the second).
     """
-    side = float(side)
-    if not math.isfinite(side) or side <= 0.0:
-        raise ValueError(f"square: side must be finite and > 0, got {side}")
-    if plane not in _PLANES:
-        raise ValueError(f"square: plane must be one of {sorted(_PLANES)}, got {plane!r}")
-    p0 = _vec3(start, "square: start")
-    iu, iv = _PLANES[plane]
-    u, v = np.zeros(3), np.zeros(3)
-    u[iu], v[iv] = side, side
-    return Polyline([p0, p0 + u, p0 + u + v, p0 + v, p0])
+
+    def __init__(self, side: float, start: ArrayLike = (0.0, 0.0, 0.0),
+                 plane: str = "xy") -> None:
+        side = float(side)
+        if not math.isfinite(side) or side <= 0.0:
+            raise ValueError(f"square: side must be finite and > 0, got {side}")
+        if plane not in _PLANES:
+            raise ValueError(f"square: plane must be one of {sorted(_PLANES)}, got {plane!r}")
+        p0 = _vec3(start, "square: start")
+        iu, iv = _PLANES[plane]
+        u, v = np.zeros(3), np.zeros(3)
+        u[iu], v[iv] = side, side
+        super().__init__([p0, p0 + u, p0 + u + v, p0 + v, p0])
+        self.side, self.plane = side, plane
+
+    def __repr__(self) -> str:
+        return f"Square(side={self.side}, start={self.points[0].tolist()}, plane={self.plane!r})"
 
 
-class Hold(Path):
+class Hold(Curve):
     """Stand still at `position` (m): a path of zero length, for experiments and dwell.
 
     Its tangent is the +X unit vector, so the setpoint's tangent stays defined.
@@ -327,8 +339,8 @@ def _check_value(key: str, value: Any) -> None:
         raise ValueError(f"path: key '{key}' must be finite, got {value!r}")
 
 
-def path_from_spec(spec: Mapping[str, Any]) -> Path:
-    """Build a Path from a plain dict with SI floats, e.g. {"type": "line", "start": ..., ...}."""
+def path_from_spec(spec: Mapping[str, Any]) -> Curve:
+    """Build a Curve from a plain dict with SI floats, e.g. {"type": "line", "start": ..., ...}."""
     # ValueError (not TypeError) on purpose throughout: callers catch one error type.
     if not isinstance(spec, Mapping):
         kind = type(spec).__name__

@@ -20,8 +20,7 @@ import yaml
 from mill_common.config import ConfigError, Section, parse_yaml
 
 from .gcode import GcodeError, Program, parse_program
-from .paths import Path as Curve
-from .paths import path_from_spec
+from .paths import Curve, path_from_spec
 from .pieces import MotionLimits
 from .program_path import ProgramPath
 from .sampler import SampledTrajectory, check_travel, sample_path

@@ -7,14 +7,14 @@ import math
 import numpy as np
 
 from .gcode import Move, Program
-from .paths import Arc, Line, Path, Polyline
+from .paths import Arc, Curve, Line, Polyline
 
 __all__ = ["ProgramPath"]
 
 _HELIX_STEP_RAD = math.radians(0.25)  # helices are measured as chords of this angle
 
 
-def _primitive(m: Move) -> Path:
+def _primitive(m: Move) -> Curve:
     if m.kind in ("rapid", "line"):
         return Line(m.start, m.end)
     assert m.center is not None and m.normal is not None
@@ -33,7 +33,7 @@ def _primitive(m: Move) -> Path:
     return Polyline(pts)
 
 
-class ProgramPath(Path):
+class ProgramPath(Curve):
     """The union of a program's moves (rapids included) as path primitives; its `length` is
     the programmed length [m] and `distance` the distance to the nearest move."""
 
@@ -59,7 +59,7 @@ class ProgramPath(Path):
     def distance(self, points: np.ndarray) -> np.ndarray:
         return np.min([p.distance(points) for p in self.parts], axis=0)
 
-    def segments(self) -> list[Path]:
+    def segments(self) -> list[Curve]:
         return list(self.parts)
 
     def __repr__(self) -> str:

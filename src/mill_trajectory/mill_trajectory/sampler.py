@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from .paths import Path
+from .paths import Curve
 from .scurve import ScurveLimits, plan_scurve
 
 _AXES = ("x", "y", "z")
@@ -39,7 +39,7 @@ class SampledTrajectory:
 
 
 def sample_path(
-    path: Path, limits: ScurveLimits, rate_hz: float, extra_ticks: int = 0
+    path: Curve, limits: ScurveLimits, rate_hz: float, extra_ticks: int = 0
 ) -> SampledTrajectory:
     """Sample ``path`` at ``rate_hz`` [Hz], one rest-to-rest S-curve per segment.
 
