@@ -17,7 +17,7 @@ from mill_bringup.bagio import RunData
 from mill_common.contract import AXES
 from mill_trajectory.paths import Curve
 
-__all__ = ["run_metrics", "SOURCE_RMS_UM"]
+__all__ = ["MetricsAccumulator", "run_metrics", "SOURCE_RMS_UM"]
 
 UM = 1e6
 
@@ -30,35 +30,65 @@ SOURCE_RMS_UM = {
 }
 
 
-def _rms(v: np.ndarray) -> float:
-    v = v[np.isfinite(v)]
-    return float(np.sqrt(np.mean(v * v))) * UM if v.size else float("nan")
+class MetricsAccumulator:
+    """`run_metrics` over a run given in consecutive chunks (bounded memory for long runs):
+    per series the sum of squares, count and max of the finite values, per axis the
+    saturated ticks. One chunk gives exactly `run_metrics`' floats."""
 
+    def __init__(self, path: MillPath | None) -> None:
+        self.path = path
+        self.name = ""
+        self.n = 0
+        self._sq: dict[str, float] = {}
+        self._count: dict[str, int] = {}
+        self._max: dict[str, float] = {}
+        self._sat = np.zeros(len(AXES))
+        self.faults: list[tuple[int, str, str, str]] = []
 
-def _max(v: np.ndarray) -> float:
-    v = v[np.isfinite(v)]
-    return float(np.max(np.abs(v))) * UM if v.size else float("nan")
+    def _series(self, run: RunData) -> dict[str, np.ndarray]:
+        series = {a: run.tracking[:, i] for i, a in enumerate(AXES)}
+        series["contour"] = run.contour_magnitude
+        if run.true_position is not None and self.path is not None:
+            ok = np.all(np.isfinite(run.true_position), axis=1)
+            d = np.full(len(ok), np.nan)
+            d[ok] = self.path.distance(run.true_position[ok])
+            series["true_contour"] = d
+        else:
+            series["true_contour"] = np.full(len(run.stamps_ns), np.nan)
+        return series
+
+    def add(self, run: RunData) -> None:
+        """The next chunk of the run (ticks after those added before)."""
+        self.name = run.name
+        self.n += len(run.stamps_ns)
+        for k, v in self._series(run).items():
+            v = v[np.isfinite(v)]
+            self._sq[k] = self._sq.get(k, 0.0) + float(np.sum(v * v))
+            self._count[k] = self._count.get(k, 0) + int(v.size)
+            if v.size:
+                self._max[k] = max(self._max.get(k, 0.0), float(np.max(np.abs(v))))
+        if len(run.saturated):
+            self._sat += np.sum(run.saturated, axis=0)
+        self.faults += list(run.faults)
+
+    def result(self) -> dict[str, Any]:
+        keys = list(self._sq)
+        nan = float("nan")
+        return {
+            "scenario": self.name,
+            "n_ticks": self.n,
+            "rms_um": {k: float(np.sqrt(self._sq[k] / self._count[k])) * UM
+                       if self._count[k] else nan for k in keys},
+            "max_um": {k: self._max[k] * UM if self._count[k] else nan for k in keys},
+            "saturation_percent": {a: float(100.0 * self._sat[i] / self.n) if self.n else 0.0
+                                   for i, a in enumerate(AXES)},
+            "faults": [{"stamp_ns": t, "axis": ax, "code": code, "detail": det}
+                       for t, ax, code, det in self.faults],
+        }
 
 
 def run_metrics(run: RunData, path: Curve | None) -> dict[str, Any]:
     """RMS and max errors (um) and saturation (%) of one run."""
-    series = {a: run.tracking[:, i] for i, a in enumerate(AXES)}
-    series["contour"] = run.contour_magnitude
-    if run.true_position is not None and path is not None:
-        ok = np.all(np.isfinite(run.true_position), axis=1)
-        d = np.full(len(ok), np.nan)
-        d[ok] = path.distance(run.true_position[ok])
-        series["true_contour"] = d
-    else:
-        series["true_contour"] = np.full(len(run.stamps_ns), np.nan)
-    return {
-        "scenario": run.name,
-        "n_ticks": int(len(run.stamps_ns)),
-        "rms_um": {k: _rms(v) for k, v in series.items()},
-        "max_um": {k: _max(v) for k, v in series.items()},
-        "saturation_percent": {
-            a: float(100.0 * np.mean(run.saturated[:, i])) if len(run.saturated) else 0.0
-            for i, a in enumerate(AXES)},
-        "faults": [{"stamp_ns": t, "axis": ax, "code": code, "detail": det}
-                   for t, ax, code, det in run.faults],
-    }
+    acc = MetricsAccumulator(path)
+    acc.add(run)
+    return acc.result()

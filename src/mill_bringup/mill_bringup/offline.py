@@ -41,6 +41,7 @@ class TickLog:
     cc: list[Vec3] = field(default_factory=list)
     commands: list[tuple[tuple[float, bool], ...]] = field(default_factory=list)
     elapsed_s: float = 0.0
+    start: int = 0  # the tick of the first row (a chunk of a long run starts later)
 
     def to_run_data(self) -> RunData:
         scn = self.scenario
@@ -50,7 +51,8 @@ class TickLog:
         cmd = self.commands
         return RunData(
             name=scn.name, scenario_text=stored_text(scn),
-            stamps_ns=np.array([c.stamp_ns(k, scn.rate_hz, scn.t0_ns) for k in range(n)]),
+            stamps_ns=np.array([c.stamp_ns(k, scn.rate_hz, scn.t0_ns)
+                                for k in range(self.start, self.start + n)], dtype=np.int64),
             setpoint=sp[:, 0], setpoint_velocity=sp[:, 1], tangent=sp[:, 3],
             measured=np.array(self.measured), true_position=np.array(self.true),
             disturbance=np.array(self.disturbance),
@@ -63,8 +65,17 @@ class TickLog:
         )
 
 
-def simulate(scn: Scenario, progress: Callable[[int, int], None] | None = None) -> TickLog:
-    """Run the scenario's closed loop for its n_ticks; return what each tick published."""
+CHUNK_TICKS = 20_000  # ticks per chunk handed to `on_chunk` (bounded memory for long runs)
+
+
+def simulate(scn: Scenario, progress: Callable[[int, int], None] | None = None,
+             on_chunk: Callable[[TickLog], None] | None = None,
+             chunk_ticks: int = CHUNK_TICKS) -> TickLog:
+    """Run the scenario's closed loop for its n_ticks; return what each tick published.
+
+    With `on_chunk`, the log is handed over every `chunk_ticks` ticks (and at the end) and
+    started afresh, so a long run holds one chunk at a time; the returned log is then the
+    last chunk (with the run's elapsed time)."""
     rate = scn.rate_hz
     sim = MachineSim(scn.machine, rate, scn.disturbance_table(), scn.delay_ticks,
                      scn.input_load())
@@ -95,6 +106,11 @@ def simulate(scn: Scenario, progress: Callable[[int, int], None] | None = None) 
         log.commands.append(cmds)
         if progress is not None and k % step_every == 0:
             progress(k, scn.n_ticks)
+        if on_chunk is not None and len(log.measured) >= chunk_ticks:
+            on_chunk(log)
+            log = TickLog(scn, start=k + 1)
+    if on_chunk is not None and log.measured:
+        on_chunk(log)
     log.elapsed_s = time.perf_counter() - t_start
     if progress is not None:
         progress(scn.n_ticks, scn.n_ticks)

@@ -18,7 +18,7 @@ from mill_bringup.recording import BagRecorder
 from mill_common import contract as c
 from mill_common.wire import fault_message, layout, string_message
 
-__all__ = ["write_run_bag", "tick_payloads"]
+__all__ = ["RunBagWriter", "write_run_bag", "tick_payloads"]
 
 
 def tick_payloads(run: RunData) -> list[tuple[str, np.ndarray]]:
@@ -49,24 +49,46 @@ def tick_payloads(run: RunData) -> list[tuple[str, np.ndarray]]:
     return out
 
 
+class RunBagWriter:
+    """The offline bag written chunk by chunk (consecutive RunData chunks of one run): the
+    file is byte for byte the one `write_run_bag` makes of the whole run (chunks close where
+    rosbags closes them, whatever the call sizes), with memory bounded by one chunk."""
+
+    def __init__(self, path: str | Path, t0_ns: int, scenario_text: str, cross_coupled: bool,
+                 simulated: bool) -> None:
+        topics = c.tick_topics(cross_coupled, simulated) + [c.SCENARIO, c.FAULT]
+        # the recorder node's writer; no periodic flushing needed for a file written at once
+        self.bag = BagRecorder(path, topics, flush_period_s=1e9, flush_messages=2**62,
+                               fsync="off")
+        self.bag.write(c.SCENARIO.name, t0_ns, string_message(scenario_text))
+
+    def write(self, run: RunData) -> None:
+        """The next ticks of the run, each fault after its tick."""
+        payloads = tick_payloads(run)
+        stamps = np.asarray(run.stamps_ns, np.int64)
+        k = 0
+        for stamp, axis, code, detail in sorted(run.faults, key=lambda f: f[0]):
+            end = int(np.searchsorted(stamps, stamp, side="right"))  # ticks up to the fault's
+            if end > k:
+                self.bag.write_ticks(stamps[k:end], [(tp, p[k:end]) for tp, p in payloads])
+                k = end
+            self.bag.write(c.FAULT.name, stamp, fault_message(stamp, axis, code, detail))
+        if k < len(stamps):
+            self.bag.write_ticks(stamps[k:], [(tp, p[k:]) for tp, p in payloads])
+
+    def close(self) -> None:
+        self.bag.close()
+
+    def __enter__(self) -> RunBagWriter:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
 def write_run_bag(path: str | Path, run: RunData, t0_ns: int) -> None:
     """Write `run` as a rosbag2 MCAP directory at `path` (which must not exist); the
     scenario string is logged at `t0_ns`."""
-    cross = run.cc_correction is not None
-    simulated = run.true_position is not None
-    topics = c.tick_topics(cross, simulated) + [c.SCENARIO, c.FAULT]
-    payloads = tick_payloads(run)
-    stamps = np.asarray(run.stamps_ns, np.int64)
-    faults = sorted(run.faults)
-    # the recorder node's writer; no periodic flushing needed for a file written at once
-    with BagRecorder(path, topics, flush_period_s=1e9, flush_messages=2**62, fsync="off") as bag:
-        bag.write(c.SCENARIO.name, t0_ns, string_message(run.scenario_text))
-        k = 0
-        for stamp, axis, code, detail in faults:
-            end = int(np.searchsorted(stamps, stamp, side="right"))  # ticks up to the fault's
-            if end > k:
-                bag.write_ticks(stamps[k:end], [(tp, p[k:end]) for tp, p in payloads])
-                k = end
-            bag.write(c.FAULT.name, stamp, fault_message(stamp, axis, code, detail))
-        if k < len(stamps):
-            bag.write_ticks(stamps[k:], [(tp, p[k:]) for tp, p in payloads])
+    with RunBagWriter(path, t0_ns, run.scenario_text, run.cc_correction is not None,
+                      run.true_position is not None) as bag:
+        bag.write(run)

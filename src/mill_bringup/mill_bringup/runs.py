@@ -74,15 +74,15 @@ def run_scenario(scenario: str, mode: str, out: str | None, plots: bool = True,
         t0 = time.perf_counter()
         extra: dict[str, Any] = {}
         if mode == "offline":
-            logged = simulate_offline(scn)
-            extra["loop_elapsed_s"] = logged.elapsed_s
-            extra["ticks_per_s"] = scn.n_ticks / logged.elapsed_s if logged.elapsed_s else None
-            t1 = time.perf_counter()
-            from mill_bringup.runbag import write_run_bag
+            from mill_bringup.longrun import run_offline
 
-            run = logged.to_run_data()
-            write_run_bag(work, run, scn.t0_ns)
-            extra["bag_write_s"] = time.perf_counter() - t1
+            # in chunks: the bag, the figures and a thinned copy for the plot, so a long
+            # run holds bounded memory (the loop's time includes writing the bag)
+            offline = run_offline(scn, work, Progress(scn.name))
+            extra["loop_elapsed_s"] = offline.elapsed_s
+            extra["ticks_per_s"] = (scn.n_ticks / offline.elapsed_s if offline.elapsed_s
+                                    else None)
+            run = offline.plot_run
         else:
             from mill_bringup.bagio import read_run
             from mill_bringup.graph import run_graph
@@ -95,7 +95,7 @@ def run_scenario(scenario: str, mode: str, out: str | None, plots: bool = True,
             extra["elapsed_s"] = elapsed
             extra["ticks_per_s"] = scn.n_ticks / elapsed
             run = read_run(work)
-        summary = run_metrics(run, scn.path)
+        summary = offline.metrics if mode == "offline" else run_metrics(run, scn.path)
         if scn.program is not None:
             from mill_bringup.part_metrics import part_metrics
 

@@ -77,26 +77,52 @@ Term = Sinusoid | Step | Ramp | Noise | Cutting  # Cutting: at the plant input (
 
 
 class DisturbanceTable:
-    """Per-tick disturbance values for ticks 0..n-1 (metres), zero beyond."""
+    """Per-tick disturbance values for ticks 0..n-1 (metres), zero beyond.
 
-    def __init__(self, terms: list[Term], rate_hz: float, n_ticks: int, seed: int) -> None:
+    Computed lazily in chunks of `chunk_ticks` (the noise's 64 components per tick would
+    otherwise take 1.5 kB per tick of a run): `at(k)` holds one chunk at a time, so memory is
+    bounded whatever the run's length; every value is the same float as a whole-run table's
+    (each tick's sum is formed the same way)."""
+
+    def __init__(self, terms: list[Term], rate_hz: float, n_ticks: int, seed: int,
+                 chunk_ticks: int = 1 << 15) -> None:
         self.terms = list(terms)
         check_rate(self.terms, rate_hz)
-        t = np.arange(n_ticks, dtype=float) / rate_hz
-        table = np.zeros((n_ticks, 3))
+        self.rate_hz, self.n_ticks, self.seed = rate_hz, n_ticks, seed
+        self.chunk_ticks = max(1, chunk_ticks)
+        self._start = -1  # first tick of the chunk in _rows
+        self._rows: list[tuple[float, float, float]] = []
+        self._zero = (0.0, 0.0, 0.0)
+
+    def values(self, k0: int, k1: int) -> np.ndarray:
+        """The disturbance (m) of ticks k0..k1-1 (within 0..n-1) as a (k1 - k0, 3) array."""
+        t = np.arange(k0, k1, dtype=float) / self.rate_hz
+        table = np.zeros((len(t), 3))
         for j, term in enumerate(self.terms):
             if isinstance(term, Cutting):
                 continue  # a load at the plant input, not an output disturbance
             for i, a in enumerate(AXES):
                 if a in term.axes:
-                    table[:, i] += term.values(t, seed, i, j)
-        self.array = table
-        self._rows = [(float(x), float(y), float(z)) for x, y, z in table]
-        self._zero: tuple[float, float, float] = (0.0, 0.0, 0.0)
+                    table[:, i] += term.values(t, self.seed, i, j)
+        return table
+
+    @property
+    def array(self) -> np.ndarray:
+        """The whole run's table, (n, 3) m (allocates it: for analysis of short runs)."""
+        return self.values(0, self.n_ticks)
 
     def at(self, k: int) -> tuple[float, float, float]:
         """The disturbance of tick k (m) per axis."""
-        return self._rows[k] if 0 <= k < len(self._rows) else self._zero
+        i = k - self._start
+        if 0 <= i < len(self._rows):
+            return self._rows[i]
+        if not 0 <= k < self.n_ticks:
+            return self._zero
+        self._start = k - k % self.chunk_ticks
+        end = min(self._start + self.chunk_ticks, self.n_ticks)
+        self._rows = [(float(x), float(y), float(z))
+                      for x, y, z in self.values(self._start, end).tolist()]
+        return self._rows[k - self._start]
 
 
 def check_rate(terms: list[Term], rate_hz: float) -> None:

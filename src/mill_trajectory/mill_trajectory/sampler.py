@@ -98,9 +98,12 @@ class TrajectoryTable:
 
     A trajectory that samples itself lazily (`streaming.ProgramTrajectory`: it has its own
     `setpoint(k)`) is passed through: its chunks are evaluated as the ticks ask for them.
+    Otherwise the tuples are made one chunk of `chunk_ticks` at a time (a whole run's would
+    take about 400 bytes per tick), so the lookup's memory is bounded whatever the run's
+    length.
     """
 
-    def __init__(self, traj: SampledTrajectory | Any) -> None:
+    def __init__(self, traj: SampledTrajectory | Any, chunk_ticks: int = 1 << 15) -> None:
         self.traj = traj
         self.n_ticks = traj.n_ticks
         self.rate_hz = traj.rate_hz
@@ -108,18 +111,23 @@ class TrajectoryTable:
         if lazy is not None:
             self.setpoint = lazy  # type: ignore[method-assign]
             return
-        cols = (traj.position, traj.velocity, traj.acceleration, traj.tangent)
-        # Millions of small tuples: pausing the cyclic GC makes this several times faster.
+        self.chunk_ticks = max(1, chunk_ticks)
+        self._start = -1
+        self._rows: list[tuple[tuple[float, float, float], ...]] = []
+        self._last = self._chunk(self.n_ticks - 1, 1)[0]
+
+    def _chunk(self, k0: int, n: int) -> list[tuple[tuple[float, float, float], ...]]:
+        t = self.traj
+        cols = (t.position[k0:k0 + n], t.velocity[k0:k0 + n], t.acceleration[k0:k0 + n],
+                t.tangent[k0:k0 + n])
+        # many small tuples: pausing the cyclic GC makes this several times faster
         gc_was_enabled = gc.isenabled()
         gc.disable()
         try:
-            self._rows: list[tuple[tuple[float, float, float], ...]] = list(
-                zip(*(map(tuple, c.tolist()) for c in cols), strict=True)
-            )
+            return list(zip(*(map(tuple, c.tolist()) for c in cols), strict=True))
         finally:
             if gc_was_enabled:
                 gc.enable()
-        self._last = self._rows[-1]
 
     def __len__(self) -> int:
         return self.n_ticks
@@ -129,11 +137,16 @@ class TrajectoryTable:
 
         For k >= n_ticks the final (at rest) sample is returned.
         """
+        i = k - self._start
+        if 0 <= i < len(self._rows) and k >= 0:
+            return self._rows[i]
         if k < 0:
             raise ValueError(f"trajectory: tick index must be >= 0, got {k}")
         if k >= self.n_ticks:
             return self._last
-        return self._rows[k]
+        self._start = k - k % self.chunk_ticks
+        self._rows = self._chunk(self._start, min(self.chunk_ticks, self.n_ticks - self._start))
+        return self._rows[k - self._start]
 
 
 def check_travel(traj: SampledTrajectory, lower: Sequence[float], upper: Sequence[float]) -> None:
