@@ -35,7 +35,7 @@ class MetricsAccumulator:
     per series the sum of squares, count and max of the finite values, per axis the
     saturated ticks. One chunk gives exactly `run_metrics`' floats."""
 
-    def __init__(self, path: MillPath | None) -> None:
+    def __init__(self, path: Curve | None) -> None:
         self.path = path
         self.name = ""
         self.n = 0
