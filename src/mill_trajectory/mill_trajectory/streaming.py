@@ -9,6 +9,7 @@ whole arrays (tests, metrics, the gate's tangents).
 
 from __future__ import annotations
 
+import gc
 import math
 from collections.abc import Sequence
 
@@ -118,7 +119,14 @@ class ProgramTrajectory:
 
     def _rows_of(self, ticks: np.ndarray) -> list[Row]:
         p, vel, acc, tan, _ = self.sample(ticks)
-        return list(zip(*(map(tuple, x.tolist()) for x in (p, vel, acc, tan))))
+        # thousands of small tuples: the cyclic GC paused meanwhile (as TrajectoryTable does)
+        was_enabled = gc.isenabled()
+        gc.disable()
+        try:
+            return list(zip(*(map(tuple, x.tolist()) for x in (p, vel, acc, tan))))
+        finally:
+            if was_enabled:
+                gc.enable()
 
     def setpoint(self, k: int) -> Row:
         """(position [m], velocity [m/s], acceleration [m/s^2], tangent) at tick k >= 0."""
@@ -129,6 +137,7 @@ class ProgramTrajectory:
         i = k - self._chunk_start
         if self._chunk_start < 0 or not 0 <= i < len(self._rows):
             self._chunk_start = k
+            self._rows = []  # free the old chunk first: one chunk in memory at a time
             stop = min(k + CHUNK_TICKS, self.n_ticks)
             self._rows = self._rows_of(np.arange(k, stop))
             i = 0
