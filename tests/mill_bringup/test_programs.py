@@ -174,3 +174,16 @@ def test_graph_bag_of_a_program_with_cutting_equals_offline(tmp_path: Path,
     without = simulate(load_scenario(str(scn)))
     diff = np.abs(np.array(with_cut.true) - np.array(without.true)).max(axis=0)
     assert diff[0] == 0.0 and diff[1] > 1e-10 and diff[2] > 1e-10  # across the spindle only
+
+
+def test_readme_cut_table_row_of_the_hinf_circle() -> None:
+    """The README's `millctl cuts` row of cut_circle_hinf, to its printed precision: the
+    full 4-minute cut (the other rows come from the same command; they take 40 s more)."""
+    readme = (REPO / "README.md").read_text()
+    table = readme[readme.index("Chapter 4 cuts (size error"):].split("```")[0]
+    row = next(x for x in table.splitlines() if x.startswith("cut_circle_hinf "))
+    scn = load_scenario("cut_circle_hinf")
+    run = simulate(scn).to_run_data()
+    part = part_metrics(run, scn.program, scn.rate_hz, scn.tool_diameter_m)
+    ours = format_cuts([{"scenario": "cut_circle_hinf", "part": part}]).splitlines()[-1]
+    assert ours == row
