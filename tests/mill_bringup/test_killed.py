@@ -218,3 +218,23 @@ def test_millctl_killed_leaves_no_node_and_recover_restores_the_staged_bag(tmp_p
     bag = read_run(tmp_path / "bags" / name)
     assert len(bag.stamps_ns) >= 600  # what the recorder held when the runner died
     assert not list((tmp_path / "bags").glob(".*.tmp-*"))
+
+
+def test_disk_full_mid_run_is_one_line_naming_it(tmp_path, domain_id, monkeypatch):
+    """The output's file system fills during a (composed, lockstep) run: the recorder stops
+    with one line and the runner reports it: "No space left on device", no traceback. (A run
+    whose bag would not fit is refused before it starts: the bad-input table.)"""
+    from mill_bringup import graph
+    from mill_bringup.console import GraphError
+
+    from .small_fs import tmpfs
+
+    for k, v in graph.ros_env(domain_id).items():
+        if k.startswith("ROS_"):
+            monkeypatch.setenv(k, v)
+    scn = parse_scenario(short_scenario(), "full")
+    with tmpfs(tmp_path / "small", size="256k") as fs:
+        with pytest.raises(GraphError) as err:
+            graph.run_graph(scn, fs / "bag", "composed", domain_id=domain_id)
+    assert "recorder: cannot write" in str(err.value)
+    assert "No space left on device" in str(err.value)

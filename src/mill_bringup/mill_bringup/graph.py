@@ -292,7 +292,7 @@ def _recorder_failed(status: int | None, log: Path) -> GraphError:
     death (the bag so far kept for `millctl recover`)."""
     lines = [ln for ln in _tail(log, 50).split(" | ") if ": error: " in ln]
     if status in (1, 2) and lines:
-        return GraphError(lines[-1])
+        return GraphError(lines[-1].replace(": error: ", ": ", 1))
     return RecorderDied(f"recorder exited with {_signal_name(status)}: {_tail(log, 3)}; "
                         "what it recorded is kept for `millctl recover`")
 
@@ -413,6 +413,9 @@ def run_composed(nodes: list[NodeSpec], timeout_s: float, domain_id: int | None 
         os.close(saved)
     if status != 0:
         raise GraphError("a node refused its parameters (see above)")
+    failed = [n.error for n in made if getattr(n, "error", "")]  # the recorder's write error
+    if failed:
+        raise GraphError(f"recorder: {failed[0]}")
     if timed_out["flag"]:
         raise GraphError(f"run did not complete within {timeout_s:.0f} s")
 

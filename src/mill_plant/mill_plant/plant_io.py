@@ -374,5 +374,9 @@ class PlantIO:
         summary = self.summary()
         self.node.get_logger().info("run figures: " + json.dumps(summary))
         if self.cfg.stats_file:
-            with open(self.cfg.stats_file, "w", encoding="utf-8") as fh:
-                json.dump(summary, fh)
+            try:
+                with open(self.cfg.stats_file, "w", encoding="utf-8") as fh:
+                    json.dump(summary, fh)
+            except OSError as exc:  # a full disk: the figures are in the log line above
+                self.node.get_logger().error(f"cannot write {self.cfg.stats_file}: "
+                                             f"{exc.strerror or exc}")
