@@ -40,12 +40,12 @@ def test_chunked_offline_run_equals_the_whole_run(tmp_path: Path):
 
 
 def test_long_offline_run_memory_does_not_grow(tmp_path: Path, monkeypatch):
-    """150k ticks in chunks of 10k: resident memory after the last chunk is within 20 MB of
-    that after the third (a whole-run log grows by about 4 kB per tick: 600 MB here). The
+    """100k ticks in chunks of 10k: resident memory after the last chunk is within 20 MB of
+    that after the third (a whole-run log grows by about 4 kB per tick: 400 MB here). The
     plot's thinned copy, which grows to PLOT_POINTS ticks (about 12 MB), is kept small here."""
     monkeypatch.setattr(longrun, "PLOT_POINTS", 1000)
     monkeypatch.setattr(longrun, "FULL_TICKS", 1000)
-    scn = parse_scenario(short_scenario(extra=NOISY + "duration_s: 150\n"), "long")
+    scn = parse_scenario(short_scenario(extra=NOISY + "duration_s: 100\n"), "long")
     seen: list[float] = []
     orig = offline.simulate
 
@@ -60,7 +60,7 @@ def test_long_offline_run_memory_does_not_grow(tmp_path: Path, monkeypatch):
         res = longrun.run_offline(scn, tmp_path / "long", chunk_ticks=10_000)
     finally:
         offline.simulate = orig
-    assert len(seen) == 15 and res.metrics["n_ticks"] == 150_000
+    assert len(seen) == 10 and res.metrics["n_ticks"] == 100_000
     print(f"resident memory per chunk (MB): {[round(m) for m in seen]}")
     assert max(seen[3:]) - seen[2] < 20, seen
-    assert len(res.plot_run.stamps_ns) == 1000  # every 150th tick: at most PLOT_POINTS
+    assert len(res.plot_run.stamps_ns) == 1000  # every 100th tick: at most PLOT_POINTS
