@@ -12,7 +12,7 @@ import pytest
 
 from mill_bringup.console import finite_or_none
 from mill_bringup.offline import TickLog, write_bag
-from mill_bringup.part_metrics import fit_circle, fit_line, oscillation
+from mill_bringup.part_metrics import PART_KEYS, fit_circle, fit_line, oscillation
 from mill_bringup.report import metrics_of_bag
 from mill_bringup.scenario import parse_scenario
 
@@ -94,6 +94,7 @@ def test_square_of_known_sides_and_corner_error(tmp_path: Path) -> None:
 
     _synthetic_bag(tmp_path / "s", "cut_square_hinf", cut)
     part = _report(tmp_path / "s")
+    assert set(PART_KEYS) <= set(part) and part["diameter_um"] is None
     assert part["kind"] == "square"
     assert sorted(part["side_lengths_um"]) == pytest.approx([5047, 5047, 5058, 5058], abs=1e-6)
     assert part["side_error_percent"] == pytest.approx(1.16, abs=1e-9)

@@ -77,28 +77,38 @@ def _programmed(moves: list[Move]):
 
 
 def _random_program(rng: np.random.Generator) -> tuple[str, float]:
+    """Lines, arcs (half of them tangent to the move before: passed without a stop) and
+    rapids in the XY plane, feeds up to 200 mm/min (above 120 clipped), a G64 P tolerance."""
     tol_mm = float(rng.choice([0.0005, 0.002, 0.01]))
     lines = [f"G21 G90 G17 G64 P{tol_mm}", "G0 X0 Y0 Z0"]
     x = y = 0.0
+    heading = 0.0  # direction of the last move's end [rad]
     for _ in range(int(rng.integers(4, 9))):
         kind = rng.uniform()
-        f = rng.uniform(20, 200)  # mm/min; above 120 it is clipped to the feed limit
-        if kind < 0.6:
-            x, y = x + rng.uniform(-2, 2), y + rng.uniform(-2, 2)
-            lines.append(f"G1 X{x:.4f} Y{y:.4f} F{f:.1f}")
+        f = rng.uniform(20, 200)
+        if kind < 0.55:
+            nx, ny = x + rng.uniform(-2, 2), y + rng.uniform(-2, 2)
+            heading = math.atan2(ny - y, nx - x)
+            x, y = nx, ny
+            lines.append(f"G1 X{x:.6f} Y{y:.6f} F{f:.1f}")
         elif kind < 0.85:
             r = rng.uniform(0.2, 1.5)
-            ang = rng.uniform(0, 2 * math.pi)
-            cx, cy = x + r * math.cos(ang), y + r * math.sin(ang)
             sweep = rng.uniform(0.3, 5.0) * (1 if rng.uniform() < 0.5 else -1)
+            if rng.uniform() < 0.5:  # tangent: the centre square to the heading
+                ang = heading + math.copysign(math.pi / 2, sweep)
+            else:
+                ang = rng.uniform(0, 2 * math.pi)
+            cx, cy = x + r * math.cos(ang), y + r * math.sin(ang)
             a1 = ang + math.pi + sweep
             ex, ey = cx + r * math.cos(a1), cy + r * math.sin(a1)
             g = "G3" if sweep > 0 else "G2"
-            lines.append(f"{g} X{ex:.6f} Y{ey:.6f} I{cx - x:.6f} J{cy - y:.6f} F{f:.1f}")
+            lines.append(f"{g} X{ex:.9f} Y{ey:.9f} I{cx - x:.9f} J{cy - y:.9f} F{f:.1f}")
+            heading = a1 + math.copysign(math.pi / 2, sweep)
             x, y = ex, ey
         else:
-            lines.append(f"G0 X{x + 0.5:.4f} Y{y:.4f}")
+            lines.append(f"G0 X{x + 0.5:.6f} Y{y:.6f}")
             x += 0.5
+            heading = 0.0
     lines.append("M2")
     return "\n".join(lines) + "\n", tol_mm * 1e-3
 
@@ -133,6 +143,20 @@ def test_random_programs_stay_within_tolerance_and_limits(seed: int) -> None:
     # the motion ends at rest at the programmed end point
     assert pos[-1] == pytest.approx(prog.moves[-1].end, abs=1e-12)
     assert speed[-1] == 0.0
+
+
+def test_random_programs_pass_tangent_joins_without_stopping() -> None:
+    """Across the seeds, some line-arc joins are tangent and passed at speed."""
+    passed = 0
+    for seed in range(12):
+        text, _ = _random_program(np.random.default_rng(seed))
+        prog = parse_program(text, "random.ngc")
+        tr = plan_program(prog, LIM, 2000.0)
+        arcs = np.isin(tr.lines, [m.line for m in prog.moves if m.kind == "arc"])
+        # a programmed arc entered or left at speed (blends carry their lines' numbers)
+        joins = (arcs[:-1] | arcs[1:]) & (tr.lines[:-1] != tr.lines[1:])
+        passed += int(np.sum(joins & (tr.plan.v_end[:-1] > 0)))
+    assert passed >= 3
 
 
 def test_g61_and_sharp_turns_stop_at_rest() -> None:

@@ -16,9 +16,10 @@ ground truth when the bag has it, else the encoders):
   frame that turns with the path: the largest local maximum of the amplitude spectrum) while
   the setpoint moves.
 
-Keys of `part` (JSON): kind, diameter_um, diameter_error_percent, roundness_um,
-side_lengths_um, side_error_percent, corner_error_um, oscillation_hz, oscillation_um, and
-with a tool diameter inner_edge_diameter_um, outer_edge_diameter_um.
+Keys of `part` (JSON, all present, null where they do not apply): kind, diameter_um,
+diameter_error_percent, roundness_um, side_lengths_um, side_error_percent, corner_error_um,
+oscillation_hz, oscillation_um, inner_edge_diameter_um, outer_edge_diameter_um (with a tool
+diameter); also programmed_diameter_um or programmed_side_um.
 """
 
 from __future__ import annotations
@@ -31,7 +32,14 @@ import numpy as np
 from mill_bringup.bagio import RunData
 from mill_trajectory.gcode import Move, Program
 
-__all__ = ["part_metrics", "fit_circle", "fit_line", "oscillation", "path_frame_errors"]
+__all__ = ["part_metrics", "fit_circle", "fit_line", "oscillation", "path_frame_errors",
+           "PART_KEYS"]
+
+# The keys of `part` (the issue's contract), present in every result: None where they do
+# not apply (a circle has no sides, a square no diameter, no tool diameter no edges).
+PART_KEYS = ("kind", "diameter_um", "diameter_error_percent", "roundness_um", "side_lengths_um",
+             "side_error_percent", "corner_error_um", "oscillation_hz", "oscillation_um",
+             "inner_edge_diameter_um", "outer_edge_diameter_um")
 
 UM = 1e6
 _ON_PATH_M = 1e-9  # a setpoint this close to a programmed move is on it
@@ -242,11 +250,12 @@ def part_metrics(run: RunData, program: Program, rate_hz: float,
     feed_moves = [m for m in program.moves if m.kind in ("line", "arc")]
     circle = next((m for m in feed_moves if _is_full_circle(m)), None)
     quad = _square(feed_moves)
-    out: dict[str, Any] = {"kind": "program"}
+    out: dict[str, Any] = dict.fromkeys(PART_KEYS)  # every key, None where it does not apply
+    out["kind"] = "program"
     if circle is not None:
-        out = _circle_metrics(circle, sp, tool, tool_diameter_m)
+        out.update(_circle_metrics(circle, sp, tool, tool_diameter_m))
     elif quad is not None:
-        out = _square_metrics(quad, sp, tool)
+        out.update(_square_metrics(quad, sp, tool))
     moving = np.linalg.norm(run.setpoint_velocity, axis=1) > 0.0
     f, a = oscillation(path_frame_errors(run.contour, run.tangent, run.setpoint)[moving],
                        rate_hz)

@@ -64,7 +64,7 @@ def format_parts(results: list[dict[str, Any]]) -> str:
         lines.append(f"{r['scenario']:<24} {p['kind']:<7} {_f(size)} {_f(err, digits=3)} "
                      f"{_f(p.get('roundness_um'))} {_f(p.get('corner_error_um'))} "
                      f"{_f(p.get('oscillation_hz'))} {_f(p.get('oscillation_um'), digits=4)}")
-        if p.get("inner_edge_diameter_um") is not None:
+        if p.get("inner_edge_diameter_um") is not None:  # a tool diameter was given
             lines.append(f"{'':<24} groove edges: inner {p['inner_edge_diameter_um']:.2f} um, "
                          f"outer {p['outer_edge_diameter_um']:.2f} um")
     return "\n".join(lines)
