@@ -193,23 +193,16 @@ def _block(code: str, name: str, lineno: int, st: _State, origin: np.ndarray,
         return GcodeError(name, lineno, msg)
 
     for letter, value, word in words:
-        if letter == "G":
-            g = round(value, 1)
-            if g not in _G_GROUPS:
+        if letter in "GM":
+            table, seen = (_G_GROUPS, gcodes) if letter == "G" else (_M_GROUPS, mcodes)
+            code = round(value, 1)
+            if code not in table:
                 raise err(f"unsupported word '{word}'")
-            group = _G_GROUPS[g]
-            if group in gcodes:
+            group = table[code]
+            if group in seen:
                 what = "two motion words" if group == "motion" else f"two {group} words"
-                raise err(f"{what} in one block (G{_fmt(gcodes[group])} and {word})")
-            gcodes[group] = g
-        elif letter == "M":
-            mv = round(value, 1)
-            if mv not in _M_GROUPS:
-                raise err(f"unsupported word '{word}'")
-            group = _M_GROUPS[mv]
-            if group in mcodes:
-                raise err(f"two {group} words in one block (M{_fmt(mcodes[group])} and {word})")
-            mcodes[group] = mv
+                raise err(f"{what} in one block ({letter}{_fmt(seen[group])} and {word})")
+            seen[group] = code
         else:
             if letter in vals:
                 raise err(f"word '{letter}' twice in one block")

@@ -235,15 +235,7 @@ class Polyline(Curve):
 
     def evaluate(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """At a corner exactly, the tangent is that of the segment about to be traversed."""
-        s = self._s(s)
-        idx = np.clip(np.searchsorted(self._starts, s, side="right") - 1, 0, len(self.lines) - 1)
-        p = np.empty((s.size, 3))
-        dp = np.empty((s.size, 3))
-        for i, line in enumerate(self.lines):
-            mask = idx == i
-            if np.any(mask):
-                p[mask], dp[mask], _ = line.evaluate(s[mask] - self._starts[i])
-        return p, dp, np.zeros_like(p)
+        return evaluate_joined(list(self.lines), self._starts, self._s(s))
 
     def distance(self, points: np.ndarray) -> np.ndarray:
         return np.min([line.distance(points) for line in self.lines], axis=0)
@@ -253,6 +245,20 @@ class Polyline(Curve):
 
     def __repr__(self) -> str:
         return f"Polyline(points={self.points.tolist()})"
+
+
+def evaluate_joined(parts: list[Curve], starts: np.ndarray, s: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(p, dp/ds, d2p/ds2) of curves joined end to end, part i from arc length starts[i]
+    [m]; at a joint exactly, the part about to be traversed."""
+    idx = np.clip(np.searchsorted(starts, s, side="right") - 1, 0, len(parts) - 1)
+    out = [np.empty((s.size, 3)) for _ in range(3)]
+    for i, part in enumerate(parts):
+        mask = idx == i
+        if np.any(mask):
+            for o, v in zip(out, part.evaluate(s[mask] - starts[i])):
+                o[mask] = v
+    return out[0], out[1], out[2]
 
 
 _PLANES = {"xy": (0, 1), "yz": (1, 2), "xz": (0, 2)}

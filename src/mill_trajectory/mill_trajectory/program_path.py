@@ -7,7 +7,7 @@ import math
 import numpy as np
 
 from .gcode import Move, Program
-from .paths import Arc, Curve, Line, Polyline
+from .paths import Arc, Curve, Line, Polyline, evaluate_joined
 
 __all__ = ["ProgramPath"]
 
@@ -45,16 +45,8 @@ class ProgramPath(Curve):
         self.length = float(sum(p.length for p in self.parts))
 
     def evaluate(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        s = self._s(s)
         starts = np.concatenate([[0.0], np.cumsum([p.length for p in self.parts])])
-        idx = np.clip(np.searchsorted(starts, s, side="right") - 1, 0, len(self.parts) - 1)
-        out = [np.empty((s.size, 3)) for _ in range(3)]
-        for i, part in enumerate(self.parts):
-            mask = idx == i
-            if np.any(mask):
-                for o, v in zip(out, part.evaluate(s[mask] - starts[i])):
-                    o[mask] = v
-        return out[0], out[1], out[2]
+        return evaluate_joined(self.parts, starts, self._s(s))
 
     def distance(self, points: np.ndarray) -> np.ndarray:
         return np.min([p.distance(points) for p in self.parts], axis=0)
