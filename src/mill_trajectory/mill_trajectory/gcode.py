@@ -195,14 +195,14 @@ def _block(code: str, name: str, lineno: int, st: _State, origin: np.ndarray,
     for letter, value, word in words:
         if letter in "GM":
             table, seen = (_G_GROUPS, gcodes) if letter == "G" else (_M_GROUPS, mcodes)
-            code = round(value, 1)
-            if code not in table:
+            number = round(value, 1)
+            if number not in table:
                 raise err(f"unsupported word '{word}'")
-            group = table[code]
+            group = table[number]
             if group in seen:
                 what = "two motion words" if group == "motion" else f"two {group} words"
                 raise err(f"{what} in one block ({letter}{_fmt(seen[group])} and {word})")
-            seen[group] = code
+            seen[group] = number
         else:
             if letter in vals:
                 raise err(f"word '{letter}' twice in one block")
