@@ -159,6 +159,9 @@ ROWS = [
                              new="jerk_mm_s3: 1e-12"), "above the limit"),
     Row("max-ticks", run_scn("--mode", "offline", "--max-ticks", "100"),
         "above the limit of 100 ticks"),
+    Row("memory-too-large", run_scn("--mode", "offline", "--max-ticks", "100000000000000",
+                                    old="jerk_mm_s3: 800", new="jerk_mm_s3: 1e-20"),
+        "of memory"),
     # -- units and small things
     Row("bare-diameter", run_scn("--mode", "offline", old="diameter_mm: 1",
                                  new="diameter: 0.001"), "did you mean 'diameter_mm'"),

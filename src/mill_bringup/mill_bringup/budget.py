@@ -1,6 +1,7 @@
 """A run's size before anything is allocated: its tick count, its bag's bytes, the free disk.
 
 `check_ticks` refuses a run above the tick ceiling (`DEFAULT_MAX_TICKS`, `--max-ticks`);
+`check_memory` one that needs more memory than is available (`run_memory_bytes`);
 `bag_bytes` is the size of the run's MCAP file, from the exact CDR size of one tick's messages
 plus the MCAP record and index overhead; `check_disk` refuses a run whose bag would not fit
 in the free space of the output's file system (`shutil.disk_usage`). Each refusal is one
@@ -16,7 +17,7 @@ from mill_common import contract as c
 from mill_common.config import ConfigError
 
 __all__ = ["DEFAULT_MAX_TICKS", "MAX_RATE_HZ", "BudgetError", "bag_bytes", "check_disk",
-           "check_ticks"]
+           "check_memory", "check_ticks", "run_memory_bytes"]
 
 DEFAULT_MAX_TICKS = 20_000_000
 MAX_RATE_HZ = 1e6  # a 1 us period; stamps are integer ns
@@ -67,3 +68,38 @@ def check_disk(final: Path, need_bytes: int) -> None:
     if need_bytes > free:
         raise BudgetError(f"{final}: the run needs about {_human(need_bytes)}, "
                           f"{_human(free)} free (No space left on device)")
+
+
+# resident bytes per tick a run needs beyond the interpreter's (measured: offline runs hold
+# one 20k-tick chunk (about 60 MB) and the sampled motion, 13 floats a tick; reading a graph
+# run's bag back for its figures holds about 40 floats a tick)
+_BASE_BYTES = 400 * 1024 * 1024
+_MOTION_BYTES_PER_TICK = 13 * 8
+_READ_BYTES_PER_TICK = 40 * 8
+
+
+def run_memory_bytes(n_ticks: int, motion_ticks: int, mode: str) -> int:
+    """Resident memory a run needs, an upper estimate (bytes)."""
+    need = _BASE_BYTES + motion_ticks * _MOTION_BYTES_PER_TICK
+    if mode != "offline":
+        need += n_ticks * _READ_BYTES_PER_TICK
+    return need
+
+
+def _available_memory() -> int | None:
+    try:
+        with open("/proc/meminfo", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return None
+
+
+def check_memory(need_bytes: int, what: str) -> None:
+    """Refuse a run that needs more memory than the machine has available."""
+    free = _available_memory()
+    if free is not None and need_bytes > free:
+        raise BudgetError(f"{what} needs about {_human(need_bytes)} of memory, "
+                          f"{_human(free)} available")

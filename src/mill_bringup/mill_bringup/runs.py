@@ -33,7 +33,7 @@ def run_scenario(scenario: str, mode: str, out: str | None, plots: bool = True,
     The output (`bags/<stem>/` or `out`: see `output`) and the arguments are checked first,
     then the scenario (its tick count against `max_ticks`, its bag against the free disk),
     then the gate; only then is anything allocated or started."""
-    from mill_bringup.budget import bag_bytes, check_disk
+    from mill_bringup.budget import bag_bytes, check_disk, check_memory, run_memory_bytes
     from mill_bringup.gate_cache import cached_gate_scenario
     from mill_bringup.metrics import run_metrics
     from mill_bringup.output import check_output, default_output, staged_output
@@ -64,6 +64,7 @@ def run_scenario(scenario: str, mode: str, out: str | None, plots: bool = True,
     for w in scn.warnings:
         log(f"warning: {w}")
     check_disk(final, bag_bytes(scn.n_ticks, scn.cross_coupled, len(scn.text)))
+    check_memory(run_memory_bytes(scn.n_ticks, scn.trajectory.n_ticks, mode), scn.name)
     gate = cached_gate_scenario(scn)
     for w in gate.warnings:
         log(f"gate warning: {w}")

@@ -15,7 +15,13 @@ from typing import Any
 import numpy as np
 import yaml
 
-from mill_bringup.budget import DEFAULT_MAX_TICKS, MAX_RATE_HZ, check_ticks
+from mill_bringup.budget import (
+    DEFAULT_MAX_TICKS,
+    MAX_RATE_HZ,
+    check_memory,
+    check_ticks,
+    run_memory_bytes,
+)
 from mill_common.config import ConfigError, Section, load_yaml, parse_yaml
 from mill_common.config import _Loader as YamlLoader
 from mill_common.contract import AXES, DEFAULT_T0_NS, period_ns
@@ -245,6 +251,8 @@ def parse_scenario(text: str, name: str, max_ticks: int = DEFAULT_MAX_TICKS,
     check_ticks(n_ticks, max_ticks, f"{name}.duration" if duration is not None else name)
     _check_stamps(t0_ns, n_ticks, period_ns(rate), name)
     if planned.program is None:
+        check_memory(run_memory_bytes(0, motion_ticks, "offline"),
+                     f"{name}: sampling the path at these limits")
         traj: Trajectory = sample_path(path, limits, rate, extra_ticks=settle_ticks)
         try:
             check_travel(traj, lower, upper)
