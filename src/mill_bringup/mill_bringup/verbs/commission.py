@@ -30,6 +30,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def cmd_commission(args: argparse.Namespace) -> int:
     from mill_bringup.commission import commission
+    from mill_bringup.console import log
+    from mill_bringup.faults import report_faults
     from mill_bringup.report import emit
 
     summary = commission(parse_axes(args.axes), args.mode, args.weights, args.scenario,
@@ -42,4 +44,4 @@ def cmd_commission(args: argparse.Namespace) -> int:
                   f"{d['fit_val_percent']:.2f} % (time), id {d['fit_id_freq_percent']:.2f} % /"
                   f" val {d['fit_val_freq_percent']:.2f} % (frequency)")
         emit(summary["runs"], False)
-    return 0
+    return report_faults(summary["runs"], log)

@@ -28,7 +28,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def cmd_cuts(args: argparse.Namespace) -> int:
-    from mill_bringup.console import UserError, emit_json
+    from mill_bringup.console import UserError, emit_json, log
+    from mill_bringup.faults import report_faults
     from mill_bringup.part_table import format_cuts
     from mill_bringup.runs import run_cuts
 
@@ -40,4 +41,4 @@ def cmd_cuts(args: argparse.Namespace) -> int:
         emit_json(results)
     else:
         print(format_cuts(results))
-    return 0
+    return report_faults(results, log)
