@@ -238,3 +238,27 @@ def test_disk_full_mid_run_is_one_line_naming_it(tmp_path, domain_id, monkeypatc
             graph.run_graph(scn, fs / "bag", "composed", domain_id=domain_id)
     assert "recorder: cannot write" in str(err.value)
     assert "No space left on device" in str(err.value)
+
+
+TRAVEL_STEP = ("disturbance:\n  - {type: step, amplitude_mm: 30, time_s: 0.1, axes: [x]}\n"
+               "duration_s: 0.3\n")
+
+
+@pytest.mark.parametrize("mode", ["composed"])
+def test_a_faulted_run_prints_the_fault_and_exits_3(tmp_path, domain_id, mode):
+    """A travel-limit trip (a 30 mm step on the x encoder at 0.1 s): the table row is marked,
+    the fault is printed on stderr, exit status 3, the bag kept with the fault in it."""
+    (tmp_path / "trip.yaml").write_text(short_scenario(extra=TRAVEL_STEP))
+    r = subprocess.run([MILLCTL, "run", "trip.yaml", "--mode", mode, "--no-plots",
+                        "--domain-id", str(domain_id)], cwd=tmp_path, capture_output=True,
+                       text=True, timeout=300)
+    assert r.returncode == 3, r.stderr
+    assert "Traceback" not in r.stderr
+    assert "millctl: fault: trip: TRAVEL_LIMIT x: x position " in r.stderr
+    assert r.stderr.rstrip().splitlines()[-1].startswith(
+        "millctl: run ended by a fault (TRAVEL_LIMIT x); the bag is kept: ")
+    row = next(ln for ln in r.stdout.splitlines() if ln.startswith("trip "))
+    assert row.endswith("FAULT: TRAVEL_LIMIT x")
+    summary = json.loads((tmp_path / "bags" / "trip" / "summary.json").read_text())
+    assert [(f["code"], f["axis"]) for f in summary["faults"]] == [("TRAVEL_LIMIT", "x")]
+    assert read_run(tmp_path / "bags" / "trip").faults[0][2] == "TRAVEL_LIMIT"
