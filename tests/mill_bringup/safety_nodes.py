@@ -29,11 +29,12 @@ class BadCommandAxis(HinfAxisNode):
         self.bad_value = bad_value
         super().__init__(name, **kw)
 
-    def _input(self, t: int, name: str, value: float) -> None:
+    def _input(self, t: int, name: str, value) -> None:
         got = self.join.add(t, name, value)
         if got is None:
             return
-        u, sat = self.law.step(got["r"] - got["y"], got.get("c", 0.0))
+        pos, vel, acc = got["r"]
+        u, sat = self.law.step(pos, vel, acc, got["y"], got.get("c", 0.0))
         if t == self.bad_stamp_ns:
             u = self.bad_value
         self.pub.publish(rn.command(t, u, sat))

@@ -34,8 +34,9 @@ def test_run_writes_the_bag_directory_and_report_reads_it(tmp_path, scenario_fil
     assert rep.returncode == 0, rep.stderr
     doc = json.loads(rep.stdout)  # stdout holds only the JSON document
     assert doc[0]["scenario"] == "circle"
-    assert set(doc[0]["rms_um"]) == {"x", "y", "z", "contour", "true_contour"}
-    assert set(doc[0]["max_um"]) == {"x", "y", "z", "contour", "true_contour"}
+    keys = {"x", "y", "z", "contour", "true_contour", "measured_contour"}
+    assert set(doc[0]["rms_um"]) == keys
+    assert set(doc[0]["max_um"]) == keys
     assert set(doc[0]["saturation_percent"]) == {"x", "y", "z"}
     assert doc[0]["rms_um"]["x"] == pytest.approx(summary["rms_um"]["x"], rel=1e-12)
 

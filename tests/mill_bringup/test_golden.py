@@ -27,35 +27,43 @@ from mill_control.hinf import load_controller_file, shipped_controller_path
 
 REL = 1e-6  # relative tolerance of the golden figures (repeatable runs agree to the bit)
 README = Path(__file__).resolve().parents[2] / "README.md"
-KEYS = ("x", "y", "z", "contour", "true_contour")
+KEYS = ("x", "y", "z", "contour", "measured_contour", "true_contour")
 
 GOLDEN: dict[str, dict[str, dict[str, float]]] = {
     "thesis_ccpid": {
         "rms_um": {"x": 32.89189463781497, "y": 23.027910887050183, "z": 307.06051022846424,
-                   "contour": 272.8329400332355, "true_contour": 270.37920441723145},
+                   "contour": 272.8329400332355, "true_contour": 270.37920441723145,
+                   "measured_contour": 270.3792435392371},
         "max_um": {"x": 74.28021843238255, "y": 42.75083602722394, "z": 464.45384643048783,
-                   "contour": 445.6046694077747, "true_contour": 442.65916863622056},
+                   "contour": 445.6046694077747, "true_contour": 442.65916863622056,
+                   "measured_contour": 442.6629378042666},
         "saturation_percent": {"x": 0.0, "y": 0.0, "z": 0.0},
     },
     "thesis_ccpid_disturbed": {
         "rms_um": {"x": 62.063413324207694, "y": 88.51264306698002, "z": 315.1156755564363,
-                   "contour": 285.2035114622636, "true_contour": 273.1616738727645},
+                   "contour": 285.2035114622636, "true_contour": 273.1616738727645,
+                   "measured_contour": 281.4974245216154},
         "max_um": {"x": 153.30847736414995, "y": 184.3350656924609, "z": 563.6286468564604,
-                   "contour": 568.1287105338587, "true_contour": 456.9868610452283},
+                   "contour": 568.1287105338587, "true_contour": 456.9868610452283,
+                   "measured_contour": 566.3096035523042},
         "saturation_percent": {"x": 0.0, "y": 0.0, "z": 0.0},
     },
     "thesis_hinf": {
         "rms_um": {"x": 30.5234604813757, "y": 6.437582097074577, "z": 13.819362780541937,
-                   "contour": 27.025387244304476, "true_contour": 26.956149448513298},
+                   "contour": 27.025387244304476, "true_contour": 26.956149448513298,
+                   "measured_contour": 26.95617529191017},
         "max_um": {"x": 51.51321035138951, "y": 9.405244728679143, "z": 20.015373954769675,
-                   "contour": 49.76062320037877, "true_contour": 49.73358650193988},
+                   "contour": 49.76062320037877, "true_contour": 49.73358650193988,
+                   "measured_contour": 49.7386411921549},
         "saturation_percent": {"x": 0.0, "y": 0.0, "z": 0.0},
     },
     "thesis_hinf_disturbed": {
         "rms_um": {"x": 42.9402743666869, "y": 41.75017759896285, "z": 44.3276899983797,
-                   "contour": 54.59628301564024, "true_contour": 82.80921135416767},
+                   "contour": 54.59628301564024, "true_contour": 82.80921135416767,
+                   "measured_contour": 54.383617304067144},
         "max_um": {"x": 94.2114668496634, "y": 67.73831400594035, "z": 87.81614038006424,
-                   "contour": 131.55974627213357, "true_contour": 196.2694833904722},
+                   "contour": 131.55974627213357, "true_contour": 196.2694833904722,
+                   "measured_contour": 131.50917507578072},
         "saturation_percent": {"x": 0.0, "y": 0.0, "z": 25.979099521437643},
     },
 }

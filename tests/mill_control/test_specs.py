@@ -84,7 +84,7 @@ def test_verification_signal_has_the_same_lines_at_scaled_amplitudes():
 
 
 @pytest.mark.parametrize(("text", "message"), [
-    ("type: pid\n", "controller.type: 'pid' is not one of"),
+    ("type: pd\n", "controller.type: 'pd' is not one of"),
     ("type: hinf\nfile: /no/such/file.yaml\n", "controller file not found"),
     ("type: hinf\ndiscretisation: zoh\n", "controller.discretisation: unknown key"),
     ("type: ccpid\naxes:\n  x: {kp: -1}\n", "controller.axes.x.kp: must be >= 0"),

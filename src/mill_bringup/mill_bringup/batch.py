@@ -23,11 +23,11 @@ Entry point::
     run.signals["effort"]                            # (N, n_ticks, 3) V
 
 `run.metrics` holds, per sample, what `mill_bringup.metrics.run_metrics` gives for a bag:
-`rms_um` and `max_um` (keys x, y, z, contour, true_contour) and `saturation_percent`
-(x, y, z), each an array of shape (N,); `run.diverged` (N,) flags samples whose command
-became NaN (an unstable plant variation: the offline loop would stop with an error). Kept
-signals (`keep=`, any of SIGNALS) are arrays (N, n_ticks, 3) (`contour_magnitude`:
-(N, n_ticks)); the setpoint and the disturbance are the same for every sample
+`rms_um` and `max_um` (keys x, y, z, contour, true_contour, measured_contour) and
+`saturation_percent` (x, y, z), each an array of shape (N,); `run.diverged` (N,) flags
+samples whose command became NaN (an unstable plant variation: the offline loop would stop
+with an error). Kept signals (`keep=`, any of SIGNALS) are arrays (N, n_ticks, 3)
+(`contour_magnitude`: (N, n_ticks)); the setpoint and the disturbance are the same for every sample
 (`run.setpoint`, `run.disturbance`: (n_ticks, 3)).
 
 Not modelled here: the safety supervisor (following-error, travel-limit trips) of the
@@ -414,7 +414,7 @@ class BatchLoop:
             if self.friction.any():
                 ua, y_prev = self._friction(ua, true, y_prev)
             self.plant.update(ua)
-            acc.add(k, e, mag, sat, true)
+            acc.add(k, e, mag, sat, true, y)
             for name, arr in stores.items():
                 arr[k] = {"true_position": true, "measured": y, "tracking": e, "contour": ce,
                           "contour_magnitude": mag, "cc_correction": ff if self.cc else zero3,
@@ -449,18 +449,22 @@ class _Metrics:
         self.sat = np.zeros((3, s_count))
         self.true_sumsq = np.zeros(s_count)
         self.true_peak = np.zeros(s_count)
+        self.meas_sumsq = np.zeros(s_count)
+        self.meas_peak = np.zeros(s_count)
         self.path = scn.path
         self.chunk = np.zeros((chunk, 3, s_count))
+        self.meas_chunk = np.zeros((chunk, 3, s_count))
         self.filled = 0
 
     def add(self, k: int, e: np.ndarray, mag: np.ndarray, sat: np.ndarray,
-            true: np.ndarray) -> None:
+            true: np.ndarray, measured: np.ndarray) -> None:
         v = np.concatenate([e, mag[None]])
         self.sumsq += v * v
         np.maximum(self.peak, np.abs(v), out=self.peak)
         self.sat += sat
         if len(self.chunk):
             self.chunk[self.filled] = true
+            self.meas_chunk[self.filled] = measured
             self.filled += 1
             if self.filled == len(self.chunk):
                 self._flush()
@@ -470,23 +474,27 @@ class _Metrics:
         if not f:
             return
         s_count = self.chunk.shape[2]
-        pts = self.chunk[:f].transpose(0, 2, 1).reshape(-1, 3)
-        d = self.path.distance(pts).reshape(f, s_count)
-        self.true_sumsq += np.sum(d * d, axis=0)
-        np.maximum(self.true_peak, np.max(d, axis=0), out=self.true_peak)
+        for chunk, sumsq, peak in ((self.chunk, self.true_sumsq, self.true_peak),
+                                   (self.meas_chunk, self.meas_sumsq, self.meas_peak)):
+            pts = chunk[:f].transpose(0, 2, 1).reshape(-1, 3)
+            d = self.path.distance(pts).reshape(f, s_count)
+            sumsq += np.sum(d * d, axis=0)
+            np.maximum(peak, np.max(d, axis=0), out=peak)
         self.filled = 0
 
     def result(self, t_count: int) -> dict[str, dict[str, np.ndarray]]:
         self._flush()
         n = max(t_count, 1)
         if not len(self.chunk):
-            self.true_sumsq[:] = np.nan
-            self.true_peak[:] = np.nan
+            for a in (self.true_sumsq, self.true_peak, self.meas_sumsq, self.meas_peak):
+                a[:] = np.nan
         rms = np.sqrt(self.sumsq / n) * UM
         peak = self.peak * UM
         return {
             "rms_um": {**dict(zip(_METRIC_KEYS[:4], rms)),
-                       "true_contour": np.sqrt(self.true_sumsq / n) * UM},
-            "max_um": {**dict(zip(_METRIC_KEYS[:4], peak)), "true_contour": self.true_peak * UM},
+                       "true_contour": np.sqrt(self.true_sumsq / n) * UM,
+                       "measured_contour": np.sqrt(self.meas_sumsq / n) * UM},
+            "max_um": {**dict(zip(_METRIC_KEYS[:4], peak)), "true_contour": self.true_peak * UM,
+                       "measured_contour": self.meas_peak * UM},
             "saturation_percent": dict(zip(AXES, 100.0 * self.sat / n)),
         }

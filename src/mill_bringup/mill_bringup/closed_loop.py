@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from mill_bringup.scenario import Scenario
 from mill_common import contract as c
 from mill_control.contour import contour_error
-from mill_control.specs import build_axis_controller, build_cross_coupling
+from mill_control.specs import build_axis_law, build_cross_coupling
 from mill_plant.sim import MachineSim
 from mill_trajectory.sampler import TrajectoryTable
 
@@ -52,9 +52,8 @@ class ClosedLoop:
                               scn.input_load())
         self.table = TrajectoryTable(scn.trajectory)
         limits = [scn.machine.axes[a].command_limit_v for a in c.AXES]
-        self.axes = tuple(build_axis_controller(scn.controller, a, rate, lim)
-                          for a, lim in zip(c.AXES, limits))
-        self.cc = build_cross_coupling(scn.controller, rate, min(limits))
+        self.axes = tuple(build_axis_law(scn.controller, a, rate, scn.machine) for a in c.AXES)
+        self.cc = build_cross_coupling(scn.controller, rate, min(limits), scn.machine)
         self.k = 0
         self._period = c.period_ns(rate)
 
@@ -68,13 +67,14 @@ class ClosedLoop:
         meas = self.sim.measure(k)
         y = meas.measured
         sp = self.table.setpoint(k)
-        pos, tan = sp[0], sp[3]
+        pos, vel, acc, tan = sp
         ce = contour_error(pos, y, tan)
         corr = self.cc.step(ce.contour) if self.cc is not None else None
         cc = corr if corr is not None else ZERO3
         cx, cy, cz = self.axes
-        cmds = (cx.step(pos[0] - y[0], cc[0]), cy.step(pos[1] - y[1], cc[1]),
-                cz.step(pos[2] - y[2], cc[2]))
+        cmds = (cx.step(pos[0], vel[0], acc[0], y[0], cc[0]),
+                cy.step(pos[1], vel[1], acc[1], y[1], cc[1]),
+                cz.step(pos[2], vel[2], acc[2], y[2], cc[2]))
         self.sim.apply((cmds[0][0], cmds[1][0], cmds[2][0]))
         self.k = k + 1
         return Tick(k, self.scenario.t0_ns + k * self._period, meas.true, meas.disturbance, y,

@@ -39,7 +39,8 @@ from mill_control.specs import CcPidSpec, ExcitationSpec, HinfSpec
 __all__ = ["CachedGate", "cache_dir", "gate_key", "cached_gate_scenario"]
 
 _CODE = ("mill_control.gate", "mill_control.hinf", "mill_control.pid", "mill_control.specs",
-         "mill_common.lti", "mill_plant.model", "mill_bringup.gating")
+         "mill_control.internal_model", "mill_common.lti", "mill_plant.model",
+         "mill_bringup.gating")
 
 
 @dataclass
@@ -85,6 +86,8 @@ def gate_key(scn: Scenario) -> str | None:
 
         h.update(repr(spec).encode())
         h.update(shipped_controller_path(spec.file).read_bytes())
+        if spec.cross_coupled:
+            h.update(np.ascontiguousarray(scn.trajectory.tangent, dtype=float).tobytes())
     elif isinstance(spec, CcPidSpec):
         h.update(repr(spec).encode())
         from mill_bringup.gating import gate_tangents

@@ -15,8 +15,13 @@ import numpy as np
 from mill_bringup.scenario import Scenario
 from mill_common.contract import AXES
 from mill_control.gate import GateReport, check_axis, check_cross_coupled, enforce
-from mill_control.pid import pid_system
-from mill_control.specs import CcPidSpec, ExcitationSpec, build_axis_controller
+from mill_control.pid import PidGains, pid_system
+from mill_control.specs import (
+    ExcitationSpec,
+    PidSpec,
+    build_axis_controller,
+    build_cross_coupling,
+)
 
 __all__ = ["ScenarioGate", "gate_scenario"]
 
@@ -45,7 +50,8 @@ class ScenarioGate:
         def figures(r: GateReport) -> dict[str, Any]:
             return {a: {"pole_radius": f.pole_radius, "gain_margin_db": f.gain_margin_db,
                         "phase_margin_deg": f.phase_margin_deg,
-                        "crossover_rad_s": f.crossover_rad_s} for a, f in r.axes.items()}
+                        "crossover_rad_s": f.crossover_rad_s,
+                        "modulus_margin": f.modulus_margin} for a, f in r.axes.items()}
 
         axes: dict[str, Any] = {}
         for r in self.reports:
@@ -60,24 +66,36 @@ class ScenarioGate:
 
 
 def gate_scenario(scn: Scenario) -> ScenarioGate:
-    """Check every loop of the scenario at its rate; raise GateError if one is refused."""
+    """Check every loop of the scenario at its rate; raise GateError if one is refused.
+
+    Loops with internal models are checked in their linear regime, K (1 + R); a
+    cross-coupled scenario also gets its 3-axis loop checked on tangents along the path.
+    """
     dt = 1.0 / scn.rate_hz
     plants = {a: scn.machine.axes[a].discrete(scn.rate_hz) for a in AXES}
     spec = scn.controller
-    if isinstance(spec, CcPidSpec):
+    if isinstance(spec, PidSpec):
         ctrls = {a: pid_system(spec.axes[a], dt) for a in AXES}
     elif isinstance(spec, ExcitationSpec):
         ctrls = {a: pid_system(spec.hold[a], dt) for a in AXES}
     else:
         ctrls = {a: build_axis_controller(spec, a, scn.rate_hz,
-                                          scn.machine.axes[a].command_limit_v).discrete
+                                          scn.machine.axes[a].command_limit_v,
+                                          scn.machine).discrete  # type: ignore[union-attr]
                  for a in AXES}
     gate = ScenarioGate()
     for a in AXES:
         gate.reports.append(enforce(check_axis(plants[a], ctrls[a], scn.gate, axis=a)))
-    if isinstance(spec, CcPidSpec):
+    contour = getattr(spec, "contour", None)
+    if contour is not None:
+        if isinstance(contour, PidGains):
+            law: Any = pid_system(contour, dt)
+            reference = False
+        else:
+            cc = build_cross_coupling(spec, scn.rate_hz, 10.0, scn.machine)
+            law, reference = cc.laws, True  # type: ignore[union-attr]
         gate.cross_coupled = enforce(check_cross_coupled(
-            plants, ctrls, pid_system(spec.contour, dt), gate_tangents(scn), scn.gate))
+            plants, ctrls, law, gate_tangents(scn), scn.gate, reference=reference))
         gate.reports.append(gate.cross_coupled)
     return gate
 

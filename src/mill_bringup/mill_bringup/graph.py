@@ -31,7 +31,7 @@ from mill_bringup.rosenv import DISCOVERY_RANGES, check_namespace, executable_pa
 from mill_bringup.scenario import Scenario, stored_text
 from mill_common.contract import AXES
 from mill_control.hinf import shipped_controller_path
-from mill_control.specs import CcPidSpec, ExcitationSpec
+from mill_control.specs import ExcitationSpec, HinfSpec, PidSpec
 
 __all__ = ["NodeSpec", "NodeExit", "plan", "run_graph", "executable_path", "ros_env",
            "GraphError", "start_processes", "stop_processes", "run_composed", "run_processes",
@@ -76,6 +76,22 @@ def _multisine_yaml(ms) -> str:
                           default_flow_style=True, width=10_000).strip()
 
 
+def _controller_section(scn: Scenario) -> dict[str, str]:
+    """`controller_yaml` and `model` for the controller nodes when the scenario's law has
+    parts that only the offline builder knows (feedforward, internal models, cross-coupling
+    of H-infinity loops); empty for the laws the gain parameters describe."""
+    spec = scn.controller
+    needs = (getattr(spec, "feedforward", None) is not None
+             or (isinstance(spec, HinfSpec) and (spec.internal_model is not None
+                                                 or spec.contour is not None)))
+    if not needs:
+        return {}
+    raw = (yaml.safe_load(scn.text) or {})["controller"]
+    return {"controller_yaml": yaml.safe_dump(raw, default_flow_style=True,
+                                              width=10_000).strip(),
+            "model": scn.machine.source}
+
+
 def plan(scn: Scenario, bag_dir: Path, realtime: bool = False, plant: str = "plant_sim",
          stats_file: Path | None = None, backend: str = "sim",
          daq_address: str = "127.0.0.1:47800") -> list[NodeSpec]:
@@ -115,19 +131,21 @@ def plan(scn: Scenario, bag_dir: Path, realtime: bool = False, plant: str = "pla
         "model": scn.machine.source}))
     spec = scn.controller
     if isinstance(spec, ExcitationSpec):
-        spec = CcPidSpec(spec.hold, spec.hold["x"], anti_windup=False, gain_unit="V/m")
+        spec = PidSpec(spec.hold, None, anti_windup=False, gain_unit="V/m")
         excitation = {scn.controller.axis: _multisine_yaml(scn.controller.signal)}
     else:
         excitation = {}
-    contour: dict[str, Any] = {"rate_hz": rate, "cross_coupled": cc}
-    if isinstance(spec, CcPidSpec):
+    section = _controller_section(scn)
+    contour: dict[str, Any] = {"rate_hz": rate, "cross_coupled": cc,
+                               "command_limit_v": min(limits.values()), **section}
+    if isinstance(spec, PidSpec) and spec.contour is not None:
         g = spec.contour
-        contour.update({"gain_unit": "V/m", "kp": g.kp, "ki": g.ki, "kd": g.kd, "n": g.n,
-                        "command_limit_v": min(limits.values())})
+        contour.update({"gain_unit": "V/m", "kp": g.kp, "ki": g.ki, "kd": g.kd, "n": g.n})
     nodes.append(NodeSpec("mill_control", "contour_error", "contour_error", contour))
     for a in AXES:
-        base = {"axis": a, "rate_hz": rate, "command_limit_v": limits[a], "cross_coupled": cc}
-        if isinstance(spec, CcPidSpec):
+        base = {"axis": a, "rate_hz": rate, "command_limit_v": limits[a], "cross_coupled": cc,
+                **section}
+        if isinstance(spec, PidSpec):
             g = spec.axes[a]
             base.update({"gain_unit": "V/m", "kp": g.kp, "ki": g.ki, "kd": g.kd, "n": g.n,
                          "anti_windup": spec.anti_windup, "excitation": excitation.get(a, "")})

@@ -4,6 +4,9 @@
 - `contour`: the tangent-line contour-error estimate the controllers used (Ec);
 - `true_contour`: distance of the true (pre-disturbance, unquantised) plant position to the
   geometric path, from the simulator's ground truth;
+- `measured_contour`: distance of the measured position (the encoder reading, disturbance
+  included: what the controllers and the source judge) to the geometric path; unlike the
+  tangent-line Ec it cannot be lowered by lagging along a curved path;
 - `saturation_percent`: share of ticks whose command was clamped, per axis.
 """
 
@@ -55,6 +58,13 @@ class MetricsAccumulator:
             series["true_contour"] = d
         else:
             series["true_contour"] = np.full(len(run.stamps_ns), np.nan)
+        if self.path is not None and len(run.measured):
+            ok = np.all(np.isfinite(run.measured), axis=1)
+            d = np.full(len(ok), np.nan)
+            d[ok] = self.path.distance(run.measured[ok])
+            series["measured_contour"] = d
+        else:
+            series["measured_contour"] = np.full(len(run.stamps_ns), np.nan)
         return series
 
     def add(self, run: RunData) -> None:

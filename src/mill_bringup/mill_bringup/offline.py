@@ -18,7 +18,8 @@ from mill_bringup.runbag import write_run_bag
 from mill_bringup.scenario import Scenario, stored_text
 from mill_common import contract as c
 from mill_control.contour import contour_error
-from mill_control.specs import build_axis_controller, build_cross_coupling
+from mill_control.specs import build_axis_law, build_cross_coupling
+from mill_plant.model import MachineModel
 from mill_plant.sim import MachineSim
 from mill_trajectory.sampler import TrajectoryTable
 
@@ -70,20 +71,21 @@ CHUNK_TICKS = 20_000  # ticks per chunk handed to `on_chunk` (bounded memory for
 
 def simulate(scn: Scenario, progress: Callable[[int, int], None] | None = None,
              on_chunk: Callable[[TickLog], None] | None = None,
-             chunk_ticks: int = CHUNK_TICKS) -> TickLog:
+             chunk_ticks: int = CHUNK_TICKS, plant: MachineModel | None = None) -> TickLog:
     """Run the scenario's closed loop for its n_ticks; return what each tick published.
 
     With `on_chunk`, the log is handed over every `chunk_ticks` ticks (and at the end) and
     started afresh, so a long run holds one chunk at a time; the returned log is then the
-    last chunk (with the run's elapsed time)."""
+    last chunk (with the run's elapsed time). `plant`: the machine simulated, when it
+    differs from the model the controllers are designed on (`scn.machine`): plant
+    variations for robustness studies."""
     rate = scn.rate_hz
-    sim = MachineSim(scn.machine, rate, scn.disturbance_table(), scn.delay_ticks,
+    sim = MachineSim(plant or scn.machine, rate, scn.disturbance_table(), scn.delay_ticks,
                      scn.input_load())
     table = TrajectoryTable(scn.trajectory)
     limits = [scn.machine.axes[a].command_limit_v for a in c.AXES]
-    cx, cy, cz = (build_axis_controller(scn.controller, a, rate, lim)
-                  for a, lim in zip(c.AXES, limits))
-    cc = build_cross_coupling(scn.controller, rate, min(limits))
+    cx, cy, cz = (build_axis_law(scn.controller, a, rate, scn.machine) for a in c.AXES)
+    cc = build_cross_coupling(scn.controller, rate, min(limits), scn.machine)
     log = TickLog(scn)
     step_every = max(1, scn.n_ticks // 20)
     t_start = time.perf_counter()
@@ -93,8 +95,9 @@ def simulate(scn: Scenario, progress: Callable[[int, int], None] | None = None,
         pos, vel, acc, tan = table.setpoint(k)
         ce = contour_error(pos, y, tan)
         corr = cc.step(ce.contour) if cc is not None else ZERO3
-        cmds = (cx.step(pos[0] - y[0], corr[0]), cy.step(pos[1] - y[1], corr[1]),
-                cz.step(pos[2] - y[2], corr[2]))
+        cmds = (cx.step(pos[0], vel[0], acc[0], y[0], corr[0]),
+                cy.step(pos[1], vel[1], acc[1], y[1], corr[1]),
+                cz.step(pos[2], vel[2], acc[2], y[2], corr[2]))
         sim.apply((cmds[0][0], cmds[1][0], cmds[2][0]))
         log.true.append(meas.true)
         log.disturbance.append(meas.disturbance)

@@ -45,21 +45,28 @@ def _fault_mark(result: dict[str, Any]) -> str:
     return f"  FAULT: {', '.join(codes)}" if codes else ""
 
 
+def _e(v: float, width: int = 8) -> str:
+    """An error figure: two decimals, four below 1 um (the feedforward rows reach nm)."""
+    return f"{v:{width}.4f}" if math.isfinite(v) and 0 < abs(v) < 0.995 else _f(v, width)
+
+
 def format_table(results: list[dict[str, Any]]) -> str:
     """RMS errors (um) per run, with the source's figures beside the thesis scenarios."""
-    head = (f"{'scenario':<24} {'':<7} {'Ex':>8} {'Ey':>8} {'Ez':>8} {'Ec':>8} "
-            f"{'true Ec':>8} {'sat x%':>7} {'sat y%':>7} {'sat z%':>7}")
-    lines = ["RMS errors in um (Ec: tangent-line contour error; true Ec: distance of the true "
-             "position to the path)", head, "-" * len(head)]
+    head = (f"{'scenario':<33} {'':<7} {'Ex':>8} {'Ey':>8} {'Ez':>8} {'Ec':>8} "
+            f"{'meas Ec':>8} {'true Ec':>8} {'sat x%':>7} {'sat y%':>7} {'sat z%':>7}")
+    lines = ["RMS errors in um (Ec: tangent-line contour error; meas Ec: distance of the measured "
+             "position to the path; true Ec: of the true position)", head, "-" * len(head)]
     for r in results:
         rms, sat = r["rms_um"], r["saturation_percent"]
+        label = "beyond" if r.get("beyond_source") else "ours"
         lines.append(
-            f"{r['scenario']:<24} {'ours':<7} {_f(rms['x'])} {_f(rms['y'])} {_f(rms['z'])} "
-            f"{_f(rms['contour'])} {_f(rms['true_contour'])} {_f(sat['x'], 7)} "
-            f"{_f(sat['y'], 7)} {_f(sat['z'], 7)}" + _fault_mark(r))
+            f"{r['scenario']:<33} {label:<7} {_e(rms['x'])} {_e(rms['y'])} {_e(rms['z'])} "
+            f"{_e(rms['contour'])} {_e(rms.get('measured_contour', math.nan))} "
+            f"{_e(rms['true_contour'])} {_f(sat['x'], 7)} {_f(sat['y'], 7)} {_f(sat['z'], 7)}"
+            + _fault_mark(r))
         src = SOURCE_RMS_UM.get(r["scenario"])
         if src:
-            lines.append(f"{'':<24} {'source':<7} " + " ".join(_f(v) for v in src))
+            lines.append(f"{'':<33} {'source':<7} " + " ".join(_f(v) for v in src))
     parts = format_parts(results)
     return "\n".join(lines) + ("\n" + parts if parts else "")
 

@@ -10,11 +10,19 @@ from typing import Any
 from mill_bringup.budget import DEFAULT_MAX_TICKS
 from mill_bringup.console import Progress, UserError, finite_or_none, log
 
-__all__ = ["THESIS_SCENARIOS", "MODES", "run_scenario", "run_thesis", "run_cuts",
-           "simulate_offline"]
+__all__ = ["THESIS_SCENARIOS", "BEYOND_SCENARIOS", "MODES", "run_scenario", "run_thesis",
+           "run_cuts", "simulate_offline"]
 
 THESIS_SCENARIOS = ("thesis_ccpid", "thesis_ccpid_disturbed", "thesis_hinf",
                     "thesis_hinf_disturbed")
+# The rows beyond the source (issue 11): the same benchmark, nominal and disturbed, with a
+# model-inverse feedforward, a CC-PID tuned by a stated rule (with and without the
+# cross-coupling), the cross-coupled robust controller and the project's best scheme.
+BEYOND_SCENARIOS = ("thesis_hinf_ff", "thesis_hinf_ff_disturbed",
+                    "thesis_ccpid_tuned_nocc", "thesis_ccpid_tuned_nocc_disturbed",
+                    "thesis_ccpid_tuned", "thesis_ccpid_tuned_disturbed",
+                    "thesis_hinf_cc", "thesis_hinf_cc_disturbed",
+                    "contour_best", "contour_best_disturbed")
 MODES = ("graph", "composed", "offline", "manager")
 
 
@@ -115,16 +123,22 @@ def run_scenario(scenario: str, mode: str, out: str | None, plots: bool = True,
 
 
 def run_thesis(mode: str, bags: str | None, plots: bool = True,
-               domain_id: int | None = None) -> list[dict[str, Any]]:
-    """The four source scenarios into `bags`/<name> (default bags/<name>, replaced); every
-    output is checked before the first run starts."""
+               domain_id: int | None = None, beyond: bool = True) -> list[dict[str, Any]]:
+    """The four source scenarios, then (`beyond`) the rows beyond the source, into
+    `bags`/<name> (default bags/<name>, replaced); every output is checked before the first
+    run starts; each result says `beyond_source`."""
     from mill_bringup.output import check_output, default_output
 
-    outs = [str(Path(bags) / name) if bags else None for name in THESIS_SCENARIOS]
-    for name, out in zip(THESIS_SCENARIOS, outs):
+    names = THESIS_SCENARIOS + (BEYOND_SCENARIOS if beyond else ())
+    outs = [str(Path(bags) / name) if bags else None for name in names]
+    for name, out in zip(names, outs):
         check_output(Path(out) if out else default_output(name), explicit=out is not None)
-    return [run_scenario(name, mode, out, plots=plots, domain_id=domain_id)
-            for name, out in zip(THESIS_SCENARIOS, outs)]
+    results = []
+    for name, out in zip(names, outs):
+        r = run_scenario(name, mode, out, plots=plots, domain_id=domain_id)
+        r["beyond_source"] = name in BEYOND_SCENARIOS
+        results.append(r)
+    return results
 
 
 def run_cuts(mode: str, bags: str | None, plots: bool = True, domain_id: int | None = None,

@@ -302,6 +302,7 @@ def _gate_thresholds(sec: Section) -> GateThresholds:
         max_pole_radius=sec.number("max_pole_radius", d.max_pole_radius, positive=True, max=1.0),
         min_gain_margin_db=sec.number("min_gain_margin_db", d.min_gain_margin_db, min=0.0),
         min_phase_margin_deg=sec.number("min_phase_margin_deg", d.min_phase_margin_deg, min=0.0),
+        min_modulus_margin=sec.number("min_modulus_margin", d.min_modulus_margin, min=0.0),
     )
     sec.finish()
     return th

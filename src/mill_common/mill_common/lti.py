@@ -22,7 +22,9 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from numpy.typing import ArrayLike
 
-__all__ = ["ModalSystem", "Stepper", "modal_from_zpk", "modal_from_tf", "modal_from_ss"]
+__all__ = ["ModalSystem", "Stepper", "modal_from_zpk", "modal_from_tf", "modal_from_ss",
+           "SS", "block_diag_ss", "lft", "feedback_a", "eig_balanced", "freqresp_ss",
+           "modal_from_dense", "series"]
 
 # Poles closer than this (relative) are treated as repeated.
 _REPEATED_RTOL = 1e-6
@@ -342,3 +344,90 @@ def modal_from_ss(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: float) -> Moda
     bm = np.linalg.solve(v, b.astype(complex))
     cm = c @ v
     return _modal_from_residues(p, cm * bm, d)
+
+
+# --------------------------------------------------------------------------------------
+# dense state-space helpers (interconnections for the stability gate and synthesis)
+# --------------------------------------------------------------------------------------
+SS = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+
+
+def block_diag_ss(systems: Sequence[SS]) -> SS:
+    """Dense (A, B, C, D) of systems side by side (inputs and outputs stacked)."""
+    import scipy.linalg
+
+    a, b, c, d = (scipy.linalg.block_diag(*[s[i] for s in systems]) for i in range(4))
+    return a, b, c, d
+
+
+def lft(p: SS, k: SS, n_u: int = 1, n_y: int = 1) -> SS:
+    """Lower LFT: the closed loop w -> z of the plant p with u = K y.
+
+    p's last `n_u` inputs are u and its last `n_y` outputs are y; the rest are w and z.
+    """
+    a, b, c, d = p
+    ak, bk, ck, dk = (np.atleast_2d(x) for x in k)
+    b1, b2 = b[:, :b.shape[1] - n_u], b[:, b.shape[1] - n_u:]
+    c1, c2 = c[:c.shape[0] - n_y], c[c.shape[0] - n_y:]
+    ny_z, nu_w = c.shape[0] - n_y, b.shape[1] - n_u
+    d11, d12 = d[:ny_z, :nu_w], d[:ny_z, nu_w:]
+    d21, d22 = d[ny_z:, :nu_w], d[ny_z:, nu_w:]
+    m = np.linalg.inv(np.eye(n_u) - dk @ d22)  # u = m (ck xk + dk c2 x + dk d21 w)
+    fx, fk, fw = m @ dk @ c2, m @ ck, m @ dk @ d21
+    yx, yk, yw = c2 + d22 @ fx, d22 @ fk, d21 + d22 @ fw
+    acl = np.block([[a + b2 @ fx, b2 @ fk], [bk @ yx, ak + bk @ yk]])
+    bcl = np.vstack([b1 + b2 @ fw, bk @ yw])
+    ccl = np.hstack([c1 + d12 @ fx, d12 @ fk])
+    return acl, bcl, ccl, d11 + d12 @ fw
+
+
+def feedback_a(plant: SS, ctrl: SS) -> np.ndarray:
+    """State matrix of the loop e = -y, u = K e (r = 0), for square MIMO plant and controller."""
+    ap, bp, cp, dp = plant
+    ny, nu = cp.shape[0], bp.shape[1]
+    # generalised plant with no exogenous channels: inputs u, outputs e = -y
+    gp = (ap, bp, -cp, -dp)
+    return lft(gp, ctrl, n_u=nu, n_y=ny)[0]
+
+
+def eig_balanced(a: np.ndarray) -> np.ndarray:
+    """Eigenvalues after balancing (the stiff interconnections need it)."""
+    if a.size == 0:
+        return np.zeros(0, complex)
+    import scipy.linalg
+
+    ab, _ = scipy.linalg.matrix_balance(a, permute=True)
+    return np.linalg.eigvals(ab)
+
+
+def freqresp_ss(sys_: SS, w: np.ndarray, dt: float | None) -> np.ndarray:
+    """MIMO frequency response (len(w), ny, nu) of a dense system at w (rad/s);
+    dt None: continuous (s = jw), else discrete with period dt (z = e^{jw dt})."""
+    a, b, c, d = sys_
+    w = np.asarray(w, float)
+    s = 1j * w if dt is None else np.exp(1j * w * dt)
+    if a.shape[0] == 0:
+        return np.broadcast_to(d, (len(w),) + d.shape).astype(complex)
+    m = s[:, None, None] * np.eye(a.shape[0])[None] - a[None]
+    x = np.linalg.solve(m, np.broadcast_to(b, (len(w),) + b.shape))
+    return c[None] @ x + d[None]
+
+
+def modal_from_dense(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: float,
+                     dt: float | None) -> ModalSystem:
+    """A SISO dense system (continuous or discrete with period dt) in modal form."""
+    m = modal_from_ss(a, b, c, d)
+    return ModalSystem(m.blocks, m.d, dt)
+
+
+def series(first: ModalSystem, second: ModalSystem) -> ModalSystem:
+    """second(first(u)): the cascade of two SISO systems of the same kind, in modal form."""
+    if first.dt != second.dt:
+        raise ValueError("series: both systems must have the same sample period")
+    a1, b1, c1, d1 = first.to_ss()
+    a2, b2, c2, d2 = second.to_ss()
+    n1, n2 = a1.shape[0], a2.shape[0]
+    a = np.block([[a1, np.zeros((n1, n2))], [b2 @ c1, a2]])
+    b = np.vstack([b1, b2 @ d1])
+    c = np.hstack([d2 @ c1, c2])
+    return modal_from_dense(a, b, c, float((d2 @ d1)[0, 0]), first.dt)

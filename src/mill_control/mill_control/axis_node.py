@@ -2,7 +2,10 @@
 
 Each computes when the measurement y_k, the setpoint r_k and, when cross-coupled, the
 correction c_k stamped t_k have all arrived, and publishes /mill/<axis>/command stamped t_k.
-The control law is the core's per-axis controller, the same object the offline loop steps.
+The control law is the core's `AxisLaw`, the same object the offline loop steps. With the
+`controller_yaml` parameter (the scenario's `controller:` section) and `model` (the machine
+model file) the node builds it with the offline loop's own builder (feedforward, internal
+models, the cross-coupling semantics); without it, from the individual gain parameters.
 """
 
 from __future__ import annotations
@@ -14,9 +17,34 @@ from rclpy.node import Node
 from mill_common import contract as c
 from mill_common import rosnode as rn
 from mill_common.tickjoin import TickJoin
+from mill_control.axis_law import AxisLaw
 from mill_control.excited import Excited
 from mill_control.pid import GAIN_UNITS, PidGains
-from mill_control.specs import THESIS_PID, CcPidSpec, HinfSpec, build_axis_controller
+from mill_control.specs import (
+    THESIS_PID,
+    ControllerSpec,
+    HinfSpec,
+    PidSpec,
+    build_axis_controller,
+    build_axis_law,
+    parse_controller_text,
+)
+
+
+def law_from_scenario_section(text: str, model: str, axis: str, rate_hz: float) -> AxisLaw:
+    """The axis law of a scenario's `controller:` section (YAML) on the machine model file,
+    built exactly as the offline loop builds it."""
+    machine, spec = spec_from_scenario_section(text, model, rate_hz)
+    return build_axis_law(spec, axis, rate_hz, machine)
+
+
+def spec_from_scenario_section(text: str, model: str, rate_hz: float
+                               ) -> tuple[Any, ControllerSpec]:
+    """(machine, controller spec) of the `controller_yaml` and `model` parameters."""
+    try:
+        return parse_controller_text(text, model or None, rate_hz)
+    except ValueError as exc:
+        raise rn.ParameterError(f"parameter controller_yaml: {exc}") from None
 
 
 class AxisControllerNode(Node):
@@ -34,11 +62,18 @@ class AxisControllerNode(Node):
         self.cross_coupled = p.boolean(
             "cross_coupled", False, "wait for /mill/cc_correction and add it to the command")
         spec = self.make_spec(p)
-        self.law = build_axis_controller(spec, self.axis, rate, limit)
+        section = p.string("controller_yaml", "", "the scenario's controller section (YAML): "
+                           "when given, the law is built from it and `model`, as offline")
+        model = p.string("model", "", "machine model file for controller_yaml (empty: default)")
         excitation = p.string("excitation", "", "multisine added to the command (YAML of "
                               "mill_plant.excitation.Multisine fields); empty = none")
-        if excitation:
-            self.law = Excited(self.law, multisine_from_yaml(excitation).table())
+        if section:
+            self.law = law_from_scenario_section(section, model, self.axis, rate)
+        else:
+            feedback = build_axis_controller(spec, self.axis, rate, limit)
+            if excitation:
+                feedback = Excited(feedback, multisine_from_yaml(excitation).table())
+            self.law = AxisLaw(feedback)
         names = ["y", "r"] + (["c"] if self.cross_coupled else [])
         self.join = TickJoin(names)
         self._out = rn.CommandOut()
@@ -56,7 +91,9 @@ class AxisControllerNode(Node):
         self._input(rn.stamp_of(m), "y", m.position[self.index])
 
     def _on_setpoint(self, m: Any) -> None:
-        self._input(rn.stamp_of(m), "r", rn.xyz(m.position)[self.index])
+        i = self.index
+        self._input(rn.stamp_of(m), "r", (rn.xyz(m.position)[i], rn.xyz(m.velocity)[i],
+                                          rn.xyz(m.acceleration)[i]))
 
     def _on_cc_correction(self, m: Any) -> None:
         self._input(rn.stamp_of(m), "c", rn.xyz(m.vector)[self.index])
@@ -64,11 +101,12 @@ class AxisControllerNode(Node):
     def make_spec(self, p: rn.Params):  # pragma: no cover - overridden
         raise NotImplementedError
 
-    def _input(self, t: int, name: str, value: float) -> None:
+    def _input(self, t: int, name: str, value) -> None:
         got = self.join.add(t, name, value)
         if got is None:
             return
-        u, sat = self.law.step(got["r"] - got["y"], got.get("c", 0.0))
+        pos, vel, acc = got["r"]
+        u, sat = self.law.step(pos, vel, acc, got["y"], got.get("c", 0.0))
         self.pub.publish(self._out(t, u, sat))
 
 
@@ -91,7 +129,7 @@ class HinfAxisNode(AxisControllerNode):
 class PidAxisNode(AxisControllerNode):
     kind = "pid"
 
-    def make_spec(self, p: rn.Params) -> CcPidSpec:
+    def make_spec(self, p: rn.Params) -> PidSpec:
         kp, ki, kd, n = THESIS_PID[self.axis]
         unit = p.string("gain_unit", "V/mm", "unit of the gains: V per m, mm or um of error",
                         tuple(GAIN_UNITS))
@@ -102,7 +140,7 @@ class PidAxisNode(AxisControllerNode):
             p.number("n", n, "derivative filter (rad/s)", positive=True), unit)
         aw = p.boolean("anti_windup", True, "conditional integration while clamped")
         axes = {a: gains for a in c.AXES}
-        return CcPidSpec(axes, PidGains(0.0, 0.0, 0.0, 1.0), aw, unit)
+        return PidSpec(axes, None, aw, unit)
 
 
 def multisine_from_yaml(text: str):

@@ -1,7 +1,9 @@
 """`contour_error` node: tracking and contour error of each tick, and the CC correction.
 
 Computes when y_k (/joint_states) and r_k (/mill/setpoint) stamped t_k have both arrived;
-publishes /mill/contour_error and, when cross-coupled, /mill/cc_correction (V per axis).
+publishes /mill/contour_error and, when cross-coupled, /mill/cc_correction (V per axis for
+the CC-PID; m per axis, a reference shift, for the internal-model cross-coupling). With the
+`controller_yaml` and `model` parameters the CC is built as the offline loop builds it.
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ from mill_common import rosnode as rn
 from mill_common.tickjoin import TickJoin
 from mill_control.contour import CrossCoupling, contour_error
 from mill_control.pid import GAIN_UNITS, PidGains
-from mill_control.specs import THESIS_CC
+from mill_control.specs import THESIS_CC, build_cross_coupling
 
 
 class ContourErrorNode(Node):
@@ -33,7 +35,17 @@ class ContourErrorNode(Node):
             p.number("kd", kd, f"CC derivative gain ({unit} s)", lo=0.0),
             p.number("n", n, "CC derivative filter (rad/s)", positive=True), unit)
         limit = p.number("command_limit_v", 10.0, "CC output limit (V)", positive=True)
-        self.cc = CrossCoupling(gains, rate, limit) if self.cross_coupled else None
+        section = p.string("controller_yaml", "", "the scenario's controller section (YAML): "
+                           "when given, the CC is built from it and `model`, as offline")
+        model = p.string("model", "", "machine model file for controller_yaml (empty: default)")
+        self.cc: Any = None
+        if section and self.cross_coupled:
+            from mill_control.axis_node import spec_from_scenario_section
+
+            machine, spec = spec_from_scenario_section(section, model, rate)
+            self.cc = build_cross_coupling(spec, rate, limit, machine)
+        elif self.cross_coupled:
+            self.cc = CrossCoupling(gains, rate, limit)
         self.join = TickJoin(("y", "r"))
         self._out, self._cc_out = rn.ContourOut(), rn.Vector3StampedOut()
         self.pub = self.create_publisher(rn.msg_type(c.CONTOUR_ERROR), c.CONTOUR_ERROR.name,

@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mill_common.lti import ModalSystem
+from mill_common.lti import SS, ModalSystem, block_diag_ss, eig_balanced, feedback_a, freqresp_ss
 
 __all__ = [
     "AxisFigures",
@@ -31,12 +31,17 @@ __all__ = [
     "GateReport",
     "GateThresholds",
     "check_axis",
+    "LoopMargins",
     "check_cross_coupled",
+    "closed_loop_radius",
     "enforce",
+    "loop_margins",
+    "margin_grid",
 ]
 
 _GRID_POINTS = 3000
 _W_MIN = 1e-4  # rad/s, lowest frequency of the margin grid
+_ON_CIRCLE = 1e-9  # a discrete pole this close to |z| = 1 is an internal model's
 
 
 class GateError(ValueError):
@@ -55,6 +60,8 @@ class GateThresholds:
     (~1e-13 here) and means a decay rate below 1e-9/dt (1e-6 rad/s at 1 kHz), which is
     indistinguishable from marginal stability; fragility is judged by the margins instead.
     min_gain_margin_db, min_phase_margin_deg: required stability margins.
+    min_modulus_margin: required smallest distance of the loop to -1 (min |1 + L|; 0 = not
+    checked, the default, so the as-published loops keep their reports).
     warn_radius, warn_damping: warn on modes with |z| > warn_radius whose damping ratio
     (of s = ln(z)/dt) is below warn_damping (nearly undamped, e.g. near z = -1).
     """
@@ -62,6 +69,7 @@ class GateThresholds:
     max_pole_radius: float = 1.0 - 1e-9
     min_gain_margin_db: float = 6.0
     min_phase_margin_deg: float = 30.0
+    min_modulus_margin: float = 0.0
     warn_radius: float = 0.999
     warn_damping: float = 0.05
 
@@ -70,13 +78,15 @@ class GateThresholds:
 class AxisFigures:
     """Per-axis loop figures: pole radius (closed loop; worst MIMO radius for the
     cross-coupled check), gain margin dB (inf if no phase crossover; negative = a gain
-    reduction margin), phase margin deg (inf if no gain crossover), crossover rad/s."""
+    reduction margin), phase margin deg (inf if no gain crossover), crossover rad/s (of the
+    crossing that sets the phase margin), modulus margin min |1 + L| (1 / peak |S|)."""
 
     pole_radius: float
     gain_margin_db: float
     phase_margin_deg: float
     crossover_rad_s: float
     phase_crossover_rad_s: float = math.nan
+    modulus_margin: float = math.inf
 
 
 @dataclass
@@ -101,7 +111,8 @@ class GateReport:
             lines.append(
                 f"axis {ax}: {'ok' if self.ok else 'REFUSED'} at {self.rate_hz:g} Hz, "
                 f"pole radius {f.pole_radius:.9f}, GM {f.gain_margin_db:.1f} dB, "
-                f"PM {f.phase_margin_deg:.1f} deg, crossover {f.crossover_rad_s:.4g} rad/s")
+                f"PM {f.phase_margin_deg:.1f} deg, crossover {f.crossover_rad_s:.4g} rad/s, "
+                f"modulus margin {f.modulus_margin:.3f}")
         lines += [f"refused: {r}" for r in self.reasons]
         lines += [f"warning: {w}" for w in self.warnings]
         return "\n".join(lines)
@@ -116,40 +127,8 @@ def enforce(report: GateReport) -> GateReport:
 
 
 # --------------------------------------------------------------------------------------
-# state-space plumbing
+# state-space plumbing (the dense helpers live in mill_common.lti)
 # --------------------------------------------------------------------------------------
-SS = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
-
-
-def _blockdiag(systems: list[SS]) -> SS:
-    import scipy.linalg  # (scipy imported where used: a cached gate imports none)
-
-    a = scipy.linalg.block_diag(*[s[0] for s in systems])
-    b = scipy.linalg.block_diag(*[s[1] for s in systems])
-    c = scipy.linalg.block_diag(*[s[2] for s in systems])
-    d = scipy.linalg.block_diag(*[s[3] for s in systems])
-    return a, b, c, d
-
-
-def _closed_loop_a(plant: SS, ctrl: SS) -> np.ndarray:
-    """State matrix of e = -y, u = K e (r = 0) for MIMO plant and controller."""
-    ap, bp, cp, dp = plant
-    ak, bk, ck, dk = ctrl
-    m = np.linalg.inv(np.eye(dk.shape[0]) + dk @ dp)  # u = m (ck xk - dk cp xp)
-    ux, uk = -m @ dk @ cp, m @ ck
-    ex, ek = -(cp + dp @ ux), -(dp @ uk)  # e = -y
-    return np.block([[ap + bp @ ux, bp @ uk], [bk @ ex, ak + bk @ ek]])
-
-
-def _poles(a: np.ndarray) -> np.ndarray:
-    if a.size == 0:
-        return np.zeros(0, complex)
-    import scipy.linalg
-
-    ab, _ = scipy.linalg.matrix_balance(a, permute=True)
-    return np.linalg.eigvals(ab)
-
-
 def _check_discrete(sys_: ModalSystem, dt: float, what: str) -> None:
     if sys_.dt is None:
         raise ValueError(f"{what} must be discrete (discretise at dt = {dt} s)")
@@ -182,13 +161,55 @@ def _zstr(z: complex) -> str:
 # --------------------------------------------------------------------------------------
 # margins
 # --------------------------------------------------------------------------------------
-def _margins(loop: Callable[[np.ndarray], np.ndarray], dt: float
-             ) -> tuple[float, float, float, float]:
-    """(GM dB, PM deg, gain crossover rad/s, phase crossover rad/s) of a SISO loop L(w)."""
-    import scipy.optimize
+@dataclass(frozen=True)
+class LoopMargins:
+    """Margins of a SISO loop L, as python-control's `stability_margins` defines them.
+
+    gain_margin_db: 20 log10(1/|L|) at the phase crossover (L real and negative) whose
+    |log gain margin| is smallest (inf: none); phase_margin_deg: arg L + 180 wrapped to
+    [-180, 180) at the gain crossover (|L| = 1) whose |PM| is smallest (inf: none), and
+    crossover_rad_s is that same crossing (nan: none); modulus_margin: the smallest
+    distance of L to -1, min |1 + L| = 1 / max |S| (at modulus_rad_s).
+    """
+
+    gain_margin_db: float
+    phase_margin_deg: float
+    crossover_rad_s: float
+    phase_crossover_rad_s: float
+    modulus_margin: float
+    modulus_rad_s: float
+
+
+def margin_grid(dt: float, poles: np.ndarray | None = None) -> np.ndarray:
+    """The frequencies (rad/s) the margins are read on: a log grid from 1e-4 rad/s to
+    Nyquist, plus a fine local grid around every lightly damped discrete pole (|z| > 0.99),
+    whose resonance is far narrower than the log grid's spacing (the Tustin mode of Kx at
+    z = -0.99993 is 0.1 rad/s wide at 3141 rad/s)."""
+    wn = math.pi / dt
+    parts = [np.geomspace(_W_MIN, wn, _GRID_POINTS)]
+    for z in np.atleast_1d(poles if poles is not None else []):
+        if abs(z) > 0.99 and z.imag >= 0:
+            w0 = abs(math.atan2(z.imag, z.real)) / dt
+            width = max(abs(math.log(abs(z))) / dt, 1e-7 * wn)  # an internal model: |z| = 1
+            offs = np.geomspace(width * 1e-2, max(width * 1e3, 1e-3 * max(w0, 1.0)), 60)
+            centre = [w0] if abs(z) < 1.0 - _ON_CIRCLE else []  # L is infinite on the pole
+            parts.append(np.concatenate([w0 - offs, centre, w0 + offs]))
+    w = np.unique(np.concatenate(parts))
+    return w[(w >= _W_MIN) & (w <= wn)]
+
+
+def loop_margins(loop: Callable[[np.ndarray], np.ndarray], dt: float,
+                 poles: np.ndarray | None = None) -> LoopMargins:
+    """Margins of the discrete SISO loop L(w) (w in rad/s, up to Nyquist pi/dt).
+
+    Read on `margin_grid(dt, poles)` (poles: the loop's discrete poles, for the fine grids
+    around resonances), every sign change refined by root finding and the closest
+    approach to -1 by a bounded scalar search around the grid minimum.
+    """
+    import scipy.optimize  # (scipy imported where used: a cached gate imports none)
 
     wn = math.pi / dt
-    w = np.geomspace(_W_MIN, wn, _GRID_POINTS)
+    w = margin_grid(dt, poles)
     h = loop(w)
 
     def one(x: float) -> complex:
@@ -201,8 +222,7 @@ def _margins(loop: Callable[[np.ndarray], np.ndarray], dt: float
         wc = scipy.optimize.brentq(lambda x: math.log(abs(one(x))), w[i], w[i + 1],
                                    xtol=1e-12 * w[i], rtol=1e-12)
         pm = math.degrees(math.atan2(one(wc).imag, one(wc).real)) + 180.0
-        pm = (pm + 180.0) % 360.0 - 180.0
-        pms.append(pm)
+        pms.append((pm + 180.0) % 360.0 - 180.0)
         wcs.append(wc)
     # phase crossovers: Im L changes sign with Re L < 0 (and Nyquist itself if L(-1) < 0)
     gms, wps = [], []
@@ -222,23 +242,27 @@ def _margins(loop: Callable[[np.ndarray], np.ndarray], dt: float
         gm, wp = gms[j], wps[j]
     else:
         gm, wp = math.inf, math.nan
-    if pms:
-        pm = min(pms)
-        wc = max(wcs)
+    if pms:  # the crossing nearest to -1 in angle, reported with its own frequency
+        j = int(np.argmin(np.abs(pms)))
+        pm, wc = pms[j], wcs[j]
     else:
         pm, wc = math.inf, math.nan
-    return gm, pm, wc, wp
+    dist = np.abs(1.0 + h)
+    near = int(np.argmin(dist))
+    lo, hi = w[max(near - 1, 0)], w[min(near + 1, len(w) - 1)]
+    best = scipy.optimize.minimize_scalar(lambda x: abs(1.0 + one(x)), bounds=(lo, hi),
+                                          method="bounded", options={"xatol": 1e-10 * lo})
+    mm, wm = ((float(best.fun), float(best.x)) if best.success and best.fun < dist[near]
+              else (float(dist[near]), float(w[near])))
+    return LoopMargins(gm, pm, wc, wp, mm, wm)
 
 
-def _freq(sys_: SS, w: np.ndarray, dt: float) -> np.ndarray:
-    """MIMO frequency response (len(w), ny, nu) of a discrete dense system."""
-    a, b, c, d = sys_
-    z = np.exp(1j * w * dt)
-    if a.shape[0] == 0:
-        return np.broadcast_to(d, (len(w),) + d.shape).astype(complex)
-    m = z[:, None, None] * np.eye(a.shape[0])[None] - a[None]
-    x = np.linalg.solve(m, np.broadcast_to(b, (len(w),) + b.shape))
-    return c[None] @ x + d[None]
+def _margins(loop: Callable[[np.ndarray], np.ndarray], dt: float,
+             poles: np.ndarray | None = None) -> tuple[float, float, float, float, float]:
+    """(GM dB, PM deg, gain crossover rad/s, phase crossover rad/s, modulus margin)."""
+    m = loop_margins(loop, dt, poles)
+    return (m.gain_margin_db, m.phase_margin_deg, m.crossover_rad_s,
+            m.phase_crossover_rad_s, m.modulus_margin)
 
 
 def _judge(report: GateReport, ax: str, fig: AxisFigures, th: GateThresholds) -> None:
@@ -259,6 +283,9 @@ def _judge_margins(report: GateReport, at: str, fig: AxisFigures, th: GateThresh
     if fig.phase_margin_deg < th.min_phase_margin_deg:
         report.reasons.append(f"{at}: phase margin {fig.phase_margin_deg:.1f} deg < "
                               f"{th.min_phase_margin_deg:g} deg")
+    if fig.modulus_margin < th.min_modulus_margin:
+        report.reasons.append(f"{at}: modulus margin {fig.modulus_margin:.3f} < "
+                              f"{th.min_modulus_margin:g}")
 
 
 # --------------------------------------------------------------------------------------
@@ -272,14 +299,15 @@ def check_axis(plant_d: ModalSystem, controller_d: ModalSystem,
     _check_discrete(controller_d, dt, "controller")
     _check_discrete(plant_d, dt, "plant")
     plant, ctrl = plant_d.to_ss(), controller_d.to_ss()
-    poles = _poles(_closed_loop_a(plant, ctrl))
+    poles = eig_balanced(feedback_a(plant, ctrl))
     radius = float(np.max(np.abs(poles), initial=0.0))
 
     def loop(w: np.ndarray) -> np.ndarray:
-        return _freq(ctrl, w, dt)[:, 0, 0] * _freq(plant, w, dt)[:, 0, 0]
+        return freqresp_ss(ctrl, w, dt)[:, 0, 0] * freqresp_ss(plant, w, dt)[:, 0, 0]
 
-    gm, pm, wc, wp = _margins(loop, dt)
-    fig = AxisFigures(radius, gm, pm, wc, wp)
+    gm, pm, wc, wp, mm = _margins(loop, dt, np.concatenate([plant_d.poles(),
+                                                            controller_d.poles()]))
+    fig = AxisFigures(radius, gm, pm, wc, wp, mm)
     report = GateReport(ok=True, dt=dt, axes={axis: fig}, pole_radius=radius)
     _judge(report, axis, fig, th)
     report.warnings += _mode_warnings(controller_d.poles(), dt, th, f"axis {axis} controller")
@@ -291,15 +319,25 @@ def check_axis(plant_d: ModalSystem, controller_d: ModalSystem,
 
 def check_cross_coupled(plants: Mapping[str, ModalSystem],
                         axis_controllers: Mapping[str, ModalSystem],
-                        cc_controller: ModalSystem, tangents: np.ndarray,
-                        thresholds: GateThresholds | None = None) -> GateReport:
-    """Gate the 3-axis loop u = K_axis e + K_cc (I - t t^T) e for each tangent sample.
+                        cc_controller: ModalSystem | Mapping[str, ModalSystem],
+                        tangents: np.ndarray,
+                        thresholds: GateThresholds | None = None,
+                        reference: bool = False) -> GateReport:
+    """Gate the 3-axis loop u = K_axis e + K_cc (I - t t^T) e for each tangent sample
+    (`reference=True`: u = K_axis (e + K_cc (I - t t^T) e), the CC output shifts the axes'
+    references).
 
     plants, axis_controllers: discrete, keyed 'x', 'y', 'z' (all three); cc_controller:
-    the SISO contour law applied to each component of the contour-error vector; tangents:
-    (M, 3) path directions (normalised here). Reports the worst closed-loop pole radius
-    over the samples and, per axis, the worst loop-at-a-time margins.
+    the SISO contour law applied to each component of the contour-error vector, or one law
+    per component (keyed by axis); tangents: (M, 3) path directions (normalised here).
+    Reports the worst closed-loop pole radius over the samples and, per axis, the worst
+    loop-at-a-time margins.
     """
+    if isinstance(cc_controller, Mapping) or reference:
+        laws = (cc_controller if isinstance(cc_controller, Mapping)
+                else {ax: cc_controller for ax in ("x", "y", "z")})
+        return _check_general_cc(plants, axis_controllers, laws, tangents,
+                                 thresholds or GateThresholds(), reference)
     th = thresholds or GateThresholds()
     axes = ("x", "y", "z")
     for ax in axes:
@@ -311,22 +349,18 @@ def check_cross_coupled(plants: Mapping[str, ModalSystem],
     for ax in axes:
         _check_discrete(plants[ax], dt, f"plant {ax}")
         _check_discrete(axis_controllers[ax], dt, f"controller {ax}")
-    t = np.atleast_2d(np.asarray(tangents, float))
-    if t.ndim != 2 or t.shape[1] != 3 or len(t) == 0:
-        raise ValueError(f"tangents must be an (M, 3) array, got shape {t.shape}")
-    nrm = np.linalg.norm(t, axis=1)
-    if not np.all(np.isfinite(nrm)) or np.any(nrm == 0):
-        raise ValueError("tangents must be finite and non-zero")
-    t = t / nrm[:, None]
+    t = _unit_tangents(tangents)
 
-    plant = _blockdiag([plants[ax].to_ss() for ax in axes])
-    wn = math.pi / dt
-    grid = np.geomspace(_W_MIN, wn, _GRID_POINTS)
+    plant = block_diag_ss([plants[ax].to_ss() for ax in axes])
+    all_poles = np.concatenate([sys_.poles() for sys_ in
+                                [*(plants[ax] for ax in axes),
+                                 *(axis_controllers[ax] for ax in axes), cc_controller]])
+    grid = margin_grid(dt, all_poles)
     worst = {ax: AxisFigures(0.0, math.inf, math.inf, math.nan) for ax in axes}
     radius = 0.0
 
     def siso(sys_: ModalSystem, w: np.ndarray) -> np.ndarray:
-        return _freq(sys_.to_ss(), w, dt)[:, 0, 0]
+        return freqresp_ss(sys_.to_ss(), w, dt)[:, 0, 0]
 
     base = {  # responses on the grid, reused for every tangent sample
         "g": np.stack([siso(plants[ax], grid) for ax in axes], axis=1),
@@ -336,7 +370,7 @@ def check_cross_coupled(plants: Mapping[str, ModalSystem],
     for tv in t:
         pm_ = np.eye(3) - np.outer(tv, tv)
         ctrl = _mimo_controller(axis_controllers, cc_controller, tv)
-        poles = _poles(_closed_loop_a(plant, ctrl))
+        poles = eig_balanced(feedback_a(plant, ctrl))
         radius = max(radius, float(np.max(np.abs(poles), initial=0.0)))
 
         def loops(w: np.ndarray, pm_=pm_, on_grid: bool = False) -> np.ndarray:
@@ -351,40 +385,157 @@ def check_cross_coupled(plants: Mapping[str, ModalSystem],
             s = np.linalg.inv(np.eye(3)[None] + lmat)
             return 1.0 / np.diagonal(s, axis1=1, axis2=2) - 1.0  # (len(w), 3)
 
-        on_grid = loops(grid, on_grid=True)
-        for i, ax in enumerate(axes):
-            def li(w: np.ndarray, i=i, loops=loops, on_grid=on_grid) -> np.ndarray:
-                if len(w) == len(grid) and np.array_equal(w, grid):
-                    return on_grid[:, i]
-                return loops(w)[:, i]
-
-            gm, pm, wc, wp = _margins(li, dt)
-            f = worst[ax]
-            if abs(gm) < abs(f.gain_margin_db):
-                f.gain_margin_db, f.phase_crossover_rad_s = gm, wp
-            if pm < f.phase_margin_deg:
-                f.phase_margin_deg, f.crossover_rad_s = pm, wc
-            elif math.isnan(f.crossover_rad_s):
-                f.crossover_rad_s = wc
-    report = GateReport(ok=True, dt=dt, pole_radius=radius)
-    for ax in axes:
-        worst[ax].pole_radius = radius
-        report.axes[ax] = worst[ax]
-    if not radius < th.max_pole_radius:
-        kind = "unstable" if radius >= 1.0 else "marginal"
-        report.reasons.append(
-            f"cross-coupled loop at {report.rate_hz:g} Hz: closed-loop pole radius "
-            f"{radius:.6g} >= {th.max_pole_radius:.10g} ({kind}) for some path direction")
-    else:
-        for ax in axes:
-            _judge_margins(report, f"axis {ax} (cross-coupled) at {report.rate_hz:g} Hz",
-                           worst[ax], th)
+        _update_worst(worst, loops(grid, on_grid=True), loops, grid, dt, all_poles)
+    report = _cc_report(worst, radius, dt, th, "cross-coupled")
     for ax in axes:
         report.warnings += _mode_warnings(axis_controllers[ax].poles(), dt, th,
                                           f"axis {ax} controller")
     report.warnings += _mode_warnings(cc_controller.poles(), dt, th, "contour controller")
     report.ok = not report.reasons
     return report
+
+
+def _unit_tangents(tangents: np.ndarray) -> np.ndarray:
+    t = np.atleast_2d(np.asarray(tangents, float))
+    if t.ndim != 2 or t.shape[1] != 3 or len(t) == 0:
+        raise ValueError(f"tangents must be an (M, 3) array, got shape {t.shape}")
+    nrm = np.linalg.norm(t, axis=1)
+    if not np.all(np.isfinite(nrm)) or np.any(nrm == 0):
+        raise ValueError("tangents must be finite and non-zero")
+    return t / nrm[:, None]
+
+
+def _check_general_cc(plants: Mapping[str, ModalSystem],
+                      axis_controllers: Mapping[str, ModalSystem],
+                      laws: Mapping[str, ModalSystem], tangents: np.ndarray,
+                      th: GateThresholds, reference: bool) -> GateReport:
+    """check_cross_coupled for per-component CC laws or a reference-shift CC."""
+    axes = ("x", "y", "z")
+    dt = float(axis_controllers["x"].dt)  # type: ignore[arg-type]
+    for ax in axes:
+        _check_discrete(plants[ax], dt, f"plant {ax}")
+        _check_discrete(axis_controllers[ax], dt, f"controller {ax}")
+        _check_discrete(laws[ax], dt, f"contour law {ax}")
+    t = _unit_tangents(tangents)
+    plant = block_diag_ss([plants[ax].to_ss() for ax in axes])
+    kdiag = block_diag_ss([axis_controllers[ax].to_ss() for ax in axes])
+    all_poles = np.concatenate([sys_.poles() for sys_ in
+                                [*(plants[ax] for ax in axes),
+                                 *(axis_controllers[ax] for ax in axes),
+                                 *(laws[ax] for ax in axes)]])
+    grid = margin_grid(dt, all_poles)
+
+    def siso3(systems: Mapping[str, ModalSystem], w: np.ndarray) -> np.ndarray:
+        return np.stack([systems[ax].freqresp(w) for ax in axes], axis=1)
+
+    base = (siso3(plants, grid), siso3(axis_controllers, grid), siso3(laws, grid))
+    worst = {ax: AxisFigures(0.0, math.inf, math.inf, math.nan) for ax in axes}
+    radius = 0.0
+    for tv in t:
+        proj = np.eye(3) - np.outer(tv, tv)
+        ctrl = _general_cc_controller(kdiag, laws, proj, reference)
+        poles = eig_balanced(feedback_a(plant, ctrl))
+        radius = max(radius, float(np.max(np.abs(poles), initial=0.0)))
+
+        def loops(w: np.ndarray, proj=proj) -> np.ndarray:
+            g, k, c = base if (len(w) == len(grid) and np.array_equal(w, grid)) else (
+                siso3(plants, w), siso3(axis_controllers, w), siso3(laws, w))
+            cp = c[:, :, None] * proj[None]  # diag(c) P
+            kd = k[:, :, None] * np.eye(3)[None]
+            kmat = kd @ (np.eye(3)[None] + cp) if reference else kd + cp
+            s = np.linalg.inv(np.eye(3)[None] + kmat * g[:, None, :])
+            return 1.0 / np.diagonal(s, axis1=1, axis2=2) - 1.0
+
+        _update_worst(worst, loops(grid), loops, grid, dt, all_poles)
+    report = _cc_report(worst, radius, dt, th,
+                        "reference-shift cross-coupled" if reference else "cross-coupled")
+    report.ok = not report.reasons
+    return report
+
+
+def _update_worst(worst: dict[str, AxisFigures], on_grid: np.ndarray,
+                  loops: Callable[[np.ndarray], np.ndarray], grid: np.ndarray, dt: float,
+                  poles: np.ndarray) -> None:
+    """Fold one tangent sample's loop-at-a-time margins into the per-axis worst figures."""
+    for i, ax in enumerate(("x", "y", "z")):
+        def li(w: np.ndarray, i=i) -> np.ndarray:
+            if len(w) == len(grid) and np.array_equal(w, grid):
+                return on_grid[:, i]
+            return loops(w)[:, i]
+
+        gm, pm, wc, wp, mm = _margins(li, dt, poles)
+        f = worst[ax]
+        f.modulus_margin = min(f.modulus_margin, mm)
+        if abs(gm) < abs(f.gain_margin_db):
+            f.gain_margin_db, f.phase_crossover_rad_s = gm, wp
+        if pm < f.phase_margin_deg:
+            f.phase_margin_deg, f.crossover_rad_s = pm, wc
+        elif math.isnan(f.crossover_rad_s):
+            f.crossover_rad_s = wc
+
+
+def _cc_report(worst: dict[str, AxisFigures], radius: float, dt: float, th: GateThresholds,
+               what: str) -> GateReport:
+    """The report of a 3-axis check: worst radius and per-axis worst margins judged."""
+    report = GateReport(ok=True, dt=dt, pole_radius=radius)
+    for ax, f in worst.items():
+        f.pole_radius = radius
+        report.axes[ax] = f
+    if not radius < th.max_pole_radius:
+        kind = "unstable" if radius >= 1.0 else "marginal"
+        report.reasons.append(
+            f"{what} loop at {report.rate_hz:g} Hz: closed-loop pole radius "
+            f"{radius:.6g} >= {th.max_pole_radius:.10g} ({kind}) for some path direction")
+    else:
+        for ax, f in worst.items():
+            _judge_margins(report, f"axis {ax} ({what}) at {report.rate_hz:g} Hz", f, th)
+    return report
+
+
+def _general_cc_controller(kdiag: SS, laws: Mapping[str, ModalSystem], proj: np.ndarray,
+                           reference: bool) -> SS:
+    """Dense 3x3 controller e -> u: diag K with per-component CC laws C on P e (P the
+    normal-plane projection), u = K e + C P e, or (`reference`) u = K (I + C P) e."""
+    ccs = []
+    for i, ax in enumerate(("x", "y", "z")):  # states of law i read row i of P
+        a, b, c, d = laws[ax].to_ss()
+        ccs.append((a, b @ proj[i:i + 1], np.eye(3)[:, i:i + 1] @ c,
+                    d[0, 0] * np.eye(3)[:, i:i + 1] @ proj[i:i + 1]))
+    ac = block_diag_ss([(x[0], x[1], x[2], np.zeros((0, 0))) for x in ccs])[0]
+    bc = np.vstack([x[1] for x in ccs]) if ac.size else np.zeros((0, 3))
+    cc_ = np.hstack([x[2] for x in ccs]) if ac.size else np.zeros((3, 0))
+    dc = sum(x[3] for x in ccs)
+    ak, bk, ck, dk = kdiag
+    if reference:  # series of the shifted error and diag K
+        dref = np.eye(3) + dc
+        n1, n2 = ac.shape[0], ak.shape[0]
+        return (np.block([[ac, np.zeros((n1, n2))], [bk @ cc_, ak]]),
+                np.vstack([bc, bk @ dref]), np.hstack([dk @ cc_, ck]), dk @ dref)
+    a = block_diag_ss([(ak, bk, ck, dk), (ac, bc, cc_, dc)])[0]
+    return a, np.vstack([bk, bc]), np.hstack([ck, cc_]), dk + dc
+
+
+def closed_loop_radius(plants: Mapping[str, ModalSystem],
+                       axis_controllers: Mapping[str, ModalSystem],
+                       cc_laws: Mapping[str, ModalSystem] | ModalSystem | None = None,
+                       tangents: np.ndarray | None = None, reference: bool = False) -> float:
+    """The largest closed-loop pole radius of the 3-axis loop (stability only, no margins:
+    for Monte Carlo over plants). Without CC laws the axes are checked one by one; with
+    them, the coupled loop on each tangent sample."""
+    axes = ("x", "y", "z")
+    if cc_laws is None:
+        return max(float(np.max(np.abs(eig_balanced(feedback_a(plants[a].to_ss(),
+                                                                axis_controllers[a].to_ss()))),
+                                initial=0.0)) for a in axes)
+    laws = cc_laws if isinstance(cc_laws, Mapping) else {a: cc_laws for a in axes}
+    plant = block_diag_ss([plants[a].to_ss() for a in axes])
+    kdiag = block_diag_ss([axis_controllers[a].to_ss() for a in axes])
+    radius = 0.0
+    for tv in _unit_tangents(tangents if tangents is not None else np.eye(3)[:1]):
+        ctrl = _general_cc_controller(kdiag, laws, np.eye(3) - np.outer(tv, tv), reference)
+        radius = max(radius, float(np.max(np.abs(eig_balanced(feedback_a(plant, ctrl))),
+                                          initial=0.0)))
+    return radius
 
 
 def _mimo_controller(axis_controllers: Mapping[str, ModalSystem], cc: ModalSystem,

@@ -8,17 +8,31 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from mill_common.config import ConfigError, Section
+from mill_common.config import ConfigError, Section, parse_yaml
 from mill_common.contract import AXES
+from mill_control.axis_law import AxisLaw
 from mill_control.contour import CrossCoupling
 from mill_control.excited import Excited
+from mill_control.feedforward import ModelInverseFeedforward
 from mill_control.hinf import LtiAxisController, load_controller_file, shipped_controller_path
+from mill_control.internal_model import (
+    AdaptivePlugInController,
+    ContourModelSpec,
+    InternalModelSpec,
+    PlugInController,
+    ReferenceCrossCoupling,
+    design_bank,
+)
 from mill_control.pid import GAIN_UNITS, PidController, PidGains
 from mill_plant.excitation import Multisine, design_multisine, verification_of
-from mill_plant.model import MachineModel
+from mill_plant.model import MachineModel, load_machine_model
 
-__all__ = ["HinfSpec", "CcPidSpec", "ExcitationSpec", "ControllerSpec", "parse_controller",
-           "build_axis_controller", "build_cross_coupling"]
+__all__ = ["HinfSpec", "PidSpec", "CcPidSpec", "ExcitationSpec", "ControllerSpec",
+           "parse_controller", "parse_controller_text", "build_axis_controller",
+           "build_axis_law", "build_cross_coupling", "FEEDFORWARD_TYPES"]
+
+# `feedforward: {type: ...}` of any controller: the inverse of the axis model
+FEEDFORWARD_TYPES = ("model_inverse",)
 
 # The source's cross-coupled PID table (parallel form P + I/s + D N s/(s+N)), gains read as
 # V per mm of error: read as V per um they are not samplable at 1 kHz (see README).
@@ -32,32 +46,46 @@ THESIS_CC = (0.4, 0.005, 0.0005, 100.0)
 
 @dataclass(frozen=True)
 class HinfSpec:
-    """An LTI controller per axis from a controller file (published or synthesised)."""
+    """An LTI controller per axis from a controller file (published or synthesised),
+    optionally with a model-inverse feedforward, internal models of a periodic disturbance
+    (plug-in, `internal_model`) and cross-coupling (`contour`: a PID on the contour error
+    whose volts are added to the commands, or a ContourModelSpec: a reference shift)."""
 
     file: str  # shipped name or path
     discretization: str = "tustin"
     reduce_above_rad_s: float | None = None
     anti_windup: bool = False
+    feedforward: str | None = None  # one of FEEDFORWARD_TYPES
+    internal_model: InternalModelSpec | None = None
+    contour: PidGains | ContourModelSpec | None = None
     kind: str = field(default="hinf", init=False)
 
     @property
     def cross_coupled(self) -> bool:
-        return False
+        return self.contour is not None
 
 
 @dataclass(frozen=True)
-class CcPidSpec:
-    """Axis PIDs plus the cross-coupling PID on the contour error (gains in SI)."""
+class PidSpec:
+    """Axis PIDs (gains in SI) and, when `contour` is given, the cross-coupling PID on the
+    contour error (the source's CC-PID); without it, plain per-axis PIDs."""
 
     axes: dict[str, PidGains]
-    contour: PidGains
+    contour: PidGains | None
     anti_windup: bool = True
     gain_unit: str = "V/mm"  # as the file stated it (for reports)
-    kind: str = field(default="ccpid", init=False)
+    feedforward: str | None = None
+
+    @property
+    def kind(self) -> str:
+        return "ccpid" if self.contour is not None else "pid"
 
     @property
     def cross_coupled(self) -> bool:
-        return True
+        return self.contour is not None
+
+
+CcPidSpec = PidSpec  # the earlier name (it also described plain PIDs)
 
 
 @dataclass(frozen=True)
@@ -76,7 +104,7 @@ class ExcitationSpec:
         return False
 
 
-ControllerSpec = HinfSpec | CcPidSpec | ExcitationSpec
+ControllerSpec = HinfSpec | PidSpec | ExcitationSpec
 
 # The holding law of the shipped experiments (V/mm, V s/mm; N = 100 rad/s): a P law of
 # 0.1 V/mm (X crossover about 5.7 rad/s, PM 92 deg; Z, a stable plant, stays below unit loop
@@ -131,9 +159,97 @@ def _parse_excitation(sec: Section, rate_hz: float, machine: MachineModel) -> Ex
     return ExcitationSpec(hold, axis, ms)
 
 
+def parse_controller_text(text: str, model: str | None, rate_hz: float
+                          ) -> tuple[MachineModel, ControllerSpec]:
+    """(machine, spec) of a scenario's `controller:` section given as YAML text and a machine
+    model file (None: the default): what the controller nodes receive."""
+    machine = load_machine_model(model)
+    return machine, parse_controller(parse_yaml(text, "controller"), rate_hz, machine)
+
+
+def _feedforward(sec: Section) -> str | None:
+    if not sec.has("feedforward") or sec.data["feedforward"] is None:
+        sec.raw("feedforward", None)
+        return None
+    ff = sec.section("feedforward")
+    kind = ff.string("type", choices=FEEDFORWARD_TYPES)
+    ff.finish()
+    return kind
+
+
+def _harmonic_list(sec: Section, key: str, default: list[int]) -> tuple[int, ...]:
+    raw = sec.raw(key, default)
+    name = f"{sec.where}.{key}"
+    if not isinstance(raw, list) or not all(isinstance(h, int) and not isinstance(h, bool)
+                                            and h >= 0 for h in raw):
+        raise ConfigError(f"{name}: expected a list of integers >= 0 (0 = integral action)")
+    if len(set(raw)) != len(raw):
+        raise ConfigError(f"{name}: harmonics must be distinct, got {raw}")
+    return tuple(raw)
+
+
+def _internal_model(sec: Section) -> InternalModelSpec | None:
+    if not sec.has("internal_model") or sec.data["internal_model"] is None:
+        sec.raw("internal_model", None)
+        return None
+    im = sec.section("internal_model")
+    d = InternalModelSpec(1.0, {})
+    freq = im.quantity("frequency", "angular_frequency", positive=True)
+    harm = im.section("harmonics", {})
+    harmonics = {a: _harmonic_list(harm, a, [0, 1]) for a in AXES}
+    harm.finish()
+    band = None
+    if im.has("adaptive") and im.data["adaptive"] is not None:
+        ad = im.section("adaptive")
+        band = (ad.quantity("min_frequency", "angular_frequency", positive=True),
+                ad.quantity("max_frequency", "angular_frequency", positive=True))
+        ad.finish()
+        if not band[0] <= freq <= band[1]:
+            raise ConfigError(f"{im.where}.adaptive: the band must hold the initial frequency "
+                              f"({band[0]:g} <= {freq:g} <= {band[1]:g} rad/s)")
+    else:
+        im.raw("adaptive", None)
+    spec = InternalModelSpec(
+        freq, harmonics,
+        convergence=im.number("convergence", d.convergence, positive=True, max=1.0),
+        integral_convergence=im.number("integral_convergence", d.integral_convergence,
+                                       positive=True, max=1.0),
+        saturation_gradient=im.number("saturation_gradient", d.saturation_gradient,
+                                      positive=True),
+        adaptive_band_rad_s=band)
+    im.finish()
+    return spec
+
+
+def _contour(sec: Section, unit_default: str) -> PidGains | ContourModelSpec | None:
+    """`contour:` of an H-infinity controller: {type: pid, ...} or {type: internal_model}."""
+    if not sec.has("contour") or sec.data["contour"] is None:
+        sec.raw("contour", None)
+        return None
+    cs = sec.section("contour")
+    kind = cs.string("type", choices=("pid", "internal_model"))
+    if kind == "pid":
+        unit = cs.string("gain_unit", unit_default, choices=tuple(GAIN_UNITS))
+        gains = PidGains.from_unit(cs.number("kp", min=0), cs.number("ki", min=0),
+                                   cs.number("kd", min=0), cs.number("n", positive=True), unit)
+        cs.finish()
+        return gains
+    d = ContourModelSpec()
+    axes = cs.raw("axes", list(d.axes))
+    if not isinstance(axes, list) or not axes or not all(a in AXES for a in axes):
+        raise ConfigError(f"{cs.where}.axes: expected a non-empty list of x, y, z")
+    harmonics = _harmonic_list(cs, "harmonics", list(d.harmonics))
+    if 0 in harmonics:
+        raise ConfigError(f"{cs.where}.harmonics: harmonics of the contour model are >= 1")
+    spec = ContourModelSpec(harmonics, cs.number("convergence", d.convergence, positive=True,
+                                                 max=1.0), tuple(axes))
+    cs.finish()
+    return spec
+
+
 def parse_controller(sec: Section, rate_hz: float, machine: MachineModel) -> ControllerSpec:
     """The `controller:` section of a scenario (rate and machine: for experiment design)."""
-    kind = sec.string("type", choices=("hinf", "ccpid", "excitation"))
+    kind = sec.string("type", choices=("hinf", "ccpid", "pid", "excitation"))
     if kind == "excitation":
         spec: ControllerSpec = _parse_excitation(sec, rate_hz, machine)
     elif kind == "hinf":
@@ -142,39 +258,100 @@ def parse_controller(sec: Section, rate_hz: float, machine: MachineModel) -> Con
             discretization=sec.string("discretization", "tustin", choices=("tustin", "zoh")),
             reduce_above_rad_s=sec.optional_number("reduce_above_rad_s", positive=True),
             anti_windup=sec.boolean("anti_windup", False),
+            feedforward=_feedforward(sec),
+            internal_model=_internal_model(sec),
+            contour=_contour(sec, "V/mm"),
         )
         path = shipped_controller_path(spec.file)
         missing = [a for a in AXES if a not in load_controller_file(path)]
         if missing:
             raise ConfigError(f"{sec.where}.file: {path} has no controller for axis "
                               f"{', '.join(missing)}")
+        im = spec.internal_model
+        if isinstance(spec.contour, ContourModelSpec) and (
+                im is None or im.adaptive_band_rad_s is not None):
+            raise ConfigError(f"{sec.where}.contour: an internal-model contour needs the "
+                              "controller's internal_model at a stated (not adaptive) frequency")
+        if spec.internal_model is not None:
+            try:  # design now: a frequency above Nyquist is the scenario's error
+                for a in AXES:
+                    build_axis_controller(spec, a, rate_hz, machine.axes[a].command_limit_v,
+                                          machine)
+            except ValueError as exc:
+                raise ConfigError(f"{sec.where}.internal_model: {exc}") from None
     else:
         unit = sec.string("gain_unit", "V/mm", choices=tuple(GAIN_UNITS))
         axes_sec = sec.section("axes", {})
         axes = {a: _gains(axes_sec.section(a, {}), unit, THESIS_PID[a]) for a in AXES}
         axes_sec.finish()
-        spec = CcPidSpec(axes, _gains(sec.section("contour", {}), unit, THESIS_CC),
-                         sec.boolean("anti_windup", True), unit)
+        contour = _gains(sec.section("contour", {}), unit, THESIS_CC) if kind == "ccpid" else None
+        spec = PidSpec(axes, contour, sec.boolean("anti_windup", True), unit,
+                       feedforward=_feedforward(sec))
     sec.finish()
     return spec
 
 
-def build_axis_controller(spec: ControllerSpec, axis: str, rate_hz: float,
-                          limit_v: float) -> LtiAxisController | PidController | Excited:
-    """The per-tick controller of one axis: `step(error_m, feedforward_v) -> (u_v, sat)`."""
+AxisController = (LtiAxisController | PlugInController | AdaptivePlugInController
+                  | PidController | Excited)
+
+
+def build_axis_controller(spec: ControllerSpec, axis: str, rate_hz: float, limit_v: float,
+                          machine: MachineModel | None = None) -> AxisController:
+    """The per-tick feedback law of one axis: `step(error_m, feedforward_v) -> (u_v, sat)`.
+
+    `machine` (the plant model) is needed to design internal models.
+    """
     if isinstance(spec, ExcitationSpec):
         law = PidController(spec.hold[axis], rate_hz, limit_v, anti_windup=False)
         return Excited(law, spec.signal.table()) if axis == spec.axis else law
     if isinstance(spec, HinfSpec):
         system = load_controller_file(shipped_controller_path(spec.file))[axis]
-        return LtiAxisController(system, rate_hz, spec.discretization, spec.reduce_above_rad_s,
-                                 limit_v, spec.anti_windup)
+        lti = LtiAxisController(system, rate_hz, spec.discretization, spec.reduce_above_rad_s,
+                                limit_v, spec.anti_windup)
+        im = spec.internal_model
+        if im is None or not im.harmonics[axis]:
+            return lti
+        if machine is None:
+            raise ValueError("an internal model is designed on the plant model: pass machine")
+        plant = machine.axes[axis].discrete(rate_hz)
+        if im.adaptive_band_rad_s is not None:
+            return AdaptivePlugInController(lti.discrete, plant, im, im.harmonics[axis],
+                                            im.adaptive_band_rad_s, limit_v, spec.anti_windup)
+        bank = design_bank(plant, lti.discrete, im.frequency_rad_s, im.harmonics[axis],
+                           im.convergence, im.integral_convergence, im.saturation_gradient)
+        return PlugInController(lti.discrete, bank, limit_v, spec.anti_windup)
     return PidController(spec.axes[axis], rate_hz, limit_v, spec.anti_windup)
 
 
-def build_cross_coupling(spec: ControllerSpec, rate_hz: float,
-                         limit_v: float) -> CrossCoupling | None:
-    """The CC controller of a cross-coupled spec, else None."""
-    if isinstance(spec, CcPidSpec):
-        return CrossCoupling(spec.contour, rate_hz, limit_v)
+def build_axis_law(spec: ControllerSpec, axis: str, rate_hz: float,
+                   machine: MachineModel) -> AxisLaw:
+    """What the offline loop and the axis node step: feedback, feedforward, CC semantics."""
+    limit = machine.axes[axis].command_limit_v
+    feedback = build_axis_controller(spec, axis, rate_hz, limit, machine)
+    ff = None
+    if getattr(spec, "feedforward", None) == "model_inverse":
+        m = machine.axes[axis]
+        ff = ModelInverseFeedforward(m.num, m.den, rate_hz)
+    reference = isinstance(spec, HinfSpec) and isinstance(spec.contour, ContourModelSpec)
+    return AxisLaw(feedback, ff, reference)
+
+
+def build_cross_coupling(spec: ControllerSpec, rate_hz: float, limit_v: float,
+                         machine: MachineModel | None = None
+                         ) -> CrossCoupling | ReferenceCrossCoupling | None:
+    """The CC controller of a cross-coupled spec (PID, or internal model), else None."""
+    contour = getattr(spec, "contour", None)
+    if isinstance(contour, PidGains):
+        return CrossCoupling(contour, rate_hz, limit_v)
+    if isinstance(contour, ContourModelSpec) and isinstance(spec, HinfSpec):
+        if machine is None or spec.internal_model is None:
+            raise ValueError("an internal-model cross-coupling needs the machine model and the "
+                             "controller's internal model")
+        loops = {}
+        for a in contour.axes:
+            law = build_axis_controller(spec, a, rate_hz, machine.axes[a].command_limit_v,
+                                        machine)
+            loops[a] = (machine.axes[a].discrete(rate_hz), law.discrete)  # type: ignore[union-attr]
+        return ReferenceCrossCoupling(loops, spec.internal_model.frequency_rad_s, contour,
+                                      1.0 / rate_hz)
     return None

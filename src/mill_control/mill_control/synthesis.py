@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 import scipy.linalg
 
-from mill_common.lti import ModalSystem, modal_from_ss, modal_from_tf
+from mill_common.lti import ModalSystem, freqresp_ss, lft, modal_from_ss, modal_from_tf
 from mill_common.resources import write_text_atomic
 
 __all__ = [
@@ -164,40 +164,17 @@ def generalized_plant(plant_num: Sequence[float], plant_den: Sequence[float],
     return a, b, c, d
 
 
-def _lft(p: tuple[np.ndarray, ...], k: tuple[np.ndarray, ...]) -> tuple[np.ndarray, ...]:
-    """Closed loop w -> z of the generalised plant p (last input u, last output y), u = K y."""
-    a, b, c, d = p
-    ak, bk, ck, dk = (np.atleast_2d(x) for x in k)
-    b1, b2 = b[:, :-1], b[:, -1:]
-    c1, c2 = c[:-1], c[-1:]
-    d11, d12, d21, d22 = d[:-1, :-1], d[:-1, -1:], d[-1:, :-1], d[-1:, -1:]
-    m = np.linalg.inv(np.eye(1) - dk @ d22)  # u = m (ck xk + dk c2 x + dk d21 w)
-    nk = ak.shape[0]
-    # u = Fx x + Fk xk + Fw w ; y = c2 x + d21 w + d22 u
-    fx, fk, fw = m @ dk @ c2, m @ ck, m @ dk @ d21
-    yx, yk, yw = c2 + d22 @ fx, d22 @ fk, d21 + d22 @ fw
-    acl = np.block([[a + b2 @ fx, b2 @ fk], [bk @ yx, ak + bk @ yk]])
-    bcl = np.vstack([b1 + b2 @ fw, bk @ yw])
-    ccl = np.hstack([c1 + d12 @ fx, d12 @ fk])
-    dcl = d11 + d12 @ fw
-    assert acl.shape[0] == a.shape[0] + nk
-    return acl, bcl, ccl, dcl
-
-
 def closed_loop_norm(p: tuple[np.ndarray, ...], k: tuple[np.ndarray, ...],
                      w: np.ndarray = GRID_W) -> tuple[float, float, float]:
     """(peak gain on the grid refined at its maximum, frequency rad/s, max closed-loop Re pole).
 
     The closed loop has one input, so its gain is the 2-norm of the output vector.
     """
-    acl, bcl, ccl, dcl = _lft(p, k)
-    n = acl.shape[0]
+    cl = lft(p, tuple(np.atleast_2d(x) for x in k))  # type: ignore[arg-type]
+    acl = cl[0]
 
     def gain(ws: np.ndarray) -> np.ndarray:
-        m = 1j * np.asarray(ws)[:, None, None] * np.eye(n)[None] - acl[None]
-        x = np.linalg.solve(m, np.broadcast_to(bcl, (len(ws),) + bcl.shape))
-        h = ccl[None] @ x + dcl[None]
-        return np.linalg.norm(h[:, :, 0], axis=1)
+        return np.linalg.norm(freqresp_ss(cl, ws, None)[:, :, 0], axis=1)
 
     g = gain(w)
     i = int(np.argmax(g))

@@ -1,0 +1,96 @@
+"""`millctl robust`: Monte Carlo over the plant, its JSON contract and its seed."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mill_bringup import graph
+from mill_bringup.robust import perturb_machine
+from mill_bringup.scenario import scenario_path
+from mill_plant.model import load_machine_model
+
+MILLCTL = str(graph.executable_path("mill_bringup", "millctl"))
+
+
+def _short(tmp_path: Path, name: str = "contour_best_disturbed", ticks: int = 300) -> Path:
+    text = scenario_path(name).read_text().replace(
+        "rate_hz: 1000\n", f"rate_hz: 1000\nduration_s: {ticks / 1000}\n", 1)
+    p = tmp_path / "short_best.yaml"
+    p.write_text(text)
+    return p
+
+
+def _robust(*args: str, cwd: Path) -> subprocess.CompletedProcess:
+    return subprocess.run([MILLCTL, "robust", *args], cwd=cwd, capture_output=True, text=True,
+                          timeout=300)
+
+
+def test_json_keys_and_reproducibility_with_a_seed(tmp_path):
+    scn = str(_short(tmp_path))
+    a = _robust(scn, "--samples", "3", "--spread", "0.2", "--seed", "7", "--json", cwd=tmp_path)
+    assert a.returncode == 0, a.stderr
+    doc = json.loads(a.stdout)  # stdout holds only the JSON document
+    assert {"samples", "stable_fraction", "rms_um", "seed"} <= set(doc)
+    assert doc["samples"] == 3 and doc["seed"] == 7
+    assert 0.0 <= doc["stable_fraction"] <= 1.0
+    assert set(doc["rms_um"]) == {"x", "y", "z", "contour"}
+    for k, s in doc["rms_um"].items():
+        assert set(s) == {"p50", "p95", "max"}
+        assert 0 < s["p50"] <= s["p95"] <= s["max"], k
+    again = _robust(scn, "--samples", "3", "--spread", "0.2", "--seed", "7", "--json",
+                    cwd=tmp_path)
+    assert json.loads(again.stdout) == doc
+    other = _robust(scn, "--samples", "3", "--spread", "0.2", "--seed", "8", "--json",
+                    cwd=tmp_path)
+    assert json.loads(other.stdout)["rms_um"] != doc["rms_um"]
+
+
+def test_zero_spread_gives_the_nominal_run(tmp_path):
+    """Spread 0: every sample is the nominal plant, so p50 = max = the offline run's RMS."""
+    from mill_bringup.metrics import run_metrics
+    from mill_bringup.offline import simulate
+    from mill_bringup.scenario import load_scenario
+
+    scn = _short(tmp_path)
+    r = _robust(str(scn), "--samples", "2", "--spread", "0", "--json", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    doc = json.loads(r.stdout)
+    s = load_scenario(str(scn))
+    m = run_metrics(simulate(s).to_run_data(), s.path)
+    assert doc["stable_fraction"] == 1.0
+    for k in ("x", "y", "z", "contour"):
+        assert doc["rms_um"][k]["p50"] == pytest.approx(m["rms_um"][k], rel=1e-12)
+        assert doc["rms_um"][k]["max"] == pytest.approx(m["rms_um"][k], rel=1e-12)
+
+
+def test_perturbation_scales_gain_and_each_pole_within_the_spread():
+    m = load_machine_model()
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        p = perturb_machine(m, 0.2, rng)
+        for a in "xyz":
+            p0 = np.sort(np.abs(np.roots(m.axes[a].den)))
+            p1 = np.sort(np.abs(np.roots(p.axes[a].den)))
+            ratio = p1 / p0  # real factors: |p| scales with them
+            assert np.all((ratio > 0.8 - 1e-9) & (ratio < 1.2 + 1e-9))
+            g0 = m.axes[a].num[0] / m.axes[a].den[0]
+            g1 = p.axes[a].num[0] / p.axes[a].den[0]
+            assert 0.8 - 1e-12 <= g1 / g0 <= 1.2 + 1e-12
+            assert np.allclose(np.roots(p.axes[a].num), np.roots(m.axes[a].num))
+
+
+@pytest.mark.parametrize("args,msg", [
+    (("--samples", "0", "--spread", "0.2"), "--samples must be in"),
+    (("--samples", "2", "--spread", "1.5"), "--spread must be in"),
+    (("--samples", "2", "--spread", "0.2", "--seed", "-1"), "--seed must be"),
+])
+def test_bad_input_is_one_error_line(tmp_path, args, msg):
+    r = _robust("contour_best", *args, cwd=tmp_path)
+    assert r.returncode == 2 and r.stdout == ""
+    assert r.stderr.strip().splitlines()[-1].startswith("millctl: error: ")
+    assert msg in r.stderr and "Traceback" not in r.stderr

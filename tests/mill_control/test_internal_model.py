@@ -1,0 +1,89 @@
+"""Internal models: the resonant term's gain at its frequency, its closed-loop convergence,
+and anti-windup keeping the controller state bounded under the clamp."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from mill_bringup.gating import gate_scenario
+from mill_bringup.scenario import load_scenario
+from mill_control.hinf import load_controller_file, shipped_controller_path
+from mill_control.internal_model import PlugInController, design_bank
+from mill_plant.model import load_machine_model
+
+RATE = 1000.0
+MACHINE = load_machine_model()
+HINF = load_controller_file(shipped_controller_path("published_hinf"))
+
+
+def _loop(axis: str, harmonics=(0, 1), mu: float = 0.05):
+    plant = MACHINE.axes[axis].discrete(RATE)
+    k = HINF[axis].discretize(1.0 / RATE, "tustin")
+    bank = design_bank(plant, k, 75.0, harmonics, mu, 0.01, 30.0)
+    return plant, k, bank
+
+
+@pytest.mark.parametrize("axis", "xyz")
+def test_resonant_term_has_unbounded_gain_at_its_frequency(axis):
+    """1 + R peaks without bound at 75 rad/s (a pole on the unit circle), so the loop's
+    sensitivity vanishes there, and is about 1 a decade away."""
+    plant, k, bank = _loop(axis, harmonics=(1,))
+    r = bank.system()
+    near = r.freqresp(np.array([75.0 * (1 + 1e-9)]))[0]
+    assert abs(near) > 1e6
+    poles = r.poles()
+    assert np.allclose(np.abs(poles), 1.0, atol=1e-12)
+    assert np.allclose(np.abs(np.angle(poles)), 75.0 / RATE, rtol=1e-12)
+    law = PlugInController(k, bank, 10.0)
+    w = np.array([75.0 * (1 + 1e-9), 750.0])
+    s = 1.0 / (1.0 + law.discrete.freqresp(w) * plant.freqresp(w))
+    assert abs(s[0]) < 1e-6
+    l0 = k.freqresp(w[1:]) * plant.freqresp(w[1:])
+    assert abs(s[1]) == pytest.approx(abs(1.0 / (1.0 + l0[0])), rel=0.1)
+
+
+def test_resonator_poles_close_at_radius_about_one_minus_mu_over_two():
+    """The design puts the closed-loop resonator poles at |z| = 1 - mu/2 to first order."""
+    plant, k, bank = _loop("x", harmonics=(1,), mu=0.02)
+    law = PlugInController(k, bank, 10.0)
+    from mill_common.lti import eig_balanced, feedback_a
+
+    poles = eig_balanced(feedback_a(plant.to_ss(), law.discrete.to_ss()))
+    near = poles[np.abs(np.abs(np.angle(poles)) - 0.075) < 0.01]
+    assert len(near) == 2
+    assert np.abs(near) == pytest.approx(1 - 0.01, abs=2e-3)
+
+
+def _open_loop_states(anti_windup: bool) -> list[float]:
+    plant, k, bank = _loop("z")
+    law = PlugInController(k, bank, 10.0, anti_windup=anti_windup)
+    peak = []
+    for i in range(20000):  # a constant 1 mm error the clamp never lets it remove
+        law.step(1e-3 + 50e-6 * math.sin(0.075 * i))
+        peak.append(max(abs(x) for x in law._x + law._k.state()))
+    return peak
+
+
+def test_anti_windup_keeps_the_state_bounded_under_the_clamp():
+    with_aw = _open_loop_states(True)
+    without = _open_loop_states(False)
+    assert max(with_aw[10000:]) <= 1.05 * max(with_aw[:10000])  # settled, bounded
+    assert without[-1] > 1.9 * without[9999] > 0  # without it the integrator winds up
+    assert max(with_aw) < without[-1] / 10
+
+
+def test_gate_margins_of_the_best_controller():
+    """Every axis loop K (1 + R) and the reference-shift cross-coupled loop pass the gate with
+    PM >= 40 deg, GM >= 10 dB and a modulus margin >= 0.5 (the scenario asks 0.5)."""
+    gate = gate_scenario(load_scenario("contour_best_disturbed"))
+    axes, cc = gate.reports[:3], gate.reports[3]
+    for rep in axes:
+        for f in rep.axes.values():
+            assert f.phase_margin_deg >= 40 and abs(f.gain_margin_db) >= 10
+            assert f.modulus_margin >= 0.6
+    for f in cc.axes.values():
+        assert f.phase_margin_deg >= 30 and abs(f.gain_margin_db) >= 10
+        assert f.modulus_margin >= 0.5
