@@ -24,7 +24,7 @@ from mill_common import contract as c
 MILLCTL = str(graph.executable_path("mill_bringup", "millctl"))
 CASES = [("contour_best_disturbed", "graph", 250), ("thesis_hinf_ff", "composed", 100),
          ("thesis_ccpid_tuned", "composed", 100), ("thesis_ccpid_tuned_nocc", "composed", 100),
-         ("thesis_hinf_cc", "composed", 100)]
+         ("thesis_hinf_cc", "composed", 100), ("contour_adaptive_disturbed", "composed", 100)]
 
 
 def _short(tmp_path: Path, name: str, ticks: int) -> Path:
@@ -46,6 +46,6 @@ def test_new_scenario_graph_bag_equals_offline(tmp_path, domain_id, name, mode, 
     write_bag(tmp_path / "off", simulate(load_scenario(str(scn))))
     _run("run", str(scn), "--mode", mode, "--out", str(tmp_path / "on"), "--no-plots",
          "--domain-id", str(domain_id), cwd=tmp_path)
-    cross = "nocc" not in name and name != "thesis_hinf_ff"
+    cross = name not in ("thesis_ccpid_tuned_nocc", "thesis_hinf_ff", "contour_adaptive_disturbed")
     topics = [t.name for t in c.tick_topics(cross)] + [c.SCENARIO.name]
     assert compare_bags(tmp_path / "off", tmp_path / "on", topics) == []

@@ -87,3 +87,45 @@ def test_gate_margins_of_the_best_controller():
     for f in cc.axes.values():
         assert f.phase_margin_deg >= 30 and abs(f.gain_margin_db) >= 10
         assert f.modulus_margin >= 0.5
+
+
+def test_adaptive_internal_model_finds_a_frequency_it_is_not_told():
+    """contour_adaptive_disturbed: 100 um at 60 rad/s, the controller starts at 75 rad/s and
+    tracks it (adaptive notch on y - G(u)); the same controller held at 75 rad/s does not."""
+    from dataclasses import replace
+
+    from mill_bringup.metrics import run_metrics
+    from mill_bringup.offline import simulate
+    from mill_control.specs import build_axis_law
+
+    scn = load_scenario("contour_adaptive_disturbed")
+    law = build_axis_law(scn.controller, "x", scn.rate_hz, scn.machine)
+    assert law.feedback.frequency_rad_s == 75.0
+    adaptive = run_metrics(simulate(scn).to_run_data(), scn.path)
+    im = replace(scn.controller.internal_model, adaptive_band_rad_s=None)
+    fixed = replace(scn, controller=replace(scn.controller, internal_model=im))
+    held = run_metrics(simulate(fixed).to_run_data(), scn.path)
+    assert adaptive["rms_um"]["contour"] < 3.0 < 15.0 < held["rms_um"]["contour"]
+    # the estimate itself, on the X loop fed the run's measurements
+    from mill_bringup.offline import simulate as sim
+
+    log = sim(scn)
+    for y, cmd in zip(log.measured, log.commands):
+        law.feedback.tracker.update(y[0])
+        law.feedback.tracker.applied(cmd[0][0])
+    assert law.feedback.tracker.frequency_rad_s == pytest.approx(60.0, abs=0.3)
+
+
+def test_adaptive_band_keeps_every_axis_loop_stable():
+    """Designs across the band 40..150 rad/s: every K (1 + R) loop is stable."""
+    from mill_control.gate import closed_loop_radius
+
+    for w in np.linspace(40.0, 150.0, 12):
+        ctrls, plants = {}, {}
+        for a in "xyz":
+            plant = MACHINE.axes[a].discrete(RATE)
+            k = HINF[a].discretize(1.0 / RATE, "tustin")
+            ctrls[a] = PlugInController(k, design_bank(plant, k, float(w), (0, 1), 0.05, 0.01,
+                                                       30.0), 10.0).discrete
+            plants[a] = plant
+        assert closed_loop_radius(plants, ctrls) < 1.0, w

@@ -17,12 +17,13 @@ THESIS_SCENARIOS = ("thesis_ccpid", "thesis_ccpid_disturbed", "thesis_hinf",
                     "thesis_hinf_disturbed")
 # The rows beyond the source (issue 11): the same benchmark, nominal and disturbed, with a
 # model-inverse feedforward, a CC-PID tuned by a stated rule (with and without the
-# cross-coupling), the cross-coupled robust controller and the project's best scheme.
+# cross-coupling), the cross-coupled robust controller and the project's best scheme (and
+# its adaptive variant on a disturbance frequency it is not told).
 BEYOND_SCENARIOS = ("thesis_hinf_ff", "thesis_hinf_ff_disturbed",
                     "thesis_ccpid_tuned_nocc", "thesis_ccpid_tuned_nocc_disturbed",
                     "thesis_ccpid_tuned", "thesis_ccpid_tuned_disturbed",
                     "thesis_hinf_cc", "thesis_hinf_cc_disturbed",
-                    "contour_best", "contour_best_disturbed")
+                    "contour_best", "contour_best_disturbed", "contour_adaptive_disturbed")
 MODES = ("graph", "composed", "offline", "manager")
 
 

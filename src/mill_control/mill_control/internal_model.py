@@ -278,8 +278,10 @@ class AdaptivePlugInController(PlugInController):
         i = min(max(int(f), 0), len(grid) - 2)
         t = min(max(f - i, 0.0), 1.0)
         lo, hi = self._table[i], self._table[i + 1]
-        self._terms = [(a[0],) + tuple(x + t * (y - x) for x, y in zip(a[1:], b[1:]))
-                       for a, b in zip(lo, hi)]  # type: ignore[misc]
+        self._terms = [(a[0], a[1] + t * (b[1] - a[1]), a[2] + t * (b[2] - a[2]),
+                        a[3] + t * (b[3] - a[3]), a[4] + t * (b[4] - a[4]),
+                        a[5] + t * (b[5] - a[5]), a[6] + t * (b[6] - a[6]))
+                       for a, b in zip(lo, hi)]
 
     def step(self, error_m: float, feedforward_v: float = 0.0) -> tuple[float, bool]:
         u, sat = super().step(error_m, feedforward_v)
