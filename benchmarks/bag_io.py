@@ -56,6 +56,23 @@ def per_message_write(path: Path, run: bagio.RunData, t0_ns: int) -> None:
     w.close()
 
 
+def stretched(run: bagio.RunData, n: int) -> bagio.RunData:
+    """The run's rows repeated up to n ticks, stamps continued at the same period."""
+    import dataclasses
+
+    import numpy as np
+
+    idx = np.arange(n) % len(run.stamps_ns)
+    period = int(run.stamps_ns[1] - run.stamps_ns[0])
+    fields = {}
+    for f in dataclasses.fields(run):
+        v = getattr(run, f.name)
+        if isinstance(v, np.ndarray) and f.name != "stamps_ns" and len(v) == len(run.stamps_ns):
+            fields[f.name] = v[idx]
+    fields["stamps_ns"] = run.stamps_ns[0] + period * np.arange(n, dtype=np.int64)
+    return dataclasses.replace(run, **fields)
+
+
 def best(fn, repeat: int) -> float:
     times = []
     for _ in range(repeat):
@@ -69,9 +86,14 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--scenario", default="thesis_hinf")
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--ticks", type=int, default=0,
+                    help="repeat the run's rows up to this many ticks (stamps continued): the "
+                    "rate of long runs, past the fixed cost of a bag's metadata")
     args = ap.parse_args()
     scn = load_scenario(args.scenario)
     run = simulate(scn).to_run_data()
+    if args.ticks:
+        run = stretched(run, args.ticks)
     n = len(run.stamps_ns)
     work = Path(tempfile.mkdtemp(prefix="bag_io-"))
     try:

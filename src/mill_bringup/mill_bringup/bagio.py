@@ -332,14 +332,17 @@ def _assemble(bagdir: Path, tables: Tables, text: str,
     n = len(stamps)
     cols: dict[str, np.ndarray] = {}
     for topic, (times, values) in tables.items():
-        pos = np.searchsorted(stamps, times)
-        ok = pos < n
-        ok[ok] = stamps[pos[ok]] == times[ok]
+        aligned = len(times) == n and np.array_equal(times, stamps)  # one message per tick
+        if not aligned:
+            pos = np.searchsorted(stamps, times)
+            ok = pos < n
+            ok[ok] = stamps[pos[ok]] == times[ok]
         for column, fname in _COLUMNS.get(topic, []):
-            v = np.asarray(values[fname])
-            v = v.reshape(len(times), -1)
-            width = v.shape[1]
-            out = np.full((n, width), np.nan)
+            v = np.asarray(values[fname], dtype=float).reshape(len(times), -1)
+            if aligned:
+                cols[column] = v
+                continue
+            out = np.full((n, v.shape[1]), np.nan)
             out[pos[ok]] = v[ok]
             cols[column] = out
     nan3 = np.full((n, 3), np.nan)

@@ -160,8 +160,10 @@ def index_mcap(path: str | Path) -> McapIndex | None:
         if parts[cid]:
             t = np.concatenate([p[0] for p in parts[cid]])
             o = np.concatenate([p[1] for p in parts[cid]])
-            order = np.argsort(t, kind="stable")
-            ch.times, ch.offsets = t[order], o[order]
+            if len(t) > 1 and np.any(t[1:] < t[:-1]):  # log-time order, as readers give it
+                order = np.argsort(t, kind="stable")
+                t, o = t[order], o[order]
+            ch.times, ch.offsets = t, o
         if ch.topic in by_topic:  # one topic on two channels (two types): not ours
             return None
         by_topic[ch.topic] = ch

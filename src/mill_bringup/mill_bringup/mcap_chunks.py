@@ -23,6 +23,7 @@ import struct
 from collections.abc import Sequence
 from dataclasses import dataclass
 from io import BytesIO
+from typing import Any
 
 import numpy as np
 
@@ -78,20 +79,21 @@ class RecordRun:
                    np.array([m[1] for m in messages], np.int64))
 
     @classmethod
-    def interleaved(cls, blocks: Sequence[tuple[int, np.ndarray, np.ndarray]]) -> RecordRun:
+    def interleaved(cls, blocks: Sequence[tuple[int, np.ndarray, Any]]) -> RecordRun:
         """Tick-major records of equally long fixed-size blocks: for k = 0..n-1, message k of
-        each block in the given order. A block is (channel id, log times (n,), payloads
-        (n, size) uint8)."""
+        each block in the given order. A block is (channel id, log times (n,), payloads):
+        (n, size) uint8, or an object with `size` and `encode_into(times, out)` that writes
+        its (n, size) bytes in place (`runbag.Encoded`)."""
         if not blocks:
             return cls.empty()
         n = len(blocks[0][1])
-        widths = [_HEAD + p.shape[1] for _, _, p in blocks]
+        widths = [_HEAD + _width(p) for _, _, p in blocks]
         tick = sum(widths)
         out = np.empty((n, tick), np.uint8)
         col = 0
         cols = []
         for (cid, times, payload), w in zip(blocks, widths):
-            if len(times) != n or payload.shape[0] != n:
+            if len(times) != n:
                 raise ValueError("interleaved blocks must have the same number of messages")
             head = np.zeros(n, _HEAD_DTYPE)
             head["op"] = _OP_MESSAGE
@@ -100,7 +102,10 @@ class RecordRun:
             head["log"] = times
             head["publish"] = times
             out[:, col:col + _HEAD] = head.view(np.uint8).reshape(n, _HEAD)
-            out[:, col + _HEAD:col + w] = payload
+            if isinstance(payload, np.ndarray):
+                out[:, col + _HEAD:col + w] = payload
+            else:  # encoded straight into the records
+                payload.encode_into(times, out[:, col + _HEAD:col + w])
             cols.append(col)
             col += w
         starts = (np.arange(n, dtype=np.int64)[:, None] * tick
@@ -117,6 +122,14 @@ class RecordRun:
         hi = int(self.starts[j]) if j < len(self.starts) else len(self.data)
         return RecordRun(self.data[lo:hi], self.starts[i:j] - lo, self.channels[i:j],
                          self.times[i:j])
+
+
+def _width(payload: Any) -> int:
+    """Bytes per message of a block's payload: (n, size) uint8, or an encoder (`size`,
+    `encode_into(times, out)`)."""
+    if isinstance(payload, np.ndarray):
+        return int(payload.shape[1])
+    return int(payload.size)
 
 
 class ChunkSink:
@@ -154,9 +167,12 @@ class ChunkSink:
             base = int(run.starts[pos])
             j = int(np.searchsorted(ends, base + CHUNK_LIMIT - held, side="right"))
             last = min(j, m - 1)
-            self._put(run.slice(pos, last + 1), held)
-            if j < m:
-                self.close_chunk()
+            part = run.slice(pos, last + 1)
+            if j < m:  # a full chunk: written straight from the record arrays
+                self._pending.append((part.channels, part.times, part.starts + held))
+                self._close(part.data)
+            else:
+                self._put(part, held)
             pos = last + 1
 
     def _account(self, run: RecordRun) -> None:
@@ -178,15 +194,19 @@ class ChunkSink:
 
     def close_chunk(self) -> None:
         """Close the open chunk (as `McapWriter.close_chunk`) if it holds messages."""
-        if not self._pending:
-            return
+        if self._pending:
+            self._close(None)
+
+    def _close(self, tail: np.ndarray | None) -> None:
+        """Write the open chunk's records, then `tail` (records not copied into it), as one
+        Chunk record with its MessageIndex records; note its ChunkIndex."""
         s = self._storage
         cids = np.concatenate([p[0] for p in self._pending])
         times = np.concatenate([p[1] for p in self._pending])
         offsets = np.concatenate([p[2] for p in self._pending])
         self._pending = []
         body = s.chunk.bio.getbuffer()
-        size = len(body)
+        size = len(body) + (len(tail) if tail is not None else 0)
         start, end = int(times.min()), int(times.max())
         head = struct.pack("<QQQII", start, end, size, 0, 0) + struct.pack("<Q", size)
         f = s.bio
@@ -195,6 +215,8 @@ class ChunkSink:
         f.write(head)
         f.write(body)
         del body
+        if tail is not None:
+            f.write(memoryview(np.ascontiguousarray(tail)))
         chunk_end = f.tell()
         uniq, first = np.unique(cids, return_index=True)
         index_offsets = []

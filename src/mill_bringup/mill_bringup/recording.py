@@ -24,7 +24,7 @@ import threading
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from rosbags.interfaces import Nodetype, Qos
@@ -33,7 +33,7 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
 from mill_bringup import bagio, bagqos
-from mill_bringup.mcap_chunks import ChunkSink, RecordRun
+from mill_bringup.mcap_chunks import CHUNK_LIMIT, ChunkSink, RecordRun
 from mill_bringup.msgdefs import connection_info
 from mill_common import contract as c
 
@@ -258,12 +258,12 @@ class BagRecorder:
                 or self._clock() - self._last_flush >= self.flush_period_s):
             self.flush()
 
-    def write_ticks(self, stamps_ns: np.ndarray,
-                    payloads: Sequence[tuple[str, np.ndarray]]) -> None:
+    def write_ticks(self, stamps_ns: np.ndarray, payloads: Sequence[tuple[str, Any]]) -> None:
         """Write many ticks at once: for each tick k, in the order given, one message per
         topic with log time `stamps_ns[k]` and payload row k of that topic's (n, size) uint8
-        array (`mill_common.wire.Layout.encode`). The bytes equal n rounds of `write` calls; the
-        flush rules are checked after the block."""
+        array (`mill_common.wire.Layout.encode`; or a `runbag.Encoded`, encoded in place).
+        The bytes equal n rounds of `write` calls; the flush rules are checked after the
+        block."""
         if self._closed:
             raise RuntimeError(f"{self.path}: recorder is closed")
         missing = [t for t, _ in payloads if t not in self._conns]
@@ -271,8 +271,14 @@ class BagRecorder:
             raise KeyError(f"topics {missing} were not added to the recorder")
         self._drain_queue()
         stamps = np.asarray(stamps_ns, np.int64)
-        self._sink.append(RecordRun.interleaved(
-            [(self._conns[t].id, stamps, p) for t, p in payloads]))
+        # about one MCAP chunk of ticks at a time: buffers of ~1 MiB, whatever the call size
+        tick_bytes = sum(31 + (p.shape[1] if isinstance(p, np.ndarray) else p.size)
+                         for _, p in payloads)
+        step = max(1, CHUNK_LIMIT // max(tick_bytes, 1))
+        for k in range(0, len(stamps), step):
+            rows = slice(k, k + step)
+            self._sink.append(RecordRun.interleaved(
+                [(self._conns[t].id, stamps[rows], p[rows]) for t, p in payloads]))
         for t, _ in payloads:
             self.counts[t] += len(stamps)
         self._pending += len(stamps) * len(payloads)

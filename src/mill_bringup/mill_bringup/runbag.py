@@ -16,22 +16,40 @@ import numpy as np
 from mill_bringup.bagio import RunData
 from mill_bringup.recording import BagRecorder
 from mill_common import contract as c
-from mill_common.wire import fault_message, layout, string_message
+from mill_common.wire import Layout, fault_message, layout, string_message
 
-__all__ = ["RunBagWriter", "write_run_bag", "tick_payloads"]
+__all__ = ["Encoded", "RunBagWriter", "write_run_bag", "tick_payloads"]
 
 
-def tick_payloads(run: RunData) -> list[tuple[str, np.ndarray]]:
-    """(topic, (n, size) uint8 wire bytes) per per-tick topic, in write order."""
-    t = run.stamps_ns
+class Encoded:
+    """A topic's messages of a run, encoded when written (into the interleaved records)."""
+
+    def __init__(self, lay: Layout, fields: dict[str, np.ndarray]) -> None:
+        self.layout = lay
+        self.fields = fields
+        self.size = lay.size
+
+    def __getitem__(self, rows: slice) -> Encoded:
+        return Encoded(self.layout, {k: v[rows] for k, v in self.fields.items()})
+
+    def encode_into(self, times: np.ndarray, out: np.ndarray) -> None:
+        self.layout.encode(times, out=out, **self.fields)
+
+    def encode(self, times: np.ndarray) -> np.ndarray:
+        """(n, size) uint8 wire bytes."""
+        return self.layout.encode(times, **self.fields)
+
+
+def tick_payloads(run: RunData) -> list[tuple[str, Encoded]]:
+    """(topic, its messages) per per-tick topic, in write order."""
     acc = run.setpoint_acceleration
     if acc is None:
         raise ValueError("run has no setpoint acceleration (needed for /mill/setpoint)")
 
-    def enc(topic: c.Topic, **fields: np.ndarray) -> tuple[str, np.ndarray]:
+    def enc(topic: c.Topic, **fields: np.ndarray) -> tuple[str, Encoded]:
         lay = layout(topic.name)
         assert lay is not None
-        return topic.name, lay.encode(t, **fields)
+        return topic.name, Encoded(lay, fields)
 
     out = [enc(c.JOINT_STATES, position=run.measured),
            enc(c.SETPOINT, position=run.setpoint, velocity=run.setpoint_velocity,

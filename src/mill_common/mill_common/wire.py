@@ -144,20 +144,22 @@ class Layout:
             mask[off:off + (8 * count if kind == "f8" else 1)] = False
         return mask
 
-    def encode(self, stamps_ns: np.ndarray, **values: np.ndarray) -> np.ndarray:
+    def encode(self, stamps_ns: np.ndarray, out: np.ndarray | None = None,
+               **values: np.ndarray) -> np.ndarray:
         """(N, size) uint8: message k stamped stamps_ns[k] with each field's row k.
 
         Every field must be given: float fields as (N, count) or (N,) arrays, bool fields
-        as (N,) arrays.
+        as (N,) arrays. `out`: an (N, size) uint8 view (rows contiguous) to write into.
         """
         stamps = np.asarray(stamps_ns, dtype=np.int64)
         n = len(stamps)
         if set(values) != set(self.fields):
             raise ValueError(f"{self.msgtype}: fields {sorted(values)} given, "
                              f"{sorted(self.fields)} needed")
-        out = np.empty((n, self.size), np.uint8)
+        if out is None:
+            out = np.empty((n, self.size), np.uint8)
         out[:] = np.frombuffer(self.template, np.uint8)
-        rec = out.view(self.dtype).reshape(n)
+        rec = out.view(self.dtype)[:, 0]  # a view also of a column slice of a wider buffer
         rec["sec"] = stamps // 1_000_000_000
         rec["nanosec"] = stamps % 1_000_000_000
         for name, (_, count, kind) in self.fields.items():
@@ -172,10 +174,16 @@ class Layout:
         """(stamps ns (N,), {field: (N, count) float or (N,) bool}) of (N, size) uint8 rows;
         raises LayoutMismatch if any template byte differs."""
         data = np.ascontiguousarray(data, dtype=np.uint8).reshape(-1, self.size)
-        mask = self._constant_mask()
-        tmpl = np.frombuffer(self.template, np.uint8)
-        if not np.array_equal(data[:, mask], np.broadcast_to(tmpl[mask], (len(data),
-                                                                          int(mask.sum())))):
+        # every template byte, compared four at a time: (row ^ template) & constant-byte mask
+        words = self.size // 4
+        mask = np.where(self._constant_mask(), 0xFF, 0).astype(np.uint8)
+        diff = np.bitwise_xor(data[:, :4 * words].view("<u4"),
+                              np.frombuffer(self.template[:4 * words], "<u4"))
+        if np.any(diff & np.frombuffer(mask[:4 * words].tobytes(), "<u4")) or (
+                self.size % 4 and not np.array_equal(
+                    data[:, 4 * words:] & mask[4 * words:],
+                    np.broadcast_to(np.frombuffer(self.template[4 * words:], np.uint8)
+                                    & mask[4 * words:], (len(data), self.size % 4)))):
             raise LayoutMismatch(f"{self.msgtype}: messages do not have the fixed layout")
         rec = data.view(self.dtype).reshape(len(data))
         stamps = rec["sec"].astype(np.int64) * 1_000_000_000 + rec["nanosec"]
