@@ -24,7 +24,8 @@ import numpy as np
 
 from mill_common import contract as c
 
-__all__ = ["Layout", "layout", "layouts", "LayoutMismatch", "string_message", "fault_message"]
+__all__ = ["Layout", "layout", "layouts", "LayoutMismatch", "string_message", "fault_message",
+           "stamp_of"]
 
 class LayoutMismatch(ValueError):
     """Serialized messages that do not have the fixed layout."""
@@ -298,3 +299,14 @@ def fault_message(t_ns: int, axis: str, code: str, detail: str) -> bytes:
     for s in (axis, code, detail):
         m.string(s)
     return m.layout(c.FAULT.msgtype).template
+
+
+_STAMP = struct.Struct("<iI")
+
+
+def stamp_of(data: bytes) -> int:
+    """The header stamp (ns) of a serialized stamped message (little-endian CDR)."""
+    if len(data) < 12 or data[:2] != b"\x00\x01":
+        raise LayoutMismatch(f"{len(data)} bytes: not a stamped little-endian CDR message")
+    sec, nsec = _STAMP.unpack_from(data, 4)
+    return int(sec) * 1_000_000_000 + int(nsec)
