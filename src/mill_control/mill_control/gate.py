@@ -42,6 +42,14 @@ __all__ = [
 _GRID_POINTS = 3000
 _W_MIN = 1e-4  # rad/s, lowest frequency of the margin grid
 _ON_CIRCLE = 1e-9  # a discrete pole this close to |z| = 1 is an internal model's
+_DT_RTOL = 1e-9  # a discrete system's dt must equal the gate's dt to this (relative)
+_IMAG_ATOL = 1e-12  # |Im z| below this: z lies on the real axis (z is dimensionless)
+_PEAK_WIDTH_MIN = 1e-7  # of Nyquist: the narrowest resonance the fine grids resolve
+_ROOT_RTOL = 1e-12  # crossover frequencies refined to this (relative, brentq)
+_NYQUIST_REAL_RTOL = 1e-9  # L(Nyquist) is real when |Im L| <= this * |L|
+_MODULUS_XATOL = 1e-10  # the closest approach to -1 located to this (relative to w)
+_SAME_POLE_RTOL = 1e-12  # first-order blocks with poles this close (relative) are merged
+_RANK_RTOL = 1e-12  # singular values below this * the largest do not count (residue rank)
 
 
 class GateError(ValueError):
@@ -132,7 +140,7 @@ def enforce(report: GateReport) -> GateReport:
 def _check_discrete(sys_: ModalSystem, dt: float, what: str) -> None:
     if sys_.dt is None:
         raise ValueError(f"{what} must be discrete (discretise at dt = {dt} s)")
-    if not math.isclose(sys_.dt, dt, rel_tol=1e-9):
+    if not math.isclose(sys_.dt, dt, rel_tol=_DT_RTOL):
         raise ValueError(f"{what} has dt {sys_.dt} s, expected {dt} s")
 
 
@@ -146,7 +154,7 @@ def _damping(z: complex, dt: float) -> float:
 def _mode_warnings(poles: np.ndarray, dt: float, th: GateThresholds, what: str) -> list[str]:
     out = []
     for z in poles:
-        if z.imag < -1e-12:  # report a conjugate pair once
+        if z.imag < -_IMAG_ATOL:  # report a conjugate pair once
             continue
         if abs(z) > th.warn_radius and _damping(complex(z), dt) < th.warn_damping:
             out.append(f"{what} has a nearly undamped mode at z = {_zstr(z)} "
@@ -155,7 +163,7 @@ def _mode_warnings(poles: np.ndarray, dt: float, th: GateThresholds, what: str) 
 
 
 def _zstr(z: complex) -> str:
-    return f"{z.real:.6g}" if abs(z.imag) < 1e-12 else f"{z.real:.6g}{z.imag:+.6g}j"
+    return f"{z.real:.6g}" if abs(z.imag) < _IMAG_ATOL else f"{z.real:.6g}{z.imag:+.6g}j"
 
 
 # --------------------------------------------------------------------------------------
@@ -190,7 +198,8 @@ def margin_grid(dt: float, poles: np.ndarray | None = None) -> np.ndarray:
     for z in np.atleast_1d(poles if poles is not None else []):
         if abs(z) > 0.99 and z.imag >= 0:
             w0 = abs(math.atan2(z.imag, z.real)) / dt
-            width = max(abs(math.log(abs(z))) / dt, 1e-7 * wn)  # an internal model: |z| = 1
+            # an internal model (|z| = 1) has no width: the floor
+            width = max(abs(math.log(abs(z))) / dt, _PEAK_WIDTH_MIN * wn)
             offs = np.geomspace(width * 1e-2, max(width * 1e3, 1e-3 * max(w0, 1.0)), 60)
             centre = [w0] if abs(z) < 1.0 - _ON_CIRCLE else []  # L is infinite on the pole
             parts.append(np.concatenate([w0 - offs, centre, w0 + offs]))
@@ -220,7 +229,7 @@ def loop_margins(loop: Callable[[np.ndarray], np.ndarray], dt: float,
     pms, wcs = [], []
     for i in np.nonzero(np.sign(lg[:-1]) * np.sign(lg[1:]) < 0)[0]:
         wc = scipy.optimize.brentq(lambda x: math.log(abs(one(x))), w[i], w[i + 1],
-                                   xtol=1e-12 * w[i], rtol=1e-12)
+                                   xtol=_ROOT_RTOL * w[i], rtol=_ROOT_RTOL)
         pm = math.degrees(math.atan2(one(wc).imag, one(wc).real)) + 180.0
         pms.append((pm + 180.0) % 360.0 - 180.0)
         wcs.append(wc)
@@ -229,12 +238,12 @@ def loop_margins(loop: Callable[[np.ndarray], np.ndarray], dt: float,
     im = h.imag
     for i in np.nonzero(np.sign(im[:-1]) * np.sign(im[1:]) < 0)[0]:
         wp = scipy.optimize.brentq(lambda x: one(x).imag, w[i], w[i + 1],
-                                   xtol=1e-12 * w[i], rtol=1e-12)
+                                   xtol=_ROOT_RTOL * w[i], rtol=_ROOT_RTOL)
         v = one(wp)
         if v.real < 0:
             gms.append(-20.0 * math.log10(abs(v)))
             wps.append(wp)
-    if h[-1].real < 0 and abs(h[-1].imag) <= 1e-9 * abs(h[-1]):
+    if h[-1].real < 0 and abs(h[-1].imag) <= _NYQUIST_REAL_RTOL * abs(h[-1]):
         gms.append(-20.0 * math.log10(abs(h[-1])))
         wps.append(wn)
     if gms:
@@ -251,7 +260,7 @@ def loop_margins(loop: Callable[[np.ndarray], np.ndarray], dt: float,
     near = int(np.argmin(dist))
     lo, hi = w[max(near - 1, 0)], w[min(near + 1, len(w) - 1)]
     best = scipy.optimize.minimize_scalar(lambda x: abs(1.0 + one(x)), bounds=(lo, hi),
-                                          method="bounded", options={"xatol": 1e-10 * lo})
+                                          method="bounded", options={"xatol": _MODULUS_XATOL * lo})
     mm, wm = ((float(best.fun), float(best.x)) if best.success and best.fun < dist[near]
               else (float(dist[near]), float(w[near])))
     return LoopMargins(gm, pm, wc, wp, mm, wm)
@@ -571,12 +580,12 @@ def _mimo_controller(axis_controllers: Mapping[str, ModalSystem], cc: ModalSyste
         if used[i]:
             continue
         group = [j for j in range(i, len(firsts))
-                 if not used[j] and abs(firsts[j][0] - p) <= 1e-12 * max(abs(p), 1e-300)]
+                 if not used[j] and abs(firsts[j][0] - p) <= _SAME_POLE_RTOL * max(abs(p), 1e-300)]
         for j in group:
             used[j] = True
         res = sum(firsts[j][1] for j in group)
         u, sv, vt = np.linalg.svd(res)
-        r = int(np.sum(sv > 1e-12 * sv[0])) if sv[0] > 0 else 0
+        r = int(np.sum(sv > _RANK_RTOL * sv[0])) if sv[0] > 0 else 0
         for k in range(r):
             g = math.sqrt(sv[k])
             blocks_a.append(np.array([[p]]))

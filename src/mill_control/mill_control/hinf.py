@@ -40,6 +40,11 @@ __all__ = [
 
 # error unit -> factor from "V per unit" to "V per metre"
 INPUT_UNITS: dict[str, float] = {"m": 1.0, "mm": 1e3, "um": 1e6}
+# A discrete controller's dt must equal 1/rate to this (relative): the same number twice.
+_DT_RTOL = 1e-12
+# A feedthrough |D| below this fraction of the controller's peak gain is negligible: the
+# anti-windup then holds the state instead of dividing by D.
+_NEGLIGIBLE_D = 1e-6
 
 
 # --------------------------------------------------------------------------------------
@@ -193,7 +198,7 @@ class LtiAxisController:
         if system.dt is not None:
             if reduce_above_rad_s is not None:
                 raise ValueError("reduce the continuous controller, not a discrete one")
-            if not math.isclose(system.dt, dt, rel_tol=1e-12):
+            if not math.isclose(system.dt, dt, rel_tol=_DT_RTOL):
                 raise ValueError(f"discrete controller has dt {system.dt} s, not 1/{rate_hz}")
             disc = system
         else:
@@ -211,7 +216,7 @@ class LtiAxisController:
         d = float(disc.d)
         w = np.logspace(-4, math.log10(math.pi * rate_hz), 400)
         peak = float(np.max(np.abs(disc.freqresp(w)))) if disc.order else abs(d)
-        self._d_inv = 1.0 / d if abs(d) > 1e-6 * peak else None
+        self._d_inv = 1.0 / d if abs(d) > _NEGLIGIBLE_D * peak else None
 
     @property
     def order(self) -> int:

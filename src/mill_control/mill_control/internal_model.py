@@ -40,6 +40,9 @@ __all__ = ["InternalModelSpec", "ContourModelSpec", "ResonatorBank", "PlugInCont
            "AdaptivePlugInController", "ReferenceCrossCoupling", "design_bank",
            "complementary_sensitivity"]
 
+# Controller and resonators share the period when their dt agree to this (relative).
+_DT_RTOL = 1e-12
+
 
 @dataclass(frozen=True)
 class InternalModelSpec:
@@ -120,7 +123,7 @@ class PlugInController:
 
     def __init__(self, ctrl: ModalSystem, bank: ResonatorBank, limit_v: float,
                  anti_windup: bool = True) -> None:
-        if ctrl.dt is None or not math.isclose(ctrl.dt, bank.dt, rel_tol=1e-12):
+        if ctrl.dt is None or not math.isclose(ctrl.dt, bank.dt, rel_tol=_DT_RTOL):
             raise ValueError("plug-in: controller and resonators must share the period")
         self.limit_v = float(limit_v)
         self.anti_windup = bool(anti_windup)

@@ -46,6 +46,8 @@ __all__ = [
 # verification grid (rad/s) and tolerance on the achieved norm
 GRID_W = np.logspace(-4, 9, 2000)
 NORM_RTOL = 0.01
+# A root with |Im| <= _REAL_RTOL max(|x|, 1) is written as real (controller files).
+_REAL_RTOL = 1e-12
 
 
 class SynthesisError(RuntimeError):
@@ -311,7 +313,7 @@ def _fmt(v: float) -> str:
 def _roots_text(r: np.ndarray) -> str:
     items = []
     for x in r:
-        if abs(x.imag) <= 1e-12 * max(abs(x), 1.0):
+        if abs(x.imag) <= _REAL_RTOL * max(abs(x), 1.0):
             items.append(f"{x.real:.6g}")
         elif x.imag > 0:
             items.append(f"[{x.real:.6g}, {x.imag:.6g}]")
