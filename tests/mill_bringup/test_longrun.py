@@ -40,9 +40,11 @@ def test_chunked_offline_run_equals_the_whole_run(tmp_path: Path):
 
 
 def test_long_offline_run_memory_does_not_grow(tmp_path: Path, monkeypatch):
-    """100k ticks in chunks of 10k: resident memory after the last chunk is within 20 MB of
-    that after the third (a whole-run log grows by about 4 kB per tick: 400 MB here). The
-    plot's thinned copy, which grows to PLOT_POINTS ticks (about 12 MB), is kept small here."""
+    """100k ticks in chunks of 10k: resident memory after any later chunk stays within 60 MB
+    of that after the third. A whole-run log grows by about 4 kB per tick, 40 MB a chunk
+    (280 MB over the seven chunks measured); the allocator alone makes steps of up to about
+    20 MB. The plot's thinned copy, which grows to PLOT_POINTS ticks (about 12 MB), is kept
+    small here."""
     monkeypatch.setattr(longrun, "PLOT_POINTS", 1000)
     monkeypatch.setattr(longrun, "FULL_TICKS", 1000)
     scn = parse_scenario(short_scenario(extra=NOISY + "duration_s: 100\n"), "long")
@@ -62,5 +64,5 @@ def test_long_offline_run_memory_does_not_grow(tmp_path: Path, monkeypatch):
         offline.simulate = orig
     assert len(seen) == 10 and res.metrics["n_ticks"] == 100_000
     print(f"resident memory per chunk (MB): {[round(m) for m in seen]}")
-    assert max(seen[3:]) - seen[2] < 20, seen
+    assert max(seen[3:]) - seen[2] < 60, seen
     assert len(res.plot_run.stamps_ns) == 1000  # every 100th tick: at most PLOT_POINTS
