@@ -195,7 +195,7 @@ def test_millctl_killed_leaves_no_node_and_recover_restores_the_staged_bag(tmp_p
     with their runner), the staged bag is found by `recover --list` and restored by
     `millctl recover bags/NAME`, which says where it put it."""
     name = "runner_killed"
-    run = Run(tmp_path, name, short_scenario(extra="duration_s: 30\n"), domain_id)
+    run = Run(tmp_path, name, short_scenario(extra="duration_s: 6\n"), domain_id)
     run.wait_for_progress(600)
     nodes = _children(run.proc.pid)
     assert len(nodes) == 7, nodes
