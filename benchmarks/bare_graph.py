@@ -12,7 +12,7 @@ contour, three axis controllers, recorder), with nothing but the plumbing left:
 - counter (in place of the recorder): KEEP_ALL raw subscriptions to the 8 per-tick topics,
   counting; it exits when it holds `--ticks` on each.
 
-EventsExecutor, spun the way `mill_common.rosnode.run_nodes` spins it. The plant waits for
+EventsExecutor, spun the way `mill_ros.spin.run_nodes` spins it. The plant waits for
 the same publisher/subscriber counts as the project's plant before tick 0 and writes
 {"ticks", "first_s", "last_s"} (monotonic time of the first sample and of the last command)
 to --result; it spins on, as the project's plant does, until stopped (SIGINT). In one
@@ -42,8 +42,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
 
 from mill_common import contract as c
-from mill_common.rosnode import LATCHED_QOS, RECORDER_QOS, TICK_QOS
 from mill_msgs.msg import AxisCommand, ContourError, Setpoint
+from mill_ros.qos import LATCHED_QOS, RECORDER_QOS, TICK_QOS
 
 ROLES = ("plant", "trajectory", "contour", "axis_x", "axis_y", "axis_z", "counter")
 T0_NS = c.DEFAULT_T0_NS

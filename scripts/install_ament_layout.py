@@ -23,7 +23,8 @@ from importlib.metadata import distribution
 from pathlib import Path
 from typing import Any
 
-PACKAGES = ("mill_common", "mill_plant", "mill_control", "mill_trajectory", "mill_bringup")
+PACKAGES = ("mill_common", "mill_ros", "mill_plant", "mill_control", "mill_trajectory",
+            "mill_bringup")
 USER_COMMANDS = ("millctl",)
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -27,3 +27,16 @@ def domain_id() -> int:
     runs); node processes get it through `--domain-id` / graph.ros_env, which also sets
     localhost-only discovery."""
     return 10 + (os.getpid() * 7 + next(_counter)) % 90
+
+
+@pytest.fixture
+def ros_context(domain_id, monkeypatch):
+    """An rclpy context of its own in this test's ROS domain, localhost-only discovery."""
+    import rclpy
+
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain_id))
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    ctx = rclpy.context.Context()
+    rclpy.init(context=ctx)
+    yield ctx
+    rclpy.shutdown(context=ctx)

@@ -12,8 +12,9 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from mill_common import contract as c
-from mill_common import rosnode as rn
 from mill_control.axis_node import HinfAxisNode
+from mill_ros import messages as rm
+from mill_ros import qos
 
 
 def overrides(params: dict) -> list[Parameter]:
@@ -29,15 +30,9 @@ class BadCommandAxis(HinfAxisNode):
         self.bad_value = bad_value
         super().__init__(name, **kw)
 
-    def _input(self, t: int, name: str, value) -> None:
-        got = self.join.add(t, name, value)
-        if got is None:
-            return
-        pos, vel, acc = got["r"]
-        u, sat = self.law.step(pos, vel, acc, got["y"], got.get("c", 0.0))
-        if t == self.bad_stamp_ns:
-            u = self.bad_value
-        self.pub.publish(rn.command(t, u, sat))
+    def publish_command(self, t_ns: int, effort_v: float, saturated: bool) -> None:
+        super().publish_command(t_ns, self.bad_value if t_ns == self.bad_stamp_ns else effort_v,
+                                saturated)
 
 
 class EstopAt(Node):
@@ -49,13 +44,13 @@ class EstopAt(Node):
         super().__init__(name, **kw)
         self.press_ns, self.release_ns = press_ns, release_ns
         self.sent: list[bool] = []
-        self.pub = self.create_publisher(rn.msg_type(c.ESTOP), c.ESTOP.name, rn.LATCHED_QOS)
-        self.create_subscription(rn.msg_type(c.JOINT_STATES), c.JOINT_STATES.name,
-                                 self.on_measurement, rn.TICK_QOS)
+        self.pub = self.create_publisher(rm.msg_type(c.ESTOP), c.ESTOP.name, qos.LATCHED_QOS)
+        self.create_subscription(rm.msg_type(c.JOINT_STATES), c.JOINT_STATES.name,
+                                 self.on_measurement, qos.TICK_QOS)
 
     def on_measurement(self, msg) -> None:
-        t = rn.stamp_of(msg)
+        t = rm.stamp_of(msg)
         for stamp, active in ((self.press_ns, True), (self.release_ns, False)):
             if stamp and t == stamp and active not in self.sent:
-                self.pub.publish(rn.msg_type(c.ESTOP)(data=active))
+                self.pub.publish(rm.msg_type(c.ESTOP)(data=active))
                 self.sent.append(active)

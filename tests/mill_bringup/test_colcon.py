@@ -19,7 +19,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
-PACKAGES = ("mill_msgs", "mill_common", "mill_plant", "mill_control", "mill_trajectory",
+PACKAGES = ("mill_msgs", "mill_common", "mill_ros", "mill_plant", "mill_control", "mill_trajectory",
             "mill_bringup")
 
 pytestmark = pytest.mark.colcon

@@ -11,7 +11,8 @@ from mill_common.config import ConfigError
 from mill_common.resources import shipped_file
 
 ROOT = Path(__file__).resolve().parents[2]
-PACKAGES = ("mill_common", "mill_plant", "mill_control", "mill_trajectory", "mill_bringup")
+PACKAGES = ("mill_common", "mill_ros", "mill_plant", "mill_control", "mill_trajectory",
+            "mill_bringup")
 DATA_DIRS = ("config", "scenarios", "parts")
 
 

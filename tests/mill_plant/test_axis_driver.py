@@ -40,8 +40,8 @@ def test_lifecycle_transitions_drive_the_backend_safely(ros_context):
 
 
 def test_unknown_backend_is_refused(ros_context):
-    from mill_common.rosnode import ParameterError
     from mill_plant.axis_driver_node import AxisDriverNode
+    from mill_ros.params import ParameterError
 
     with pytest.raises(ParameterError, match="parameter backend: 'nidaq' is not one of: sim"):
         AxisDriverNode("axis_driver", context=ros_context,

@@ -1,8 +1,9 @@
 """One scenario's closed loop as an object stepped tick by tick (no rclpy).
 
-`ClosedLoop.step()` does what one round of the offline loop does (the contract's order:
-measurement y_k -> setpoint r_k -> contour error and, cross-coupled, the correction c_k ->
-the three axis commands u_k -> the plant holds u_k) and returns everything tick k publishes.
+`ClosedLoop.step()` steps the nodes' role objects once, in the contract's order
+(measurement y_k -> setpoint r_k -> contour error and, cross-coupled, the correction c_k ->
+the three axis commands u_k -> the safety supervisor's checks -> the plant holds u_k), and
+returns everything tick k publishes, its faults included.
 The offline simulator and the controller manager (`manager_node`: one node that steps the
 loop itself and publishes every contract topic) both step it, so their bags are equal.
 """
@@ -13,12 +14,16 @@ from dataclasses import dataclass, field
 
 from mill_bringup.scenario import Scenario
 from mill_common import contract as c
-from mill_control.contour import contour_error
-from mill_control.specs import build_axis_law, build_cross_coupling
+from mill_control.loops import ContourLoop
+from mill_control.specs import build_axis_law
+from mill_plant.backends import SimBackend
+from mill_plant.machine_side import MachineSide, machine_limits
+from mill_plant.model import MachineModel
 from mill_plant.sim import MachineSim
 from mill_trajectory.sampler import TrajectoryTable
+from mill_trajectory.source import SetpointSource
 
-__all__ = ["ClosedLoop", "Tick"]
+__all__ = ["ClosedLoop", "Tick", "machine_side"]
 
 Vec3 = tuple[float, float, float]
 ZERO3: Vec3 = (0.0, 0.0, 0.0)
@@ -42,40 +47,63 @@ class Tick:
     faults: list[tuple[int, str, str, str]] = field(default_factory=list)
 
 
-class ClosedLoop:
-    """The cores of a scenario, built as the offline loop builds them."""
+def machine_side(scn: Scenario, plant: MachineModel | None = None) -> MachineSide:
+    """The machine side of a loop without nodes: the simulator (of `plant`, default the
+    scenario's machine) behind its backend, enabled as the plant node enables it, under the
+    scenario's safety limits (no tick watchdog: lockstep)."""
+    backend = SimBackend(MachineSim(plant or scn.machine, scn.rate_hz, scn.disturbance_table(),
+                                    scn.delay_ticks, scn.input_load()))
+    backend.open()
+    backend.enable_amplifiers()
+    backend.release_brake()
+    limits = machine_limits(scn.machine, scn.safety.following_error_m)
+    return MachineSide(backend, limits, scn.rate_hz, scn.t0_ns, scn.n_ticks,
+                       scn.safety.lockstep_timeout_s)
 
-    def __init__(self, scn: Scenario) -> None:
+
+class ClosedLoop:
+    """The nodes' role objects of a scenario (`MachineSide`, `SetpointSource`,
+    `ContourLoop`, three `AxisLaw`s), built and stepped in the graph's tick order.
+    `plant`: the machine simulated, when it differs from `scn.machine` (robustness)."""
+
+    def __init__(self, scn: Scenario, plant: MachineModel | None = None) -> None:
         rate = scn.rate_hz
         self.scenario = scn
-        self.sim = MachineSim(scn.machine, rate, scn.disturbance_table(), scn.delay_ticks,
-                              scn.input_load())
-        self.table = TrajectoryTable(scn.trajectory)
+        self.machine = machine_side(scn, plant)
+        self.source = SetpointSource(TrajectoryTable(scn.trajectory))
         limits = [scn.machine.axes[a].command_limit_v for a in c.AXES]
         self.axes = tuple(build_axis_law(scn.controller, a, rate, scn.machine) for a in c.AXES)
-        self.cc = build_cross_coupling(scn.controller, rate, min(limits), scn.machine)
-        self.k = 0
-        self._period = c.period_ns(rate)
+        self.contour = ContourLoop.from_spec(scn.controller, rate, min(limits), scn.machine)
+
+    @property
+    def k(self) -> int:
+        """The next tick to step."""
+        return self.machine.k
 
     @property
     def done(self) -> bool:
-        return self.k >= self.scenario.n_ticks
+        return self.machine.k >= self.scenario.n_ticks
 
     def step(self) -> Tick:
-        """Tick self.k, then advance to the next."""
-        k = self.k
-        meas = self.sim.measure(k)
-        y = meas.measured
-        sp = self.table.setpoint(k)
+        """Tick self.k, then advance to the next; a fault of this tick stops the setpoint."""
+        m = self.machine
+        k = m.k
+        sample = m.sample()
+        assert sample is not None and sample.truth is not None
+        y = sample.measured
+        sp = self.source.setpoint(k)
         pos, vel, acc, tan = sp
-        ce = contour_error(pos, y, tan)
-        corr = self.cc.step(ce.contour) if self.cc is not None else None
+        m.note_setpoint(k, pos)
+        ce, corr = self.contour.step(pos, y, tan)
         cc = corr if corr is not None else ZERO3
         cx, cy, cz = self.axes
         cmds = (cx.step(pos[0], vel[0], acc[0], y[0], cc[0]),
                 cy.step(pos[1], vel[1], acc[1], y[1], cc[1]),
                 cz.step(pos[2], vel[2], acc[2], y[2], cc[2]))
-        self.sim.apply((cmds[0][0], cmds[1][0], cmds[2][0]))
-        self.k = k + 1
-        return Tick(k, self.scenario.t0_ns + k * self._period, meas.true, meas.disturbance, y,
-                    sp, ce.tracking, ce.contour, ce.magnitude, corr, cmds)
+        faults = m.apply((cmds[0][0], cmds[1][0], cmds[2][0]))
+        if faults:
+            self.source.stop(k)
+        true, dist = sample.truth
+        return Tick(k, sample.t_ns, true, dist, y, sp, ce.tracking,  # type: ignore[arg-type]
+                    ce.contour, ce.magnitude, corr, cmds,
+                    [(sample.t_ns, f.axis, f.code, f.detail) for f in faults])

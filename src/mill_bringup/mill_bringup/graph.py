@@ -29,6 +29,7 @@ from mill_bringup.output import KeepStaged
 from mill_bringup.recording import FAULT_LINE
 from mill_bringup.rosenv import DISCOVERY_RANGES, check_namespace, executable_path, ros_env
 from mill_bringup.scenario import Scenario, stored_text
+from mill_common import contract as c
 from mill_common.contract import AXES
 from mill_control.hinf import shipped_controller_path
 from mill_control.specs import ExcitationSpec, HinfSpec, PidSpec
@@ -156,6 +157,8 @@ def plan(scn: Scenario, bag_dir: Path, realtime: bool = False, plant: str = "pla
                          "reduce_above_rad_s": spec.reduce_above_rad_s or 0.0,
                          "anti_windup": spec.anti_windup})
             nodes.append(NodeSpec("mill_control", "hinf_axis", f"hinf_axis_{a}", base))
+    plant_node = next(n for n in nodes if n.executable in PLANTS)
+    plant_node.params["graph_endpoints"] = _endpoints_yaml(nodes, cc)
     return nodes
 
 
@@ -170,6 +173,27 @@ def plan_manager(scn: Scenario, bag_dir: Path, realtime: bool = False,
             NodeSpec("mill_bringup", "manager", "manager", {
                 "scenario_text": stored_text(scn), "realtime": realtime,
                 "stats_file": str(stats_file or "")})]
+
+
+# executable -> its role in mill_common.contract.node_topics (axis controllers: axis_topics)
+_ROLES = {"plant_sim": "plant", "axis_driver": "plant", "trajectory": "trajectory",
+          "contour_error": "contour", "recorder": "recorder"}
+
+
+def _endpoints_yaml(nodes: list[NodeSpec], cross_coupled: bool) -> str:
+    """What the plant waits for before tick 0: {topic: [publishers, subscriptions]} of the
+    planned nodes (YAML flow mapping)."""
+    topics = []
+    for n in nodes:
+        if "axis" in n.params:
+            topics.append(c.axis_topics(n.params["axis"], cross_coupled))
+        elif n.executable in _ROLES:
+            topics.append(c.node_topics(_ROLES[n.executable], cross_coupled))
+        else:
+            raise ValueError(f"no topic list for executable {n.executable!r}: add its role to "
+                             "contract.node_topics and graph._ROLES")
+    doc = {t: [p, s] for t, (p, s) in sorted(c.expected_endpoints(topics).items())}
+    return yaml.safe_dump(doc, default_flow_style=True, width=10_000).strip()
 
 
 # -- processes ---------------------------------------------------------------------------
@@ -238,7 +262,7 @@ def start_processes(nodes: list[NodeSpec], workdir: Path, domain_id: int | None 
     their runner, even after a SIGKILL."""
     params = write_params_file(nodes, workdir / "params.yaml", namespace)
     ns = ["-r", f"__ns:={namespace}"] if namespace else []
-    # the runner's pid (rosnode.RUNNER_PID_ENV): a node whose runner died exits at once
+    # the runner's pid (mill_ros.spin.RUNNER_PID_ENV): a node whose runner died exits at once
     env = {**ros_env(domain_id, discovery), "MILL_RUNNER_PID": str(os.getpid())}
     procs: dict[str, subprocess.Popen] = {}
     logs: dict[str, Path] = {}
@@ -393,7 +417,7 @@ def run_composed(nodes: list[NodeSpec], timeout_s: float, domain_id: int | None 
     """All nodes in this process, one executor (plus `extra` node factories: tests)."""
     from rclpy.parameter import Parameter
 
-    from mill_common import rosnode as rn
+    from mill_ros.spin import run_nodes
 
     for k, v in ros_env(domain_id, discovery).items():
         if k.startswith("ROS_"):
@@ -424,7 +448,7 @@ def run_composed(nodes: list[NodeSpec], timeout_s: float, domain_id: int | None 
     saved = os.dup(1)
     os.dup2(2, 1)
     try:
-        status = rn.run_nodes([factory(n) for n in nodes] + list(extra), until=until, args=[])
+        status = run_nodes([factory(n) for n in nodes] + list(extra), until=until, args=[])
     finally:
         sys.stdout.flush()
         os.dup2(saved, 1)

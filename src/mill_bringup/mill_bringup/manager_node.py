@@ -34,9 +34,12 @@ from rclpy.node import Node
 from mill_bringup.closed_loop import ClosedLoop, Tick
 from mill_bringup.scenario import parse_scenario, scenario_name_of_text
 from mill_common import contract as c
-from mill_common import rosnode as rn
 from mill_common.config import ConfigError
 from mill_common.wire import fault_message, layout, string_message
+from mill_ros import messages as rm
+from mill_ros import qos
+from mill_ros.params import ParameterError, Params
+from mill_ros.spin import main_for
 
 __all__ = ["ManagerNode", "main"]
 
@@ -46,7 +49,7 @@ _CLOCK = struct.Struct("<4siI")
 class ManagerNode(Node):
     def __init__(self, name: str = "manager", **kw) -> None:
         super().__init__(name, **kw)
-        p = rn.Params(self)
+        p = Params(self)
         text = p.string("scenario_text", "", "the scenario YAML to run (as stored in bags)")
         self.realtime = p.boolean("realtime", False, "sample on a wall deadline at the rate")
         self.expect_recorder = p.boolean("expect_recorder", True,
@@ -56,11 +59,11 @@ class ManagerNode(Node):
                                    lo=1, hi=999)
         self.stats_file = p.string("stats_file", "", "write run figures (JSON) here")
         if not text:
-            raise rn.ParameterError("parameter scenario_text: a scenario is required")
+            raise ParameterError("parameter scenario_text: a scenario is required")
         try:
             self.scn = parse_scenario(text, scenario_name_of_text(text, "scenario"))
         except ConfigError as exc:
-            raise rn.ParameterError(f"parameter scenario_text: {exc}") from None
+            raise ParameterError(f"parameter scenario_text: {exc}") from None
         self.text = text
         self.loop = ClosedLoop(self.scn)
         self.finished = False
@@ -69,13 +72,13 @@ class ManagerNode(Node):
         self._ack_wait_s = 0.0  # lockstep: time spent waiting for the recorder (s)
         mk = self.create_publisher
         tick_topics = c.tick_topics(self.scn.cross_coupled)
-        self._tick_pubs = {t.name: mk(rn.msg_type(t), t.name, rn.TICK_QOS) for t in tick_topics}
-        self._pub_clock = mk(rn.msg_type(c.CLOCK), c.CLOCK.name, 10)  # as the plant: volatile
-        self._pub_fault = mk(rn.msg_type(c.FAULT), c.FAULT.name, rn.LATCHED_QOS)
-        self._pub_scenario = mk(rn.msg_type(c.SCENARIO), c.SCENARIO.name, rn.LATCHED_QOS)
+        self._tick_pubs = {t.name: mk(rm.msg_type(t), t.name, qos.TICK_QOS) for t in tick_topics}
+        self._pub_clock = mk(rm.msg_type(c.CLOCK), c.CLOCK.name, 10)  # as the plant: volatile
+        self._pub_fault = mk(rm.msg_type(c.FAULT), c.FAULT.name, qos.LATCHED_QOS)
+        self._pub_scenario = mk(rm.msg_type(c.SCENARIO), c.SCENARIO.name, qos.LATCHED_QOS)
         self._packers = {t.name: layout(t.name).packer() for t in tick_topics}
-        self.create_subscription(rn.msg_type(c.RECORDER_READY), c.RECORDER_READY.name,
-                                 self._on_ready, rn.LATCHED_QOS)
+        self.create_subscription(rm.msg_type(c.RECORDER_READY), c.RECORDER_READY.name,
+                                 self._on_ready, qos.LATCHED_QOS)
         self._loop_thread = threading.Thread(target=self._run, name="manager-loop", daemon=True)
         self._halt = threading.Event()
         self._loop_started = threading.Event()
@@ -179,4 +182,4 @@ def rclpy_duration(seconds: float):
 
 
 def main() -> int:
-    return rn.main_for(ManagerNode, "manager")
+    return main_for(ManagerNode, "manager")

@@ -2,7 +2,11 @@
 
 Per tick k (the contract's order): plant measurement y_k -> setpoint r_k -> contour error
 and, cross-coupled, the correction c_k -> each axis command u_k from r_k - y_k (+ c_k) ->
-the plant holds u_k over one period. No rclpy here; the nodes call the same step functions.
+the safety supervisor's checks of tick k -> the plant holds u_k over one period. Each step
+is a role object the corresponding node calls (`MachineSide`, `SetpointSource`,
+`ContourLoop`, `AxisLaw`; stepped by `closed_loop.ClosedLoop`, as the controller manager
+steps them), so an offline run trips, holds and records faults as a lockstep graph run does.
+No rclpy here.
 """
 
 from __future__ import annotations
@@ -14,19 +18,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mill_bringup.bagio import RunData
+from mill_bringup.closed_loop import ClosedLoop
 from mill_bringup.runbag import write_run_bag
 from mill_bringup.scenario import Scenario, stored_text
 from mill_common import contract as c
-from mill_control.contour import contour_error
-from mill_control.specs import build_axis_law, build_cross_coupling
 from mill_plant.model import MachineModel
-from mill_plant.sim import MachineSim
-from mill_trajectory.sampler import TrajectoryTable
 
 __all__ = ["TickLog", "simulate", "write_bag"]
 
 Vec3 = tuple[float, float, float]
-ZERO3: Vec3 = (0.0, 0.0, 0.0)
 
 
 @dataclass
@@ -41,6 +41,8 @@ class TickLog:
     contour: list[tuple[Vec3, Vec3, float]] = field(default_factory=list)
     cc: list[Vec3] = field(default_factory=list)
     commands: list[tuple[tuple[float, bool], ...]] = field(default_factory=list)
+    faults: list[tuple[int, str, str, str]] = field(default_factory=list)  # t_ns, axis, code, text
+    safe_state: dict | None = None  # the machine side's enable/brake/output figures at the end
     elapsed_s: float = 0.0
     start: int = 0  # the tick of the first row (a chunk of a long run starts later)
 
@@ -61,8 +63,8 @@ class TickLog:
             saturated=np.array([[s for _, s in row] for row in cmd]),
             tracking=np.array([t for t, _, _ in ce]), contour=np.array([e for _, e, _ in ce]),
             contour_magnitude=np.array([m for _, _, m in ce]),
-            cc_correction=np.array(self.cc) if self.cc else None, faults=[],
-            setpoint_acceleration=sp[:, 2],
+            cc_correction=np.array(self.cc) if self.cc else None,
+            faults=list(self.faults), setpoint_acceleration=sp[:, 2],
         )
 
 
@@ -79,34 +81,23 @@ def simulate(scn: Scenario, progress: Callable[[int, int], None] | None = None,
     last chunk (with the run's elapsed time). `plant`: the machine simulated, when it
     differs from the model the controllers are designed on (`scn.machine`): plant
     variations for robustness studies."""
-    rate = scn.rate_hz
-    sim = MachineSim(plant or scn.machine, rate, scn.disturbance_table(), scn.delay_ticks,
-                     scn.input_load())
-    table = TrajectoryTable(scn.trajectory)
-    limits = [scn.machine.axes[a].command_limit_v for a in c.AXES]
-    cx, cy, cz = (build_axis_law(scn.controller, a, rate, scn.machine) for a in c.AXES)
-    cc = build_cross_coupling(scn.controller, rate, min(limits), scn.machine)
+    loop = ClosedLoop(scn, plant)
     log = TickLog(scn)
     step_every = max(1, scn.n_ticks // 20)
     t_start = time.perf_counter()
-    for k in range(scn.n_ticks):
-        meas = sim.measure(k)
-        y = meas.measured
-        pos, vel, acc, tan = table.setpoint(k)
-        ce = contour_error(pos, y, tan)
-        corr = cc.step(ce.contour) if cc is not None else ZERO3
-        cmds = (cx.step(pos[0], vel[0], acc[0], y[0], corr[0]),
-                cy.step(pos[1], vel[1], acc[1], y[1], corr[1]),
-                cz.step(pos[2], vel[2], acc[2], y[2], corr[2]))
-        sim.apply((cmds[0][0], cmds[1][0], cmds[2][0]))
-        log.true.append(meas.true)
-        log.disturbance.append(meas.disturbance)
-        log.measured.append(y)
-        log.setpoint.append((pos, vel, acc, tan))
-        log.contour.append((ce.tracking, ce.contour, ce.magnitude))
-        if cc is not None:
-            log.cc.append(corr)
-        log.commands.append(cmds)
+    while not loop.done:
+        k = loop.k
+        tick = loop.step()
+        log.true.append(tick.true)
+        log.disturbance.append(tick.disturbance)
+        log.measured.append(tick.measured)
+        log.setpoint.append(tick.setpoint)
+        log.contour.append((tick.tracking, tick.contour, tick.magnitude))
+        if tick.cc is not None:
+            log.cc.append(tick.cc)
+        log.commands.append(tick.commands)
+        if tick.faults:
+            log.faults += tick.faults
         if progress is not None and k % step_every == 0:
             progress(k, scn.n_ticks)
         if on_chunk is not None and len(log.measured) >= chunk_ticks:
@@ -115,6 +106,7 @@ def simulate(scn: Scenario, progress: Callable[[int, int], None] | None = None,
     if on_chunk is not None and log.measured:
         on_chunk(log)
     log.elapsed_s = time.perf_counter() - t_start
+    log.safe_state = loop.machine.safe_state_figures()
     if progress is not None:
         progress(scn.n_ticks, scn.n_ticks)
     return log

@@ -20,7 +20,10 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from mill_bringup.scenario import parse_scenario, scenario_name_of_text
 from mill_bringup.viewer import MAX_ACTUAL_POSES, Decimator, desired_points
 from mill_common import contract as c
-from mill_common import rosnode as rn
+from mill_ros import messages as rm
+from mill_ros import qos
+from mill_ros.params import Params
+from mill_ros.spin import main_for
 
 DESIRED_PATH = "mill/viewer/desired_path"
 ACTUAL_PATH = "mill/viewer/actual_path"
@@ -33,7 +36,7 @@ INPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
 
 
 def _pose(t_ns: int, p) -> PoseStamped:
-    ps = PoseStamped(header=rn.header(t_ns))
+    ps = PoseStamped(header=rm.header(t_ns))
     ps.pose.position.x, ps.pose.position.y, ps.pose.position.z = (float(v) for v in p)
     ps.pose.orientation.w = 1.0
     return ps
@@ -42,16 +45,16 @@ def _pose(t_ns: int, p) -> PoseStamped:
 class PathViewerNode(Node):
     def __init__(self, name: str = "path_viewer", **kw) -> None:
         super().__init__(name, **kw)
-        p = rn.Params(self)
+        p = Params(self)
         self.out_hz = p.number("rate_hz", 20.0, "rate of the actual path's poses (Hz of the "
                                "run's time)", positive=True)
         self.pub_desired = self.create_publisher(PathMsg, DESIRED_PATH, VIEWER_QOS)
         self.pub_actual = self.create_publisher(PathMsg, ACTUAL_PATH, VIEWER_QOS)
-        self.actual = PathMsg(header=rn.header(0))
+        self.actual = PathMsg(header=rm.header(0))
         self.decimator: Decimator | None = None
-        self.create_subscription(rn.msg_type(c.SCENARIO), c.SCENARIO.node_name,
-                                 self.on_scenario, rn.LATCHED_QOS)
-        self.create_subscription(rn.msg_type(c.JOINT_STATES), c.JOINT_STATES.node_name,
+        self.create_subscription(rm.msg_type(c.SCENARIO), c.SCENARIO.node_name,
+                                 self.on_scenario, qos.LATCHED_QOS)
+        self.create_subscription(rm.msg_type(c.JOINT_STATES), c.JOINT_STATES.node_name,
                                  self.on_measurement, INPUT_QOS)
 
     def on_scenario(self, msg) -> None:
@@ -64,13 +67,13 @@ class PathViewerNode(Node):
             return
         self.decimator = Decimator(scn.rate_hz, scn.t0_ns, self.out_hz)
         t0 = scn.t0_ns
-        path = PathMsg(header=rn.header(t0), poses=[_pose(t0, q) for q in desired_points(scn)])
+        path = PathMsg(header=rm.header(t0), poses=[_pose(t0, q) for q in desired_points(scn)])
         self.pub_desired.publish(path)
         self.get_logger().info(f"desired path of {scn.name}: {len(path.poses)} poses; actual "
                                f"path every {self.decimator.every} ticks")
 
     def on_measurement(self, msg) -> None:
-        t = rn.stamp_of(msg)
+        t = rm.stamp_of(msg)
         if self.decimator is None or not self.decimator.keep(t):
             return
         poses = self.actual.poses
@@ -82,4 +85,4 @@ class PathViewerNode(Node):
 
 
 def main() -> int:
-    return rn.main_for(PathViewerNode, "path_viewer")
+    return main_for(PathViewerNode, "path_viewer")

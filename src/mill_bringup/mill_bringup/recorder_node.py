@@ -24,18 +24,21 @@ from mill_bringup.bagqos import discovered_qos
 from mill_bringup.bagread import cdr_strings
 from mill_bringup.recording import FAULT_LINE, BagRecorder, stamp_of_cdr
 from mill_common import contract as c
-from mill_common import rosnode as rn
+from mill_ros import messages as rm
+from mill_ros import qos
+from mill_ros.params import ParameterError, Params
+from mill_ros.spin import run_nodes
 
 
 class RecorderNode(Node):
     def __init__(self, name: str = "recorder", **kw) -> None:
         super().__init__(name, **kw)
-        p = rn.Params(self)
+        p = Params(self)
         out = p.string("output", "", "bag directory to create (must not exist)")
         if not out:
-            raise rn.ParameterError("parameter output: a bag directory is required")
+            raise ParameterError("parameter output: a bag directory is required")
         if Path(out).exists():
-            raise rn.ParameterError(f"parameter output: {out} exists, refusing to overwrite")
+            raise ParameterError(f"parameter output: {out} exists, refusing to overwrite")
         cross = p.boolean("cross_coupled", False, "record /mill/cc_correction too")
         simulated = p.boolean("simulated", True, "record the simulation-only topics too")
         self.expected = p.integer("expected_ticks", 0,
@@ -57,19 +60,19 @@ class RecorderNode(Node):
         try:
             self.bag = BagRecorder(out)
         except OSError as exc:
-            raise rn.ParameterError(f"parameter output: cannot write {out}: "
+            raise ParameterError(f"parameter output: cannot write {out}: "
                                     f"{exc.strerror or exc}") from None
         self.finished = False
         self._subs = []
         for topic in topics:
             stamped = topic.name not in (c.SCENARIO.name, c.ESTOP.name)
             self._subs.append((topic, self.create_subscription(
-                rn.msg_type(topic), topic.name,
+                rm.msg_type(topic), topic.name,
                 lambda data, name=topic.name, stamped=stamped: self.on_raw(name, data, stamped),
-                rn.RECORDER_QOS, raw=True)))
+                qos.RECORDER_QOS, raw=True)))
         self.create_timer(0.2, self._flush_if_due)
-        self._ready_pub = self.create_publisher(rn.msg_type(c.RECORDER_READY),
-                                                c.RECORDER_READY.name, rn.LATCHED_QOS)
+        self._ready_pub = self.create_publisher(rm.msg_type(c.RECORDER_READY),
+                                                c.RECORDER_READY.name, qos.LATCHED_QOS)
         self._required = {t.name for t in c.tick_topics(cross, simulated)} | {c.SCENARIO.name}
         self._ready_timer = self.create_timer(0.02, self._check_ready)
 
@@ -77,7 +80,7 @@ class RecorderNode(Node):
         """Announce readiness once every per-tick topic's subscription is matched."""
         if all(sub.get_publisher_count() > 0 for t, sub in self._subs
                if t.name in self._required):
-            self._ready_pub.publish(rn.MSG_TYPES["std_msgs/msg/Bool"](data=True))
+            self._ready_pub.publish(rm.MSG_TYPES["std_msgs/msg/Bool"](data=True))
             self._ready_timer.cancel()
 
     def _add_topic(self, name: str) -> None:
@@ -178,6 +181,6 @@ def main() -> int:
         holder.append(RecorderNode())
         return holder[0]
 
-    status = rn.run_nodes([factory], until=lambda: bool(holder) and holder[0].finished,
+    status = run_nodes([factory], until=lambda: bool(holder) and holder[0].finished,
                           args=sys.argv)
     return status or (1 if holder and holder[0].error else 0)

@@ -102,6 +102,66 @@ CONTRACT_TOPICS: dict[str, Topic] = {t.name: t for t in (
 MILL_MSG_TYPES = ("Setpoint", "AxisCommand", "ContourError", "Fault")
 
 
+# -- who publishes and subscribes what (the graph the plant waits for before tick 0) --------
+@dataclass(frozen=True)
+class NodeTopics:
+    """The contract topics one node publishes and subscribes to."""
+
+    publishes: tuple[Topic, ...]
+    subscribes: tuple[Topic, ...]
+
+
+ROLES = ("plant", "trajectory", "contour", "axis", "recorder")
+
+
+def node_topics(role: str, cross_coupled: bool, simulated: bool = True) -> NodeTopics:
+    """The topics of a node of `role` (one of ROLES; `axis`: one axis controller's, alike
+    for every axis but for its command topic, which `axis_topics` gives)."""
+    cc = (CC_CORRECTION,) if cross_coupled else ()
+    truth = (DISTURBANCE, TRUE_POSITION) if simulated else ()
+    if role == "plant":
+        return NodeTopics((CLOCK, JOINT_STATES, *truth, FAULT, SCENARIO),
+                          (*COMMANDS.values(), SETPOINT, ESTOP, RECORDER_READY))
+    if role == "trajectory":
+        return NodeTopics((SETPOINT,), (JOINT_STATES, FAULT))
+    if role == "contour":
+        return NodeTopics((CONTOUR_ERROR, *cc), (JOINT_STATES, SETPOINT))
+    if role == "recorder":
+        return NodeTopics((RECORDER_READY,),
+                          (*tick_topics(cross_coupled, simulated), SCENARIO, FAULT, ESTOP))
+    raise ValueError(f"unknown node role {role!r}; roles are {', '.join(ROLES)} "
+                     "(axis controllers: axis_topics)")
+
+
+def axis_topics(axis: str, cross_coupled: bool) -> NodeTopics:
+    """The topics of the controller of `axis`."""
+    cc = (CC_CORRECTION,) if cross_coupled else ()
+    return NodeTopics((COMMANDS[axis],), (JOINT_STATES, SETPOINT, *cc))
+
+
+def standard_graph(cross_coupled: bool, recorder: bool, simulated: bool = True
+                   ) -> list[NodeTopics]:
+    """The nodes of a run: plant, trajectory, contour node, three axis controllers and,
+    with `recorder`, the recorder."""
+    nodes = [node_topics(r, cross_coupled, simulated) for r in ("plant", "trajectory",
+                                                                 "contour")]
+    nodes += [axis_topics(a, cross_coupled) for a in AXES]
+    if recorder:
+        nodes.append(node_topics("recorder", cross_coupled, simulated))
+    return nodes
+
+
+def expected_endpoints(nodes: list[NodeTopics]) -> dict[str, tuple[int, int]]:
+    """topic -> (publishers, subscriptions) of a graph of `nodes`."""
+    out: dict[str, list[int]] = {}
+    for n in nodes:
+        for t in n.publishes:
+            out.setdefault(t.name, [0, 0])[0] += 1
+        for t in n.subscribes:
+            out.setdefault(t.name, [0, 0])[1] += 1
+    return {t: (p, s) for t, (p, s) in out.items()}
+
+
 def period_ns(rate_hz: float) -> int:
     """The tick period in integer nanoseconds."""
     if not rate_hz > 0:

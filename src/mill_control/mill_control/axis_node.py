@@ -15,7 +15,6 @@ from typing import Any
 from rclpy.node import Node
 
 from mill_common import contract as c
-from mill_common import rosnode as rn
 from mill_common.tickjoin import TickJoin
 from mill_control.axis_law import AxisLaw
 from mill_control.excited import Excited
@@ -29,6 +28,10 @@ from mill_control.specs import (
     build_axis_law,
     parse_controller_text,
 )
+from mill_ros import messages as rm
+from mill_ros import qos
+from mill_ros.params import ParameterError, Params
+from mill_ros.spin import main_for
 
 
 def law_from_scenario_section(text: str, model: str, axis: str, rate_hz: float) -> AxisLaw:
@@ -44,7 +47,7 @@ def spec_from_scenario_section(text: str, model: str, rate_hz: float
     try:
         return parse_controller_text(text, model or None, rate_hz)
     except ValueError as exc:
-        raise rn.ParameterError(f"parameter controller_yaml: {exc}") from None
+        raise ParameterError(f"parameter controller_yaml: {exc}") from None
 
 
 class AxisControllerNode(Node):
@@ -54,7 +57,7 @@ class AxisControllerNode(Node):
 
     def __init__(self, name: str, **kw) -> None:
         super().__init__(name, **kw)
-        p = rn.Params(self)
+        p = Params(self)
         self.axis = p.axis()
         self.index = c.AXES.index(self.axis)
         rate = p.number("rate_hz", 1000.0, "control rate (Hz)", positive=True)
@@ -76,29 +79,29 @@ class AxisControllerNode(Node):
             self.law = AxisLaw(feedback)
         names = ["y", "r"] + (["c"] if self.cross_coupled else [])
         self.join = TickJoin(names)
-        self._out = rn.CommandOut()
-        self.pub = self.create_publisher(rn.msg_type(c.COMMANDS[self.axis]),
-                                         c.COMMANDS[self.axis].name, rn.TICK_QOS)
-        self.create_subscription(rn.msg_type(c.JOINT_STATES), c.JOINT_STATES.name,
-                                 self._on_joint_states, rn.TICK_QOS)
-        self.create_subscription(rn.msg_type(c.SETPOINT), c.SETPOINT.name, self._on_setpoint,
-                                 rn.TICK_QOS)
+        self._out = rm.CommandOut()
+        self.pub = self.create_publisher(rm.msg_type(c.COMMANDS[self.axis]),
+                                         c.COMMANDS[self.axis].name, qos.TICK_QOS)
+        self.create_subscription(rm.msg_type(c.JOINT_STATES), c.JOINT_STATES.name,
+                                 self._on_joint_states, qos.TICK_QOS)
+        self.create_subscription(rm.msg_type(c.SETPOINT), c.SETPOINT.name, self._on_setpoint,
+                                 qos.TICK_QOS)
         if self.cross_coupled:
-            self.create_subscription(rn.msg_type(c.CC_CORRECTION), c.CC_CORRECTION.name,
-                                     self._on_cc_correction, rn.TICK_QOS)
+            self.create_subscription(rm.msg_type(c.CC_CORRECTION), c.CC_CORRECTION.name,
+                                     self._on_cc_correction, qos.TICK_QOS)
 
     def _on_joint_states(self, m: Any) -> None:
-        self._input(rn.stamp_of(m), "y", m.position[self.index])
+        self._input(rm.stamp_of(m), "y", m.position[self.index])
 
     def _on_setpoint(self, m: Any) -> None:
         i = self.index
-        self._input(rn.stamp_of(m), "r", (rn.xyz(m.position)[i], rn.xyz(m.velocity)[i],
-                                          rn.xyz(m.acceleration)[i]))
+        self._input(rm.stamp_of(m), "r", (rm.xyz(m.position)[i], rm.xyz(m.velocity)[i],
+                                          rm.xyz(m.acceleration)[i]))
 
     def _on_cc_correction(self, m: Any) -> None:
-        self._input(rn.stamp_of(m), "c", rn.xyz(m.vector)[self.index])
+        self._input(rm.stamp_of(m), "c", rm.xyz(m.vector)[self.index])
 
-    def make_spec(self, p: rn.Params):  # pragma: no cover - overridden
+    def make_spec(self, p: Params):  # pragma: no cover - overridden
         raise NotImplementedError
 
     def _input(self, t: int, name: str, value) -> None:
@@ -107,13 +110,17 @@ class AxisControllerNode(Node):
             return
         pos, vel, acc = got["r"]
         u, sat = self.law.step(pos, vel, acc, got["y"], got.get("c", 0.0))
-        self.pub.publish(self._out(t, u, sat))
+        self.publish_command(t, u, sat)
+
+    def publish_command(self, t_ns: int, effort_v: float, saturated: bool) -> None:
+        """Publish the command stamped t_ns (a hook: tests stand in a faulty controller)."""
+        self.pub.publish(self._out(t_ns, effort_v, saturated))
 
 
 class HinfAxisNode(AxisControllerNode):
     kind = "hinf"
 
-    def make_spec(self, p: rn.Params) -> HinfSpec:
+    def make_spec(self, p: Params) -> HinfSpec:
         reduce = p.number("reduce_above_rad_s", 0.0,
                           "DC-matched removal of modes above this (rad/s); 0 = none", lo=0.0)
         return HinfSpec(
@@ -129,7 +136,7 @@ class HinfAxisNode(AxisControllerNode):
 class PidAxisNode(AxisControllerNode):
     kind = "pid"
 
-    def make_spec(self, p: rn.Params) -> PidSpec:
+    def make_spec(self, p: Params) -> PidSpec:
         kp, ki, kd, n = THESIS_PID[self.axis]
         unit = p.string("gain_unit", "V/mm", "unit of the gains: V per m, mm or um of error",
                         tuple(GAIN_UNITS))
@@ -155,7 +162,7 @@ def multisine_from_yaml(text: str):
                                   for k, v in fields.items()}
         return Multisine(**kwargs)
     except (yaml.YAMLError, TypeError, ValueError, AttributeError) as exc:
-        raise rn.ParameterError(f"parameter excitation: {exc}") from None
+        raise ParameterError(f"parameter excitation: {exc}") from None
 
 
 def _default_name(kind: str):
@@ -171,11 +178,11 @@ def _default_name(kind: str):
 
 
 def hinf_main() -> int:
-    return rn.main_for(HinfAxisNode, _default_name("hinf"))
+    return main_for(HinfAxisNode, _default_name("hinf"))
 
 
 def pid_main() -> int:
-    return rn.main_for(PidAxisNode, _default_name("pid"))
+    return main_for(PidAxisNode, _default_name("pid"))
 
 
 __all__ = ["AxisControllerNode", "HinfAxisNode", "PidAxisNode", "hinf_main", "pid_main"]

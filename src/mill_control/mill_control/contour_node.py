@@ -13,17 +13,21 @@ from typing import Any
 from rclpy.node import Node
 
 from mill_common import contract as c
-from mill_common import rosnode as rn
 from mill_common.tickjoin import TickJoin
-from mill_control.contour import CrossCoupling, contour_error
+from mill_control.contour import CrossCoupling
+from mill_control.loops import ContourLoop
 from mill_control.pid import GAIN_UNITS, PidGains
 from mill_control.specs import THESIS_CC, build_cross_coupling
+from mill_ros import messages as rm
+from mill_ros import qos
+from mill_ros.params import Params
+from mill_ros.spin import main_for
 
 
 class ContourErrorNode(Node):
     def __init__(self, name: str = "contour_error", **kw) -> None:
         super().__init__(name, **kw)
-        p = rn.Params(self)
+        p = Params(self)
         rate = p.number("rate_hz", 1000.0, "control rate (Hz)", positive=True)
         self.cross_coupled = p.boolean("cross_coupled", False,
                                        "run the cross-coupling PID and publish its correction")
@@ -46,34 +50,35 @@ class ContourErrorNode(Node):
             self.cc = build_cross_coupling(spec, rate, limit, machine)
         elif self.cross_coupled:
             self.cc = CrossCoupling(gains, rate, limit)
+        self.loop = ContourLoop(self.cc)
         self.join = TickJoin(("y", "r"))
-        self._out, self._cc_out = rn.ContourOut(), rn.Vector3StampedOut()
-        self.pub = self.create_publisher(rn.msg_type(c.CONTOUR_ERROR), c.CONTOUR_ERROR.name,
-                                         rn.TICK_QOS)
-        self.cc_pub = (self.create_publisher(rn.msg_type(c.CC_CORRECTION),
-                                             c.CC_CORRECTION.name, rn.TICK_QOS)
+        self._out, self._cc_out = rm.ContourOut(), rm.Vector3StampedOut()
+        self.pub = self.create_publisher(rm.msg_type(c.CONTOUR_ERROR), c.CONTOUR_ERROR.name,
+                                         qos.TICK_QOS)
+        self.cc_pub = (self.create_publisher(rm.msg_type(c.CC_CORRECTION),
+                                             c.CC_CORRECTION.name, qos.TICK_QOS)
                        if self.cross_coupled else None)
-        self.create_subscription(rn.msg_type(c.JOINT_STATES), c.JOINT_STATES.name,
-                                 self._on_joint_states, rn.TICK_QOS)
-        self.create_subscription(rn.msg_type(c.SETPOINT), c.SETPOINT.name, self._on_setpoint,
-                                 rn.TICK_QOS)
+        self.create_subscription(rm.msg_type(c.JOINT_STATES), c.JOINT_STATES.name,
+                                 self._on_joint_states, qos.TICK_QOS)
+        self.create_subscription(rm.msg_type(c.SETPOINT), c.SETPOINT.name, self._on_setpoint,
+                                 qos.TICK_QOS)
 
     def _on_joint_states(self, m: Any) -> None:
-        self._input(rn.stamp_of(m), "y", tuple(m.position[:3]))
+        self._input(rm.stamp_of(m), "y", tuple(m.position[:3]))
 
     def _on_setpoint(self, m: Any) -> None:
-        self._input(rn.stamp_of(m), "r", (rn.xyz(m.position), rn.xyz(m.tangent)))
+        self._input(rm.stamp_of(m), "r", (rm.xyz(m.position), rm.xyz(m.tangent)))
 
     def _input(self, t: int, name: str, value) -> None:
         got = self.join.add(t, name, value)
         if got is None:
             return
         pos, tan = got["r"]
-        ce = contour_error(pos, got["y"], tan)
-        if self.cc is not None and self.cc_pub is not None:
-            self.cc_pub.publish(self._cc_out(t, self.cc.step(ce.contour)))
+        ce, corr = self.loop.step(pos, got["y"], tan)
+        if corr is not None and self.cc_pub is not None:
+            self.cc_pub.publish(self._cc_out(t, corr))
         self.pub.publish(self._out(t, ce.tracking, ce.contour, ce.magnitude))
 
 
 def main() -> int:
-    return rn.main_for(ContourErrorNode, "contour_error")
+    return main_for(ContourErrorNode, "contour_error")

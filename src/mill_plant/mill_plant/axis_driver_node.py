@@ -17,16 +17,17 @@ from __future__ import annotations
 
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 
-from mill_common import rosnode as rn
 from mill_plant.backends import BACKENDS, make_backend
 from mill_plant.plant_io import PlantIO, declare_plant_params
 from mill_plant.safety import safe_state
+from mill_ros.params import Params
+from mill_ros.spin import main_for
 
 
 class AxisDriverNode(LifecycleNode):
     def __init__(self, name: str = "axis_driver", **kw) -> None:
         super().__init__(name, **kw)
-        p = rn.Params(self)
+        p = Params(self)
         self.backend_name = p.string("backend", "sim", "hardware backend",
                                      tuple(sorted(BACKENDS)))
         self.autostart = p.boolean("autostart", True, "configure and activate at start")
@@ -73,4 +74,4 @@ class AxisDriverNode(LifecycleNode):
 
 
 def main() -> int:
-    return rn.main_for(AxisDriverNode, "axis_driver")
+    return main_for(AxisDriverNode, "axis_driver")

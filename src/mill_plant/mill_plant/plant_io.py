@@ -1,14 +1,18 @@
-"""The sampling side of the graph, shared by `plant_sim` and `axis_driver`.
+"""The ROS side of the machine, shared by `plant_sim` and `axis_driver`.
 
 `PlantIO` owns the topics of the machine side (it publishes /clock, /joint_states, the
 simulation-only ground truth and faults; it subscribes to the three commands, the setpoint
-for the following-error check, and the e-stop) and decides when the next sample exists:
+for the following-error check, and the e-stop), its timers and its wall-clock figures; what
+a tick does is `mill_plant.machine_side.MachineSide`, the object the offline loop steps:
 
 - lockstep: tick k+1 is sampled only when the commands of tick k for all three axes have
-  arrived; the first sample waits until the graph is connected (every expected publisher
-  and subscriber discovered); a command missing for `lockstep_timeout_s` trips WATCHDOG;
+  arrived; the first sample waits until the graph is connected (the publishers and
+  subscriptions of parameter `graph_endpoints`, which the graph runner computes from its
+  plan, discovered and matched); a command missing for `lockstep_timeout_s` (counted from
+  the sample of tick 0 on) trips WATCHDOG;
 - real time: a wall timer samples at the control rate; a command that missed its tick is
-  counted and the last one held (one tick of delay); `watchdog_ticks` consecutive misses trip.
+  counted and the last one held (one tick of delay); `watchdog_ticks` (>= 1) consecutive
+  ticks without a command trip.
 
 Every sample goes through the safety supervisor; a trip publishes /mill/fault and puts the
 backend in its safe state (amplifiers disabled, brake engaged). Samples go on (so the run and
@@ -23,18 +27,23 @@ import time
 from dataclasses import dataclass, field
 from functools import partial
 
+import yaml
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.timer import Timer
 
 from mill_common import contract as c
-from mill_common import rosnode as rn
 from mill_common.config import ConfigError, parse_yaml
 from mill_plant.backends import Backend
 from mill_plant.cutting import Cutting, InputLoad, input_load
 from mill_plant.disturbance import DisturbanceTable, parse_disturbances
+from mill_plant.machine_side import MachineSide, machine_limits
 from mill_plant.model import MachineModel, load_machine_model
-from mill_plant.safety import Fault, SafetyLimits, SafetySupervisor, safe_state
+from mill_plant.safety import Fault
 from mill_plant.sim import MachineSim
+from mill_ros import messages as rm
+from mill_ros import qos
+from mill_ros.params import ParameterError, Params
 from mill_trajectory.planning import (
     program_spindle_rpm,
     setpoint_arrays,
@@ -61,13 +70,14 @@ class PlantConfig:
     following_error_m: float  # 0 = off
     lockstep_timeout_s: float
     stats_file: str  # where to write the run figures (JSON) at shutdown; "" = nowhere
+    graph_endpoints: str = ""  # {topic: [pubs, subs]} to wait for; "" = the standard graph
 
     def make_sim(self) -> MachineSim:
         try:
             sec = parse_yaml(f"terms: {self.disturbance_text}", "disturbance")
             terms = parse_disturbances(sec.sections("terms", []))
         except ConfigError as exc:
-            raise rn.ParameterError(f"parameter disturbance: {exc}") from None
+            raise ParameterError(f"parameter disturbance: {exc}") from None
         table = DisturbanceTable(terms, self.rate_hz, self.n_ticks or 1, self.seed)
         return MachineSim(self.model, self.rate_hz, table, self.delay_ticks,
                           self._cutting_load(terms))
@@ -78,18 +88,18 @@ class PlantConfig:
         if not any(isinstance(t, Cutting) for t in terms):
             return None
         if not self.scenario_text or not self.n_ticks:
-            raise rn.ParameterError("parameter disturbance: a cutting load needs "
+            raise ParameterError("parameter disturbance: a cutting load needs "
                                     "scenario_text (its path) and n_ticks")
         try:
             traj, program = trajectory_of_scenario_text(self.scenario_text, self.rate_hz)
         except (ConfigError, ValueError) as exc:
-            raise rn.ParameterError(f"parameter scenario_text: {exc}") from None
+            raise ParameterError(f"parameter scenario_text: {exc}") from None
         pos, vel = setpoint_arrays(traj, self.n_ticks)
         return input_load(terms, self.rate_hz, pos, vel, program_spindle_rpm(program))
 
 
 def declare_plant_params(node: Node) -> PlantConfig:
-    p = rn.Params(node)
+    p = Params(node)
     model = load_machine_model(p.string("model", "machine_default", "machine model file"))
     fe_um = p.number("following_error_um", 0.0, "per-axis following-error limit (um); 0 = off",
                      lo=0.0)
@@ -109,85 +119,104 @@ def declare_plant_params(node: Node) -> PlantConfig:
                                   "wait for the recorder before the first sample"),
         scenario_text=p.string("scenario_text", "", "scenario YAML to publish on /mill/scenario"),
         watchdog_ticks=p.integer("watchdog_ticks", 20,
-                                 "real time: consecutive missed command ticks that trip"),
+                                 "real time: consecutive missed command ticks that trip "
+                                 "(>= 1)", lo=1),
         following_error_m=fe_um * 1e-6,
         lockstep_timeout_s=p.number("lockstep_timeout_s", 5.0,
                                     "lockstep: a command missing this long trips (s)",
                                     positive=True),
         stats_file=p.string("stats_file", "", "write run figures (JSON) here at shutdown"),
+        graph_endpoints=p.string("graph_endpoints", "",
+                                 "{topic: [publishers, subscriptions]} (YAML) discovered "
+                                 "before tick 0; empty = the standard graph"),
     )
 
 
 @dataclass
 class RunStats:
-    """Real-time figures: deadline misses and command latency (s), per tick."""
+    """Real-time figures: command latency (s) per tick, ticks sampled."""
 
     ticks: int = 0
-    misses: dict[str, int] = field(default_factory=lambda: {a: 0 for a in c.AXES})
     latencies_s: list[float] = field(default_factory=list)
 
 
+def parse_endpoints(text: str, cfg: PlantConfig) -> dict[str, tuple[int, int]]:
+    """The `graph_endpoints` parameter ({topic: [publishers, subscriptions]} as YAML), or,
+    when empty, the standard graph of the contract."""
+    if not text:
+        return c.expected_endpoints(c.standard_graph(cfg.cross_coupled, cfg.expect_recorder))
+    try:
+        doc = yaml.safe_load(text)
+        out = {str(t): (int(n[0]), int(n[1])) for t, n in doc.items()}
+    except (yaml.YAMLError, AttributeError, TypeError, ValueError, IndexError) as exc:
+        raise ParameterError(f"parameter graph_endpoints: expected {{topic: [publishers, "
+                             f"subscriptions]}}, got {text!r} ({exc})") from None
+    return out
+
+
 class PlantIO:
-    """Topics and tick logic of the machine side; `backend` does the I/O."""
+    """Topics, timers and wall-clock figures of the machine side; `machine` (a
+    `MachineSide` around the backend) decides what each tick does."""
 
     def __init__(self, node: Node, cfg: PlantConfig, backend: Backend) -> None:
         self.node = node
         self.cfg = cfg
-        self.backend = backend
-        self.period_ns = c.period_ns(cfg.rate_hz)
-        fe = cfg.following_error_m or None
-        self.safety = SafetySupervisor(SafetyLimits.from_model(
-            cfg.model, (fe, fe, fe) if fe else None, cfg.watchdog_ticks if cfg.realtime else 0))
-        self.k = 0  # next tick to sample
-        self.done = False
+        self.machine = MachineSide(
+            backend, machine_limits(cfg.model, cfg.following_error_m,
+                                    cfg.watchdog_ticks if cfg.realtime else 0),
+            cfg.rate_hz, cfg.t0_ns, cfg.n_ticks, cfg.lockstep_timeout_s)
+        self.endpoints = parse_endpoints(cfg.graph_endpoints, cfg)
         self.running = False
         self.stats = RunStats()
-        self._cmd: dict[str, tuple[int, float, float]] = {}  # axis -> (stamp, u, arrival)
+        self._cmd: dict[str, tuple[int, float]] = {}  # axis -> (stamp ns, V), newest
+        self._arrival: dict[str, float] = {}  # axis -> monotonic time of that command
         self._alive: set[str] = set()  # axes with a command received since the last tick
         self._recorder_ready = False
-        self._clock_out, self._js_out = rn.ClockOut(), rn.JointStateOut()
-        self._dist_out, self._true_out = rn.Vector3StampedOut(), rn.PointStampedOut()
-        self._held = (0.0, 0.0, 0.0)
-        self._setpoints: dict[int, tuple[float, float, float]] = {}
-        self._measured: tuple[float, float, float] | None = None
+        self._clock_out, self._js_out = rm.ClockOut(), rm.JointStateOut()
+        self._dist_out, self._true_out = rm.Vector3StampedOut(), rm.PointStampedOut()
         self._sent_at = 0.0
-        self._last_progress = time.monotonic()
-        self._published = 0  # faults of self.safety.faults already published
-        self._outputs = (0.0, 0.0, 0.0)  # V last written to the backend
         self._final_state: dict | None = None  # the safe-state figures when sampling stopped
-        q = rn.TICK_QOS
+        q = qos.TICK_QOS
         mk = node.create_publisher
-        self.pub_clock = mk(rn.msg_type(c.CLOCK), c.CLOCK.name, 10)
-        self.pub_js = mk(rn.msg_type(c.JOINT_STATES), c.JOINT_STATES.name, q)
-        self.pub_dist = mk(rn.msg_type(c.DISTURBANCE), c.DISTURBANCE.name, q)
-        self.pub_true = mk(rn.msg_type(c.TRUE_POSITION), c.TRUE_POSITION.name, q)
-        self.pub_fault = mk(rn.msg_type(c.FAULT), c.FAULT.name, rn.LATCHED_QOS)
-        self.pub_scn = mk(rn.msg_type(c.SCENARIO), c.SCENARIO.name, rn.LATCHED_QOS)
+        self.pub_clock = mk(rm.msg_type(c.CLOCK), c.CLOCK.name, 10)
+        self.pub_js = mk(rm.msg_type(c.JOINT_STATES), c.JOINT_STATES.name, q)
+        self.pub_dist = mk(rm.msg_type(c.DISTURBANCE), c.DISTURBANCE.name, q)
+        self.pub_true = mk(rm.msg_type(c.TRUE_POSITION), c.TRUE_POSITION.name, q)
+        self.pub_fault = mk(rm.msg_type(c.FAULT), c.FAULT.name, qos.LATCHED_QOS)
+        self.pub_scn = mk(rm.msg_type(c.SCENARIO), c.SCENARIO.name, qos.LATCHED_QOS)
         self._cmd_subs = {
-            a: node.create_subscription(rn.msg_type(c.COMMANDS[a]), c.COMMANDS[a].name,
+            a: node.create_subscription(rm.msg_type(c.COMMANDS[a]), c.COMMANDS[a].name,
                                         partial(self.on_command, a), q)
             for a in c.AXES}
-        node.create_subscription(rn.msg_type(c.SETPOINT), c.SETPOINT.name, self.on_setpoint, q)
-        node.create_subscription(rn.msg_type(c.ESTOP), c.ESTOP.name, self.on_estop,
-                                 rn.LATCHED_QOS)
-        node.create_subscription(rn.msg_type(c.RECORDER_READY), c.RECORDER_READY.name,
-                                 self.on_recorder_ready, rn.LATCHED_QOS)
+        node.create_subscription(rm.msg_type(c.SETPOINT), c.SETPOINT.name, self.on_setpoint, q)
+        node.create_subscription(rm.msg_type(c.ESTOP), c.ESTOP.name, self.on_estop,
+                                 qos.LATCHED_QOS)
+        node.create_subscription(rm.msg_type(c.RECORDER_READY), c.RECORDER_READY.name,
+                                 self.on_recorder_ready, qos.LATCHED_QOS)
         self._graph_timer: Timer | None = None
         self._rt_timer: Timer | None = None
         self._watch_timer: Timer | None = None
+
+    @property
+    def backend(self) -> Backend:
+        return self.machine.backend
+
+    @property
+    def safety(self):
+        return self.machine.safety
 
     # -- start and stop ------------------------------------------------------------------
     def start(self) -> None:
         """Wait for the graph, then sample (called at start, or on lifecycle activate)."""
         if self.cfg.scenario_text:
-            self.pub_scn.publish(rn.string(self.cfg.scenario_text))
+            self.pub_scn.publish(rm.string(self.cfg.scenario_text))
         self.running = True
         self._final_state = None
         self._graph_timer = self.node.create_timer(0.01, self._check_graph)
 
     def stop(self) -> None:
         if self.running:  # before the node's close() / deactivate puts the backend safe anyway
-            self._final_state = self.safe_state_figures()
+            self._final_state = self.machine.safe_state_figures()
         self.running = False
         for t in (self._graph_timer, self._rt_timer, self._watch_timer):
             if t is not None:
@@ -195,34 +224,17 @@ class PlantIO:
                 self.node.destroy_timer(t)
         self._graph_timer = self._rt_timer = self._watch_timer = None
 
-    def _requirements(self) -> dict[str, tuple[int, int]]:
-        """topic -> (publishers, subscribers) that must be discovered before tick 0."""
-        rec = 1 if self.cfg.expect_recorder else 0
-        cc = self.cfg.cross_coupled
-        req = {
-            c.JOINT_STATES.name: (1, 5 + rec),
-            c.SETPOINT.name: (1, 4 + rec + 1),  # 3 axes, contour node, this node
-            c.CONTOUR_ERROR.name: (1, rec),
-        }
-        for a in c.AXES:
-            req[c.COMMANDS[a].name] = (1, 1 + rec)
-        if cc:
-            req[c.CC_CORRECTION.name] = (1, 3 + rec)
-        if rec:
-            for t in (c.DISTURBANCE, c.TRUE_POSITION, c.FAULT, c.SCENARIO):
-                req[t.name] = (1, 1)
-        return req
-
     def _check_graph(self) -> None:
         n = self.node
-        req = self._requirements()
+        req = self.endpoints
         for topic, (pubs, subs) in req.items():
             if n.count_publishers(topic) < pubs or n.count_subscribers(topic) < subs:
                 return
         # Discovered is not yet matched: the plant's own endpoints must be matched too, or the
         # first samples go unanswered (in real time: a WATCHDOG trip at start).
-        if self.pub_js.get_subscription_count() < req[c.JOINT_STATES.name][1] or any(
-                s.get_publisher_count() < 1 for s in self._cmd_subs.values()):
+        if self.pub_js.get_subscription_count() < req.get(c.JOINT_STATES.name, (0, 0))[1] \
+                or any(s.get_publisher_count() < req.get(c.COMMANDS[a].name, (0, 0))[0]
+                       for a, s in self._cmd_subs.items()):
             return
         if self.cfg.expect_recorder and not self._recorder_ready:
             return
@@ -235,121 +247,86 @@ class PlantIO:
         if self.cfg.realtime:
             self._rt_timer = n.create_timer(1.0 / self.cfg.rate_hz, self._realtime_tick)
         else:
-            self._last_progress = time.monotonic()  # the watchdog counts from tick 0
             self._watch_timer = n.create_timer(0.1, self._lockstep_watchdog)
             self._sample()
 
     # -- samples ---------------------------------------------------------------------------
-    def _t(self, k: int) -> int:
-        return self.cfg.t0_ns + k * self.period_ns
-
     def _sample(self) -> None:
-        """Read and publish tick self.k."""
-        k = self.k
-        if self.cfg.n_ticks and k >= self.cfg.n_ticks:
-            self.done = True
+        """Read and publish the next tick."""
+        s = self.machine.sample(time.monotonic())
+        if s is None:
             return
-        t = self._t(k)
-        y = self.backend.read_encoders(k)
-        self._measured = y
+        t = s.t_ns
         self.pub_clock.publish(self._clock_out(t))
-        truth = self.backend.ground_truth(k)
-        if truth is not None:
-            true, dist = truth
+        if s.truth is not None:
+            true, dist = s.truth
             self.pub_dist.publish(self._dist_out(t, dist))
             self.pub_true.publish(self._true_out(t, true))
         self._sent_at = time.monotonic()
-        self.pub_js.publish(self._js_out(t, y))
+        self.pub_js.publish(self._js_out(t, s.measured))
         self.stats.ticks += 1
 
-    def _apply(self, k: int, commands: tuple[float, float, float]) -> None:
-        """Safety checks of tick k, then the commands to the backend; k advances."""
-        t = self._t(k)
-        assert self._measured is not None  # _sample() of tick k came before
-        fault = self.safety.check_measurement(k, self._measured, self._setpoints.pop(t, None))
-        self._report(t, fault)
-        out = []
-        for a, u in zip(c.AXES, commands):
-            v, fault = self.safety.check_command(a, u)
-            self._report(t, fault)
-            out.append(v)
-        self._outputs = (out[0], out[1], out[2])
-        self.backend.write_commands(k, self._outputs)
-        for old in [s for s in self._setpoints if s <= t]:
-            del self._setpoints[old]
-        self.k = k + 1
-
-    def _report(self, t: int, fault: Fault | None) -> None:
-        """Safe state and /mill/fault for every fault latched since the last report (a check
-        returns only its first new fault; several axes can trip in one tick)."""
-        new = self.safety.faults[self._published:]
-        if fault is None and not new:
-            return
-        self._published = len(self.safety.faults)
-        safe_state(self.backend)
-        for f in new:
-            self.pub_fault.publish(rn.fault(t, f.axis, f.code, f.detail))
+    def _publish_faults(self, t: int, faults: list[Fault]) -> None:
+        for f in faults:
+            self.pub_fault.publish(rm.fault(t, f.axis, f.code, f.detail))
             self.node.get_logger().error(f"FAULT {f.code} {f.axis}: {f.detail}")
+        if faults:
+            # Before the next sample: the trajectory must hold from the tick after the fault,
+            # as the offline loop does, so its subscription gets the fault first (bounded).
+            self.pub_fault.wait_for_all_acked(Duration(seconds=1.0))
+
+    def _apply(self, commands: tuple[float, float, float]) -> None:
+        m = self.machine
+        t = m.t_ns(m.k)
+        self._publish_faults(t, m.apply(commands, time.monotonic()))
 
     # -- inputs ------------------------------------------------------------------------------
     def on_command(self, axis: str, msg) -> None:
-        t = rn.stamp_of(msg)
-        self._cmd[axis] = (t, msg.effort, time.monotonic())
+        t = rm.stamp_of(msg)
+        self._cmd[axis] = (t, msg.effort)
+        self._arrival[axis] = time.monotonic()
         self._alive.add(axis)
-        if self.cfg.realtime or not self.running or self.done:
+        m = self.machine
+        if self.cfg.realtime or not self.running or m.done or not m.sampled:
             return
-        tk = self._t(self.k)
-        if all(self._cmd.get(a, (-1,))[0] == tk for a in c.AXES):
-            u = tuple(self._cmd[a][1] for a in c.AXES)
-            self.stats.latencies_s.append(max(self._cmd[a][2] for a in c.AXES) - self._sent_at)
-            self._last_progress = time.monotonic()
-            self._apply(self.k, u)  # type: ignore[arg-type]
+        tk = m.t_ns(m.k)
+        cmd = self._cmd
+        if all(cmd.get(a, (-1,))[0] == tk for a in c.AXES):
+            self.stats.latencies_s.append(max(self._arrival.values()) - self._sent_at)
+            self._apply((cmd["x"][1], cmd["y"][1], cmd["z"][1]))
             self._sample()
 
     def on_setpoint(self, msg) -> None:
-        self._setpoints[rn.stamp_of(msg)] = rn.xyz(msg.position)
+        m = self.machine
+        m.note_setpoint((rm.stamp_of(msg) - m.t0_ns) // m.period_ns, rm.xyz(msg.position))
 
     def on_recorder_ready(self, msg) -> None:
         self._recorder_ready = self._recorder_ready or bool(msg.data)
 
     def on_estop(self, msg) -> None:
-        fault = self.safety.estop(bool(msg.data))
-        self._report(self._t(max(self.k - 1, 0)), fault)
+        self._publish_faults(*self.machine.estop(bool(msg.data)))
 
     # -- timers ----------------------------------------------------------------------------
     def _lockstep_watchdog(self) -> None:
-        if self.done or not self.running:
+        if not self.running:
             return
-        waited = time.monotonic() - self._last_progress
-        if waited > self.cfg.lockstep_timeout_s and self.safety.tripped is None:
-            tk = self._t(self.k)
-            missing = [a for a in c.AXES if self._cmd.get(a, (-1,))[0] != tk]
-            for a in missing:
-                self._report(tk, self.safety.trip(Fault(
-                    a, "WATCHDOG", f"{a}: no command for tick {self.k} within "
-                    f"{self.cfg.lockstep_timeout_s:g} s (lockstep)")))
+        m = self.machine
+        tk = m.t_ns(m.k)
+        got = [a for a in c.AXES if self._cmd.get(a, (-1,))[0] == tk]
+        self._publish_faults(tk, m.overdue(time.monotonic(), got))
 
     def _realtime_tick(self) -> None:
-        if self.done:
+        m = self.machine
+        if m.done:
             return
-        if self.k > 0 or self._measured is not None:
-            k = self.k
-            tk = self._t(k)
-            u = []
-            for i, a in enumerate(c.AXES):
-                got = self._cmd.get(a)
-                if got is not None and got[0] == tk:
-                    u.append(got[1])
-                    self.stats.latencies_s.append(got[2] - self._sent_at)
-                else:
-                    # missed its tick: hold the newest command received (as a DAC would)
-                    u.append(got[1] if got is not None else self._held[i])
-                    self.stats.misses[a] += 1
-            # the watchdog watches for commands that stop, not for late ones
-            self._report(tk, self.safety.end_tick(k, self._alive))
+        if m.sampled:
+            tk = m.t_ns(m.k)
+            u, on_time, faults = m.realtime_commands(self._cmd, self._alive)
+            for a in on_time:
+                self.stats.latencies_s.append(self._arrival[a] - self._sent_at)
+            self._publish_faults(tk, faults)
             self._alive = set()
-            self._held = (u[0], u[1], u[2])
-            self._apply(k, self._held)
+            self._apply(u)
         self._sample()
 
     def summary(self) -> dict:
@@ -358,16 +335,11 @@ class PlantIO:
         def pct(q: float) -> float:
             return lat[min(len(lat) - 1, int(q * len(lat)))] if lat else math.nan
 
-        return {"ticks": self.stats.ticks, "deadline_misses": dict(self.stats.misses),
+        return {"ticks": self.stats.ticks,
+                "deadline_misses": dict(self.machine.misses.per_axis),
                 "latency_p50_s": pct(0.5), "latency_p99_s": pct(0.99),
                 "faults": [f.code for f in self.safety.faults],
-                "safe_state": self._final_state or self.safe_state_figures()}
-
-    def safe_state_figures(self) -> dict:
-        """The backend's enable and brake state and the volts last written to it."""
-        return {"amplifiers_enabled": bool(self.backend.amplifiers_enabled),
-                "brake_engaged": bool(self.backend.brake_engaged),
-                "outputs_v": list(self._outputs)}
+                "safe_state": self._final_state or self.machine.safe_state_figures()}
 
     def write_summary(self) -> None:
         """Log the run figures and write them to `stats_file` when one is configured."""

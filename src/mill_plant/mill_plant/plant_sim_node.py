@@ -8,9 +8,9 @@ from __future__ import annotations
 
 from rclpy.node import Node
 
-from mill_common import rosnode as rn
 from mill_plant.backends import SimBackend
 from mill_plant.plant_io import PlantIO, declare_plant_params
+from mill_ros.spin import main_for
 
 
 class PlantSimNode(Node):
@@ -31,4 +31,4 @@ class PlantSimNode(Node):
 
 
 def main() -> int:
-    return rn.main_for(PlantSimNode, "plant_sim")
+    return main_for(PlantSimNode, "plant_sim")

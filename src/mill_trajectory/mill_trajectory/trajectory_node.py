@@ -1,7 +1,8 @@
 """`trajectory` node: publishes the S-curve setpoint r_k for each measurement y_k.
 
 The measurement is the heartbeat: on /joint_states stamped t_k it publishes /mill/setpoint
-stamped t_k (the sample of tick k). After a fault it holds the last setpoint at rest.
+stamped t_k (the sample of tick k), from its `SetpointSource`: after a fault stamped t_k it
+holds the setpoint of tick k at rest.
 """
 
 from __future__ import annotations
@@ -9,11 +10,15 @@ from __future__ import annotations
 from rclpy.node import Node
 
 from mill_common import contract as c
-from mill_common import rosnode as rn
 from mill_common.config import ConfigError, parse_yaml
 from mill_plant.model import load_machine_model
+from mill_ros import messages as rm
+from mill_ros import qos
+from mill_ros.params import ParameterError, Params
+from mill_ros.spin import main_for
 from mill_trajectory.planning import PathLimits, plan_from_spec, spec_from_section
 from mill_trajectory.sampler import TrajectoryTable
+from mill_trajectory.source import SetpointSource
 
 DEFAULT_PATH = ("{type: inclined_circle, diameter_mm: 5, inclination_deg: 45, axis: x, "
                 "start_mm: [0, 0, 0]}")
@@ -22,7 +27,7 @@ DEFAULT_PATH = ("{type: inclined_circle, diameter_mm: 5, inclination_deg: 45, ax
 class TrajectoryNode(Node):
     def __init__(self, name: str = "trajectory", **kw) -> None:
         super().__init__(name, **kw)
-        p = rn.Params(self)
+        p = Params(self)
         self.rate_hz = p.number("rate_hz", 1000.0, "control rate (Hz)", positive=True)
         self.t0_ns = p.integer("t0_ns", c.DEFAULT_T0_NS, "stamp of tick 0 (ns)", lo=1)
         path_text = p.string("path", DEFAULT_PATH, "path as YAML (scenario `path:` syntax)")
@@ -40,34 +45,26 @@ class TrajectoryNode(Node):
                                   [model.axes[a].travel_min_m for a in c.AXES],
                                   [model.axes[a].travel_max_m for a in c.AXES])
         except (ConfigError, ValueError) as exc:
-            raise rn.ParameterError(f"parameter path: {exc}") from None
-        self.table = TrajectoryTable(traj)
+            raise ParameterError(f"parameter path: {exc}") from None
+        self.source = SetpointSource(TrajectoryTable(traj))
         self.period_ns = c.period_ns(self.rate_hz)
-        self._held: tuple | None = None
-        self._last: tuple | None = None
-        self._out = rn.SetpointOut()
-        self.pub = self.create_publisher(rn.msg_type(c.SETPOINT), c.SETPOINT.name, rn.TICK_QOS)
-        self.create_subscription(rn.msg_type(c.JOINT_STATES), c.JOINT_STATES.name,
-                                 self.on_measurement, rn.TICK_QOS)
-        self.create_subscription(rn.msg_type(c.FAULT), c.FAULT.name, self.on_fault,
-                                 rn.LATCHED_QOS)
+        self._out = rm.SetpointOut()
+        self.pub = self.create_publisher(rm.msg_type(c.SETPOINT), c.SETPOINT.name, qos.TICK_QOS)
+        self.create_subscription(rm.msg_type(c.JOINT_STATES), c.JOINT_STATES.name,
+                                 self.on_measurement, qos.TICK_QOS)
+        self.create_subscription(rm.msg_type(c.FAULT), c.FAULT.name, self.on_fault,
+                                 qos.LATCHED_QOS)
         self.get_logger().info(f"{traj.n_ticks} ticks, {traj.duration:.3f} s of motion")
 
     def on_measurement(self, msg) -> None:
-        t = rn.stamp_of(msg)
-        k = (t - self.t0_ns) // self.period_ns
-        sp = self._held if self._held is not None else self.table.setpoint(max(k, 0))
-        self._last = sp
-        self.pub.publish(self._out(t, *sp))
+        t = rm.stamp_of(msg)
+        self.pub.publish(self._out(t, *self.source.setpoint((t - self.t0_ns) // self.period_ns)))
 
     def on_fault(self, msg) -> None:
-        if self._held is None:
-            pos, _, _, tan = self._last or self.table.setpoint(0)
-            zero = (0.0, 0.0, 0.0)
-            self._held = (pos, zero, zero, tan)
+        if self.source.stop((rm.stamp_of(msg) - self.t0_ns) // self.period_ns):
             self.get_logger().error(f"fault {msg.code} on '{msg.axis}': {msg.detail}; "
-                                    "trajectory stopped")
+                                    f"trajectory stopped at tick {self.source.held_from}")
 
 
 def main() -> int:
-    return rn.main_for(TrajectoryNode, "trajectory")
+    return main_for(TrajectoryNode, "trajectory")

@@ -1,0 +1,110 @@
+"""PlantIO, the machine side's ROS layer (real rclpy, real DDS): refused parameters, the
+endpoints it waits for, and a lockstep clock that starts with tick 0."""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from mill_common import contract as c
+from mill_ros import messages as rm
+from mill_ros import qos
+from mill_ros.params import ParameterError
+
+
+def plant(ctx, **params):
+    from mill_plant.plant_sim_node import PlantSimNode
+
+    return PlantSimNode("plant_sim", context=ctx, parameter_overrides=[
+        Parameter(k, value=v) for k, v in params.items()])
+
+
+@pytest.mark.parametrize(("name", "value", "message"), [
+    ("watchdog_ticks", 0, r"parameter watchdog_ticks: .*(Min: 1,|\[1, )"),
+    ("graph_endpoints", "[1, 2]", "parameter graph_endpoints: expected {topic: "),
+])
+def test_bad_plant_parameters_are_refused(ros_context, name, value, message):
+    with pytest.raises(ParameterError, match=message):
+        plant(ros_context, **{name: value})
+
+
+class Controllers(Node):
+    """Answers every /joint_states sample with 0 V on all three axes (stamped alike)."""
+
+    def __init__(self, ctx) -> None:
+        super().__init__("test_controllers", context=ctx)
+        self.pubs = [self.create_publisher(rm.msg_type(c.COMMANDS[a]), c.COMMANDS[a].name,
+                                           qos.TICK_QOS) for a in c.AXES]
+        self.stamps: list[int] = []
+        self.create_subscription(rm.msg_type(c.JOINT_STATES), c.JOINT_STATES.name,
+                                 self.on_js, qos.TICK_QOS)
+
+    def on_js(self, msg) -> None:
+        t = rm.stamp_of(msg)
+        self.stamps.append(t)
+        for p in self.pubs:
+            p.publish(rm.command(t, 0.0, False))
+
+
+def spin_until(ex, cond, timeout_s: float) -> None:
+    end = time.monotonic() + timeout_s
+    while not cond() and time.monotonic() < end:
+        ex.spin_once(timeout_sec=0.02)
+
+
+def test_a_plant_started_long_before_its_controllers_does_not_trip(ros_context):
+    """Lockstep timeout 0.3 s; the controllers come 1 s after the plant: the plant waits for
+    them (its graph_endpoints), samples tick 0 then, and runs all 20 ticks without a trip."""
+    endpoints = "{" + ", ".join(f"{c.COMMANDS[a].name}: [1, 1]" for a in c.AXES) + \
+        f", {c.JOINT_STATES.name}: [1, 1]}}"
+    p = plant(ros_context, n_ticks=20, lockstep_timeout_s=0.3, graph_endpoints=endpoints)
+    ex = SingleThreadedExecutor(context=ros_context)
+    ex.add_node(p)
+    try:
+        spin_until(ex, lambda: False, 1.0)
+        assert p.io.stats.ticks == 0  # still waiting for its controllers
+        ctl = Controllers(ros_context)
+        ex.add_node(ctl)
+        spin_until(ex, lambda: p.io.machine.done, 30.0)
+        spin_until(ex, lambda: False, 0.5)  # the watchdog timer runs on
+        assert p.io.machine.done and len(ctl.stamps) == 20
+        assert p.io.safety.faults == []
+        ex.remove_node(ctl)
+        ctl.destroy_node()
+    finally:
+        p.on_shutdown()
+        ex.remove_node(p)
+        p.destroy_node()
+
+
+def test_a_missing_command_trips_watchdog_after_tick_0(ros_context):
+    """No controller for z: tick 0 is sampled (the plant waits only for x and y) and WATCHDOG
+    on z follows after lockstep_timeout_s, stamped with tick 0."""
+    endpoints = "{" + ", ".join(f"{c.COMMANDS[a].name}: [1, 1]" for a in "xy") + "}"
+    p = plant(ros_context, n_ticks=20, lockstep_timeout_s=0.3, graph_endpoints=endpoints)
+    got: list[tuple[int, str, str]] = []
+    probe = Node("test_fault_probe", context=ros_context)
+    probe.create_subscription(rm.msg_type(c.FAULT), c.FAULT.name,
+                              lambda m: got.append((rm.stamp_of(m), m.axis, m.code)),
+                              qos.LATCHED_QOS)
+    ex = SingleThreadedExecutor(context=ros_context)
+    ex.add_node(p)
+    ex.add_node(probe)
+    try:
+        ctl = Controllers(ros_context)
+        ctl.pubs = ctl.pubs[:2]
+        ex.add_node(ctl)
+        spin_until(ex, lambda: bool(got), 20.0)
+        assert got == [(p.io.machine.t_ns(0), "z", "WATCHDOG")]
+        assert p.io.machine.k == 0
+        ex.remove_node(ctl)
+        ctl.destroy_node()
+    finally:
+        p.on_shutdown()
+        for n in (p, probe):
+            ex.remove_node(n)
+            n.destroy_node()
