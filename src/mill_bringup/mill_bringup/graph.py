@@ -436,11 +436,14 @@ def run_composed(nodes: list[NodeSpec], timeout_s: float, domain_id: int | None 
     deadline = time.monotonic() + timeout_s
     timed_out = {"flag": False}
 
+    completed = {"flag": False}  # the recorder finished (not a SIGINT/SIGTERM)
+
     def until() -> bool:
         if time.monotonic() > deadline:
             timed_out["flag"] = True
             return True
-        return bool(made) and getattr(made[0], "finished", False)
+        completed["flag"] = bool(made) and getattr(made[0], "finished", False)
+        return completed["flag"]
 
     # Fast DDS prints some diagnostics to stdout (e.g. a stale shared-memory port); stdout
     # belongs to the CLI's results (--json), so the process's fd 1 points at stderr meanwhile.
@@ -460,6 +463,8 @@ def run_composed(nodes: list[NodeSpec], timeout_s: float, domain_id: int | None 
         raise GraphError(f"recorder: {failed[0]}")
     if timed_out["flag"]:
         raise GraphError(f"run did not complete within {timeout_s:.0f} s")
+    if not completed["flag"]:  # SIGINT/SIGTERM stopped the executor: an interrupted run
+        raise KeyboardInterrupt
 
 
 def run_graph(scn: Scenario, bag_dir: Path, mode: str, realtime: bool = False,
