@@ -16,6 +16,7 @@ from rclpy.node import Node
 
 from mill_common import contract as c
 from mill_common.tickjoin import TickJoin
+from mill_common.wire import layouts
 from mill_control.axis_law import AxisLaw
 from mill_control.excited import Excited
 from mill_control.pid import GAIN_UNITS, PidGains
@@ -82,24 +83,31 @@ class AxisControllerNode(Node):
         self._out = rm.CommandOut()
         self.pub = self.create_publisher(rm.msg_type(c.COMMANDS[self.axis]),
                                          c.COMMANDS[self.axis].name, qos.TICK_QOS)
+        # raw subscriptions: the stamp and the fields needed, read from the fixed CDR
+        # layout (mill_common.wire) instead of building a typed message per tick
+        self._js = layouts()[c.JOINT_STATES.name].unpacker("position")
+        self._sp = layouts()[c.SETPOINT.name].unpacker("position", "velocity", "acceleration")
+        self._cc = layouts()[c.CC_CORRECTION.name].unpacker("vector")
         self.create_subscription(rm.msg_type(c.JOINT_STATES), c.JOINT_STATES.name,
-                                 self._on_joint_states, qos.TICK_QOS)
+                                 self._on_joint_states, qos.TICK_QOS, raw=True)
         self.create_subscription(rm.msg_type(c.SETPOINT), c.SETPOINT.name, self._on_setpoint,
-                                 qos.TICK_QOS)
+                                 qos.TICK_QOS, raw=True)
         if self.cross_coupled:
             self.create_subscription(rm.msg_type(c.CC_CORRECTION), c.CC_CORRECTION.name,
-                                     self._on_cc_correction, qos.TICK_QOS)
+                                     self._on_cc_correction, qos.TICK_QOS, raw=True)
 
-    def _on_joint_states(self, m: Any) -> None:
-        self._input(rm.stamp_of(m), "y", m.position[self.index])
+    def _on_joint_states(self, data: bytes) -> None:
+        v = self._js(data)
+        self._input(v[0], "y", v[1 + self.index])
 
-    def _on_setpoint(self, m: Any) -> None:
-        i = self.index
-        self._input(rm.stamp_of(m), "r", (rm.xyz(m.position)[i], rm.xyz(m.velocity)[i],
-                                          rm.xyz(m.acceleration)[i]))
+    def _on_setpoint(self, data: bytes) -> None:
+        v = self._sp(data)  # t, position xyz, velocity xyz, acceleration xyz
+        i = 1 + self.index
+        self._input(v[0], "r", (v[i], v[i + 3], v[i + 6]))
 
-    def _on_cc_correction(self, m: Any) -> None:
-        self._input(rm.stamp_of(m), "c", rm.xyz(m.vector)[self.index])
+    def _on_cc_correction(self, data: bytes) -> None:
+        v = self._cc(data)
+        self._input(v[0], "c", v[1 + self.index])
 
     def make_spec(self, p: Params):  # pragma: no cover - overridden
         raise NotImplementedError

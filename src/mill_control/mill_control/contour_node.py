@@ -14,6 +14,7 @@ from rclpy.node import Node
 
 from mill_common import contract as c
 from mill_common.tickjoin import TickJoin
+from mill_common.wire import layouts
 from mill_control.contour import CrossCoupling
 from mill_control.loops import ContourLoop
 from mill_control.pid import GAIN_UNITS, PidGains
@@ -58,16 +59,21 @@ class ContourErrorNode(Node):
         self.cc_pub = (self.create_publisher(rm.msg_type(c.CC_CORRECTION),
                                              c.CC_CORRECTION.name, qos.TICK_QOS)
                        if self.cross_coupled else None)
+        # raw subscriptions decoded by the fixed CDR layouts (mill_common.wire)
+        self._js = layouts()[c.JOINT_STATES.name].unpacker("position")
+        self._sp = layouts()[c.SETPOINT.name].unpacker("position", "tangent")
         self.create_subscription(rm.msg_type(c.JOINT_STATES), c.JOINT_STATES.name,
-                                 self._on_joint_states, qos.TICK_QOS)
+                                 self._on_joint_states, qos.TICK_QOS, raw=True)
         self.create_subscription(rm.msg_type(c.SETPOINT), c.SETPOINT.name, self._on_setpoint,
-                                 qos.TICK_QOS)
+                                 qos.TICK_QOS, raw=True)
 
-    def _on_joint_states(self, m: Any) -> None:
-        self._input(rm.stamp_of(m), "y", tuple(m.position[:3]))
+    def _on_joint_states(self, data: bytes) -> None:
+        t, x, y, z = self._js(data)
+        self._input(t, "y", (x, y, z))
 
-    def _on_setpoint(self, m: Any) -> None:
-        self._input(rm.stamp_of(m), "r", (rm.xyz(m.position), rm.xyz(m.tangent)))
+    def _on_setpoint(self, data: bytes) -> None:
+        t, px, py, pz, tx, ty, tz = self._sp(data)
+        self._input(t, "r", ((px, py, pz), (tx, ty, tz)))
 
     def _input(self, t: int, name: str, value) -> None:
         got = self.join.add(t, name, value)

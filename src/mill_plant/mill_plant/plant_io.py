@@ -34,6 +34,7 @@ from rclpy.timer import Timer
 
 from mill_common import contract as c
 from mill_common.config import ConfigError, parse_yaml
+from mill_common.wire import layouts
 from mill_plant.backends import Backend
 from mill_plant.cutting import Cutting, InputLoad, input_load
 from mill_plant.disturbance import DisturbanceTable, parse_disturbances
@@ -184,11 +185,15 @@ class PlantIO:
         self.pub_true = mk(rm.msg_type(c.TRUE_POSITION), c.TRUE_POSITION.name, q)
         self.pub_fault = mk(rm.msg_type(c.FAULT), c.FAULT.name, qos.LATCHED_QOS)
         self.pub_scn = mk(rm.msg_type(c.SCENARIO), c.SCENARIO.name, qos.LATCHED_QOS)
+        # raw subscriptions decoded by the fixed CDR layouts (mill_common.wire)
+        self._unpack_command = layouts()[c.COMMANDS["x"].name].unpacker()
+        self._unpack_setpoint = layouts()[c.SETPOINT.name].unpacker("position")
         self._cmd_subs = {
             a: node.create_subscription(rm.msg_type(c.COMMANDS[a]), c.COMMANDS[a].name,
-                                        partial(self.on_command, a), q)
+                                        partial(self.on_command, a), q, raw=True)
             for a in c.AXES}
-        node.create_subscription(rm.msg_type(c.SETPOINT), c.SETPOINT.name, self.on_setpoint, q)
+        node.create_subscription(rm.msg_type(c.SETPOINT), c.SETPOINT.name, self.on_setpoint, q,
+                                 raw=True)
         node.create_subscription(rm.msg_type(c.ESTOP), c.ESTOP.name, self.on_estop,
                                  qos.LATCHED_QOS)
         node.create_subscription(rm.msg_type(c.RECORDER_READY), c.RECORDER_READY.name,
@@ -281,9 +286,9 @@ class PlantIO:
         self._publish_faults(t, m.apply(commands, time.monotonic()))
 
     # -- inputs ------------------------------------------------------------------------------
-    def on_command(self, axis: str, msg) -> None:
-        t = rm.stamp_of(msg)
-        self._cmd[axis] = (t, msg.effort)
+    def on_command(self, axis: str, data: bytes) -> None:
+        t, effort, _ = self._unpack_command(data)
+        self._cmd[axis] = (t, effort)
         self._arrival[axis] = time.monotonic()
         self._alive.add(axis)
         m = self.machine
@@ -296,9 +301,10 @@ class PlantIO:
             self._apply((cmd["x"][1], cmd["y"][1], cmd["z"][1]))
             self._sample()
 
-    def on_setpoint(self, msg) -> None:
+    def on_setpoint(self, data: bytes) -> None:
         m = self.machine
-        m.note_setpoint((rm.stamp_of(msg) - m.t0_ns) // m.period_ns, rm.xyz(msg.position))
+        t, x, y, z = self._unpack_setpoint(data)
+        m.note_setpoint((t - m.t0_ns) // m.period_ns, (x, y, z))
 
     def on_recorder_ready(self, msg) -> None:
         self._recorder_ready = self._recorder_ready or bool(msg.data)

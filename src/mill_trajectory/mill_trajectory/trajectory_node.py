@@ -11,6 +11,7 @@ from rclpy.node import Node
 
 from mill_common import contract as c
 from mill_common.config import ConfigError, parse_yaml
+from mill_common.wire import stamp_of
 from mill_plant.model import load_machine_model
 from mill_ros import messages as rm
 from mill_ros import qos
@@ -50,14 +51,15 @@ class TrajectoryNode(Node):
         self.period_ns = c.period_ns(self.rate_hz)
         self._out = rm.SetpointOut()
         self.pub = self.create_publisher(rm.msg_type(c.SETPOINT), c.SETPOINT.name, qos.TICK_QOS)
+        # raw: only the measurement's stamp is needed (mill_common.wire.stamp_of)
         self.create_subscription(rm.msg_type(c.JOINT_STATES), c.JOINT_STATES.name,
-                                 self.on_measurement, qos.TICK_QOS)
+                                 self.on_measurement, qos.TICK_QOS, raw=True)
         self.create_subscription(rm.msg_type(c.FAULT), c.FAULT.name, self.on_fault,
                                  qos.LATCHED_QOS)
         self.get_logger().info(f"{traj.n_ticks} ticks, {traj.duration:.3f} s of motion")
 
-    def on_measurement(self, msg) -> None:
-        t = rm.stamp_of(msg)
+    def on_measurement(self, data: bytes) -> None:
+        t = stamp_of(data)
         self.pub.publish(self._out(t, *self.source.setpoint((t - self.t0_ns) // self.period_ns)))
 
     def on_fault(self, msg) -> None:
