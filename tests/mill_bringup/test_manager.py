@@ -55,3 +55,22 @@ def test_manager_refuses_another_plant(tmp_path, scenario_file):
                 "--out", str(tmp_path / "x"), cwd=tmp_path)
     assert r.returncode == 2 and r.stderr.strip().splitlines()[-1].startswith("millctl: error:")
     assert not (tmp_path / "x").exists()
+
+
+def test_closed_loop_estop_stops_the_machine_and_the_setpoints(scenario_file):
+    """The manager's e-stop input (ClosedLoop.estop, applied between ticks): one ESTOP fault
+    stamped the last tick, 0 V and amplifiers off from then on, setpoints held at rest."""
+    from mill_bringup.closed_loop import ClosedLoop
+    from mill_bringup.scenario import load_scenario
+
+    loop = ClosedLoop(load_scenario(str(scenario_file())))
+    for _ in range(300):
+        loop.step()
+    assert loop.estop(True) == [(1_000_000_000 + 299 * 1_000_000, "", "ESTOP",
+                                 "e-stop input active")]
+    held = loop.step().setpoint
+    ticks = [loop.step() for _ in range(5)]
+    assert all(t.setpoint == held and t.setpoint[1] == (0.0, 0.0, 0.0) for t in ticks)
+    assert loop.machine.outputs == (0.0, 0.0, 0.0)
+    assert not loop.machine.backend.amplifiers_enabled
+    assert loop.estop(True) == []  # latched: no second fault

@@ -107,3 +107,11 @@ class ClosedLoop:
         return Tick(k, sample.t_ns, true, dist, y, sp, ce.tracking,  # type: ignore[arg-type]
                     ce.contour, ce.magnitude, corr, cmds,
                     [(sample.t_ns, f.axis, f.code, f.detail) for f in faults])
+
+    def estop(self, active: bool) -> list[tuple[int, str, str, str]]:
+        """The e-stop input between ticks (as the plant node's /mill/estop callback): its
+        faults, stamped the last tick sampled, stop the setpoints as any fault does."""
+        t_ns, faults = self.machine.estop(active)
+        if faults:
+            self.source.stop(max(self.machine.k - 1, 0))
+        return [(t_ns, f.axis, f.code, f.detail) for f in faults]

@@ -77,6 +77,10 @@ class ManagerNode(Node):
         self._pub_fault = mk(rm.msg_type(c.FAULT), c.FAULT.name, qos.LATCHED_QOS)
         self._pub_scenario = mk(rm.msg_type(c.SCENARIO), c.SCENARIO.name, qos.LATCHED_QOS)
         self._packers = {t.name: layout(t.name).packer() for t in tick_topics}
+        self._estop_wanted = False  # the e-stop input as last received
+        self._estop_applied = False
+        self.create_subscription(rm.msg_type(c.ESTOP), c.ESTOP.name, self._on_estop,
+                                 qos.LATCHED_QOS)
         self.create_subscription(rm.msg_type(c.RECORDER_READY), c.RECORDER_READY.name,
                                  self._on_ready, qos.LATCHED_QOS)
         self._loop_thread = threading.Thread(target=self._run, name="manager-loop", daemon=True)
@@ -87,6 +91,10 @@ class ManagerNode(Node):
     def _on_ready(self, msg) -> None:
         if msg.data:
             self.ready = True
+
+    def _on_estop(self, msg) -> None:
+        """The e-stop (latched): applied by the loop thread before its next tick."""
+        self._estop_wanted = bool(msg.data)
 
     def _start_when_ready(self) -> None:
         if self.ready and not self._loop_started.is_set():
@@ -143,6 +151,10 @@ class ManagerNode(Node):
                 late = int((now - slot) / period)
                 if late:  # overslept: this tick and the skipped slots missed their deadline
                     misses += 1
+            if self._estop_wanted != self._estop_applied:  # as the plant's e-stop input
+                self._estop_applied = self._estop_wanted
+                for ts, axis, code, detail in loop.estop(self._estop_applied):
+                    self._pub_fault.publish(fault_message(ts, axis, code, detail))
             self._publish(loop.step())
             if self.realtime:
                 latencies.append(time.monotonic() - slot)
