@@ -150,7 +150,10 @@ def project_manager(scn_arg: str, work: Path, domain: int, timeout_s: float,
         raise GraphError(f"project manager: status {p.returncode}: "
                          f"{p.stderr.strip().splitlines()[-1:]}")
     plant = json.loads(p.stdout)["plant"]
-    return {"ticks": plant["ticks"], "first_s": 0.0, "last_s": plant["wall_s"],
+    # real time (1 kHz): the manager counts its late ticks itself, overslept slots included,
+    # so its slots are its ticks (nothing is skipped as a timer skips)
+    return {"ticks": plant["ticks"], "first_s": 0.0,
+            "last_s": plant["ticks"] / 1000.0 if realtime else plant["wall_s"],
             "ticks_per_s": plant["ticks"] / plant["wall_s"],
             "wall_ticks_per_s": plant["ticks"] / (time.monotonic() - t0),
             "cpu_s_per_tick": plant["cpu_s_per_tick"], "plant": plant}

@@ -162,6 +162,7 @@ class ManagerNode(Node):
                 self._wait_acked()
             if loop.k % max(1, n // 10) == 0:
                 print(f"progress {loop.k}/{n} ticks", file=sys.stderr, flush=True)
+        loop_s = time.monotonic() - wall0  # to the last tick, before the final wait
         self._wait_acked()
         cpu = time.process_time() - cpu0
         lat = sorted(latencies)
@@ -173,7 +174,7 @@ class ManagerNode(Node):
             "ticks": loop.k, "deadline_misses": {a: misses for a in c.AXES},
             "latency_p50_s": pct(0.5), "latency_p99_s": pct(0.99),
             "cpu_s_per_tick": cpu / max(loop.k, 1),
-            "wall_s": time.monotonic() - wall0, "ack_wait_s": self._ack_wait_s,
+            "wall_s": time.monotonic() - wall0, "loop_s": loop_s, "ack_wait_s": self._ack_wait_s,
         }
         if self.stats_file:
             with open(self.stats_file, "w", encoding="utf-8") as fh:
