@@ -98,10 +98,13 @@ class MachineSim:
 
     def measure(self, k: int) -> Measurement:
         self._k = k
-        true = tuple(p.output() for p in self.axes)
+        px, py, pz = self.axes  # unrolled: this runs every tick
+        true = (px.output(), py.output(), pz.output())
         d = self.disturbance.at(k)
-        meas = tuple(quantize(y + di, r) for y, di, r in zip(true, d, self._res))
-        return Measurement(true, d, meas)  # type: ignore[arg-type]
+        rx, ry, rz = self._res
+        meas = (quantize(true[0] + d[0], rx), quantize(true[1] + d[1], ry),
+                quantize(true[2] + d[2], rz))
+        return Measurement(true, d, meas)
 
     def apply(self, commands: tuple[float, float, float]) -> tuple[float, float, float]:
         """Apply this tick's commands (or the previous tick's, with one tick of delay)."""
@@ -113,4 +116,5 @@ class MachineSim:
             load = self.load.at(self._k)
             return tuple(p.apply(u, f) for p, u, f in  # type: ignore[return-value]
                          zip(self.axes, commands, load))
-        return tuple(p.apply(u) for p, u in zip(self.axes, commands))  # type: ignore[return-value]
+        px, py, pz = self.axes
+        return (px.apply(commands[0]), py.apply(commands[1]), pz.apply(commands[2]))
