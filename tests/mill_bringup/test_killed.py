@@ -244,7 +244,7 @@ TRAVEL_STEP = ("disturbance:\n  - {type: step, amplitude_mm: 30, time_s: 0.1, ax
                "duration_s: 0.3\n")
 
 
-@pytest.mark.parametrize("mode", ["composed"])
+@pytest.mark.parametrize("mode", ["offline", "composed", "manager"])
 def test_a_faulted_run_prints_the_fault_and_exits_3(tmp_path, domain_id, mode):
     """A travel-limit trip (a 30 mm step on the x encoder at 0.1 s): the table row is marked,
     the fault is printed on stderr, exit status 3, the bag kept with the fault in it."""

@@ -88,20 +88,27 @@ def _wait_for_stage(bags: Path, timeout_s: float = 60) -> Path:
     raise AssertionError("no staging directory appeared")
 
 
-@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT], ids=["term", "int"])
-def test_interrupted_run_leaves_nothing(tmp_path, sig):
+@pytest.mark.parametrize(("mode", "sig"), [("offline", signal.SIGTERM),
+                                           ("offline", signal.SIGINT),
+                                           ("composed", signal.SIGTERM),
+                                           ("composed", signal.SIGINT)],
+                         ids=["offline-term", "offline-int", "composed-term", "composed-int"])
+def test_interrupted_run_leaves_nothing(tmp_path, domain_id, mode, sig):
     """SIGTERM / SIGINT mid-run: exit status 130, the staging directory and the lock file
-    removed, no bag."""
+    removed, no bag, no traceback (graph mode: the same clean-up, and its nodes follow their
+    runner: test_killed)."""
     scn = tmp_path / "long.yaml"
-    scn.write_text(short_scenario(extra="duration_s: 300\n"))  # 300k ticks offline
-    p = subprocess.Popen([MILLCTL, "run", str(scn), "--mode", "offline", "--no-plots"],
+    scn.write_text(short_scenario(extra="duration_s: 300\n"))  # 300k ticks
+    p = subprocess.Popen([MILLCTL, "run", str(scn), "--mode", mode, "--no-plots",
+                          "--domain-id", str(domain_id)],
                          cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                          text=True)
     _wait_for_stage(tmp_path / "bags")
     time.sleep(0.3)
     p.send_signal(sig)
     assert p.wait(60) == 130, p.stderr.read()
-    assert "interrupted" in p.stderr.read()
+    err = p.stderr.read()
+    assert "interrupted" in err and "Traceback" not in err, err
     assert list((tmp_path / "bags").iterdir()) == []
 
 
