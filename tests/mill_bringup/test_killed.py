@@ -96,21 +96,22 @@ def _tick(scn, stamp: int) -> int:
     return k
 
 
-def _check_killed_run(cwd: Path, name: str, status: int, err: str) -> tuple:
+def _check_killed_run(cwd: Path, name: str, status: int, err: str,
+                      node: str = "hinf_axis_y") -> tuple:
     """What every killed-controller run must show; returns (scn, run, summary, trip tick,
     last y command tick)."""
     assert status == 3, err
     assert "Traceback" not in err
     assert f"millctl: fault: {name}: WATCHDOG y: " in err, err
-    assert f"millctl: fault: {name}: node hinf_axis_y exited with status -9 (SIGKILL)" in err
+    assert f"millctl: fault: {name}: node {node} exited with status -9 (SIGKILL)" in err
     assert err.rstrip().splitlines()[-1].startswith("millctl: run ended by a fault "
-                                                    "(WATCHDOG y, NODE_EXIT hinf_axis_y)")
+                                                    f"(WATCHDOG y, NODE_EXIT {node})"), err
     bag = cwd / "bags" / name
     assert (bag / "metadata.yaml").is_file(), "the bag is the evidence: it is kept"
     assert not list((cwd / "bags").glob(".*")), "staging or lock left behind"
     summary = json.loads((bag / "summary.json").read_text())
     assert [(f["code"], f["axis"]) for f in summary["faults"]] == [("WATCHDOG", "y")]
-    assert [e["node"] for e in summary["node_exits"]] == ["hinf_axis_y"]
+    assert [e["node"] for e in summary["node_exits"]] == [node]
     safe = summary["plant"]["safe_state"]
     assert (safe["amplifiers_enabled"], safe["brake_engaged"]) == (False, True)
     run = read_run(bag)
@@ -146,9 +147,26 @@ def test_killed_controller_in_lockstep_trips_the_watchdog_and_keeps_the_bag(tmp_
     assert len(bag.stamps_ns) == k_trip + 1  # nothing after the fault: the loop waits
 
 
-KILL_WATCHDOG = 1000  # 1 s of ticks without any command: a stall of the shared machine is
-# shorter (late commands are held and counted, and do not feed the watchdog's count)
-KILL_AT = 800
+KILL_RATE_HZ = 200  # a 5 ms period: the 7-process graph's round trip (2-3 ms) fits
+KILL_WATCHDOG = 800  # 4 s of ticks without any command: longer than a stall of the shared
+# machine and than a late DDS match between two other nodes at start (one more discovery
+# announcement, about 3 s: the controller then catches up from the transient-local history)
+# (late commands are held and counted, and do not feed the watchdog's count)
+KILL_AT = 300
+# PID gains the gate passes at 200 Hz with margins (PM >= 30 deg, GM >= 6 dB) that also carry
+# the one to two ticks of delay a held late command adds: the published H-inf controllers
+# are unstable below 500 Hz, and at 1 kHz the separate processes miss ticks in bursts that
+# can drive the near double integrator Y away (a TRAVEL_LIMIT before the kill)
+RT_PID = """\
+controller:
+  type: ccpid
+  gain_unit: V/mm
+  axes:
+    x: {kp: 0.5, ki: 0.0, kd: 0.02, n: 100}
+    y: {kp: 0.5, ki: 0.0, kd: 0.02, n: 100}
+    z: {kp: 0.5, ki: 0.0, kd: 0.02, n: 100}
+  contour: {kp: 0.0, ki: 0.0, kd: 0.0, n: 100}
+"""
 
 
 def test_killed_controller_in_real_time_trips_the_watchdog_and_keeps_the_bag(tmp_path,
@@ -158,16 +176,17 @@ def test_killed_controller_in_real_time_trips_the_watchdog_and_keeps_the_bag(tmp
     simulated plant frozen from the trip on), the trajectory stopped and held, the other
     axes controlled up to the trip, and no fault before the kill."""
     name = "killed_realtime"
-    text = short_scenario(extra=f"safety: {{watchdog_ticks: {KILL_WATCHDOG}}}\n")
-    for old, new in (("diameter_mm: 1", "diameter_mm: 4"),  # about 3 s of motion
+    text = short_scenario(RT_PID, extra=f"safety: {{watchdog_ticks: {KILL_WATCHDOG}}}\n")
+    for old, new in (("rate_hz: 1000", f"rate_hz: {KILL_RATE_HZ}"),
+                     ("diameter_mm: 1", "diameter_mm: 8"),  # about 6.5 s of motion
                      ("inclination_deg: 45", "inclination_deg: 0")):
         text = text.replace(old, new)
     run = Run(tmp_path, name, text, domain_id, "--realtime", "--plant", "axis_driver")
     run.wait_for_progress(KILL_AT)
-    run.kill_node("hinf_axis_y")
+    run.kill_node("pid_axis_y")
     status, _, err = run.finish()
     scn, bag, summary, k_trip, last_y, detail = _check_killed_run(tmp_path, name, status,
-                                                                  err)
+                                                                  err, node="pid_axis_y")
     assert summary["plant"]["safe_state"]["outputs_v"] == [0.0, 0.0, 0.0]
     assert f"(limit {KILL_WATCHDOG}) at tick {k_trip}" in detail
     # Counted from the fault's tick: the plant restarts its count at the tick y's last
