@@ -24,7 +24,7 @@ def plant(ctx, **params):
 
 
 @pytest.mark.parametrize(("name", "value", "message"), [
-    ("watchdog_ticks", 0, r"parameter watchdog_ticks: .*(Min: 1,|\[1, )"),
+    ("watchdog_ticks", 0, r"parameter watchdog_ticks: must be >= 1, got 0$"),
     ("graph_endpoints", "[1, 2]", "parameter graph_endpoints: expected {topic: "),
 ])
 def test_bad_plant_parameters_are_refused(ros_context, name, value, message):

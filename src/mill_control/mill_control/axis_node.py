@@ -173,24 +173,12 @@ def multisine_from_yaml(text: str):
         raise ParameterError(f"parameter excitation: {exc}") from None
 
 
-def _default_name(kind: str):
-    def name(args: list[str]) -> str:
-        axis = "x"
-        for i, a in enumerate(args):
-            if a.startswith("axis:="):
-                axis = a.split(":=", 1)[1]
-            elif a == "-p" and i + 1 < len(args) and args[i + 1].startswith("axis:="):
-                axis = args[i + 1].split(":=", 1)[1]
-        return f"{kind}_axis_{axis}" if axis in c.AXES else f"{kind}_axis"
-    return name
-
-
 def hinf_main() -> int:
-    return main_for(HinfAxisNode, _default_name("hinf"))
+    return main_for(HinfAxisNode, "hinf_axis")
 
 
 def pid_main() -> int:
-    return main_for(PidAxisNode, _default_name("pid"))
+    return main_for(PidAxisNode, "pid_axis")
 
 
 __all__ = ["AxisControllerNode", "HinfAxisNode", "PidAxisNode", "hinf_main", "pid_main"]

@@ -1,4 +1,13 @@
-"""Declared, described and validated node parameters (one line per bad value, exit 2)."""
+"""rclpy declarations generated from a node's parameter `Schema` (mill_common.paramschema).
+
+Each parameter is declared with its type, description (unit and choices included), real
+range (`floating_point_range` / `integer_range`, only where a bound exists), choices in
+`additional_constraints` and `read_only` for parameters read once at start. The value a
+user gave (command line, params file with `/**:` or per-node sections, or overrides) is
+checked by the schema first, so a bad one is one line naming the parameter; an integer is
+accepted for a double (`-p rate_hz:=500`), and for a choice parameter listing `y` the
+boolean that YAML makes of a bare `y`/`Y` (`-p axis:=y`) reads as `y`, with a note.
+"""
 
 from __future__ import annotations
 
@@ -6,69 +15,104 @@ import math
 from collections.abc import Sequence
 from typing import Any
 
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    ParameterType,
+)
 from rclpy.node import Node
 
 from mill_common import contract as c
+from mill_common.paramschema import INT64_MAX, Param, ParameterError, Schema
 
-__all__ = ["ParameterError", "Params"]
+__all__ = ["ParameterError", "Params", "declare", "declare_one", "descriptor"]
+
+_ROS_TYPES = {bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER,
+              float: ParameterType.PARAMETER_DOUBLE, str: ParameterType.PARAMETER_STRING}
 
 
-class ParameterError(ValueError):
-    """A node parameter is invalid: one line, the node exits with status 2."""
+def descriptor(p: Param) -> ParameterDescriptor:
+    """The ParameterDescriptor of one schema entry."""
+    d = ParameterDescriptor(name=p.name, type=_ROS_TYPES[p.type], description=p.text(),
+                            read_only=p.read_only)
+    lo, hi = p.lower, p.max
+    if p.type is float and (lo is not None or hi is not None):
+        d.floating_point_range = [FloatingPointRange(
+            from_value=float(lo) if lo is not None else -math.inf,
+            to_value=float(hi) if hi is not None else math.inf, step=0.0)]
+    elif p.type is int and (lo is not None or hi is not None):
+        d.integer_range = [IntegerRange(from_value=int(lo) if lo is not None else -INT64_MAX,
+                                        to_value=int(hi) if hi is not None else INT64_MAX,
+                                        step=1)]
+    constraints = []
+    if p.positive:
+        constraints.append("> 0")
+    if p.choices:
+        constraints.append(f"one of: {', '.join(p.choices)}")
+    d.additional_constraints = "; ".join(constraints)
+    return d
+
+
+def _given(node: Node, p: Param) -> tuple[bool, Any]:
+    """(given, value) of the user's override of `p` (rclpy keeps the overrides of the
+    command line, params files and constructor in Node._parameter_overrides)."""
+    over = getattr(node, "_parameter_overrides", {}).get(p.name)
+    if over is None:
+        return False, None
+    return True, over.value
+
+
+def declare_one(node: Node, p: Param) -> Any:
+    """Declare one parameter on `node`; return its checked value."""
+    given, value = _given(node, p)
+    if not given:
+        value = p.default
+    elif p.type is str and value is True and "y" in p.choices:
+        node.get_logger().info(f"parameter {p.name}: read the boolean true that YAML makes "
+                               "of a bare y as 'y'")
+        value = "y"
+    value = p.check(value)
+    try:
+        node.declare_parameter(p.name, value, descriptor(p), ignore_override=True)
+    except Exception as exc:  # rclpy raises several types for refused values
+        raise ParameterError(f"parameter {p.name}: {exc}") from None
+    return value
+
+
+def declare(node: Node, schema: Schema) -> dict[str, Any]:
+    """Declare every parameter of `schema` on `node`; return {name: checked value}."""
+    return {p.name: declare_one(node, p) for p in schema}
 
 
 class Params:
-    """Declares typed, described, range-checked parameters and validates them at start."""
+    """One parameter at a time, each a schema entry (`Param`) declared at once: for nodes
+    whose parameters are few; read-only, with real ranges and listed choices."""
 
     def __init__(self, node: Node) -> None:
         self.node = node
+        self.schema: list[Param] = []  # what this node declared, in order
 
-    def _declare(self, name: str, default: Any, description: str, **kw: Any) -> Any:
-        desc = ParameterDescriptor(description=description, **kw)
-        try:
-            value = self.node.declare_parameter(name, default, desc).value
-        except Exception as exc:  # rclpy raises several types for bad overrides
-            raise ParameterError(f"parameter {name}: {exc}") from None
-        return value
+    def _add(self, p: Param) -> Any:
+        self.schema.append(p)
+        return declare_one(self.node, p)
 
     def string(self, name: str, default: str, description: str,
                choices: Sequence[str] | None = None) -> str:
-        v = self._declare(name, default, description)
-        if not isinstance(v, str):
-            raise ParameterError(f"parameter {name}: expected a string, got {v!r}")
-        if choices is not None and v not in choices:
-            raise ParameterError(f"parameter {name}: {v!r} is not one of: {', '.join(choices)}")
-        return v
+        return self._add(Param(name, str, default, description, choices=tuple(choices or ())))
 
     def number(self, name: str, default: float, description: str, lo: float = -math.inf,
-               hi: float = math.inf, positive: bool = False) -> float:
-        rng = FloatingPointRange(from_value=max(lo, -1e300), to_value=min(hi, 1e300), step=0.0)
-        v = self._declare(name, float(default), description, floating_point_range=[rng])
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise ParameterError(f"parameter {name}: expected a finite number, got {v!r}")
-        if positive and not v > 0:
-            raise ParameterError(f"parameter {name}: must be > 0, got {v:g}")
-        if not lo <= v <= hi:
-            raise ParameterError(f"parameter {name}: must be in [{lo:g}, {hi:g}], got {v:g}")
-        return float(v)
+               hi: float = math.inf, positive: bool = False, unit: str = "") -> float:
+        return self._add(Param(name, float, float(default), description, unit,
+                               min=lo if math.isfinite(lo) else None,
+                               max=hi if math.isfinite(hi) else None, positive=positive))
 
     def integer(self, name: str, default: int, description: str, lo: int = 0,
-                hi: int = 2**62) -> int:
-        rng = IntegerRange(from_value=lo, to_value=hi, step=1)
-        v = self._declare(name, int(default), description, integer_range=[rng])
-        if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
-            raise ParameterError(f"parameter {name}: expected an integer in [{lo}, {hi}], "
-                                 f"got {v!r}")
-        return v
+                hi: int | None = None, unit: str = "") -> int:
+        return self._add(Param(name, int, int(default), description, unit, min=lo, max=hi))
 
     def boolean(self, name: str, default: bool, description: str) -> bool:
-        v = self._declare(name, bool(default), description)
-        if not isinstance(v, bool):
-            raise ParameterError(f"parameter {name}: expected true or false, got {v!r}")
-        return v
+        return self._add(Param(name, bool, bool(default), description))
 
     def axis(self) -> str:
-        return self.string("axis", "x", "axis this node controls (x, y or z)", c.AXES)
-
-
+        return self.string("axis", "x", "axis this node controls", c.AXES)

@@ -88,12 +88,13 @@ def _exe_name() -> str:
     return os.path.basename(sys.argv[0]) if sys.argv and sys.argv[0] else "node"
 
 
-def main_for(node_class: type, default_name: str | Callable[[list[str]], str]) -> int:
-    """The body of a node executable's main(): parse --ros-args, build, spin."""
+def main_for(node_class: type, default_name: str) -> int:
+    """The body of a node executable's main(): parse --ros-args, build, spin. The node is
+    named `default_name` unless `-r __node:=NAME` renames it (rcl applies the remap), so
+    params-file sections for NAME (and `/**:`) reach it as in any ROS 2 node."""
     args = sys.argv
 
     def factory() -> Node:
-        name = default_name(args) if callable(default_name) else default_name
-        return node_class(name)
+        return node_class(default_name)
 
     return run_nodes([factory], args=args)
