@@ -94,3 +94,12 @@ def test_bad_input_is_one_error_line(tmp_path, args, msg):
     assert r.returncode == 2 and r.stdout == ""
     assert r.stderr.strip().splitlines()[-1].startswith("millctl: error: ")
     assert msg in r.stderr and "Traceback" not in r.stderr
+
+
+def test_nominal_cross_coupled_pid_is_stable(tmp_path):
+    """The CC-PID's integrators share a pole at z = 1: the stability check uses the merged
+    realisation, so the nominal coupled loop is stable (no hidden modes on the circle)."""
+    scn = _short(tmp_path, "thesis_ccpid_tuned", ticks=200)
+    r = _robust(str(scn), "--samples", "1", "--spread", "0", "--json", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["stable_fraction"] == 1.0

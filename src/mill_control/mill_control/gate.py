@@ -541,7 +541,11 @@ def closed_loop_radius(plants: Mapping[str, ModalSystem],
     kdiag = block_diag_ss([axis_controllers[a].to_ss() for a in axes])
     radius = 0.0
     for tv in _unit_tangents(tangents if tangents is not None else np.eye(3)[:1]):
-        ctrl = _general_cc_controller(kdiag, laws, np.eye(3) - np.outer(tv, tv), reference)
+        if isinstance(cc_laws, ModalSystem) and not reference:
+            # one law on every component: the merged realisation (no hidden modes at z = 1)
+            ctrl = _mimo_controller(axis_controllers, cc_laws, tv)
+        else:
+            ctrl = _general_cc_controller(kdiag, laws, np.eye(3) - np.outer(tv, tv), reference)
         radius = max(radius, float(np.max(np.abs(eig_balanced(feedback_a(plant, ctrl))),
                                           initial=0.0)))
     return radius
