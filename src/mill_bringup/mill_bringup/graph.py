@@ -368,6 +368,11 @@ def run_processes(nodes: list[NodeSpec], workdir: Path, timeout_s: float,
                 died[name] = NodeExit(name, p.returncode, _tail(logs[name], 2))
                 print(f"{label}: {died[name].describe()}", file=sys.stderr, flush=True)
                 died_at = died_at or now
+            if not died and any(f.startswith("BACKEND ") for f in watch.faults):
+                # the machine lost its hardware: no more ticks will come
+                fault_at = fault_at or now
+                if now - fault_at >= after_fault_s:
+                    break
             if died:
                 if watch.faults and not fault_at:
                     fault_at = now

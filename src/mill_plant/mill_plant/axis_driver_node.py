@@ -31,6 +31,19 @@ class AxisDriverNode(LifecycleNode):
         self.backend_name = p.string("backend", "sim", "hardware backend",
                                      tuple(sorted(BACKENDS)))
         self.autostart = p.boolean("autostart", True, "configure and activate at start")
+        self.udp = {
+            "address": p.string("address", "127.0.0.1:47800",
+                                "udp backend: the DAQ's address, host:port"),
+            "timeout_s": p.number("udp_timeout_s", 0.2, "udp backend: reply timeout of one "
+                                  "exchange (s)", positive=True),
+            "attempts": p.integer("udp_attempts", 3, "udp backend: tries per exchange", lo=1),
+            "heartbeat_period_s": p.number("heartbeat_period_s", 0.02,
+                                           "udp backend: heartbeat period (s)", positive=True),
+            "heartbeat_timeout_s": p.number("heartbeat_timeout_s", 0.5, "udp backend: no DAQ "
+                                            "heartbeat this long is a fault (s)", positive=True),
+            "loss_rate": p.number("udp_loss_rate", 0.0, "udp backend, tests only: drop this "
+                                  "share of the datagrams sent", lo=0.0, hi=0.99),
+        }
         self.cfg = declare_plant_params(self)
         self.io: PlantIO | None = None
         if self.autostart:
@@ -38,7 +51,7 @@ class AxisDriverNode(LifecycleNode):
             self.trigger_activate()
 
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
-        kwargs = {"sim": self.cfg.make_sim()} if self.backend_name == "sim" else {}
+        kwargs = {"sim": self.cfg.make_sim()} if self.backend_name == "sim" else self.udp
         backend = make_backend(self.backend_name, **kwargs)
         backend.open()
         self.io = PlantIO(self, self.cfg, backend)

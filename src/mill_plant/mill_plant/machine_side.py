@@ -22,9 +22,16 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 
 from mill_common import contract as c
-from mill_plant.backends import Backend
+from mill_plant.backends import Backend, BackendError
 from mill_plant.model import MachineModel
-from mill_plant.safety import WATCHDOG, Fault, SafetyLimits, SafetySupervisor, safe_state
+from mill_plant.safety import (
+    BACKEND,
+    WATCHDOG,
+    Fault,
+    SafetyLimits,
+    SafetySupervisor,
+    safe_state,
+)
 
 __all__ = ["MachineSide", "Sample", "machine_limits"]
 
@@ -90,7 +97,11 @@ class MachineSide:
         if self.n_ticks and k >= self.n_ticks:
             self.done = True
             return None
-        y = self.backend.read_encoders(k)
+        try:
+            y = self.backend.read_encoders(k)
+        except BackendError as exc:
+            self._lost(k, "read", exc)
+            return None
         self._measured = y
         self.sampled = True
         if k == 0:
@@ -110,15 +121,24 @@ class MachineSide:
         v0 = sup.check_command("x", commands[0])[0]
         v1 = sup.check_command("y", commands[1])[0]
         v2 = sup.check_command("z", commands[2])[0]
-        faults = self.new_faults()
         self.outputs = (v0, v1, v2)
-        self.backend.write_commands(k, self.outputs)
+        try:
+            self.backend.write_commands(k, self.outputs)
+        except BackendError as exc:
+            self._lost(k, "write", exc)
+        faults = self.new_faults()
         for old in [s for s in self._setpoints if s <= k]:
             del self._setpoints[old]
         self.k = k + 1
         self.sampled = False
         self.progress_s = now_s
         return faults
+
+    def _lost(self, k: int, what: str, exc: BackendError) -> None:
+        """The hardware is gone: BACKEND fault, and no more ticks (`done`)."""
+        self.safety.trip(Fault("", BACKEND, f"backend lost at the {what} of tick {k}: {exc}"))
+        self.done = True
+        self.sampled = False
 
     def new_faults(self) -> list[Fault]:
         """Faults latched since the last call; on any, the backend goes to its safe state."""

@@ -258,8 +258,10 @@ class PlantIO:
     # -- samples ---------------------------------------------------------------------------
     def _sample(self) -> None:
         """Read and publish the next tick."""
-        s = self.machine.sample(time.monotonic())
-        if s is None:
+        m = self.machine
+        s = m.sample(time.monotonic())
+        if s is None:  # done, or the backend lost its hardware (a BACKEND fault)
+            self._publish_faults(m.t_ns(m.k), m.new_faults())
             return
         t = s.t_ns
         self.pub_clock.publish(self._clock_out(t))

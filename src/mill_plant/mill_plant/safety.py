@@ -31,6 +31,7 @@ if TYPE_CHECKING:
     from mill_plant.model import MachineModel
 
 __all__ = [
+    "BACKEND",
     "ESTOP",
     "FAULT_CODES",
     "FOLLOWING_ERROR",
@@ -48,7 +49,8 @@ FOLLOWING_ERROR = "FOLLOWING_ERROR"
 TRAVEL_LIMIT = "TRAVEL_LIMIT"
 NAN_COMMAND = "NAN_COMMAND"
 ESTOP = "ESTOP"
-FAULT_CODES = (WATCHDOG, FOLLOWING_ERROR, TRAVEL_LIMIT, NAN_COMMAND, ESTOP)
+BACKEND = "BACKEND"  # the backend lost its hardware (DAQ link: no reply, lost heartbeat)
+FAULT_CODES = (WATCHDOG, FOLLOWING_ERROR, TRAVEL_LIMIT, NAN_COMMAND, ESTOP, BACKEND)
 
 Vec3 = tuple[float, float, float]
 

@@ -39,6 +39,8 @@ class UdpBackend(Backend):
                  attempts: int = 3, heartbeat_period_s: float = 0.02,
                  heartbeat_timeout_s: float = 0.25, loss_rate: float = 0.0,
                  loss_seed: int = 0) -> None:
+        """`loss_rate` (tests only): the share of the per-tick requests (READ, WRITE) and
+        heartbeats sent that are dropped, as a failing link would."""
         if not (timeout_s > 0 and attempts >= 1 and heartbeat_period_s > 0
                 and heartbeat_timeout_s > heartbeat_period_s and 0 <= loss_rate < 1):
             raise ValueError("udp backend: need timeout > 0, attempts >= 1, heartbeat "
@@ -81,10 +83,10 @@ class UdpBackend(Backend):
             self._failed = why
         self._amps, self._brake = False, True  # what the DAQ's watchdog will make of it
 
-    def _send(self, data: bytes) -> None:
+    def _send(self, data: bytes, per_tick: bool = True) -> None:
         assert self._sock is not None
-        if self._loss is not None and self._loss.random() < self._loss_rate:
-            return  # test only: the datagram is lost
+        if per_tick and self._loss is not None and self._loss.random() < self._loss_rate:
+            return  # test only: the datagram is lost (per-tick traffic and heartbeats)
         self._sock.send(data)
 
     def _run(self) -> None:
@@ -128,7 +130,7 @@ class UdpBackend(Backend):
                 if attempt:
                     self.retries += 1
                 try:
-                    self._send(data)
+                    self._send(data, per_tick=kind in (p.Kind.READ, p.Kind.WRITE))
                 except OSError as exc:
                     self._fail(f"{_NAMES[kind]} of tick {tick} to {self._where()}: {exc}")
                     raise BackendError(f"DAQ link lost: {self._failed}") from None

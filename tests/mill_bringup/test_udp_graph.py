@@ -1,0 +1,73 @@
+"""axis_driver on the `udp` backend, through the DAQ emulator process, in the node graph."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import time
+
+import pytest
+
+from mill_bringup import graph
+from mill_bringup.bagio import compare_bags, raw_messages, read_run
+from mill_bringup.daq import start_emulator, stop_emulator
+from mill_bringup.scenario import load_scenario
+from mill_common import contract as c
+
+MILLCTL = str(graph.executable_path("mill_bringup", "millctl"))
+TOPICS = [t.name for t in c.tick_topics(False)] + [c.SCENARIO.name]
+
+
+def test_lockstep_bag_through_the_emulator_equals_plant_sims(tmp_path, scenario_file,
+                                                              domain_id):
+    scn = scenario_file("udp", extra="duration_s: 0.4\n"
+                        "disturbance:\n  - {type: noise, rms_um: 1, bandwidth_hz: 40}\n")
+    for name, extra in (("sim", []), ("udp", ["--plant", "axis_driver", "--backend", "udp"])):
+        r = subprocess.run([MILLCTL, "run", str(scn), "--mode", "graph", "--out",
+                            str(tmp_path / name), "--no-plots", "--domain-id", str(domain_id),
+                            *extra], capture_output=True, text=True)
+        assert r.returncode == 0, r.stderr
+    assert compare_bags(tmp_path / "sim", tmp_path / "udp", TOPICS) == []
+    assert len(read_run(tmp_path / "udp").stamps_ns) == 400
+
+
+@pytest.mark.parametrize("how", ["kill", "loss"])
+def test_lost_daq_trips_the_driver_within_its_watchdog_and_leaves_it_safe(
+        tmp_path, scenario_file, domain_id, how):
+    scn = load_scenario(str(scenario_file("udpfault", extra="safety: {lockstep_timeout_s: 2}\n")))
+    stats = tmp_path / "stats.json"
+    nodes = graph.plan(scn, tmp_path / "bag", plant="axis_driver", stats_file=stats,
+                       backend="udp")
+    machine = next(n for n in nodes if n.package == "mill_plant")
+    emulator, address = start_emulator(machine.params, tmp_path)
+    if how == "loss":  # test only: the driver drops 60 % of its datagrams, 2 tries each
+        machine.params.update(udp_loss_rate=0.6, udp_attempts=2, udp_timeout_s=0.02)
+    machine.params["address"] = address
+    procs, logs = graph.start_processes(nodes, tmp_path, domain_id)
+    try:
+        end = time.monotonic() + 60
+        log = logs[machine.name]
+        while "graph connected" not in log.read_text(errors="replace"):
+            assert time.monotonic() < end and procs[machine.name].poll() is None, \
+                log.read_text()
+            time.sleep(0.05)
+        t0 = time.monotonic()
+        if how == "kill":
+            time.sleep(0.2)
+            t0 = time.monotonic()
+            emulator.kill()
+        while "FAULT BACKEND" not in log.read_text(errors="replace"):
+            assert time.monotonic() - t0 < 2.0 + 1.0, log.read_text()  # the watchdog, + slack
+            time.sleep(0.02)
+        tripped_s = time.monotonic() - t0
+    finally:
+        graph.stop_processes(list(procs.values()))
+        stop_emulator(emulator)
+    fig = json.loads(stats.read_text())
+    assert "BACKEND" in fig["faults"]
+    assert fig["safe_state"]["amplifiers_enabled"] is False
+    assert fig["safe_state"]["brake_engaged"] is True
+    # the bag holds the fault (it may hold no tick at all: the loss can strike at tick 0)
+    faults = raw_messages(tmp_path / "bag").get(c.FAULT.name, [])
+    assert any(b"BACKEND" in bytes(data) for _, data in faults), faults
+    print(f"{how}: BACKEND fault {tripped_s:.3f} s after the loss")
