@@ -1,26 +1,32 @@
 """`axis_driver` lifecycle node: the machine behind a backend (hardware, or the simulator).
 
-Transitions (ros2 lifecycle, managed through the standard lifecycle services):
+Transitions (ros2 lifecycle, managed through the standard lifecycle services, e.g.
+`ros2 lifecycle set /axis_driver configure`):
 - configure: read parameters, create and `open()` the backend (fail-safe: amplifiers off,
-  brake on), create the topics;
-- activate: release the brake, enable the amplifiers, start sampling (commands reach the
-  hardware only from here on);
+  brake on), create the topics; a backend that cannot be opened fails the transition
+  (on_error: safe state, everything released, back to unconfigured);
+- activate: enable the amplifiers, then release the brake (the axis is under servo control
+  before the brake lets go), start sampling (commands reach the hardware only from here on);
 - deactivate: stop sampling, disable the amplifiers, engage the brake;
-- cleanup / shutdown: close the backend.
+- cleanup: close the backend and release the topics (a new configure makes new ones);
+- shutdown (and SIGINT), on_error: stop, safe state, close the backend.
+A transition that is not valid from the current state is answered `success=False`.
 
-Parameter `backend` selects the backend from `mill_plant.backends.BACKENDS` (`sim` here;
-see the README for writing one for a real machine). With `autostart` (default true) the
-node configures and activates itself at start, as the graph runner expects.
+Parameter `backend` selects the backend from `mill_plant.backends.BACKENDS` (`sim`, `udp`;
+see the README for writing one for a real machine). `autostart` (default false) makes the
+node configure and activate itself at start; `millctl run` sets it (the runner drives the
+transitions); a lifecycle manager leaves it false.
 """
 
 from __future__ import annotations
 
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 
-from mill_plant.backends import BACKENDS, make_backend
+from mill_plant.backends import BACKENDS, BackendError, make_backend
 from mill_plant.plant_io import PlantIO, declare_plant_params
 from mill_plant.safety import safe_state
-from mill_ros.params import Params
+from mill_ros.lifecycle import refuse_invalid_transitions
+from mill_ros.params import ParameterError, Params
 from mill_ros.spin import main_for
 
 
@@ -30,7 +36,8 @@ class AxisDriverNode(LifecycleNode):
         p = Params(self)
         self.backend_name = p.string("backend", "sim", "hardware backend",
                                      tuple(sorted(BACKENDS)))
-        self.autostart = p.boolean("autostart", True, "configure and activate at start")
+        self.autostart = p.boolean("autostart", False, "configure and activate at start "
+                                   "(else wait for a lifecycle manager)")
         self.udp = {
             "address": p.string("address", "127.0.0.1:47800",
                                 "udp backend: the DAQ's address, host:port"),
@@ -46,14 +53,22 @@ class AxisDriverNode(LifecycleNode):
         }
         self.cfg = declare_plant_params(self)
         self.io: PlantIO | None = None
+        self._why = ""  # why the last configure failed
+        refuse_invalid_transitions(self)
         if self.autostart:
-            self.trigger_configure()
+            if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
+                raise ParameterError(f"configure failed: {self._why}")
             self.trigger_activate()
 
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         kwargs = {"sim": self.cfg.make_sim()} if self.backend_name == "sim" else self.udp
-        backend = make_backend(self.backend_name, **kwargs)
-        backend.open()
+        try:
+            backend = make_backend(self.backend_name, **kwargs)
+            backend.open()
+        except (BackendError, OSError, ValueError, RuntimeError) as exc:
+            self._why = f"backend '{self.backend_name}' did not open: {exc}"
+            self.get_logger().error(self._why)
+            return TransitionCallbackReturn.ERROR  # on_error follows
         self.io = PlantIO(self, self.cfg, backend)
         self.get_logger().info(f"configured with backend '{self.backend_name}'")
         return TransitionCallbackReturn.SUCCESS
@@ -72,17 +87,31 @@ class AxisDriverNode(LifecycleNode):
             safe_state(self.io.backend)
         return super().on_deactivate(state)
 
+    def _release(self, summary: bool) -> None:
+        """Stop sampling, safe state, close the backend, release the topics."""
+        if self.io is None:
+            return
+        io, self.io = self.io, None
+        safe_state(io.backend)  # first: the figures taken at stop show the state it leaves
+        io.stop()
+        io.backend.close()
+        if summary:
+            io.write_summary()
+        io.close()
+
     def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
-        if self.io is not None:
-            self.io.backend.close()
+        self._release(summary=False)
         return TransitionCallbackReturn.SUCCESS
 
     def on_shutdown(self, state: LifecycleState | None = None) -> TransitionCallbackReturn:
-        if self.io is not None:
-            self.io.stop()
-            self.io.backend.close()
-            self.io.write_summary()
-            self.io = None
+        self._release(summary=True)
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """A transition failed: the machine safe, everything released, back to unconfigured."""
+        self.get_logger().error(f"transition from '{state.label}' failed: safe state, "
+                                "backend closed")
+        self._release(summary=True)
         return TransitionCallbackReturn.SUCCESS
 
 

@@ -178,7 +178,18 @@ class PlantIO:
         self._sent_at = 0.0
         self._final_state: dict | None = None  # the safe-state figures when sampling stopped
         q = qos.TICK_QOS
-        mk = node.create_publisher
+        self._pubs: list = []
+        self._subs: list = []
+
+        def mk(msgtype, topic, profile):
+            self._pubs.append(node.create_publisher(msgtype, topic, profile))
+            return self._pubs[-1]
+
+        def sub(msgtype, topic, callback, profile, raw=False):
+            self._subs.append(node.create_subscription(msgtype, topic, callback, profile,
+                                                       raw=raw))
+            return self._subs[-1]
+
         self.pub_clock = mk(rm.msg_type(c.CLOCK), c.CLOCK.name, 10)
         self.pub_js = mk(rm.msg_type(c.JOINT_STATES), c.JOINT_STATES.name, q)
         self.pub_dist = mk(rm.msg_type(c.DISTURBANCE), c.DISTURBANCE.name, q)
@@ -189,15 +200,13 @@ class PlantIO:
         self._unpack_command = layouts()[c.COMMANDS["x"].name].unpacker()
         self._unpack_setpoint = layouts()[c.SETPOINT.name].unpacker("position")
         self._cmd_subs = {
-            a: node.create_subscription(rm.msg_type(c.COMMANDS[a]), c.COMMANDS[a].name,
-                                        partial(self.on_command, a), q, raw=True)
+            a: sub(rm.msg_type(c.COMMANDS[a]), c.COMMANDS[a].name, partial(self.on_command, a),
+                   q, raw=True)
             for a in c.AXES}
-        node.create_subscription(rm.msg_type(c.SETPOINT), c.SETPOINT.name, self.on_setpoint, q,
-                                 raw=True)
-        node.create_subscription(rm.msg_type(c.ESTOP), c.ESTOP.name, self.on_estop,
-                                 qos.LATCHED_QOS)
-        node.create_subscription(rm.msg_type(c.RECORDER_READY), c.RECORDER_READY.name,
-                                 self.on_recorder_ready, qos.LATCHED_QOS)
+        sub(rm.msg_type(c.SETPOINT), c.SETPOINT.name, self.on_setpoint, q, raw=True)
+        sub(rm.msg_type(c.ESTOP), c.ESTOP.name, self.on_estop, qos.LATCHED_QOS)
+        sub(rm.msg_type(c.RECORDER_READY), c.RECORDER_READY.name, self.on_recorder_ready,
+            qos.LATCHED_QOS)
         self._graph_timer: Timer | None = None
         self._rt_timer: Timer | None = None
         self._watch_timer: Timer | None = None
@@ -228,6 +237,15 @@ class PlantIO:
                 t.cancel()
                 self.node.destroy_timer(t)
         self._graph_timer = self._rt_timer = self._watch_timer = None
+
+    def close(self) -> None:
+        """Stop, and release every publisher and subscription (lifecycle cleanup)."""
+        self.stop()
+        for s in self._subs:
+            self.node.destroy_subscription(s)
+        for pub in self._pubs:
+            self.node.destroy_publisher(pub)
+        self._subs, self._pubs = [], []
 
     def _check_graph(self) -> None:
         n = self.node
