@@ -60,7 +60,8 @@ def test_limits_validated(kw, match):
 
 
 def test_fault_codes_and_axis_validated():
-    assert FAULT_CODES == ("WATCHDOG", "FOLLOWING_ERROR", "TRAVEL_LIMIT", "NAN_COMMAND", "ESTOP")
+    assert FAULT_CODES == ("WATCHDOG", "FOLLOWING_ERROR", "TRAVEL_LIMIT", "NAN_COMMAND", "ESTOP",
+                           "BACKEND")
     with pytest.raises(ValueError, match="unknown fault code"):
         Fault("x", "OVERHEAT", "")
     with pytest.raises(ValueError, match="fault axis"):

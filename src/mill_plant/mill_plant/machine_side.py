@@ -121,12 +121,13 @@ class MachineSide:
         v0 = sup.check_command("x", commands[0])[0]
         v1 = sup.check_command("y", commands[1])[0]
         v2 = sup.check_command("z", commands[2])[0]
+        faults = self.new_faults()  # a new fault puts the backend safe before this write
         self.outputs = (v0, v1, v2)
         try:
             self.backend.write_commands(k, self.outputs)
         except BackendError as exc:
             self._lost(k, "write", exc)
-        faults = self.new_faults()
+            faults += self.new_faults()
         for old in [s for s in self._setpoints if s <= k]:
             del self._setpoints[old]
         self.k = k + 1
