@@ -103,7 +103,7 @@ def project_graph(scn_arg: str, work: Path, domain: int, timeout_s: float,
     t0 = time.monotonic()
     procs, logs = start_processes([n for n in nodes if n is not plant], work, domain)
     try:
-        params = graph._params_file([plant], work / "plant_params.yaml")
+        params = graph.write_params_file([plant], work / "plant_params.yaml")
         logs[plant.name] = work / f"{plant.name}.log"
         procs[plant.name] = _popen(
             [sys.executable, str(PROJECT), "plant", str(work / "timing.json"), "--ros-args",

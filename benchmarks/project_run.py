@@ -46,8 +46,9 @@ def install_plant_timer(path: str, recorder: bool = False) -> None:
         if state["first"] is None:
             state["first"] = now
         sample(self)
-        if self.done and not state["written"]:
-            finish(self.k, now)
+        m = self.machine  # the role object (mill_plant.machine_side.MachineSide)
+        if m.done and not state["written"]:
+            finish(m.k, now)
 
     PlantIO._sample = timed_sample
     if not recorder:
