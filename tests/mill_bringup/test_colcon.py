@@ -87,7 +87,7 @@ def test_hinf_axis_from_the_install_starts_with_defaults_and_axis_y(colcon_insta
     ws, env = colcon_install
     env = {**env, "ROS_DOMAIN_ID": str(domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
     exe = ws / "install" / "mill_control" / "lib" / "mill_control" / "hinf_axis"
-    node = subprocess.Popen([str(exe), "--ros-args", "-p", "axis:='y'"], env=env,
+    node = subprocess.Popen([str(exe), "--ros-args", "-p", "axis:=y"], env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         probe = (

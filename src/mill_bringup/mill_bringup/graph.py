@@ -322,6 +322,8 @@ class _Watch:
             return
         end = chunk.rfind(b"\n") + 1
         for line in chunk[:end].decode(errors="replace").splitlines():
+            # rclpy's console format: "[INFO] [1765.12] [recorder]: progress 10/90 ticks"
+            line = line.split("]: ", 1)[1] if line.startswith("[") and "]: " in line else line
             if line.startswith("progress "):
                 print(f"{self.label}: {line[len('progress '):]}", file=sys.stderr, flush=True)
             elif line.startswith(FAULT_LINE):

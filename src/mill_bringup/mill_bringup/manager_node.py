@@ -72,16 +72,21 @@ class ManagerNode(Node):
         self._ack_wait_s = 0.0  # lockstep: time spent waiting for the recorder (s)
         mk = self.create_publisher
         tick_topics = c.tick_topics(self.scn.cross_coupled)
-        self._tick_pubs = {t.name: mk(rm.msg_type(t), t.name, qos.TICK_QOS) for t in tick_topics}
-        self._pub_clock = mk(rm.msg_type(c.CLOCK), c.CLOCK.name, 10)  # as the plant: volatile
-        self._pub_fault = mk(rm.msg_type(c.FAULT), c.FAULT.name, qos.LATCHED_QOS)
-        self._pub_scenario = mk(rm.msg_type(c.SCENARIO), c.SCENARIO.name, qos.LATCHED_QOS)
+        self._tick_pubs = {t.name: mk(rm.msg_type(t), t.node_name, qos.TICK_QOS)
+                           for t in tick_topics}
+        self._pub_clock = mk(rm.msg_type(c.CLOCK), c.CLOCK.node_name, 10)  # as the plant: volatile
+        self._pub_fault = mk(rm.msg_type(c.FAULT), c.FAULT.node_name, qos.LATCHED_QOS)
+        self._pub_scenario = mk(rm.msg_type(c.SCENARIO), c.SCENARIO.node_name,
+                                 qos.LATCHED_QOS)
         self._packers = {t.name: layout(t.name).packer() for t in tick_topics}
         self._estop_wanted = False  # the e-stop input as last received
         self._estop_applied = False
-        self.create_subscription(rm.msg_type(c.ESTOP), c.ESTOP.name, self._on_estop,
+        # the e-stop from any publisher (volatile), and a latched one set before this started
+        self.create_subscription(rm.msg_type(c.ESTOP), c.ESTOP.node_name, self._on_estop,
+                                 qos.EVENT_INPUT_QOS)
+        self.create_subscription(rm.msg_type(c.ESTOP), c.ESTOP.node_name, self._on_estop,
                                  qos.LATCHED_QOS)
-        self.create_subscription(rm.msg_type(c.RECORDER_READY), c.RECORDER_READY.name,
+        self.create_subscription(rm.msg_type(c.RECORDER_READY), c.RECORDER_READY.node_name,
                                  self._on_ready, qos.LATCHED_QOS)
         self._loop_thread = threading.Thread(target=self._run, name="manager-loop", daemon=True)
         self._halt = threading.Event()

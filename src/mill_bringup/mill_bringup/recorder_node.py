@@ -52,7 +52,9 @@ class RecorderNode(Node):
         self._complete = 0  # tick topics that hold expected_ticks messages
         self._progress_every = max(1, self.expected // 10)
         self._drain_until: float | None = None
-        topics = c.tick_topics(cross, simulated) + [c.SCENARIO, c.FAULT, c.ESTOP]
+        topics = c.tick_topics(cross, simulated) + [c.SCENARIO, c.FAULT, c.ESTOP,
+                                                    c.DIAGNOSTICS]
+        self._last_t = self.t0_ns  # newest stamp recorded: the log time of /diagnostics
         # a topic enters the bag with its first message, with the QoS its publishers offer
         # (as rosbag2 records it); topics without messages enter at the close
         self._topics = {t.name: t for t in topics}
@@ -66,13 +68,14 @@ class RecorderNode(Node):
         self._subs = []
         for topic in topics:
             stamped = topic.name not in (c.SCENARIO.name, c.ESTOP.name)
+            latched = topic is c.SCENARIO  # published once, maybe before this matched
             self._subs.append((topic, self.create_subscription(
-                rm.msg_type(topic), topic.name,
+                rm.msg_type(topic), topic.node_name,
                 lambda data, name=topic.name, stamped=stamped: self.on_raw(name, data, stamped),
-                qos.RECORDER_QOS, raw=True)))
+                qos.LATCHED_RECORDER_QOS if latched else qos.RECORDER_QOS, raw=True)))
         self.create_timer(0.2, self._flush_if_due)
         self._ready_pub = self.create_publisher(rm.msg_type(c.RECORDER_READY),
-                                                c.RECORDER_READY.name, qos.LATCHED_QOS)
+                                                c.RECORDER_READY.node_name, qos.LATCHED_QOS)
         self._required = {t.name for t in c.tick_topics(cross, simulated)} | {c.SCENARIO.name}
         self._ready_timer = self.create_timer(0.02, self._check_ready)
 
@@ -86,7 +89,7 @@ class RecorderNode(Node):
     def _add_topic(self, name: str) -> None:
         """Register `name` with the offered QoS of its publishers, as discovered."""
         try:
-            infos = self.get_publishers_info_by_topic(name)
+            infos = self.get_publishers_info_by_topic(c.node_name_of(name))
         except Exception:  # the context is already shut down (closing after SIGINT)
             infos = []
         offered = [discovered_qos(i.qos_profile) for i in infos]
@@ -117,8 +120,8 @@ class RecorderNode(Node):
     def _announce_fault(self, data: bytes) -> None:
         """One log line per recorded fault: the runner ends a run whose node died on it."""
         axis, code, detail = cdr_strings(bytes(data), 3, True)
-        print(f"{FAULT_LINE}{code} {axis or '-'} {stamp_of_cdr(data)}: {detail}",
-              file=sys.stderr, flush=True)
+        self.get_logger().warning(f"{FAULT_LINE}{code} {axis or '-'} {stamp_of_cdr(data)}: "
+                                  f"{detail}")
 
     def on_raw(self, topic: str, data: bytes, stamped: bool) -> None:
         if self.finished:
@@ -126,8 +129,14 @@ class RecorderNode(Node):
         try:
             if topic not in self.bag.counts:
                 self._add_topic(topic)
-            self.bag.write(topic, stamp_of_cdr(data) if stamped else self.t0_ns,
-                           wire_form(data))
+            if topic == c.DIAGNOSTICS.name:  # stamped on the node's clock (wall time)
+                t = self._last_t
+            elif stamped:
+                t = stamp_of_cdr(data)
+                self._last_t = max(self._last_t, t)
+            else:
+                t = self.t0_ns
+            self.bag.write(topic, t, wire_form(data))
         except OSError as exc:
             self._fail(exc)
             return
@@ -138,7 +147,7 @@ class RecorderNode(Node):
         n = self.bag.counts[topic]
         if n != self.expected or topic not in self._tick_set:
             if topic == c.JOINT_STATES.name and n % self._progress_every == 0:
-                print(f"progress {n}/{self.expected} ticks", file=sys.stderr, flush=True)
+                self.get_logger().info(f"progress {n}/{self.expected} ticks")
             return
         # this topic has just reached the expected count (checked once per topic, not per
         # message: this callback runs ten times per tick)

@@ -11,6 +11,8 @@ import re
 import sys
 from pathlib import Path
 
+from mill_bringup.console import UserError
+
 __all__ = ["DISCOVERY_RANGES", "check_namespace", "executable_path", "ros_env"]
 
 
@@ -54,6 +56,6 @@ def ros_env(domain_id: int | None = None, discovery: str | None = "LOCALHOST"
 def check_namespace(namespace: str) -> str:
     """`namespace` if it is "" (the root) or a valid absolute ROS namespace, e.g. /m1."""
     if namespace and not re.fullmatch(r"(/[A-Za-z_][A-Za-z0-9_]*)+", namespace):
-        raise ValueError(f"namespace must be absolute, e.g. /m1 (letters, digits, _), "
-                         f"got {namespace!r}")
+        raise UserError(f"namespace must be absolute, e.g. /m1 (letters, digits, _), "
+                        f"got {namespace!r}")
     return namespace

@@ -99,6 +99,15 @@ CONTRACT_TOPICS: dict[str, Topic] = {t.name: t for t in (
     SETPOINT, JOINT_STATES, *COMMANDS.values(), CONTOUR_ERROR, CC_CORRECTION, DISTURBANCE,
     TRUE_POSITION, FAULT, ESTOP, CLOCK, RECORDER_READY, SCENARIO, DIAGNOSTICS)}
 
+
+
+def node_name_of(name: str) -> str:
+    """The name a node uses for the contract topic `name` (relative, /clock global); a name
+    outside the contract as it is."""
+    t = CONTRACT_TOPICS.get(name)
+    return t.node_name if t is not None else name
+
+
 MILL_MSG_TYPES = ("Setpoint", "AxisCommand", "ContourError", "Fault")
 
 

@@ -10,11 +10,13 @@ models, the cross-coupling semantics); without it, from the individual gain para
 
 from __future__ import annotations
 
+import time
 from typing import Any
 
 from rclpy.node import Node
 
 from mill_common import contract as c
+from mill_common.diagnostics import PeriodTally, Status, controller_status
 from mill_common.tickjoin import TickJoin
 from mill_common.wire import layouts
 from mill_control.axis_law import AxisLaw
@@ -31,6 +33,8 @@ from mill_control.specs import (
 )
 from mill_ros import messages as rm
 from mill_ros import qos
+from mill_ros.diagnostics_out import DiagnosticsOut
+from mill_ros.inputs import InputSubscription, InputWatch
 from mill_ros.params import ParameterError, Params
 from mill_ros.spin import main_for
 
@@ -70,7 +74,7 @@ class AxisControllerNode(Node):
                            "when given, the law is built from it and `model`, as offline")
         model = p.string("model", "", "machine model file for controller_yaml (empty: default)")
         excitation = p.string("excitation", "", "multisine added to the command (YAML of "
-                              "mill_common.excitation.Multisine fields); empty = none")
+                              "mill_plant.excitation.Multisine fields); empty = none")
         if section:
             self.law = law_from_scenario_section(section, model, self.axis, rate)
         else:
@@ -82,19 +86,26 @@ class AxisControllerNode(Node):
         self.join = TickJoin(names)
         self._out = rm.CommandOut()
         self.pub = self.create_publisher(rm.msg_type(c.COMMANDS[self.axis]),
-                                         c.COMMANDS[self.axis].name, qos.TICK_QOS)
+                                         c.COMMANDS[self.axis].node_name, qos.TICK_QOS)
         # raw subscriptions: the stamp and the fields needed, read from the fixed CDR
         # layout (mill_common.wire) instead of building a typed message per tick
         self._js = layouts()[c.JOINT_STATES.name].unpacker("position")
         self._sp = layouts()[c.SETPOINT.name].unpacker("position", "velocity", "acceleration")
         self._cc = layouts()[c.CC_CORRECTION.name].unpacker("vector")
-        self.create_subscription(rm.msg_type(c.JOINT_STATES), c.JOINT_STATES.name,
-                                 self._on_joint_states, qos.TICK_QOS, raw=True)
-        self.create_subscription(rm.msg_type(c.SETPOINT), c.SETPOINT.name, self._on_setpoint,
-                                 qos.TICK_QOS, raw=True)
+        self._inputs: list[InputSubscription] = []
+        self._inputs.append(InputSubscription(
+            self, rm.msg_type(c.JOINT_STATES), c.JOINT_STATES.node_name, self._on_joint_states,
+            raw=True))
+        self._inputs.append(InputSubscription(
+            self, rm.msg_type(c.SETPOINT), c.SETPOINT.node_name, self._on_setpoint, raw=True))
         if self.cross_coupled:
-            self.create_subscription(rm.msg_type(c.CC_CORRECTION), c.CC_CORRECTION.name,
-                                     self._on_cc_correction, qos.TICK_QOS, raw=True)
+            self._inputs.append(InputSubscription(
+                self, rm.msg_type(c.CC_CORRECTION), c.CC_CORRECTION.node_name,
+                self._on_cc_correction, raw=True))
+        self._tally = PeriodTally()  # ticks and saturated ticks, for /diagnostics
+        self.diagnostics = DiagnosticsOut(self, self._diagnostics)
+        inputs = [c.JOINT_STATES, c.SETPOINT] + ([c.CC_CORRECTION] if self.cross_coupled else [])
+        self.inputs = InputWatch(self, [t.node_name for t in inputs])
 
     def _on_joint_states(self, data: bytes) -> None:
         v = self._js(data)
@@ -109,6 +120,13 @@ class AxisControllerNode(Node):
         v = self._cc(data)
         self._input(v[0], "c", v[1 + self.index])
 
+    def _diagnostics(self) -> list[Status]:
+        period_ticks, period_sat = self._tally.close_period()
+        return [controller_status(self.get_name(), self.axis, ticks=self._tally.total,
+                                  period_ticks=period_ticks, period_saturated=period_sat,
+                                  saturated_total=self._tally.flagged_total,
+                                  waiting_s=self._tally.waiting_s(time.monotonic()))]
+
     def make_spec(self, p: Params):  # pragma: no cover - overridden
         raise NotImplementedError
 
@@ -118,6 +136,7 @@ class AxisControllerNode(Node):
             return
         pos, vel, acc = got["r"]
         u, sat = self.law.step(pos, vel, acc, got["y"], got.get("c", 0.0))
+        self._tally.add(time.monotonic(), bool(sat))
         self.publish_command(t, u, sat)
 
     def publish_command(self, t_ns: int, effort_v: float, saturated: bool) -> None:
@@ -162,7 +181,7 @@ def multisine_from_yaml(text: str):
     """A Multisine from the YAML mapping of its fields (as graph.plan writes it)."""
     import yaml
 
-    from mill_common.excitation import Multisine
+    from mill_plant.excitation import Multisine
 
     try:
         fields: dict[str, Any] = yaml.safe_load(text)

@@ -21,6 +21,7 @@ from mill_control.pid import GAIN_UNITS, PidGains
 from mill_control.specs import THESIS_CC, build_cross_coupling
 from mill_ros import messages as rm
 from mill_ros import qos
+from mill_ros.inputs import InputSubscription, InputWatch
 from mill_ros.params import Params
 from mill_ros.spin import main_for
 
@@ -54,18 +55,21 @@ class ContourErrorNode(Node):
         self.loop = ContourLoop(self.cc)
         self.join = TickJoin(("y", "r"))
         self._out, self._cc_out = rm.ContourOut(), rm.Vector3StampedOut()
-        self.pub = self.create_publisher(rm.msg_type(c.CONTOUR_ERROR), c.CONTOUR_ERROR.name,
-                                         qos.TICK_QOS)
+        self.pub = self.create_publisher(rm.msg_type(c.CONTOUR_ERROR),
+                                         c.CONTOUR_ERROR.node_name, qos.TICK_QOS)
         self.cc_pub = (self.create_publisher(rm.msg_type(c.CC_CORRECTION),
-                                             c.CC_CORRECTION.name, qos.TICK_QOS)
+                                             c.CC_CORRECTION.node_name, qos.TICK_QOS)
                        if self.cross_coupled else None)
         # raw subscriptions decoded by the fixed CDR layouts (mill_common.wire)
         self._js = layouts()[c.JOINT_STATES.name].unpacker("position")
         self._sp = layouts()[c.SETPOINT.name].unpacker("position", "tangent")
-        self.create_subscription(rm.msg_type(c.JOINT_STATES), c.JOINT_STATES.name,
-                                 self._on_joint_states, qos.TICK_QOS, raw=True)
-        self.create_subscription(rm.msg_type(c.SETPOINT), c.SETPOINT.name, self._on_setpoint,
-                                 qos.TICK_QOS, raw=True)
+        self._inputs: list[InputSubscription] = []
+        self._inputs.append(InputSubscription(
+            self, rm.msg_type(c.JOINT_STATES), c.JOINT_STATES.node_name, self._on_joint_states,
+            raw=True))
+        self._inputs.append(InputSubscription(
+            self, rm.msg_type(c.SETPOINT), c.SETPOINT.node_name, self._on_setpoint, raw=True))
+        self.inputs = InputWatch(self, [c.JOINT_STATES.node_name, c.SETPOINT.node_name])
 
     def _on_joint_states(self, data: bytes) -> None:
         t, x, y, z = self._js(data)

@@ -34,22 +34,27 @@ from rclpy.timer import Timer
 
 from mill_common import contract as c
 from mill_common.config import ConfigError, parse_yaml
-from mill_common.machine import MachineModel, load_machine_model
+from mill_common.diagnostics import PeriodTally, Status, machine_status
 from mill_common.wire import layouts
 from mill_plant.backends import Backend
 from mill_plant.cutting import Cutting, InputLoad, input_load
 from mill_plant.disturbance import DisturbanceTable, parse_disturbances
 from mill_plant.machine_side import MachineSide, machine_limits
+from mill_plant.model import MachineModel, load_machine_model
 from mill_plant.safety import Fault
 from mill_plant.sim import MachineSim
 from mill_ros import messages as rm
 from mill_ros import qos
+from mill_ros.diagnostics_out import DiagnosticsOut
+from mill_ros.inputs import InputSubscription
 from mill_ros.params import ParameterError, Params
 from mill_trajectory.planning import (
     program_spindle_rpm,
     setpoint_arrays,
     trajectory_of_scenario_text,
 )
+
+GRAPH_SETTLE_S = 0.2  # from the graph discovered to tick 0 (s)
 
 
 @dataclass
@@ -186,27 +191,37 @@ class PlantIO:
             return self._pubs[-1]
 
         def sub(msgtype, topic, callback, profile, raw=False):
-            self._subs.append(node.create_subscription(msgtype, topic, callback, profile,
-                                                       raw=raw))
+            self._subs.append(InputSubscription(node, msgtype, topic, callback, raw=raw)
+                              if profile is qos.INPUT_QOS
+                              else node.create_subscription(msgtype, topic, callback, profile,
+                                                            raw=raw))
             return self._subs[-1]
 
-        self.pub_clock = mk(rm.msg_type(c.CLOCK), c.CLOCK.name, 10)
-        self.pub_js = mk(rm.msg_type(c.JOINT_STATES), c.JOINT_STATES.name, q)
-        self.pub_dist = mk(rm.msg_type(c.DISTURBANCE), c.DISTURBANCE.name, q)
-        self.pub_true = mk(rm.msg_type(c.TRUE_POSITION), c.TRUE_POSITION.name, q)
-        self.pub_fault = mk(rm.msg_type(c.FAULT), c.FAULT.name, qos.LATCHED_QOS)
-        self.pub_scn = mk(rm.msg_type(c.SCENARIO), c.SCENARIO.name, qos.LATCHED_QOS)
+        self.pub_clock = mk(rm.msg_type(c.CLOCK), c.CLOCK.node_name, 10)
+        self.pub_js = mk(rm.msg_type(c.JOINT_STATES), c.JOINT_STATES.node_name, q)
+        self.pub_dist = mk(rm.msg_type(c.DISTURBANCE), c.DISTURBANCE.node_name, q)
+        self.pub_true = mk(rm.msg_type(c.TRUE_POSITION), c.TRUE_POSITION.node_name, q)
+        self.pub_fault = mk(rm.msg_type(c.FAULT), c.FAULT.node_name, qos.LATCHED_QOS)
+        self.pub_scn = mk(rm.msg_type(c.SCENARIO), c.SCENARIO.node_name, qos.LATCHED_QOS)
         # raw subscriptions decoded by the fixed CDR layouts (mill_common.wire)
         self._unpack_command = layouts()[c.COMMANDS["x"].name].unpacker()
         self._unpack_setpoint = layouts()[c.SETPOINT.name].unpacker("position")
         self._cmd_subs = {
-            a: sub(rm.msg_type(c.COMMANDS[a]), c.COMMANDS[a].name, partial(self.on_command, a),
-                   q, raw=True)
+            a: sub(rm.msg_type(c.COMMANDS[a]), c.COMMANDS[a].node_name,
+                   partial(self.on_command, a), qos.INPUT_QOS, raw=True)
             for a in c.AXES}
-        sub(rm.msg_type(c.SETPOINT), c.SETPOINT.name, self.on_setpoint, q, raw=True)
-        sub(rm.msg_type(c.ESTOP), c.ESTOP.name, self.on_estop, qos.LATCHED_QOS)
-        sub(rm.msg_type(c.RECORDER_READY), c.RECORDER_READY.name, self.on_recorder_ready,
+        sub(rm.msg_type(c.SETPOINT), c.SETPOINT.node_name, self.on_setpoint, qos.INPUT_QOS,
+            raw=True)
+        # the e-stop from any publisher (volatile), and a latched one set before this started
+        sub(rm.msg_type(c.ESTOP), c.ESTOP.node_name, self.on_estop, qos.EVENT_INPUT_QOS)
+        sub(rm.msg_type(c.ESTOP), c.ESTOP.node_name, self.on_estop, qos.LATCHED_QOS)
+        sub(rm.msg_type(c.RECORDER_READY), c.RECORDER_READY.node_name, self.on_recorder_ready,
             qos.LATCHED_QOS)
+        self._connected_at: float | None = None  # when the graph was first seen connected
+        self._tally = PeriodTally()  # ticks sampled, for /diagnostics
+        self._misses_seen: dict[str, int] = {}
+        self._latencies_seen = 0
+        self.diagnostics = DiagnosticsOut(node, self._diagnostics)
         self._graph_timer: Timer | None = None
         self._rt_timer: Timer | None = None
         self._watch_timer: Timer | None = None
@@ -226,6 +241,7 @@ class PlantIO:
             self.pub_scn.publish(rm.string(self.cfg.scenario_text))
         self.running = True
         self._final_state = None
+        self._connected_at = None
         self._graph_timer = self.node.create_timer(0.01, self._check_graph)
 
     def stop(self) -> None:
@@ -241,8 +257,12 @@ class PlantIO:
     def close(self) -> None:
         """Stop, and release every publisher and subscription (lifecycle cleanup)."""
         self.stop()
+        self.diagnostics.close()
         for s in self._subs:
-            self.node.destroy_subscription(s)
+            if isinstance(s, InputSubscription):
+                s.destroy()
+            else:
+                self.node.destroy_subscription(s)
         for pub in self._pubs:
             self.node.destroy_publisher(pub)
         self._subs, self._pubs = [], []
@@ -251,7 +271,8 @@ class PlantIO:
         n = self.node
         req = self.endpoints
         for topic, (pubs, subs) in req.items():
-            if n.count_publishers(topic) < pubs or n.count_subscribers(topic) < subs:
+            name = c.node_name_of(topic)
+            if n.count_publishers(name) < pubs or n.count_subscribers(name) < subs:
                 return
         # Discovered is not yet matched: the plant's own endpoints must be matched too, or the
         # first samples go unanswered (in real time: a WATCHDOG trip at start).
@@ -260,6 +281,13 @@ class PlantIO:
                        for a, s in self._cmd_subs.items()):
             return
         if self.cfg.expect_recorder and not self._recorder_ready:
+            return
+        # Discovery is complete; the other nodes' subscriptions match their publishers at
+        # about the same moment: a short settle before tick 0 covers that.
+        now = time.monotonic()
+        if self._connected_at is None:
+            self._connected_at = now
+        if now - self._connected_at < GRAPH_SETTLE_S:
             return
         if self._graph_timer is not None:
             self._graph_timer.cancel()
@@ -290,6 +318,7 @@ class PlantIO:
         self._sent_at = time.monotonic()
         self.pub_js.publish(self._js_out(t, s.measured))
         self.stats.ticks += 1
+        self._tally.add(self._sent_at)
 
     def _publish_faults(self, t: int, faults: list[Fault]) -> None:
         for f in faults:
@@ -354,6 +383,24 @@ class PlantIO:
             self._alive = set()
             self._apply(u)
         self._sample()
+
+    def _diagnostics(self) -> list[Status]:
+        """This second's status of the machine side (for /diagnostics)."""
+        m = self.machine
+        period_ticks, _ = self._tally.close_period()
+        misses = dict(m.misses.per_axis)
+        period = {a: n - self._misses_seen.get(a, 0) for a, n in misses.items()}
+        self._misses_seen = misses
+        lat = self.stats.latencies_s[self._latencies_seen:]
+        self._latencies_seen = len(self.stats.latencies_s)
+        waiting = self._tally.waiting_s(time.monotonic()) if self.running and not m.done \
+            else 0.0
+        return [machine_status(self.node.get_name(), ticks=self.stats.ticks,
+                               period_ticks=period_ticks,
+                               faults=[f.code for f in self.safety.faults], misses=misses,
+                               period_misses=period, latencies_s=lat, waiting_s=waiting,
+                               realtime=self.cfg.realtime,
+                               amplifiers_enabled=self.backend.amplifiers_enabled)]
 
     def summary(self) -> dict:
         lat = sorted(self.stats.latencies_s)

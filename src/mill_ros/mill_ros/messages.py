@@ -10,6 +10,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, Vector3Stamped
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -32,6 +33,7 @@ MSG_TYPES: dict[str, type] = {
     "geometry_msgs/msg/PointStamped": PointStamped, "std_msgs/msg/String": String,
     "std_msgs/msg/Bool": Bool,
     "rosgraph_msgs/msg/Clock": Clock,
+    "diagnostic_msgs/msg/DiagnosticArray": DiagnosticArray,
 }
 
 

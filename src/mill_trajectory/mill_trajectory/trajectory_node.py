@@ -11,10 +11,11 @@ from rclpy.node import Node
 
 from mill_common import contract as c
 from mill_common.config import ConfigError, parse_yaml
-from mill_common.machine import load_machine_model
 from mill_common.wire import stamp_of
+from mill_plant.model import load_machine_model
 from mill_ros import messages as rm
 from mill_ros import qos
+from mill_ros.inputs import InputSubscription, InputWatch
 from mill_ros.params import ParameterError, Params
 from mill_ros.spin import main_for
 from mill_trajectory.planning import PathLimits, plan_from_spec, spec_from_section
@@ -50,12 +51,16 @@ class TrajectoryNode(Node):
         self.source = SetpointSource(TrajectoryTable(traj))
         self.period_ns = c.period_ns(self.rate_hz)
         self._out = rm.SetpointOut()
-        self.pub = self.create_publisher(rm.msg_type(c.SETPOINT), c.SETPOINT.name, qos.TICK_QOS)
+        self.pub = self.create_publisher(rm.msg_type(c.SETPOINT), c.SETPOINT.node_name,
+                                         qos.TICK_QOS)
         # raw: only the measurement's stamp is needed (mill_common.wire.stamp_of)
-        self.create_subscription(rm.msg_type(c.JOINT_STATES), c.JOINT_STATES.name,
-                                 self.on_measurement, qos.TICK_QOS, raw=True)
-        self.create_subscription(rm.msg_type(c.FAULT), c.FAULT.name, self.on_fault,
-                                 qos.LATCHED_QOS)
+        self._inputs: list[InputSubscription] = []
+        self._inputs.append(InputSubscription(
+            self, rm.msg_type(c.JOINT_STATES), c.JOINT_STATES.node_name, self.on_measurement,
+            raw=True))
+        self.create_subscription(rm.msg_type(c.FAULT), c.FAULT.node_name, self.on_fault,
+                                 qos.EVENT_INPUT_QOS)
+        self.inputs = InputWatch(self, [c.JOINT_STATES.node_name])
         self.get_logger().info(f"{traj.n_ticks} ticks, {traj.duration:.3f} s of motion")
 
     def on_measurement(self, data: bytes) -> None:
