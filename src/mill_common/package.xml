@@ -7,6 +7,8 @@
   <maintainer email="maintainers@mill-motion.org">mill motion maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>mill_msgs</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>

@@ -11,7 +11,7 @@ from mill_bringup.batch import SIGNALS, BatchLoop, perturbed_machine
 from mill_bringup.metrics import run_metrics
 from mill_bringup.offline import simulate
 from mill_bringup.scenario import load_scenario, parse_scenario, scenario_path
-from mill_plant.model import Friction
+from mill_common.machine import Friction
 
 RTOL = 1e-12
 

@@ -12,7 +12,7 @@ import pytest
 from mill_bringup import graph
 from mill_bringup.robust import perturb_machine
 from mill_bringup.scenario import scenario_path
-from mill_plant.model import load_machine_model
+from mill_common.machine import load_machine_model
 
 MILLCTL = str(graph.executable_path("mill_bringup", "millctl"))
 

@@ -33,7 +33,7 @@ def test_every_shipped_file_is_in_the_share_directory(pkg):
 @pytest.mark.parametrize("pkg, sub, name", [
     ("mill_control", "config/controllers", "published_hinf"),
     ("mill_control", "config/weights", "thesis_weights"),
-    ("mill_plant", "config", "machine_default"),
+    ("mill_common", "config", "machine_default"),
     ("mill_bringup", "scenarios", "thesis_hinf"),
 ])
 def test_names_resolve_in_the_ament_share_directory(pkg, sub, name):

@@ -9,8 +9,8 @@ import pytest
 
 from mill_bringup.offline import simulate
 from mill_bringup.scenario import load_scenario
+from mill_common.machine import load_machine_model
 from mill_control.feedforward import ModelInverseFeedforward
-from mill_plant.model import load_machine_model
 from mill_plant.sim import AxisPlant
 from mill_trajectory.sampler import TrajectoryTable
 

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from mill_common.lti import modal_from_tf
+from mill_common.machine import load_machine_model
 from mill_control.gate import (
     GateError,
     GateThresholds,
@@ -15,7 +16,6 @@ from mill_control.gate import (
 )
 from mill_control.hinf import LtiAxisController, load_controller_file, shipped_controller_path
 from mill_control.pid import PidGains, pid_system
-from mill_plant.model import load_machine_model
 
 RATE = 1000.0
 DT = 1.0 / RATE

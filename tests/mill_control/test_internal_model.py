@@ -8,11 +8,11 @@ import math
 import numpy as np
 import pytest
 
-from mill_bringup.gating import gate_scenario
 from mill_bringup.scenario import load_scenario
+from mill_bringup.scenario_gate import gate_scenario
+from mill_common.machine import load_machine_model
 from mill_control.hinf import load_controller_file, shipped_controller_path
 from mill_control.internal_model import PlugInController, design_bank
-from mill_plant.model import load_machine_model
 
 RATE = 1000.0
 MACHINE = load_machine_model()

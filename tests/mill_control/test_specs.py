@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from mill_common.config import ConfigError, parse_yaml
+from mill_common.machine import load_machine_model
 from mill_control.contour import CrossCoupling
 from mill_control.excited import Excited
 from mill_control.hinf import LtiAxisController
@@ -21,7 +22,6 @@ from mill_control.specs import (
     build_cross_coupling,
     parse_controller,
 )
-from mill_plant.model import load_machine_model
 
 RATE = 1000.0
 MACHINE = load_machine_model()

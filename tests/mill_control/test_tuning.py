@@ -6,8 +6,8 @@ from dataclasses import replace
 
 import pytest
 
-from mill_bringup.gating import gate_scenario
 from mill_bringup.scenario import load_scenario
+from mill_bringup.scenario_gate import gate_scenario
 from mill_control.tuning import PidRule, pid_loop_margins, tune_pid
 
 RULE = PidRule()

@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 
+from mill_common.machine import load_machine_model
 from mill_plant.backends import BACKENDS, Backend, SimBackend, make_backend
 from mill_plant.disturbance import DisturbanceTable, Noise, Sinusoid
-from mill_plant.model import load_machine_model
 from mill_plant.sim import MachineSim
 
 MODEL = load_machine_model()

@@ -1,16 +1,16 @@
-"""Tests for the multisine excitation design (mill_plant.excitation)."""
+"""Tests for the multisine excitation design (mill_common.excitation)."""
 
 import numpy as np
 import pytest
 
-from mill_common.lti import modal_from_tf
-from mill_plant.excitation import (
+from mill_common.excitation import (
     Multisine,
     design_multisine,
     schroeder_phases,
     shape_for_position,
     verification_of,
 )
+from mill_common.lti import modal_from_tf
 
 GX = modal_from_tf([5.693e4 * 1e-6, 1389 * 1e-6], [1, 0.2268, 0.002058])  # m/V
 GZ = modal_from_tf([3.556e5 * 1e-6, 5.468e6 * 1e-6], [1, 607.5, 344, 2643])

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from mill_common.config import ConfigError
+from mill_common.machine import Friction, load_machine_model
 from mill_plant.disturbance import DisturbanceTable, Ramp
-from mill_plant.model import Friction, load_machine_model
 from mill_plant.sim import AxisPlant
 
 
@@ -39,7 +39,7 @@ def test_breakaway_then_coulomb_friction_opposes_motion():
 
 
 def test_friction_file_syntax(tmp_path):
-    from mill_plant.model import machine_model_path
+    from mill_common.machine import machine_model_path
 
     text = machine_model_path().read_text()
     line = "    friction: {static_v: 0.2, coulomb_v: 0.1}\n"

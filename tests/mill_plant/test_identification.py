@@ -10,8 +10,8 @@ once at 1 kHz with five repetitions, as the shipped experiments run.
 import numpy as np
 import pytest
 
+from mill_common.excitation import Multisine, design_multisine, verification_of
 from mill_common.lti import modal_from_tf
-from mill_plant.excitation import Multisine, design_multisine, verification_of
 from mill_plant.identification import (
     Record,
     fit_percent,

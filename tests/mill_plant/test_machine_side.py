@@ -4,10 +4,10 @@ faults reported once with the safe state, holds and watchdogs counted in ticks."
 from __future__ import annotations
 
 from mill_common import contract as c
+from mill_common.machine import load_machine_model
 from mill_plant.backends import SimBackend
 from mill_plant.disturbance import DisturbanceTable, Step
 from mill_plant.machine_side import MachineSide, machine_limits
-from mill_plant.model import load_machine_model
 from mill_plant.sim import MachineSim
 
 RATE, T0 = 1000.0, c.DEFAULT_T0_NS

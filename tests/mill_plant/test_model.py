@@ -1,4 +1,4 @@
-"""Tests for the machine model file (mill_plant.model)."""
+"""Tests for the machine model file (mill_common.machine)."""
 
 from pathlib import Path
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from mill_common.config import ConfigError
-from mill_plant.model import load_machine_model, machine_model_path
+from mill_common.machine import load_machine_model, machine_model_path
 
 SHIPPED = machine_model_path()
 UM = 1e-6

@@ -4,9 +4,9 @@ import math
 
 import pytest
 
+from mill_common.machine import load_machine_model
 from mill_plant.backends import SimBackend
 from mill_plant.disturbance import DisturbanceTable
-from mill_plant.model import load_machine_model
 from mill_plant.safety import (
     ESTOP,
     FAULT_CODES,

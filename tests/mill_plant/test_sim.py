@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 import scipy.signal as sig
 
+from mill_common.machine import load_machine_model
 from mill_plant.disturbance import DisturbanceTable, Noise, Sinusoid
-from mill_plant.model import load_machine_model
 from mill_plant.sim import AxisPlant, MachineSim, clamp, quantize
 
 MODEL = load_machine_model()

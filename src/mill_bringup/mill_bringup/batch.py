@@ -45,11 +45,11 @@ import numpy as np
 from mill_bringup.scenario import Scenario
 from mill_common.contract import AXES
 from mill_common.lti import ModalSystem
+from mill_common.machine import AxisModel, MachineModel
 from mill_control.excited import Excited
 from mill_control.hinf import LtiAxisController
 from mill_control.pid import PidController
 from mill_control.specs import ControllerSpec, build_axis_controller, build_cross_coupling
-from mill_plant.model import AxisModel, MachineModel
 
 __all__ = ["BatchLoop", "BatchRun", "SIGNALS", "perturbed_machine"]
 

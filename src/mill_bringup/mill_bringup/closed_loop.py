@@ -14,11 +14,11 @@ from dataclasses import dataclass, field
 
 from mill_bringup.scenario import Scenario
 from mill_common import contract as c
+from mill_common.machine import MachineModel
 from mill_control.loops import ContourLoop
 from mill_control.specs import build_axis_law
 from mill_plant.backends import SimBackend
 from mill_plant.machine_side import MachineSide, machine_limits
-from mill_plant.model import MachineModel
 from mill_plant.sim import MachineSim
 from mill_trajectory.sampler import TrajectoryTable
 from mill_trajectory.source import SetpointSource

@@ -48,7 +48,7 @@ def commission(axes: Sequence[str], mode: str = "offline", weights: str = "thesi
     from mill_bringup.output import staged_output
     from mill_bringup.runs import run_scenario
     from mill_bringup.synth import synthesize_axes
-    from mill_plant.model import load_machine_model
+    from mill_common.machine import load_machine_model
 
     final = Path(out) if out else Path.cwd() / "bags" / "commission"
     if out and final.exists():

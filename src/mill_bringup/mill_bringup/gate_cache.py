@@ -1,6 +1,6 @@
 """The stability gate's verdict, cached: a loop that passed is not re-checked unchanged.
 
-The gate (`gating.gate_scenario`) costs more than the offline run of a shipped scenario
+The gate (`scenario_gate.gate_scenario`) costs more than the offline run of a shipped scenario
 (scipy's root finding on 3000-point margin grids). Its verdict depends only on its inputs,
 so a passed gate is stored under a key that hashes all of them:
 
@@ -8,7 +8,7 @@ so a passed gate is stored under a key that hashes all of them:
   model's numbers (every axis' transfer function, limits, encoder, travel, friction, as
   exact reprs), the control rate and the scenario's gate thresholds;
 - cross-coupled loops: the path tangents along which the 3-axis loop is checked;
-- the source of the code that builds and judges the loops (gate, gating, hinf, pid, specs,
+- the source of the code that builds and judges the loops (gate, scenario_gate, hinf, pid, specs,
   lti, model) and the numpy and scipy versions.
 
 Only passed gates are stored (a refused controller is re-checked and refused every time);
@@ -39,13 +39,13 @@ from mill_control.specs import CcPidSpec, ExcitationSpec, HinfSpec
 __all__ = ["CachedGate", "cache_dir", "gate_key", "cached_gate_scenario"]
 
 _CODE = ("mill_control.gate", "mill_control.hinf", "mill_control.pid", "mill_control.specs",
-         "mill_control.internal_model", "mill_common.lti", "mill_plant.model",
-         "mill_bringup.gating")
+         "mill_control.internal_model", "mill_common.lti", "mill_common.machine",
+         "mill_bringup.scenario_gate")
 
 
 @dataclass
 class CachedGate:
-    """A passed gate read back: what `runs` uses of a `gating.ScenarioGate`."""
+    """A passed gate read back: what `runs` uses of a `scenario_gate.ScenarioGate`."""
 
     summary: dict[str, Any]
     warnings: list[str] = field(default_factory=list)
@@ -90,7 +90,7 @@ def gate_key(scn: Scenario) -> str | None:
             h.update(np.ascontiguousarray(scn.trajectory.tangent, dtype=float).tobytes())
     elif isinstance(spec, CcPidSpec):
         h.update(repr(spec).encode())
-        from mill_bringup.gating import gate_tangents
+        from mill_bringup.scenario_gate import gate_tangents
 
         h.update(np.ascontiguousarray(gate_tangents(scn)).tobytes())  # what the gate checks
     elif isinstance(spec, ExcitationSpec):
@@ -128,7 +128,7 @@ def _write(path: Path, gate: Any, scn: Scenario) -> None:
 
 
 def cached_gate_scenario(scn: Scenario) -> Any:
-    """`gating.gate_scenario(scn)`, or its stored verdict if this exact loop passed before.
+    """`scenario_gate.gate_scenario(scn)`, or its stored verdict if this exact loop passed before.
 
     Raises GateError like the gate (refusals are never cached)."""
     key = gate_key(scn)
@@ -137,7 +137,7 @@ def cached_gate_scenario(scn: Scenario) -> Any:
         hit = _read(path)
         if hit is not None:
             return hit
-    from mill_bringup.gating import gate_scenario
+    from mill_bringup.scenario_gate import gate_scenario
 
     gate = gate_scenario(scn)
     if path is not None:

@@ -181,7 +181,7 @@ def write_identified_model(fits: Mapping[str, Any], base_model: str | None, out:
                            description: str | None = None) -> Path:
     """The base machine model with each axis of `fits` (axis -> IdentResult) replaced by its
     identified transfer function (m/V), written atomically to `out` with the fits noted."""
-    from mill_plant.model import MachineModel, load_machine_model, write_machine_model
+    from mill_common.machine import MachineModel, load_machine_model, write_machine_model
 
     base = load_machine_model(base_model)
     axes = dict(base.axes)

@@ -22,7 +22,7 @@ from mill_bringup.closed_loop import ClosedLoop
 from mill_bringup.runbag import write_run_bag
 from mill_bringup.scenario import Scenario, stored_text
 from mill_common import contract as c
-from mill_plant.model import MachineModel
+from mill_common.machine import MachineModel
 
 __all__ = ["TickLog", "simulate", "write_bag"]
 

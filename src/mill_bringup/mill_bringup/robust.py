@@ -20,7 +20,7 @@ import numpy as np
 
 from mill_bringup.console import Progress, UserError, log
 from mill_common.contract import AXES
-from mill_plant.model import AxisModel, MachineModel
+from mill_common.machine import AxisModel, MachineModel
 
 __all__ = ["perturb_machine", "run_robust", "MAX_SAMPLES", "format_robust"]
 
@@ -64,7 +64,7 @@ def _radius(scn: Any, plant: MachineModel, ctrls: dict[str, Any], cc: Any) -> fl
     contour = getattr(scn.controller, "contour", None)
     if contour is None:
         return closed_loop_radius(plants, ctrls)
-    from mill_bringup.gating import gate_tangents
+    from mill_bringup.scenario_gate import gate_tangents
 
     t = gate_tangents(scn)
     if isinstance(contour, PidGains):

@@ -25,12 +25,12 @@ from mill_bringup.budget import (
 from mill_common.config import ConfigError, Section, load_yaml, parse_yaml
 from mill_common.config import _Loader as YamlLoader
 from mill_common.contract import AXES, DEFAULT_T0_NS, period_ns
+from mill_common.machine import MachineModel, load_machine_model
 from mill_common.resources import shipped_file
 from mill_control.gate import GateThresholds
 from mill_control.specs import ControllerSpec, ExcitationSpec, parse_controller
 from mill_plant.cutting import Cutting, InputLoad, input_load
 from mill_plant.disturbance import DisturbanceTable, Term, check_rate, parse_disturbances
-from mill_plant.model import MachineModel, load_machine_model
 from mill_trajectory.gcode import Program
 from mill_trajectory.paths import Curve, Hold
 from mill_trajectory.planning import (

@@ -74,7 +74,7 @@ class AxisControllerNode(Node):
                            "when given, the law is built from it and `model`, as offline")
         model = p.string("model", "", "machine model file for controller_yaml (empty: default)")
         excitation = p.string("excitation", "", "multisine added to the command (YAML of "
-                              "mill_plant.excitation.Multisine fields); empty = none")
+                              "mill_common.excitation.Multisine fields); empty = none")
         if section:
             self.law = law_from_scenario_section(section, model, self.axis, rate)
         else:
@@ -181,7 +181,7 @@ def multisine_from_yaml(text: str):
     """A Multisine from the YAML mapping of its fields (as graph.plan writes it)."""
     import yaml
 
-    from mill_plant.excitation import Multisine
+    from mill_common.excitation import Multisine
 
     try:
         fields: dict[str, Any] = yaml.safe_load(text)

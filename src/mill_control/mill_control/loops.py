@@ -12,9 +12,9 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
+from mill_common.machine import MachineModel
 from mill_control.contour import ContourSample, contour_error
 from mill_control.specs import ControllerSpec, build_cross_coupling
-from mill_plant.model import MachineModel
 
 __all__ = ["ContourLoop"]
 

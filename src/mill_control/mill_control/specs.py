@@ -10,6 +10,8 @@ from dataclasses import dataclass, field
 
 from mill_common.config import ConfigError, Section, parse_yaml
 from mill_common.contract import AXES
+from mill_common.excitation import Multisine, design_multisine, verification_of
+from mill_common.machine import MachineModel, load_machine_model
 from mill_control.axis_law import AxisLaw
 from mill_control.contour import CrossCoupling
 from mill_control.excited import Excited
@@ -24,8 +26,6 @@ from mill_control.internal_model import (
     design_bank,
 )
 from mill_control.pid import GAIN_UNITS, PidController, PidGains
-from mill_plant.excitation import Multisine, design_multisine, verification_of
-from mill_plant.model import MachineModel, load_machine_model
 
 __all__ = ["HinfSpec", "PidSpec", "CcPidSpec", "ExcitationSpec", "ControllerSpec",
            "parse_controller", "parse_controller_text", "build_axis_controller",

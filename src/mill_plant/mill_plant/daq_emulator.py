@@ -27,10 +27,10 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 from mill_common.config import ConfigError, parse_yaml
+from mill_common.machine import load_machine_model
 from mill_plant import daq_protocol as p
 from mill_plant.backends import SimBackend
 from mill_plant.disturbance import DisturbanceTable, parse_disturbances
-from mill_plant.model import load_machine_model
 from mill_plant.sim import MachineSim
 
 __all__ = ["DaqEmulator", "machine_sim", "parse_address", "main"]

@@ -56,7 +56,7 @@ from mill_plant.ident_output_error import TimeFit, refine_time_domain
 from mill_plant.ident_zoh import simulate_zoh
 
 if TYPE_CHECKING:
-    from mill_plant.excitation import Multisine
+    from mill_common.excitation import Multisine
 
 __all__ = ["PeriodicAverage", "LineFrf", "Record", "TimeFit", "IdentResult",
            "periodic_average", "frf_at_lines", "fit_tf_frequency", "refine_time_domain",
@@ -84,7 +84,7 @@ class Record:
 
     @classmethod
     def from_multisine(cls, ms: Multisine, u: Signal, y: Signal) -> Record:
-        """Record of an experiment (or of repeated runs) with a mill_plant.excitation
+        """Record of an experiment (or of repeated runs) with a mill_common.excitation
         Multisine."""
         return cls(u, y, ms.period_ticks, ms.repetitions, ms.transient_periods,
                    tuple(ms.harmonics))

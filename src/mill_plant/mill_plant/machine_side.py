@@ -22,8 +22,8 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 
 from mill_common import contract as c
+from mill_common.machine import MachineModel
 from mill_plant.backends import Backend, BackendError
-from mill_plant.model import MachineModel
 from mill_plant.safety import (
     BACKEND,
     WATCHDOG,

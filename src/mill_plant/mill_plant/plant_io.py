@@ -35,12 +35,12 @@ from rclpy.timer import Timer
 from mill_common import contract as c
 from mill_common.config import ConfigError, parse_yaml
 from mill_common.diagnostics import PeriodTally, Status, machine_status
+from mill_common.machine import MachineModel, load_machine_model
 from mill_common.wire import layouts
 from mill_plant.backends import Backend
 from mill_plant.cutting import Cutting, InputLoad, input_load
 from mill_plant.disturbance import DisturbanceTable, parse_disturbances
 from mill_plant.machine_side import MachineSide, machine_limits
-from mill_plant.model import MachineModel, load_machine_model
 from mill_plant.safety import Fault
 from mill_plant.sim import MachineSim
 from mill_ros import messages as rm

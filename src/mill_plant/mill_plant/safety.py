@@ -27,8 +27,8 @@ from typing import TYPE_CHECKING
 from mill_common.contract import AXES
 
 if TYPE_CHECKING:
+    from mill_common.machine import MachineModel
     from mill_plant.backends import Backend
-    from mill_plant.model import MachineModel
 
 __all__ = [
     "BACKEND",

@@ -12,9 +12,9 @@ import math
 from dataclasses import dataclass
 
 from mill_common.contract import AXES
+from mill_common.machine import AxisModel, Friction, MachineModel
 from mill_plant.cutting import InputLoad
 from mill_plant.disturbance import DisturbanceTable
-from mill_plant.model import AxisModel, Friction, MachineModel
 
 __all__ = ["AxisPlant", "MachineSim", "Measurement", "quantize"]
 

@@ -11,8 +11,8 @@ from rclpy.node import Node
 
 from mill_common import contract as c
 from mill_common.config import ConfigError, parse_yaml
+from mill_common.machine import load_machine_model
 from mill_common.wire import stamp_of
-from mill_plant.model import load_machine_model
 from mill_ros import messages as rm
 from mill_ros import qos
 from mill_ros.inputs import InputSubscription, InputWatch

@@ -26,10 +26,10 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def cmd_params(args: argparse.Namespace) -> int:
-    from mill_bringup.gating import gate_scenario
     from mill_bringup.graph import plan, write_params_file
     from mill_bringup.output import default_output
     from mill_bringup.scenario import load_scenario
+    from mill_bringup.scenario_gate import gate_scenario
 
     out = Path(args.out)
     if out.exists():

@@ -37,7 +37,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def cmd_synth(args: argparse.Namespace) -> int:
     from mill_bringup.output import check_writable_file
     from mill_bringup.synth import synthesize_axes
-    from mill_plant.model import load_machine_model
+    from mill_common.machine import load_machine_model
 
     axes = parse_axes(args.axes)
     out = Path(args.out)

@@ -65,7 +65,7 @@ class MachineModel:
 
 def machine_model_path(name: str | None = None) -> Path:
     """A shipped model name (default `machine_default`) or a file path."""
-    return shipped_file("mill_plant", "config", name or DEFAULT_MODEL, "machine model")
+    return shipped_file("mill_common", "config", name or DEFAULT_MODEL, "machine model")
 
 
 def _axis(sec: Section, name: str) -> AxisModel:
@@ -125,7 +125,7 @@ def _fmt(values) -> str:
 def machine_model_text(model: MachineModel, description: str,
                        comments: dict[str, list[str]] | None = None) -> str:
     """The model as a machine-model file (transfer functions in um/V, full precision)."""
-    lines = ["# Machine model file (see mill_plant.model).", f"description: {description!r}",
+    lines = ["# Machine model file (see mill_common.machine).", f"description: {description!r}",
              "axes:"]
     for a in AXES:
         ax = model.axes[a]

@@ -6,8 +6,8 @@ import math
 
 import pytest
 
-from mill_bringup.gating import gate_scenario
 from mill_bringup.scenario import load_scenario, parse_scenario
+from mill_bringup.scenario_gate import gate_scenario
 from mill_control.gate import GateError
 
 from .conftest import CCPID, short_scenario
