@@ -77,13 +77,8 @@ def run_robust(scenario: str, samples: int, spread: float, seed: int = 0) -> dic
     from mill_bringup.metrics import run_metrics
     from mill_bringup.offline import simulate
     from mill_bringup.scenario import load_scenario
-    from mill_control.pid import pid_system
-    from mill_control.specs import (
-        ExcitationSpec,
-        PidSpec,
-        build_axis_controller,
-        build_cross_coupling,
-    )
+    from mill_bringup.scenario_gate import axis_controllers
+    from mill_control.specs import ExcitationSpec, build_cross_coupling
 
     if not 1 <= samples <= MAX_SAMPLES:
         raise UserError(f"--samples must be in 1..{MAX_SAMPLES}, got {samples}")
@@ -95,14 +90,7 @@ def run_robust(scenario: str, samples: int, spread: float, seed: int = 0) -> dic
     spec = scn.controller
     if isinstance(spec, ExcitationSpec):
         raise UserError(f"{scn.name}: an excitation experiment has no controller to study")
-    dt = 1.0 / scn.rate_hz
-    if isinstance(spec, PidSpec):
-        ctrls = {a: pid_system(spec.axes[a], dt) for a in AXES}
-    else:
-        ctrls = {a: build_axis_controller(spec, a, scn.rate_hz,
-                                          scn.machine.axes[a].command_limit_v,
-                                          scn.machine).discrete  # type: ignore[union-attr]
-                 for a in AXES}
+    ctrls = axis_controllers(scn)
     cc = build_cross_coupling(spec, scn.rate_hz, 10.0, scn.machine)
     rng = np.random.default_rng(seed)
     rms: dict[str, list[float]] = {k: [] for k in _KEYS}

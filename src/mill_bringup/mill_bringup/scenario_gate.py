@@ -23,7 +23,7 @@ from mill_control.specs import (
     build_cross_coupling,
 )
 
-__all__ = ["ScenarioGate", "gate_scenario"]
+__all__ = ["ScenarioGate", "axis_controllers", "gate_scenario"]
 
 _TANGENT_SAMPLES = 24
 
@@ -65,6 +65,22 @@ class ScenarioGate:
         return out
 
 
+def axis_controllers(scn: Scenario) -> dict[str, Any]:
+    """Each axis' discrete controller as it will run at the scenario's rate (volts per metre
+    of error): the PID law, an excitation experiment's holding law, or the LTI controller
+    (internal models in their linear regime, K (1 + R))."""
+    dt = 1.0 / scn.rate_hz
+    spec = scn.controller
+    if isinstance(spec, PidSpec):
+        return {a: pid_system(spec.axes[a], dt) for a in AXES}
+    if isinstance(spec, ExcitationSpec):
+        return {a: pid_system(spec.hold[a], dt) for a in AXES}
+    return {a: build_axis_controller(spec, a, scn.rate_hz,
+                                     scn.machine.axes[a].command_limit_v,
+                                     scn.machine).discrete  # type: ignore[union-attr]
+            for a in AXES}
+
+
 def gate_scenario(scn: Scenario) -> ScenarioGate:
     """Check every loop of the scenario at its rate; raise GateError if one is refused.
 
@@ -74,15 +90,7 @@ def gate_scenario(scn: Scenario) -> ScenarioGate:
     dt = 1.0 / scn.rate_hz
     plants = {a: scn.machine.axes[a].discrete(scn.rate_hz) for a in AXES}
     spec = scn.controller
-    if isinstance(spec, PidSpec):
-        ctrls = {a: pid_system(spec.axes[a], dt) for a in AXES}
-    elif isinstance(spec, ExcitationSpec):
-        ctrls = {a: pid_system(spec.hold[a], dt) for a in AXES}
-    else:
-        ctrls = {a: build_axis_controller(spec, a, scn.rate_hz,
-                                          scn.machine.axes[a].command_limit_v,
-                                          scn.machine).discrete  # type: ignore[union-attr]
-                 for a in AXES}
+    ctrls = axis_controllers(scn)
     gate = ScenarioGate()
     for a in AXES:
         gate.reports.append(enforce(check_axis(plants[a], ctrls[a], scn.gate, axis=a)))
