@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import signal
 import sys
+import threading
 from collections.abc import Callable, Sequence
 
 import rclpy
@@ -15,6 +16,9 @@ from mill_ros.params import ParameterError
 __all__ = ["make_executor", "run_nodes", "main_for", "RUNNER_PID_ENV"]
 
 RUNNER_PID_ENV = "MILL_RUNNER_PID"  # the graph runner's pid, in its nodes' environment
+# The DDS teardown after the nodes have closed (machine safe, bag closed) is bounded: it
+# occasionally hung past the runner's 10 s stop timeout, which then SIGKILLed the node.
+TEARDOWN_LIMIT_S = 3.0
 
 
 def make_executor():
@@ -74,14 +78,26 @@ def run_nodes(factories: Sequence[Callable[[], Node]], until: Callable[[], bool]
             sys.stdout.flush()
             sys.stderr.flush()
             os._exit(0)
+        guard = threading.Timer(TEARDOWN_LIMIT_S, _exit_without_teardown)
+        guard.daemon = True
+        guard.start()
         for n in nodes:
             executor.remove_node(n)
             n.destroy_node()
         executor.shutdown()
         rclpy.try_shutdown()
+        guard.cancel()
         for s, h in old.items():
             signal.signal(s, h)
     return 0
+
+
+def _exit_without_teardown() -> None:
+    """The teardown guard: the nodes have closed; end the process without the rest of it."""
+    print(f"{_exe_name()}: DDS teardown took over {TEARDOWN_LIMIT_S:g} s; exiting without it",
+          file=sys.stderr, flush=True)
+    sys.stdout.flush()
+    os._exit(0)
 
 
 def _exe_name() -> str:
