@@ -10,7 +10,7 @@ repos:
         language: system
         types: [python]
       - id: mypy
-        name: mypy (the cores, as configured in pyproject.toml)
+        name: mypy (every package, as configured in pyproject.toml)
         entry: .venv/bin/mypy
         language: system
         types: [python]

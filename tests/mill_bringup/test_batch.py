@@ -97,3 +97,23 @@ def test_perturbed_machine_scales_roots_and_gain() -> None:
     assert m.axes["y"] == base.axes["y"]
     with pytest.raises(ValueError, match="unknown axis"):
         perturbed_machine(base, gain={"w": 1.0})
+
+
+def test_a_part_program_runs_in_the_batch_as_offline() -> None:
+    # a G-code scenario's trajectory is sampled lazily (ProgramTrajectory, no `position`
+    # array): the batch once failed on it with an AttributeError
+    base = scenario_path("program_default")
+    program = "G21 G90 G17\\nG1 X0.5 F120\\nG2 X1.5 Y0 I0.5 J0\\nM30\\n"
+    scn = parse_scenario(base.read_text() + f'program:\n  file: batch.ngc\n  text: "{program}"\n',
+                         "batch_program", base_dir=base.parent)
+    ref, metrics = offline_signals(scn)
+    run = BatchLoop.from_scenario(scn, n=2).run(keep=[s for s in SIGNALS if s != "cc_correction"])
+    assert run.n_ticks == scn.n_ticks == 2651
+    assert metrics["rms_um"]["contour"] > 1.0  # the arc is followed with an error
+    for i in range(2):
+        check_sample(run, i, ref, metrics)
+
+
+def test_what_the_batch_does_not_model_is_refused() -> None:
+    with pytest.raises(ValueError, match="cutting load is not modelled"):
+        BatchLoop.from_scenario(load_scenario("cut_circle_hinf"), n=1)

@@ -12,7 +12,7 @@ from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -20,7 +20,8 @@ from mill_bringup.console import UserError
 from mill_common import contract as c
 
 if TYPE_CHECKING:
-    from rosbags.typesys.store import Typestore
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys.store import Msg, Typestore
 
 __all__ = ["RunData", "read_run", "typestore", "Encoder", "wire_form", "raw_messages",
            "compare_bags"]
@@ -74,11 +75,11 @@ class Encoder:
     def _ser(self, msg: object, msgtype: str) -> bytes:
         return wire_form(self._ts.serialize_cdr(msg, msgtype))
 
-    def header(self, t_ns: int) -> object:
+    def header(self, t_ns: int) -> Msg:
         sec, nsec = c.split_stamp(t_ns)
         return self._Header(stamp=self._Time(sec=sec, nanosec=nsec), frame_id=c.FRAME_ID)
 
-    def _v3(self, v: Sequence[float]) -> object:
+    def _v3(self, v: Sequence[float]) -> Msg:
         return self._Vector3(x=v[0], y=v[1], z=v[2])
 
     def joint_state(self, t_ns: int, position: Sequence[float]) -> bytes:
@@ -181,6 +182,11 @@ def check_metadata(bagdir: Path) -> None:
                        "rosbag2_bagfile_information")
 
 
+def _deserialized(reader: AnyReader, raw: bytes, msgtype: str) -> Any:
+    """A message of rosbags' dynamic types (fields by name: no static type to check)."""
+    return reader.deserialize(raw, msgtype)
+
+
 def scenario_text(bagdir: str | Path) -> str:
     """The /mill/scenario text of a bag ("" if none), without reading the other topics."""
     from rosbags.highlevel import AnyReader
@@ -191,7 +197,7 @@ def scenario_text(bagdir: str | Path) -> str:
     with readable(bagdir), AnyReader([bagdir], default_typestore=typestore()) as reader:
         conns = [x for x in reader.connections if x.topic == c.SCENARIO.name]
         for conn, _, raw in reader.messages(connections=conns):
-            return reader.deserialize(raw, conn.msgtype).data
+            return _deserialized(reader, raw, conn.msgtype).data
     return ""
 
 
@@ -279,7 +285,7 @@ def _read_rosbags(bagdir: Path, wanted: set[str] | None
     """The tables through rosbags' AnyReader (any bag it reads), message by message."""
     from rosbags.highlevel import AnyReader
 
-    def xyz(v: object) -> tuple[float, float, float]:
+    def xyz(v: Any) -> tuple[float, float, float]:
         return (v.x, v.y, v.z)
 
     fields = {
@@ -305,9 +311,9 @@ def _read_rosbags(bagdir: Path, wanted: set[str] | None
             topic = conn.topic
             if topic == c.SCENARIO.name:
                 if not text:
-                    text = reader.deserialize(raw, conn.msgtype).data
+                    text = _deserialized(reader, raw, conn.msgtype).data
             elif topic == c.FAULT.name:
-                m = reader.deserialize(raw, conn.msgtype)
+                m = _deserialized(reader, raw, conn.msgtype)
                 faults.append((int(t_ns), m.axis, m.code, m.detail))
             elif topic in fields:
                 rows.setdefault(topic, []).append(
@@ -345,10 +351,8 @@ def _assemble(bagdir: Path, tables: Tables, text: str,
             out = np.full((n, v.shape[1]), np.nan)
             out[pos[ok]] = v[ok]
             cols[column] = out
-    nan3 = np.full((n, 3), np.nan)
-
-    def get(name: str) -> np.ndarray | None:
-        return cols.get(name)
+    def nan_if_absent(name: str) -> np.ndarray:
+        return cols[name] if name in cols else np.full((n, 3), np.nan)
 
     effort = np.full((n, 3), np.nan)
     sat = np.zeros((n, 3), bool)
@@ -357,21 +361,18 @@ def _assemble(bagdir: Path, tables: Tables, text: str,
             effort[:, j] = cols[f"effort_{a}"][:, 0]
             s = cols[f"saturated_{a}"][:, 0]
             sat[:, j] = np.where(np.isnan(s), False, s != 0)
-    mag = get("contour_magnitude")
+    mag = cols.get("contour_magnitude")
     return RunData(
         name=bagdir.name, scenario_text=text, stamps_ns=stamps.astype(np.int64),
-        setpoint=get("setpoint") if get("setpoint") is not None else nan3.copy(),
-        setpoint_velocity=(get("setpoint_velocity") if get("setpoint_velocity") is not None
-                           else nan3.copy()),
-        tangent=get("tangent") if get("tangent") is not None else nan3.copy(),
-        measured=get("measured") if get("measured") is not None else nan3.copy(),
-        true_position=get("true_position"), disturbance=get("disturbance"),
+        setpoint=nan_if_absent("setpoint"),
+        setpoint_velocity=nan_if_absent("setpoint_velocity"),
+        tangent=nan_if_absent("tangent"), measured=nan_if_absent("measured"),
+        true_position=cols.get("true_position"), disturbance=cols.get("disturbance"),
         effort=effort, saturated=sat,
-        tracking=get("tracking") if get("tracking") is not None else nan3.copy(),
-        contour=get("contour") if get("contour") is not None else nan3.copy(),
+        tracking=nan_if_absent("tracking"), contour=nan_if_absent("contour"),
         contour_magnitude=mag[:, 0] if mag is not None else np.full(n, np.nan),
-        cc_correction=get("cc_correction"), faults=faults,
-        setpoint_acceleration=get("setpoint_acceleration"),
+        cc_correction=cols.get("cc_correction"), faults=faults,
+        setpoint_acceleration=cols.get("setpoint_acceleration"),
     )
 
 

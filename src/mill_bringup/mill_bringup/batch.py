@@ -46,10 +46,14 @@ from mill_bringup.scenario import Scenario
 from mill_common.contract import AXES
 from mill_common.lti import ModalSystem
 from mill_common.machine import AxisModel, MachineModel
+from mill_control.contour import CrossCoupling
 from mill_control.excited import Excited
 from mill_control.hinf import LtiAxisController
-from mill_control.pid import PidController
-from mill_control.specs import ControllerSpec, build_axis_controller, build_cross_coupling
+from mill_control.pid import PidController, PidGains
+from mill_control.specs import ControllerSpec, build_axis_controller
+from mill_plant.cutting import Cutting
+from mill_trajectory.planning import Trajectory
+from mill_trajectory.streaming import ProgramTrajectory
 
 __all__ = ["BatchLoop", "BatchRun", "SIGNALS", "perturbed_machine"]
 
@@ -248,7 +252,7 @@ class LtiLawBank:
         return uc, ~inside
 
 
-def _law_bank(laws: list[list[object]]) -> tuple[object, np.ndarray | None]:
+def _law_bank(laws: list[list[object]]) -> tuple[PidBank | LtiLawBank, np.ndarray | None]:
     """The batched law for per-sample axis laws (one kind per batch) and, for Excited laws,
     the excitation table (3, T)."""
     inner = [[law.law if isinstance(law, Excited) else law for law in row] for row in laws]
@@ -271,6 +275,24 @@ def _law_bank(laws: list[list[object]]) -> tuple[object, np.ndarray | None]:
         return LtiLawBank(inner), exc  # type: ignore[arg-type]
     raise ValueError(f"batch: axis laws {sorted(k.__name__ for k in kinds)} are not vectorised "
                      "(one of PidController, LtiAxisController, Excited per batch)")
+
+
+def _cc_pids(spec: ControllerSpec, rate_hz: float, limit_v: float) -> list[PidController]:
+    """The three PIDs of a spec's CC-PID cross-coupling (the only one vectorised)."""
+    contour = getattr(spec, "contour", None)
+    if not isinstance(contour, PidGains):
+        raise ValueError("batch: only a PID cross-coupling (contour gains) is vectorised")
+    return CrossCoupling(contour, rate_hz, limit_v)._pids
+
+
+def _setpoint_table(traj: Trajectory, n_ticks: int) -> tuple[np.ndarray, np.ndarray]:
+    """Setpoint position [m] and path tangent of ticks 0..n_ticks-1, (n, 3) each, held at
+    the last sample beyond the trajectory (as its `setpoint(k)`)."""
+    rows = np.minimum(np.arange(n_ticks), traj.n_ticks - 1)
+    if isinstance(traj, ProgramTrajectory):
+        pos, _, _, tangent, _ = traj.sample(rows)
+        return pos, tangent
+    return traj.position[rows], traj.tangent[rows]
 
 
 # --------------------------------------------------------------------------------------
@@ -302,6 +324,8 @@ class BatchLoop:
             raise ValueError(f"batch: {len(machines)} machines but {len(specs)} controllers")
         if len({s.cross_coupled for s in specs}) != 1:
             raise ValueError("batch: mixes cross-coupled and plain controllers")
+        if any(isinstance(t, Cutting) for t in scn.disturbances):
+            raise ValueError("batch: the cutting load is not modelled (run a cut offline)")
         self.scenario = scn
         self.size = len(machines)
         rate = scn.rate_hz
@@ -335,8 +359,8 @@ class BatchLoop:
         self.laws, self.excitation = _law_bank(laws)
         self.cc = None
         if specs[0].cross_coupled:
-            ccs = [build_cross_coupling(spec, rate, min(lims)) for spec, lims in zip(specs, limits)]
-            self.cc = PidBank([cc._pids for cc in ccs])
+            self.cc = PidBank([_cc_pids(spec, rate, min(lims))
+                               for spec, lims in zip(specs, limits)])
 
     @classmethod
     def from_scenario(cls, scn: Scenario, machines: Sequence[MachineModel] | None = None,
@@ -365,10 +389,7 @@ class BatchLoop:
         scn = self.scenario
         t_count = scn.n_ticks if n_ticks is None else int(n_ticks)
         s_count = self.size
-        traj = scn.trajectory
-        rows = np.minimum(np.arange(t_count), traj.n_ticks - 1)
-        pos_t = traj.position[rows]
-        tan_t = traj.tangent[rows]
+        pos_t, tan_t = _setpoint_table(scn.trajectory, t_count)
         dist_t = scn.disturbance_table().array
         dist = np.zeros((t_count, 3))
         m = min(t_count, len(dist_t))

@@ -40,10 +40,9 @@ def check_ticks(n_ticks: float, max_ticks: int, what: str) -> None:
 
 def _tick_message_bytes(cross_coupled: bool) -> int:
     # the per-tick messages' fixed CDR sizes (mill_common.wire: rosbags' bytes)
-    from mill_common.wire import layout
+    from mill_common.wire import layouts
 
-    return sum(layout(t.name).size + _MCAP_PER_MESSAGE  # type: ignore[union-attr]
-               for t in c.tick_topics(cross_coupled))
+    return sum(layouts()[t.name].size + _MCAP_PER_MESSAGE for t in c.tick_topics(cross_coupled))
 
 
 def bag_bytes(n_ticks: int, cross_coupled: bool, scenario_bytes: int = 0) -> int:

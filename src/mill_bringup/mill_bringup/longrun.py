@@ -41,10 +41,9 @@ class _Thinned:
         n = len(run.stamps_ns)
         keep = np.nonzero((np.arange(self.start, self.start + n) % self.step) == 0)[0]
         self.start += n
-        self.parts.append(RunData(**{
-            f.name: (v[keep] if isinstance(v, np.ndarray) else v)
-            for f in dataclasses.fields(RunData)
-            for v in (getattr(run, f.name),)}))
+        arrays: dict[str, Any] = {f.name: v[keep] for f in dataclasses.fields(RunData)
+                                  if isinstance(v := getattr(run, f.name), np.ndarray)}
+        self.parts.append(dataclasses.replace(run, **arrays))
 
     def run(self) -> RunData:
         first = self.parts[0]

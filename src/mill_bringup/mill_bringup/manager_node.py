@@ -35,7 +35,7 @@ from mill_bringup.closed_loop import ClosedLoop, Tick
 from mill_bringup.scenario import parse_scenario, scenario_name_of_text
 from mill_common import contract as c
 from mill_common.config import ConfigError
-from mill_common.wire import fault_message, layout, string_message
+from mill_common.wire import fault_message, layouts, string_message
 from mill_ros import messages as rm
 from mill_ros import qos
 from mill_ros.params import ParameterError, Params
@@ -78,7 +78,7 @@ class ManagerNode(Node):
         self._pub_fault = mk(rm.msg_type(c.FAULT), c.FAULT.node_name, qos.LATCHED_QOS)
         self._pub_scenario = mk(rm.msg_type(c.SCENARIO), c.SCENARIO.node_name,
                                  qos.LATCHED_QOS)
-        self._packers = {t.name: layout(t.name).packer() for t in tick_topics}
+        self._packers = {t.name: layouts()[t.name].packer() for t in tick_topics}
         self._estop_wanted = False  # the e-stop input as last received
         self._estop_applied = False
         # the e-stop from any publisher (volatile), and a latched one set before this started

@@ -216,7 +216,7 @@ class ChunkSink:
         f.write(body)
         del body
         if tail is not None:
-            f.write(memoryview(np.ascontiguousarray(tail)))
+            f.write(np.ascontiguousarray(tail).data)
         chunk_end = f.tell()
         uniq, first = np.unique(cids, return_index=True)
         index_offsets = []

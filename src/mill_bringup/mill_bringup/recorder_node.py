@@ -15,6 +15,7 @@ from __future__ import annotations
 import contextlib
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 from rclpy.node import Node
@@ -70,14 +71,16 @@ class RecorderNode(Node):
             stamped = topic.name not in (c.SCENARIO.name, c.ESTOP.name)
             latched = topic is c.SCENARIO  # published once, maybe before this matched
             self._subs.append((topic, self.create_subscription(
-                rm.msg_type(topic), topic.node_name,
-                lambda data, name=topic.name, stamped=stamped: self.on_raw(name, data, stamped),
+                rm.msg_type(topic), topic.node_name, self._raw_callback(topic.name, stamped),
                 qos.LATCHED_RECORDER_QOS if latched else qos.RECORDER_QOS, raw=True)))
         self.create_timer(0.2, self._flush_if_due)
         self._ready_pub = self.create_publisher(rm.msg_type(c.RECORDER_READY),
                                                 c.RECORDER_READY.node_name, qos.LATCHED_QOS)
         self._required = {t.name for t in c.tick_topics(cross, simulated)} | {c.SCENARIO.name}
         self._ready_timer = self.create_timer(0.02, self._check_ready)
+
+    def _raw_callback(self, topic: str, stamped: bool) -> Callable[[bytes], None]:
+        return lambda data: self.on_raw(topic, data, stamped)
 
     def _check_ready(self) -> None:
         """Announce readiness once every per-tick topic's subscription is matched."""
@@ -159,7 +162,8 @@ class RecorderNode(Node):
             self.create_timer(0.05, self._check_drain)
 
     def _check_drain(self) -> None:
-        if not self.finished and time.monotonic() >= self._drain_until:
+        due = self._drain_until is not None and time.monotonic() >= self._drain_until
+        if due and not self.finished:
             self._finish()
 
     def _finish(self) -> None:

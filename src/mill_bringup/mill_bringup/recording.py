@@ -24,7 +24,7 @@ import threading
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, BinaryIO, Literal
 
 import numpy as np
 from rosbags.interfaces import Nodetype, Qos
@@ -177,10 +177,10 @@ class BagRecorder:
 
     # -- rosbags internals, in one place -------------------------------------------------
 
-    def _storage_file(self):
+    def _storage_file(self) -> BinaryIO:
         """The open MCAP file object of rosbags' MCAP storage (`Writer.storage.bio`);
         checks that the storage has the internals `_flush_storage` needs."""
-        storage = self._writer.storage
+        storage: Any = self._writer.storage  # rosbags' McapWriter (untyped internals)
         for attr in ("bio", "chunk", "close_chunk"):
             if not hasattr(storage, attr):
                 raise RuntimeError(
@@ -197,7 +197,7 @@ class BagRecorder:
         """
         self._drain_queue()
         self._sink.close_chunk()
-        self._writer.storage.bio.flush()
+        self._file.flush()
 
     def _drain_queue(self) -> None:
         """Move the queued messages into the open chunk (in bulk, chunked as rosbags)."""
@@ -319,7 +319,7 @@ class BagRecorder:
         self._closed = True
         if self._fsyncer is not None:
             self._fsyncer.stop()
-        mcap_path = self._writer.storage.path
+        mcap_path = Path(self._file.name)
         self._drain_queue()
         self._sink.close_chunk()
         self._writer.close()

@@ -19,7 +19,7 @@ from pathlib import Path
 from mcap.data_stream import ReadDataStream
 from mcap.records import Channel, Chunk, Message, Schema
 from mcap.stream_reader import breakup_chunk
-from rosbags.interfaces import Qos
+from rosbags.interfaces import Connection, Qos
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
 
@@ -73,7 +73,9 @@ class RecoverResult:
     @property
     def duration_s(self) -> float:
         """Recovered time span in s."""
-        return 0.0 if self.start_ns is None else (self.end_ns - self.start_ns) / 1e9
+        if self.start_ns is None or self.end_ns is None:
+            return 0.0
+        return (self.end_ns - self.start_ns) / 1e9
 
 
 def _mcap_file(bagdir: Path) -> Path:
@@ -206,7 +208,7 @@ def recover(bagdir: str | Path) -> RecoverResult:
         writer.open()
         ts = get_typestore(Stores.EMPTY)  # for the type hashes (RIHS01) of the schemas
         schemas: dict[int, Schema] = {}
-        conns: dict[int, object] = {}
+        conns: dict[int, Connection] = {}
         topic_of: dict[int, str] = {}
         scan = _scan(mcap_path)
         while True:

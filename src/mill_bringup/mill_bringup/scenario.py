@@ -253,11 +253,12 @@ def parse_scenario(text: str, name: str, max_ticks: int = DEFAULT_MAX_TICKS,
     if planned.program is None:
         check_memory(run_memory_bytes(0, motion_ticks, "offline"),
                      f"{name}: sampling the path at these limits")
-        traj: Trajectory = sample_path(path, limits, rate, extra_ticks=settle_ticks)
+        sampled = sample_path(path, limits, rate, extra_ticks=settle_ticks)
         try:
-            check_travel(traj, lower, upper)
+            check_travel(sampled, lower, upper)
         except ValueError as exc:
             raise ConfigError(f"{name}: {exc}") from None
+        traj: Trajectory = sampled
     else:
         traj = program_traj
     if duration is None:
