@@ -1,16 +1,16 @@
 """Launch-free runner of the node graph for a scenario.
 
 `plan(scn, ...)` turns a scenario into the node list (package, executable, node name,
-parameters) a user would start with `ros2 run`; `run_graph` starts them as separate
-processes (`mode="graph"`, resolved through the ament index exactly as ros2run does) or all
-in this process on one executor (`mode="composed"`), waits for the recorder to hold every
-tick, then stops every node cleanly (SIGINT) and leaves the bag.
+parameters, each checked against the node's schema) a user would start with `ros2 run`;
+`run_graph` starts them as separate processes (`mode="graph"`, resolved through the ament
+index exactly as ros2run does) or all in this process on one executor (`mode="composed"`),
+waits for the recorder to hold every tick, then stops every node cleanly (SIGINT) and
+leaves the bag.
 """
 
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import json
 import os
 import signal
@@ -25,18 +25,22 @@ from typing import Any
 import yaml
 
 from mill_bringup.console import GraphError
+from mill_bringup.node_params import MANAGER, RECORDER
 from mill_bringup.output import KeepStaged
 from mill_bringup.recording import FAULT_LINE
 from mill_bringup.rosenv import DISCOVERY_RANGES, check_namespace, executable_path, ros_env
-from mill_bringup.scenario import Scenario, stored_text
+from mill_bringup.scenario import Scenario, section_text, stored_text
 from mill_common import contract as c
 from mill_common.contract import AXES
-from mill_control.hinf import shipped_controller_path
-from mill_control.specs import ExcitationSpec, HinfSpec, PidSpec
+from mill_common.paramschema import Schema
+from mill_control.node_params import CONTOUR_ERROR, hinf_axis_schema, pid_axis_schema
+from mill_control.specs import HinfSpec
+from mill_plant.node_params import AXIS_DRIVER, PLANT
+from mill_trajectory.node_params import TRAJECTORY
 
 __all__ = ["NodeSpec", "NodeExit", "plan", "run_graph", "executable_path", "ros_env",
            "GraphError", "start_processes", "stop_processes", "run_composed", "run_processes",
-           "write_params_file", "DISCOVERY_RANGES", "plan_manager"]
+           "write_params_file", "DISCOVERY_RANGES", "plan_manager", "node_schema", "node_spec"]
 
 PLANTS = ("plant_sim", "axis_driver")
 BACKENDS = ("sim", "udp")
@@ -55,65 +59,48 @@ class NodeSpec:
     params: dict[str, Any]
 
 
-def _si_path_yaml(spec: dict[str, Any]) -> str:
-    """The SI path spec as scenario-syntax YAML (`_m` keys, exact float reprs)."""
-    out = {}
-    for k, v in spec.items():
-        out[f"{k}_m" if isinstance(v, (float, list)) and k not in ("normal",) and
-            not k.endswith(("_deg", "_percent")) else k] = v
-    return yaml.safe_dump(out, default_flow_style=True, width=10_000).strip()
+def node_schema(executable: str, axis: str = "x") -> Schema:
+    """The parameter schema of an executable the runner starts (`axis`: of an axis node)."""
+    schemas: dict[str, Callable[[str], Schema]] = {
+        "recorder": lambda a: RECORDER, "manager": lambda a: MANAGER,
+        "plant_sim": lambda a: PLANT, "axis_driver": lambda a: AXIS_DRIVER,
+        "trajectory": lambda a: TRAJECTORY, "contour_error": lambda a: CONTOUR_ERROR,
+        "hinf_axis": hinf_axis_schema, "pid_axis": pid_axis_schema}
+    return schemas[executable](axis)
 
 
-def _disturbance_yaml(scn: Scenario) -> str:
-    raw = yaml.safe_load(scn.text) or {}
-    return yaml.safe_dump(raw.get("disturbance") or [], default_flow_style=True,
-                          width=10_000).strip()
+def node_spec(package: str, executable: str, name: str, params: dict[str, Any]) -> NodeSpec:
+    """A planned node, its parameters checked against the node's schema: a name the node
+    does not declare, a wrong type or a value out of range raises ParameterError."""
+    schema = node_schema(executable, params.get("axis", "x"))
+    return NodeSpec(package, executable, name, schema.check(params))
 
 
-def _multisine_yaml(ms) -> str:
-    """The Multisine's fields as YAML (exact float reprs) for the `excitation` parameter."""
-    fields = {f.name: getattr(ms, f.name) for f in dataclasses.fields(ms)}
-    return yaml.safe_dump({k: list(v) if isinstance(v, tuple) else v for k, v in fields.items()},
-                          default_flow_style=True, width=10_000).strip()
-
-
-def _controller_section(scn: Scenario) -> dict[str, str]:
-    """`controller_yaml` and `model` for the controller nodes when the scenario's law has
-    parts that only the offline builder knows (feedforward, internal models, cross-coupling
-    of H-infinity loops); empty for the laws the gain parameters describe."""
-    spec = scn.controller
-    needs = (getattr(spec, "feedforward", None) is not None
-             or (isinstance(spec, HinfSpec) and (spec.internal_model is not None
-                                                 or spec.contour is not None)))
-    if not needs:
-        return {}
-    raw = (yaml.safe_load(scn.text) or {})["controller"]
-    return {"controller_yaml": yaml.safe_dump(raw, default_flow_style=True,
-                                              width=10_000).strip(),
-            "model": scn.machine.source}
+def _recorder(scn: Scenario, bag_dir: Path, realtime: bool) -> NodeSpec:
+    return node_spec("mill_bringup", "recorder", "recorder", {
+        "output": str(bag_dir), "cross_coupled": scn.cross_coupled, "simulated": True,
+        "expected_ticks": scn.n_ticks, "t0_ns": scn.t0_ns, "drain_s": 1.0 if realtime else 0.0})
 
 
 def plan(scn: Scenario, bag_dir: Path, realtime: bool = False, plant: str = "plant_sim",
          stats_file: Path | None = None, backend: str = "sim",
          daq_address: str = "127.0.0.1:47800") -> list[NodeSpec]:
     """The nodes of a scenario run and their parameters (`backend`, `daq_address`: the
-    axis_driver's backend and, for `udp`, the DAQ's address)."""
+    axis_driver's backend and, for `udp`, the DAQ's address), each checked against its
+    node's schema. The nodes get the scenario itself, not a translation of it: the
+    trajectory its stored text, the controllers its `controller:` section; each builds its
+    part with the offline loop's own builders."""
     if plant not in PLANTS:
         raise ValueError(f"plant must be one of {', '.join(PLANTS)}, got {plant!r}")
     if backend not in BACKENDS or (backend != "sim" and plant != "axis_driver"):
         raise ValueError(f"backend must be one of {', '.join(BACKENDS)} (udp needs the "
                          f"axis_driver plant), got {backend!r} with {plant}")
-    rate, t0 = scn.rate_hz, scn.t0_ns
-    cc = scn.cross_coupled
-    limits = {a: scn.machine.axes[a].command_limit_v for a in AXES}
-    nodes = [NodeSpec("mill_bringup", "recorder", "recorder", {
-        "output": str(bag_dir), "cross_coupled": cc, "simulated": True,
-        "expected_ticks": scn.n_ticks, "t0_ns": t0, "drain_s": 1.0 if realtime else 0.0})]
+    rate, t0, cc, text = scn.rate_hz, scn.t0_ns, scn.cross_coupled, stored_text(scn)
     plant_params = {
         "model": scn.machine.source, "rate_hz": rate, "t0_ns": t0, "n_ticks": scn.n_ticks,
-        "seed": scn.seed, "disturbance": _disturbance_yaml(scn), "delay_ticks": scn.delay_ticks,
-        "realtime": realtime, "cross_coupled": cc, "expect_recorder": True,
-        "scenario_text": stored_text(scn), "stats_file": str(stats_file or ""),
+        "seed": scn.seed, "disturbance": section_text(scn, "disturbance", []),
+        "delay_ticks": scn.delay_ticks, "realtime": realtime, "cross_coupled": cc,
+        "expect_recorder": True, "scenario_text": text, "stats_file": str(stats_file or ""),
         "following_error_um": scn.safety.following_error_m * 1e6,
         "watchdog_ticks": scn.safety.watchdog_ticks,
         "lockstep_timeout_s": scn.safety.lockstep_timeout_s,
@@ -122,43 +109,20 @@ def plan(scn: Scenario, bag_dir: Path, realtime: bool = False, plant: str = "pla
         plant_params.update(backend=backend, autostart=True)  # the runner activates it
         if backend == "udp":
             plant_params["address"] = daq_address
-    nodes.append(NodeSpec("mill_plant", plant, plant, plant_params))
-    lim = scn.limits
-    nodes.append(NodeSpec("mill_trajectory", "trajectory", "trajectory", {
-        "rate_hz": rate, "t0_ns": t0, "path": _si_path_yaml(scn.path_spec),
-        "feed_m_s": lim.velocity, "acceleration_m_s2": lim.acceleration,
-        "jerk_m_s3": lim.jerk, "settle_ticks": scn.settle_ticks,
-        "rapid_m_s": scn.path_limits.rapid if scn.path_limits else 0.0,
-        "model": scn.machine.source}))
-    spec = scn.controller
-    if isinstance(spec, ExcitationSpec):
-        spec = PidSpec(spec.hold, None, anti_windup=False, gain_unit="V/m")
-        excitation = {scn.controller.axis: _multisine_yaml(scn.controller.signal)}
-    else:
-        excitation = {}
-    section = _controller_section(scn)
-    contour: dict[str, Any] = {"rate_hz": rate, "cross_coupled": cc,
-                               "command_limit_v": min(limits.values()), **section}
-    if isinstance(spec, PidSpec) and spec.contour is not None:
-        g = spec.contour
-        contour.update({"gain_unit": "V/m", "kp": g.kp, "ki": g.ki, "kd": g.kd, "n": g.n})
-    nodes.append(NodeSpec("mill_control", "contour_error", "contour_error", contour))
-    for a in AXES:
-        base = {"axis": a, "rate_hz": rate, "command_limit_v": limits[a], "cross_coupled": cc,
-                **section}
-        if isinstance(spec, PidSpec):
-            g = spec.axes[a]
-            base.update({"gain_unit": "V/m", "kp": g.kp, "ki": g.ki, "kd": g.kd, "n": g.n,
-                         "anti_windup": spec.anti_windup, "excitation": excitation.get(a, "")})
-            nodes.append(NodeSpec("mill_control", "pid_axis", f"pid_axis_{a}", base))
-        else:
-            base.update({"controller_file": str(shipped_controller_path(spec.file)),
-                         "discretization": spec.discretization,
-                         "reduce_above_rad_s": spec.reduce_above_rad_s or 0.0,
-                         "anti_windup": spec.anti_windup})
-            nodes.append(NodeSpec("mill_control", "hinf_axis", f"hinf_axis_{a}", base))
-    plant_node = next(n for n in nodes if n.executable in PLANTS)
-    plant_node.params["graph_endpoints"] = _endpoints_yaml(nodes, cc)
+    law = {"rate_hz": rate, "cross_coupled": cc,
+           "controller_yaml": section_text(scn, "controller", None),
+           "model": scn.machine.source}
+    axis_exe = "hinf_axis" if isinstance(scn.controller, HinfSpec) else "pid_axis"
+    nodes = [_recorder(scn, bag_dir, realtime),
+             node_spec("mill_plant", plant, plant, plant_params),
+             node_spec("mill_trajectory", "trajectory", "trajectory",
+                   {"rate_hz": rate, "t0_ns": t0, "scenario_text": text}),
+             node_spec("mill_control", "contour_error", "contour_error", law),
+             *(node_spec("mill_control", axis_exe, f"{axis_exe}_{a}", {"axis": a, **law})
+               for a in AXES)]
+    # the plant waits for the endpoints of this plan before tick 0
+    nodes[1] = node_spec("mill_plant", plant, plant,
+                     {**plant_params, "graph_endpoints": _endpoints_yaml(nodes, cc)})
     return nodes
 
 
@@ -166,11 +130,8 @@ def plan_manager(scn: Scenario, bag_dir: Path, realtime: bool = False,
                  stats_file: Path | None = None) -> list[NodeSpec]:
     """The controller-manager run: the recorder and one `manager` node that steps the whole
     loop and publishes every contract topic (`mill_bringup.manager_node`)."""
-    return [NodeSpec("mill_bringup", "recorder", "recorder", {
-                "output": str(bag_dir), "cross_coupled": scn.cross_coupled, "simulated": True,
-                "expected_ticks": scn.n_ticks, "t0_ns": scn.t0_ns,
-                "drain_s": 1.0 if realtime else 0.0}),
-            NodeSpec("mill_bringup", "manager", "manager", {
+    return [_recorder(scn, bag_dir, realtime),
+            node_spec("mill_bringup", "manager", "manager", {
                 "scenario_text": stored_text(scn), "realtime": realtime,
                 "stats_file": str(stats_file or "")})]
 

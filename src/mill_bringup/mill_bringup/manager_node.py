@@ -32,13 +32,14 @@ import time
 from rclpy.node import Node
 
 from mill_bringup.closed_loop import ClosedLoop, Tick
+from mill_bringup.node_params import MANAGER
 from mill_bringup.scenario import parse_scenario, scenario_name_of_text
 from mill_common import contract as c
 from mill_common.config import ConfigError
 from mill_common.wire import fault_message, layouts, string_message
 from mill_ros import messages as rm
 from mill_ros import qos
-from mill_ros.params import ParameterError, Params
+from mill_ros.params import ParameterError, declare
 from mill_ros.spin import main_for
 
 __all__ = ["ManagerNode", "main"]
@@ -49,15 +50,10 @@ _CLOCK = struct.Struct("<4siI")
 class ManagerNode(Node):
     def __init__(self, name: str = "manager", **kw) -> None:
         super().__init__(name, **kw)
-        p = Params(self)
-        text = p.string("scenario_text", "", "the scenario YAML to run (as stored in bags)")
-        self.realtime = p.boolean("realtime", False, "sample on a wall deadline at the rate")
-        self.expect_recorder = p.boolean("expect_recorder", True,
-                                         "wait for the recorder's ready flag before tick 0")
-        self.ack_every = p.integer("ack_every", 500, "lockstep: ticks between waits for the "
-                                   "recorder's acknowledgements (below the depth of 1000)",
-                                   lo=1, hi=999)
-        self.stats_file = p.string("stats_file", "", "write run figures (JSON) here")
+        v = declare(self, MANAGER)
+        text, self.realtime = v["scenario_text"], v["realtime"]
+        self.expect_recorder, self.ack_every = v["expect_recorder"], v["ack_every"]
+        self.stats_file = v["stats_file"]
         if not text:
             raise ParameterError("parameter scenario_text: a scenario is required")
         try:

@@ -17,12 +17,13 @@ from nav_msgs.msg import Path as PathMsg
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from mill_bringup.node_params import PATH_VIEWER
 from mill_bringup.scenario import parse_scenario, scenario_name_of_text
 from mill_bringup.viewer import MAX_ACTUAL_POSES, Decimator, desired_points
 from mill_common import contract as c
 from mill_ros import messages as rm
 from mill_ros import qos
-from mill_ros.params import Params
+from mill_ros.params import declare
 from mill_ros.spin import main_for
 
 DESIRED_PATH = "mill/viewer/desired_path"
@@ -45,9 +46,7 @@ def _pose(t_ns: int, p) -> PoseStamped:
 class PathViewerNode(Node):
     def __init__(self, name: str = "path_viewer", **kw) -> None:
         super().__init__(name, **kw)
-        p = Params(self)
-        self.out_hz = p.number("rate_hz", 20.0, "rate of the actual path's poses (Hz of the "
-                               "run's time)", positive=True)
+        self.out_hz = declare(self, PATH_VIEWER)["rate_hz"]
         self.pub_desired = self.create_publisher(PathMsg, DESIRED_PATH, VIEWER_QOS)
         self.pub_actual = self.create_publisher(PathMsg, ACTUAL_PATH, VIEWER_QOS)
         self.actual = PathMsg(header=rm.header(0))

@@ -23,31 +23,26 @@ from rclpy.node import Node
 from mill_bringup.bagio import wire_form
 from mill_bringup.bagqos import discovered_qos
 from mill_bringup.bagread import cdr_strings
+from mill_bringup.node_params import RECORDER
 from mill_bringup.recording import FAULT_LINE, BagRecorder, stamp_of_cdr
 from mill_common import contract as c
 from mill_ros import messages as rm
 from mill_ros import qos
-from mill_ros.params import ParameterError, Params
+from mill_ros.params import ParameterError, declare
 from mill_ros.spin import run_nodes
 
 
 class RecorderNode(Node):
     def __init__(self, name: str = "recorder", **kw) -> None:
         super().__init__(name, **kw)
-        p = Params(self)
-        out = p.string("output", "", "bag directory to create (must not exist)")
+        v = declare(self, RECORDER)
+        out = v["output"]
         if not out:
             raise ParameterError("parameter output: a bag directory is required")
         if Path(out).exists():
             raise ParameterError(f"parameter output: {out} exists, refusing to overwrite")
-        cross = p.boolean("cross_coupled", False, "record /mill/cc_correction too")
-        simulated = p.boolean("simulated", True, "record the simulation-only topics too")
-        self.expected = p.integer("expected_ticks", 0,
-                                  "close and exit after this many ticks (0 = until stopped)")
-        self.t0_ns = p.integer("t0_ns", c.DEFAULT_T0_NS, "log time of the scenario string (ns)",
-                               lo=1)
-        self.drain_s = p.number("drain_s", 0.0, "real time: wait this long after the last "
-                                "measurement, then finish (0 = wait for every topic)", lo=0.0)
+        cross, simulated = v["cross_coupled"], v["simulated"]
+        self.expected, self.t0_ns, self.drain_s = v["expected_ticks"], v["t0_ns"], v["drain_s"]
         self.tick_topics = [t.name for t in c.tick_topics(cross, simulated)]
         self._tick_set = frozenset(self.tick_topics)
         self._complete = 0  # tick topics that hold expected_ticks messages

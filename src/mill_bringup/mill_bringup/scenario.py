@@ -31,16 +31,17 @@ from mill_control.gate import GateThresholds
 from mill_control.specs import ControllerSpec, ExcitationSpec, parse_controller
 from mill_plant.cutting import Cutting, InputLoad, input_load
 from mill_plant.disturbance import DisturbanceTable, Term, check_rate, parse_disturbances
+from mill_plant.node_params import PLANT
 from mill_trajectory.gcode import Program
-from mill_trajectory.paths import Curve, Hold
+from mill_trajectory.paths import Curve
 from mill_trajectory.planning import (
     PathLimits,
     Trajectory,
     plan,
     program_block,
     program_spindle_rpm,
-    read_limits,
     read_path,
+    scenario_limits,
     setpoint_arrays,
 )
 from mill_trajectory.sampler import check_travel, sample_path
@@ -48,7 +49,7 @@ from mill_trajectory.scurve import ScurveLimits, plan_scurve
 
 __all__ = ["Scenario", "load_scenario", "parse_scenario", "scenario_path", "shipped_scenarios",
            "path_of_scenario_text", "program_of_scenario_text", "scenario_name_of_text",
-           "stored_text", "load_program"]
+           "stored_text", "load_program", "section_text"]
 
 @dataclass(frozen=True)
 class Scenario:
@@ -121,6 +122,13 @@ def stored_text(scn: Scenario) -> str:
     """The scenario text as stored in bags: its name on a comment line, then the YAML (with
     the part program under `program:` when the path is G-code: a bag is complete)."""
     return f"# mill scenario: {scn.name}\n{scn.text}"
+
+
+def section_text(scn: Scenario, key: str, default: Any) -> str:
+    """A top-level section of the scenario as written, as one line of YAML (flow style,
+    exact float reprs; read with the loader's own YAML rules): what a node receives."""
+    raw = (yaml.load(scn.text, Loader=YamlLoader) or {}).get(key, default)
+    return yaml.safe_dump(raw, default_flow_style=True, width=10_000).strip()
 
 
 def load_scenario(name_or_path: str, max_ticks: int = DEFAULT_MAX_TICKS,
@@ -215,10 +223,7 @@ def parse_scenario(text: str, name: str, max_ticks: int = DEFAULT_MAX_TICKS,
 
     planned = read_path(top, base_dir)
     path, path_spec = planned.curve, planned.spec
-    if isinstance(path, Hold) and not top.has("limits"):
-        path_limits = PathLimits(1.0, 1.0, 1.0, 1.0)  # nothing moves: any limits do
-    else:
-        path_limits = read_limits(top.section("limits"))
+    path_limits = scenario_limits(top, planned)
     limits = path_limits.scurve()
     controller = parse_controller(top.section("controller"), rate, machine)
     disturbances = parse_disturbances(top.sections("disturbance", []))
@@ -275,18 +280,24 @@ def parse_scenario(text: str, name: str, max_ticks: int = DEFAULT_MAX_TICKS,
                     path_limits, planned.program, warnings, tool)
 
 
+_PLANT = PLANT.by_name  # the defaults of `safety:` are the plant node's
+
+
 @dataclass(frozen=True)
 class SafetyConfig:
-    """Trip limits of the machine side (graph runs; see mill_plant.safety)."""
+    """Trip limits of the machine side (see mill_plant.safety); the defaults are those of
+    the plant node's parameters (`mill_plant.node_params.PLANT`)."""
 
-    following_error_m: float = 0.0  # per axis; 0 = off
-    watchdog_ticks: int = 20  # real time: consecutive missed command ticks that trip
-    lockstep_timeout_s: float = 5.0  # lockstep: a command missing this long trips
+    following_error_m: float = _PLANT["following_error_um"].default * 1e-6  # per axis; 0 = off
+    # real time: consecutive missed command ticks that trip
+    watchdog_ticks: int = _PLANT["watchdog_ticks"].default
+    # lockstep: a command missing this long trips [s]
+    lockstep_timeout_s: float = _PLANT["lockstep_timeout_s"].default
 
 
 def _safety(sec: Section) -> SafetyConfig:
     d = SafetyConfig()
-    fe = sec.quantity("following_error", "length", default=0.0)
+    fe = sec.quantity("following_error", "length", default=d.following_error_m)
     if fe < 0:
         raise ConfigError(f"{sec.where}.following_error: must be >= 0 (0 = off)")
     cfg = SafetyConfig(fe, sec.integer("watchdog_ticks", d.watchdog_ticks, min=1),

@@ -2,9 +2,11 @@
 
 A node's parameters are one `Schema`: per parameter its name, type, unit, default, range,
 choices, description and whether it is read only at start. ROS-free: `mill_ros.params`
-turns a schema into rclpy declarations with real descriptors, and the graph runner writes
-the params file through `Schema.check`, so the file, the declarations and the checks cannot
-disagree. Every value is checked here, with one line naming the parameter on failure.
+turns a schema into rclpy declarations with real descriptors, and the graph runner checks
+every parameter it writes into the params file through `Schema.check` (an unknown name, a
+wrong type or a value out of range is refused at plan time), so the file, the declarations
+and the checks cannot disagree. Each node's schema lives in the `node_params` module of its
+package. Every value is checked here, with one line naming the parameter on failure.
 """
 
 from __future__ import annotations
@@ -123,3 +125,7 @@ class Schema:
     def only(self, names: Iterable[str]) -> Schema:
         keep = set(names)
         return Schema(*(p for p in self.params if p.name in keep))
+
+    def without(self, names: Iterable[str]) -> Schema:
+        drop = set(names)
+        return Schema(*(p for p in self.params if p.name not in drop))

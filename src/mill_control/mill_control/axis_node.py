@@ -2,10 +2,12 @@
 
 Each computes when the measurement y_k, the setpoint r_k and, when cross-coupled, the
 correction c_k stamped t_k have all arrived, and publishes /mill/<axis>/command stamped t_k.
-The control law is the core's `AxisLaw`, the same object the offline loop steps. With the
-`controller_yaml` parameter (the scenario's `controller:` section) and `model` (the machine
-model file) the node builds it with the offline loop's own builder (feedforward, internal
-models, the cross-coupling semantics); without it, from the individual gain parameters.
+The control law is the core's `AxisLaw`, the same object the offline loop steps. The
+parameters are the node's schema (`mill_control.node_params`): with `controller_yaml` (a
+scenario's `controller:` section, what `millctl run` passes) and `model` the node builds the
+law with the offline loop's own builder (`specs.build_axis_law`: every controller type,
+feedforward, internal models, excitation, the cross-coupling semantics); without it, from
+the law parameters a user sets by hand (`controller_file`, `kp`, ...).
 """
 
 from __future__ import annotations
@@ -17,71 +19,45 @@ from rclpy.node import Node
 
 from mill_common import contract as c
 from mill_common.diagnostics import PeriodTally, Status, controller_status
+from mill_common.paramschema import Schema
 from mill_common.tickjoin import TickJoin
 from mill_common.wire import layouts
 from mill_control.axis_law import AxisLaw
-from mill_control.excited import Excited
-from mill_control.pid import GAIN_UNITS, PidGains
+from mill_control.node_params import AXIS, hinf_axis_schema, pid_axis_schema, section_spec
+from mill_control.pid import PidGains
 from mill_control.specs import (
-    THESIS_PID,
     ControllerSpec,
     HinfSpec,
     PidSpec,
     build_axis_controller,
     build_axis_law,
-    parse_controller_text,
 )
 from mill_ros import messages as rm
 from mill_ros import qos
 from mill_ros.diagnostics_out import DiagnosticsOut
 from mill_ros.inputs import InputSubscription, InputWatch
-from mill_ros.params import ParameterError, Params
+from mill_ros.params import declare, declare_one
 from mill_ros.spin import main_for
 
 
-def law_from_scenario_section(text: str, model: str, axis: str, rate_hz: float) -> AxisLaw:
-    """The axis law of a scenario's `controller:` section (YAML) on the machine model file,
-    built exactly as the offline loop builds it."""
-    machine, spec = spec_from_scenario_section(text, model, rate_hz)
-    return build_axis_law(spec, axis, rate_hz, machine)
-
-
-def spec_from_scenario_section(text: str, model: str, rate_hz: float
-                               ) -> tuple[Any, ControllerSpec]:
-    """(machine, controller spec) of the `controller_yaml` and `model` parameters."""
-    try:
-        return parse_controller_text(text, model or None, rate_hz)
-    except ValueError as exc:
-        raise ParameterError(f"parameter controller_yaml: {exc}") from None
-
-
 class AxisControllerNode(Node):
-    """Shared plumbing; subclasses declare their law's parameters in `make_spec`."""
+    """Shared plumbing; subclasses name their schema and build their law's spec from it."""
 
     kind = "axis"
 
     def __init__(self, name: str, **kw) -> None:
         super().__init__(name, **kw)
-        p = Params(self)
-        self.axis = p.axis()
+        self.axis = declare_one(self, AXIS)  # first: the defaults of the gains depend on it
         self.index = c.AXES.index(self.axis)
-        rate = p.number("rate_hz", 1000.0, "control rate (Hz)", positive=True)
-        limit = p.number("command_limit_v", 10.0, "command limit (V)", positive=True)
-        self.cross_coupled = p.boolean(
-            "cross_coupled", False, "wait for /mill/cc_correction and add it to the command")
-        spec = self.make_spec(p)
-        section = p.string("controller_yaml", "", "the scenario's controller section (YAML): "
-                           "when given, the law is built from it and `model`, as offline")
-        model = p.string("model", "", "machine model file for controller_yaml (empty: default)")
-        excitation = p.string("excitation", "", "multisine added to the command (YAML of "
-                              "mill_common.excitation.Multisine fields); empty = none")
-        if section:
-            self.law = law_from_scenario_section(section, model, self.axis, rate)
+        v = declare(self, self.schema(self.axis).without([AXIS.name]))
+        rate = v["rate_hz"]
+        self.cross_coupled = v["cross_coupled"]
+        if v["controller_yaml"]:
+            machine, spec = section_spec(v)
+            self.law = build_axis_law(spec, self.axis, rate, machine)
         else:
-            feedback = build_axis_controller(spec, self.axis, rate, limit)
-            if excitation:
-                feedback = Excited(feedback, multisine_from_yaml(excitation).table())
-            self.law = AxisLaw(feedback)
+            self.law = AxisLaw(build_axis_controller(self.make_spec(v), self.axis, rate,
+                                                     v["command_limit_v"]))
         names = ["y", "r"] + (["c"] if self.cross_coupled else [])
         self.join = TickJoin(names)
         self._out = rm.CommandOut()
@@ -127,7 +103,11 @@ class AxisControllerNode(Node):
                                   saturated_total=self._tally.flagged_total,
                                   waiting_s=self._tally.waiting_s(time.monotonic()))]
 
-    def make_spec(self, p: Params):  # pragma: no cover - overridden
+    @staticmethod
+    def schema(axis: str) -> Schema:  # pragma: no cover - overridden
+        raise NotImplementedError
+
+    def make_spec(self, v: dict[str, Any]) -> ControllerSpec:  # pragma: no cover
         raise NotImplementedError
 
     def _input(self, t: int, name: str, value) -> None:
@@ -146,50 +126,21 @@ class AxisControllerNode(Node):
 
 class HinfAxisNode(AxisControllerNode):
     kind = "hinf"
+    schema = staticmethod(hinf_axis_schema)
 
-    def make_spec(self, p: Params) -> HinfSpec:
-        reduce = p.number("reduce_above_rad_s", 0.0,
-                          "DC-matched removal of modes above this (rad/s); 0 = none", lo=0.0)
-        return HinfSpec(
-            file=p.string("controller_file", "published_hinf",
-                          "controller file (shipped name or path)"),
-            discretization=p.string("discretization", "tustin", "tustin or zoh",
-                                    ("tustin", "zoh")),
-            reduce_above_rad_s=reduce if reduce > 0 else None,
-            anti_windup=p.boolean("anti_windup", False, "conditioning anti-windup when clamped"),
-        )
+    def make_spec(self, v: dict[str, Any]) -> HinfSpec:
+        return HinfSpec(file=v["controller_file"], discretization=v["discretization"],
+                        reduce_above_rad_s=v["reduce_above_rad_s"] or None,
+                        anti_windup=v["anti_windup"])
 
 
 class PidAxisNode(AxisControllerNode):
     kind = "pid"
+    schema = staticmethod(pid_axis_schema)
 
-    def make_spec(self, p: Params) -> PidSpec:
-        kp, ki, kd, n = THESIS_PID[self.axis]
-        unit = p.string("gain_unit", "V/mm", "unit of the gains: V per m, mm or um of error",
-                        tuple(GAIN_UNITS))
-        gains = PidGains.from_unit(
-            p.number("kp", kp, f"proportional gain ({unit})", lo=0.0),
-            p.number("ki", ki, f"integral gain ({unit} per s)", lo=0.0),
-            p.number("kd", kd, f"derivative gain ({unit} s)", lo=0.0),
-            p.number("n", n, "derivative filter (rad/s)", positive=True), unit)
-        aw = p.boolean("anti_windup", True, "conditional integration while clamped")
-        axes = {a: gains for a in c.AXES}
-        return PidSpec(axes, None, aw, unit)
-
-
-def multisine_from_yaml(text: str):
-    """A Multisine from the YAML mapping of its fields (as graph.plan writes it)."""
-    import yaml
-
-    from mill_common.excitation import Multisine
-
-    try:
-        fields: dict[str, Any] = yaml.safe_load(text)
-        kwargs: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v
-                                  for k, v in fields.items()}
-        return Multisine(**kwargs)
-    except (yaml.YAMLError, TypeError, ValueError, AttributeError) as exc:
-        raise ParameterError(f"parameter excitation: {exc}") from None
+    def make_spec(self, v: dict[str, Any]) -> PidSpec:
+        gains = PidGains.from_unit(v["kp"], v["ki"], v["kd"], v["n"], v["gain_unit"])
+        return PidSpec({self.axis: gains}, None, v["anti_windup"], v["gain_unit"])
 
 
 def hinf_main() -> int:

@@ -3,7 +3,9 @@
 Computes when y_k (/joint_states) and r_k (/mill/setpoint) stamped t_k have both arrived;
 publishes /mill/contour_error and, when cross-coupled, /mill/cc_correction (V per axis for
 the CC-PID; m per axis, a reference shift, for the internal-model cross-coupling). With the
-`controller_yaml` and `model` parameters the CC is built as the offline loop builds it.
+`controller_yaml` and `model` parameters (what `millctl run` passes) the CC is built as the
+offline loop builds it; without them, from the CC gain parameters
+(`mill_control.node_params.CONTOUR_ERROR`).
 """
 
 from __future__ import annotations
@@ -17,41 +19,30 @@ from mill_common.tickjoin import TickJoin
 from mill_common.wire import layouts
 from mill_control.contour import CrossCoupling
 from mill_control.loops import ContourLoop
-from mill_control.pid import GAIN_UNITS, PidGains
-from mill_control.specs import THESIS_CC, build_cross_coupling
+from mill_control.node_params import CONTOUR_ERROR, section_spec
+from mill_control.pid import PidGains
+from mill_control.specs import build_cross_coupling
 from mill_ros import messages as rm
 from mill_ros import qos
 from mill_ros.inputs import InputSubscription, InputWatch
-from mill_ros.params import Params
+from mill_ros.params import declare
 from mill_ros.spin import main_for
 
 
 class ContourErrorNode(Node):
     def __init__(self, name: str = "contour_error", **kw) -> None:
         super().__init__(name, **kw)
-        p = Params(self)
-        rate = p.number("rate_hz", 1000.0, "control rate (Hz)", positive=True)
-        self.cross_coupled = p.boolean("cross_coupled", False,
-                                       "run the cross-coupling PID and publish its correction")
-        kp, ki, kd, n = THESIS_CC
-        unit = p.string("gain_unit", "V/mm", "unit of the CC gains", tuple(GAIN_UNITS))
-        gains = PidGains.from_unit(
-            p.number("kp", kp, f"CC proportional gain ({unit})", lo=0.0),
-            p.number("ki", ki, f"CC integral gain ({unit} per s)", lo=0.0),
-            p.number("kd", kd, f"CC derivative gain ({unit} s)", lo=0.0),
-            p.number("n", n, "CC derivative filter (rad/s)", positive=True), unit)
-        limit = p.number("command_limit_v", 10.0, "CC output limit (V)", positive=True)
-        section = p.string("controller_yaml", "", "the scenario's controller section (YAML): "
-                           "when given, the CC is built from it and `model`, as offline")
-        model = p.string("model", "", "machine model file for controller_yaml (empty: default)")
+        v = declare(self, CONTOUR_ERROR)
+        rate = v["rate_hz"]
+        self.cross_coupled = v["cross_coupled"]
         self.cc: Any = None
-        if section and self.cross_coupled:
-            from mill_control.axis_node import spec_from_scenario_section
-
-            machine, spec = spec_from_scenario_section(section, model, rate)
+        if v["controller_yaml"] and self.cross_coupled:
+            machine, spec = section_spec(v)
+            limit = min(machine.axes[a].command_limit_v for a in c.AXES)  # as offline
             self.cc = build_cross_coupling(spec, rate, limit, machine)
         elif self.cross_coupled:
-            self.cc = CrossCoupling(gains, rate, limit)
+            gains = PidGains.from_unit(v["kp"], v["ki"], v["kd"], v["n"], v["gain_unit"])
+            self.cc = CrossCoupling(gains, rate, v["command_limit_v"])
         self.loop = ContourLoop(self.cc)
         self.join = TickJoin(("y", "r"))
         self._out, self._cc_out = rm.ContourOut(), rm.Vector3StampedOut()

@@ -12,8 +12,9 @@ Transitions (ros2 lifecycle, managed through the standard lifecycle services, e.
 - shutdown (and SIGINT), on_error: stop, safe state, close the backend.
 A transition that is not valid from the current state is answered `success=False`.
 
-Parameter `backend` selects the backend from `mill_plant.backends.BACKENDS` (`sim`, `udp`;
-see the README for writing one for a real machine). `autostart` (default false) makes the
+Parameters: `mill_plant.node_params.AXIS_DRIVER`. `backend` selects the backend from
+`mill_plant.backends.BACKENDS` (`sim`, `udp`; see the README for writing one for a real
+machine). `autostart` (default false) makes the
 node configure and activate itself at start; `millctl run` sets it (the runner drives the
 transitions); a lifecycle manager leaves it false.
 """
@@ -22,35 +23,24 @@ from __future__ import annotations
 
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 
-from mill_plant.backends import BACKENDS, BackendError, make_backend
+from mill_plant.backends import BackendError, make_backend
+from mill_plant.node_params import DRIVER
 from mill_plant.plant_io import PlantIO, declare_plant_params
 from mill_plant.safety import safe_state
 from mill_ros.lifecycle import refuse_invalid_transitions
-from mill_ros.params import ParameterError, Params
+from mill_ros.params import ParameterError, declare
 from mill_ros.spin import main_for
 
 
 class AxisDriverNode(LifecycleNode):
     def __init__(self, name: str = "axis_driver", **kw) -> None:
         super().__init__(name, **kw)
-        p = Params(self)
-        self.backend_name = p.string("backend", "sim", "hardware backend",
-                                     tuple(sorted(BACKENDS)))
-        self.autostart = p.boolean("autostart", False, "configure and activate at start "
-                                   "(else wait for a lifecycle manager)")
-        self.udp = {
-            "address": p.string("address", "127.0.0.1:47800",
-                                "udp backend: the DAQ's address, host:port"),
-            "timeout_s": p.number("udp_timeout_s", 0.2, "udp backend: reply timeout of one "
-                                  "exchange (s)", positive=True),
-            "attempts": p.integer("udp_attempts", 3, "udp backend: tries per exchange", lo=1),
-            "heartbeat_period_s": p.number("heartbeat_period_s", 0.02,
-                                           "udp backend: heartbeat period (s)", positive=True),
-            "heartbeat_timeout_s": p.number("heartbeat_timeout_s", 0.5, "udp backend: no DAQ "
-                                            "heartbeat this long is a fault (s)", positive=True),
-            "loss_rate": p.number("udp_loss_rate", 0.0, "udp backend, tests only: drop this "
-                                  "share of the datagrams sent", lo=0.0, hi=0.99),
-        }
+        v = declare(self, DRIVER)
+        self.backend_name, self.autostart = v["backend"], v["autostart"]
+        self.udp = {"address": v["address"], "timeout_s": v["udp_timeout_s"],
+                    "attempts": v["udp_attempts"], "heartbeat_period_s": v["heartbeat_period_s"],
+                    "heartbeat_timeout_s": v["heartbeat_timeout_s"],
+                    "loss_rate": v["udp_loss_rate"]}
         self.cfg = declare_plant_params(self)
         self.io: PlantIO | None = None
         self._why = ""  # why the last configure failed

@@ -26,6 +26,7 @@ import math
 import time
 from dataclasses import dataclass, field
 from functools import partial
+from typing import Any
 
 import yaml
 from rclpy.duration import Duration
@@ -41,13 +42,14 @@ from mill_plant.backends import Backend
 from mill_plant.cutting import Cutting, InputLoad, input_load
 from mill_plant.disturbance import DisturbanceTable, parse_disturbances
 from mill_plant.machine_side import MachineSide, machine_limits
+from mill_plant.node_params import PLANT
 from mill_plant.safety import Fault
 from mill_plant.sim import MachineSim
 from mill_ros import messages as rm
 from mill_ros import qos
 from mill_ros.diagnostics_out import DiagnosticsOut
 from mill_ros.inputs import InputSubscription
-from mill_ros.params import ParameterError, Params
+from mill_ros.params import ParameterError, declare
 from mill_trajectory.planning import (
     program_spindle_rpm,
     setpoint_arrays,
@@ -104,38 +106,21 @@ class PlantConfig:
         return input_load(terms, self.rate_hz, pos, vel, program_spindle_rpm(program))
 
 
-def declare_plant_params(node: Node) -> PlantConfig:
-    p = Params(node)
-    model = load_machine_model(p.string("model", "machine_default", "machine model file"))
-    fe_um = p.number("following_error_um", 0.0, "per-axis following-error limit (um); 0 = off",
-                     lo=0.0)
+def plant_config(v: dict[str, Any]) -> PlantConfig:
+    """The machine side's configuration from its declared parameters (`node_params.PLANT`)."""
     return PlantConfig(
-        model=model,
-        rate_hz=p.number("rate_hz", 1000.0, "control (sampling) rate (Hz)", positive=True),
-        t0_ns=p.integer("t0_ns", c.DEFAULT_T0_NS, "stamp of tick 0 (ns)", lo=1),
-        n_ticks=p.integer("n_ticks", 0, "ticks to sample, then stop (0 = until stopped)"),
-        seed=p.integer("seed", 0, "seed of the noise disturbances"),
-        disturbance_text=p.string("disturbance", "[]",
-                                  "disturbance terms as YAML (scenario `disturbance:` syntax)"),
-        delay_ticks=p.integer("delay_ticks", 0, "extra command delay (0 or 1 tick)", hi=1),
-        realtime=p.boolean("realtime", False, "sample on a wall timer instead of lockstep"),
-        cross_coupled=p.boolean("cross_coupled", False,
-                                "the graph has a cross-coupling controller (graph check)"),
-        expect_recorder=p.boolean("expect_recorder", False,
-                                  "wait for the recorder before the first sample"),
-        scenario_text=p.string("scenario_text", "", "scenario YAML to publish on /mill/scenario"),
-        watchdog_ticks=p.integer("watchdog_ticks", 20,
-                                 "real time: consecutive missed command ticks that trip "
-                                 "(>= 1)", lo=1),
-        following_error_m=fe_um * 1e-6,
-        lockstep_timeout_s=p.number("lockstep_timeout_s", 5.0,
-                                    "lockstep: a command missing this long trips (s)",
-                                    positive=True),
-        stats_file=p.string("stats_file", "", "write run figures (JSON) here at shutdown"),
-        graph_endpoints=p.string("graph_endpoints", "",
-                                 "{topic: [publishers, subscriptions]} (YAML) discovered "
-                                 "before tick 0; empty = the standard graph"),
-    )
+        model=load_machine_model(v["model"]), rate_hz=v["rate_hz"], t0_ns=v["t0_ns"],
+        n_ticks=v["n_ticks"], seed=v["seed"], disturbance_text=v["disturbance"],
+        delay_ticks=v["delay_ticks"], realtime=v["realtime"], cross_coupled=v["cross_coupled"],
+        expect_recorder=v["expect_recorder"], scenario_text=v["scenario_text"],
+        watchdog_ticks=v["watchdog_ticks"], following_error_m=v["following_error_um"] * 1e-6,
+        lockstep_timeout_s=v["lockstep_timeout_s"], stats_file=v["stats_file"],
+        graph_endpoints=v["graph_endpoints"])
+
+
+def declare_plant_params(node: Node) -> PlantConfig:
+    """Declare the machine side's parameters (`node_params.PLANT`) on `node`."""
+    return plant_config(declare(node, PLANT))
 
 
 @dataclass

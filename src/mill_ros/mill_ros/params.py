@@ -12,7 +12,6 @@ boolean that YAML makes of a bare `y`/`Y` (`-p axis:=y`) reads as `y`, with a no
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 from typing import Any
 
 from rcl_interfaces.msg import (
@@ -23,10 +22,9 @@ from rcl_interfaces.msg import (
 )
 from rclpy.node import Node
 
-from mill_common import contract as c
 from mill_common.paramschema import INT64_MAX, Param, ParameterError, Schema
 
-__all__ = ["ParameterError", "Params", "declare", "declare_one", "descriptor"]
+__all__ = ["ParameterError", "declare", "declare_one", "descriptor"]
 
 _ROS_TYPES = {bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER,
               float: ParameterType.PARAMETER_DOUBLE, str: ParameterType.PARAMETER_STRING}
@@ -83,36 +81,3 @@ def declare_one(node: Node, p: Param) -> Any:
 def declare(node: Node, schema: Schema) -> dict[str, Any]:
     """Declare every parameter of `schema` on `node`; return {name: checked value}."""
     return {p.name: declare_one(node, p) for p in schema}
-
-
-class Params:
-    """One parameter at a time, each a schema entry (`Param`) declared at once: for nodes
-    whose parameters are few; read-only, with real ranges and listed choices."""
-
-    def __init__(self, node: Node) -> None:
-        self.node = node
-        self.schema: list[Param] = []  # what this node declared, in order
-
-    def _add(self, p: Param) -> Any:
-        self.schema.append(p)
-        return declare_one(self.node, p)
-
-    def string(self, name: str, default: str, description: str,
-               choices: Sequence[str] | None = None) -> str:
-        return self._add(Param(name, str, default, description, choices=tuple(choices or ())))
-
-    def number(self, name: str, default: float, description: str, lo: float = -math.inf,
-               hi: float = math.inf, positive: bool = False, unit: str = "") -> float:
-        return self._add(Param(name, float, float(default), description, unit,
-                               min=lo if math.isfinite(lo) else None,
-                               max=hi if math.isfinite(hi) else None, positive=positive))
-
-    def integer(self, name: str, default: int, description: str, lo: int = 0,
-                hi: int | None = None, unit: str = "") -> int:
-        return self._add(Param(name, int, int(default), description, unit, min=lo, max=hi))
-
-    def boolean(self, name: str, default: bool, description: str) -> bool:
-        return self._add(Param(name, bool, bool(default), description))
-
-    def axis(self) -> str:
-        return self.string("axis", "x", "axis this node controls", c.AXES)

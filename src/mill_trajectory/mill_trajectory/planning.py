@@ -18,9 +18,11 @@ import numpy as np
 import yaml
 
 from mill_common.config import ConfigError, Section, parse_yaml
+from mill_common.contract import AXES
+from mill_common.machine import load_machine_model
 
 from .gcode import GcodeError, Program, parse_program
-from .paths import Curve, path_from_spec
+from .paths import Curve, Hold, path_from_spec
 from .pieces import MotionLimits
 from .program_path import ProgramPath
 from .sampler import SampledTrajectory, check_travel, sample_path
@@ -30,7 +32,8 @@ from .streaming import ProgramTrajectory, plan_program
 
 __all__ = ["PathLimits", "PlannedPath", "read_path", "read_limits", "plan", "program_block",
            "Trajectory", "spec_from_section", "plan_from_spec", "setpoint_arrays",
-           "program_spindle_rpm", "trajectory_of_scenario_text"]
+           "program_spindle_rpm", "trajectory_of_scenario_text", "scenario_limits",
+           "scenario_trajectory"]
 
 Trajectory = SampledTrajectory | ProgramTrajectory
 MAX_PROGRAM_BYTES = 64 * 2**20  # a part program larger than this is refused
@@ -206,12 +209,32 @@ def program_spindle_rpm(program: Program | None) -> float:
     return 0.0
 
 
+def scenario_limits(top: Section, planned: PlannedPath) -> PathLimits:
+    """A scenario's `limits:`; a hold path may go without (nothing moves: any limits do)."""
+    if isinstance(planned.curve, Hold) and not top.has("limits"):
+        return PathLimits(1.0, 1.0, 1.0, 1.0)
+    return read_limits(top.section("limits"))
+
+
 def trajectory_of_scenario_text(text: str, rate_hz: float) -> tuple[Trajectory, Program | None]:
     """The trajectory of a stored scenario text (its path and limits; G-code inline), for a
     node that needs the setpoints ahead (the plant's cutting load)."""
     top = parse_yaml(text, "scenario")
     planned = read_path(top, None)
-    limits = read_limits(top.section("limits")) if top.has("limits") else \
-        PathLimits(1.0, 1.0, 1.0, 1.0)
+    limits = scenario_limits(top, planned)
     inf = [math.inf] * 3
     return plan(planned, limits, rate_hz, 0, [-x for x in inf], inf), planned.program
+
+
+def scenario_trajectory(text: str, rate_hz: float) -> Trajectory:
+    """The setpoints of a stored scenario text (G-code inline) as the scenario loader plans
+    them: its path and limits, `settle` at rest appended, its machine's travel limits
+    checked (ValueError or ConfigError)."""
+    top = parse_yaml(text, "scenario")
+    planned = read_path(top, None)
+    limits = scenario_limits(top, planned)
+    settle_ticks = round(top.quantity("settle", "time", default=0.0) * rate_hz)
+    machine = load_machine_model(top.string("machine", "machine_default"))
+    return plan(planned, limits, rate_hz, settle_ticks,
+                [machine.axes[a].travel_min_m for a in AXES],
+                [machine.axes[a].travel_max_m for a in AXES])

@@ -2,10 +2,13 @@
 
 The measurement is the heartbeat: on /joint_states stamped t_k it publishes /mill/setpoint
 stamped t_k (the sample of tick k), from its `SetpointSource`: after a fault stamped t_k it
-holds the setpoint of tick k at rest.
+holds the setpoint of tick k at rest. Its parameters: `mill_trajectory.node_params`
+(`scenario_text`, what `millctl run` passes, or the path parameters for a hand start).
 """
 
 from __future__ import annotations
+
+from typing import Any
 
 from rclpy.node import Node
 
@@ -16,38 +19,26 @@ from mill_common.wire import stamp_of
 from mill_ros import messages as rm
 from mill_ros import qos
 from mill_ros.inputs import InputSubscription, InputWatch
-from mill_ros.params import ParameterError, Params
+from mill_ros.params import ParameterError, declare
 from mill_ros.spin import main_for
-from mill_trajectory.planning import PathLimits, plan_from_spec, spec_from_section
+from mill_trajectory.node_params import TRAJECTORY
+from mill_trajectory.planning import (
+    PathLimits,
+    Trajectory,
+    plan_from_spec,
+    scenario_trajectory,
+    spec_from_section,
+)
 from mill_trajectory.sampler import TrajectoryTable
 from mill_trajectory.source import SetpointSource
-
-DEFAULT_PATH = ("{type: inclined_circle, diameter_mm: 5, inclination_deg: 45, axis: x, "
-                "start_mm: [0, 0, 0]}")
 
 
 class TrajectoryNode(Node):
     def __init__(self, name: str = "trajectory", **kw) -> None:
         super().__init__(name, **kw)
-        p = Params(self)
-        self.rate_hz = p.number("rate_hz", 1000.0, "control rate (Hz)", positive=True)
-        self.t0_ns = p.integer("t0_ns", c.DEFAULT_T0_NS, "stamp of tick 0 (ns)", lo=1)
-        path_text = p.string("path", DEFAULT_PATH, "path as YAML (scenario `path:` syntax)")
-        feed = p.number("feed_m_s", 1.6e-3, "velocity limit along the path (m/s)", positive=True)
-        acc = p.number("acceleration_m_s2", 5e-3, "acceleration limit (m/s^2)", positive=True)
-        jerk = p.number("jerk_m_s3", 5e-2, "jerk limit (m/s^3)", positive=True)
-        rapid = p.number("rapid_m_s", 0.0, "G0 speed of part programs (m/s); 0 = the feed",
-                         lo=0.0)
-        limits = PathLimits(feed, acc, jerk, rapid or feed)
-        settle = p.integer("settle_ticks", 0, "ticks at rest appended to the motion")
-        model = load_machine_model(p.string("model", "machine_default", "machine model file"))
-        try:
-            traj = plan_from_spec(spec_from_section(parse_yaml(path_text, "path")), limits,
-                                  self.rate_hz, settle,
-                                  [model.axes[a].travel_min_m for a in c.AXES],
-                                  [model.axes[a].travel_max_m for a in c.AXES])
-        except (ConfigError, ValueError) as exc:
-            raise ParameterError(f"parameter path: {exc}") from None
+        v = declare(self, TRAJECTORY)
+        self.rate_hz, self.t0_ns = v["rate_hz"], v["t0_ns"]
+        traj = self._trajectory(v)
         self.source = SetpointSource(TrajectoryTable(traj))
         self.period_ns = c.period_ns(self.rate_hz)
         self._out = rm.SetpointOut()
@@ -62,6 +53,24 @@ class TrajectoryNode(Node):
                                  qos.EVENT_INPUT_QOS)
         self.inputs = InputWatch(self, [c.JOINT_STATES.node_name])
         self.get_logger().info(f"{traj.n_ticks} ticks, {traj.duration:.3f} s of motion")
+
+    def _trajectory(self, v: dict[str, Any]) -> Trajectory:
+        """The scenario's setpoints (`scenario_text`), or those of the path parameters."""
+        if v["scenario_text"]:
+            try:
+                return scenario_trajectory(v["scenario_text"], self.rate_hz)
+            except (ConfigError, ValueError) as exc:
+                raise ParameterError(f"parameter scenario_text: {exc}") from None
+        model = load_machine_model(v["model"])
+        limits = PathLimits(v["feed_m_s"], v["acceleration_m_s2"], v["jerk_m_s3"],
+                            v["rapid_m_s"] or v["feed_m_s"])
+        try:
+            return plan_from_spec(spec_from_section(parse_yaml(v["path"], "path")), limits,
+                                  self.rate_hz, v["settle_ticks"],
+                                  [model.axes[a].travel_min_m for a in c.AXES],
+                                  [model.axes[a].travel_max_m for a in c.AXES])
+        except (ConfigError, ValueError) as exc:
+            raise ParameterError(f"parameter path: {exc}") from None
 
     def on_measurement(self, data: bytes) -> None:
         t = stamp_of(data)
