@@ -1,5 +1,6 @@
 """From a scenario's `path:` and `limits:` to a trajectory: the one entry point that the
-scenario loader, the trajectory node and the plant node (cutting load) share.
+scenario loader, the trajectory node (`scenario_trajectory` of the stored scenario text)
+and the plant node (cutting load) share.
 
 `path: {type: gcode, file: PART.ngc, origin_mm: [x, y, z]}` names a part program (file
 relative to the scenario file); its text travels with the scenario as the top-level key
@@ -162,8 +163,8 @@ def plan(planned: PlannedPath, limits: PathLimits, rate_hz: float, extra_ticks: 
 
 
 def spec_from_section(sec: Section) -> dict[str, Any]:
-    """An SI path spec from its YAML as the graph passes it to nodes (G-code: the program
-    text inline under `program`, the origin under `origin_m`)."""
+    """An SI path spec from the trajectory node's `path` parameter (scenario `path:` syntax;
+    G-code: the program text inline under `program`, the origin under `origin_mm`)."""
     if sec.data.get("type") != "gcode":
         return path_spec_from_section(sec)
     spec = {"type": sec.string("type"), "file": sec.string("file", "program"),
@@ -176,7 +177,7 @@ def spec_from_section(sec: Section) -> dict[str, Any]:
 
 def plan_from_spec(spec: dict[str, Any], limits: PathLimits, rate_hz: float,
                    extra_ticks: int, lower: Any, upper: Any) -> Trajectory:
-    """`plan` from an SI spec as the graph passes it to nodes (G-code: text inline)."""
+    """`plan` from an SI spec of the `path` parameter (G-code: text inline)."""
     if spec.get("type") == "gcode":
         origin = spec.get("origin", [0.0, 0.0, 0.0])
         program = parse_program(spec["program"], spec.get("file", "program"),
