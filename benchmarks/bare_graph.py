@@ -12,6 +12,12 @@ contour, three axis controllers, recorder), with nothing but the plumbing left:
 - counter (in place of the recorder): KEEP_ALL raw subscriptions to the 8 per-tick topics,
   counting; it exits when it holds `--ticks` on each.
 
+The nodes' inputs are typed subscriptions (rclpy deserialises every message), or with
+`--raw` raw ones decoded by the fixed layouts (`mill_common.wire` unpackers of the fields the
+project's node of that role reads: the plant the commands and the setpoint position, the
+trajectory the measurement's stamp, the contour the positions and the tangent, an axis the
+positions, velocity and acceleration): the way the project's nodes read their inputs.
+
 EventsExecutor, spun the way `mill_ros.spin.run_nodes` spins it. The plant waits for
 the same publisher/subscriber counts as the project's plant before tick 0 and writes
 {"ticks", "first_s", "last_s"} (monotonic time of the first sample and of the last command)
@@ -19,9 +25,9 @@ to --result; it spins on, as the project's plant does, until stopped (SIGINT). I
 process (composed) the counter's time of the last message ends the run when the executor
 stops before the plant's callback for the last commands (as in the project's timing).
 
-    .venv/bin/python benchmarks/bare_graph.py ROLE --ticks N [--result FILE]
+    .venv/bin/python benchmarks/bare_graph.py ROLE --ticks N [--result FILE] [--raw]
     ROLE: plant trajectory contour axis_x axis_y axis_z counter | composed (all 7, one process)
-          | manager (with a counter process: the controller-manager mode's plumbing)
+          | manager (alone: the controller-manager mode's publishing)
 """
 
 from __future__ import annotations
@@ -42,12 +48,34 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
 
 from mill_common import contract as c
+from mill_common.wire import layout, stamp_of
 from mill_msgs.msg import AxisCommand, ContourError, Setpoint
 from mill_ros.qos import LATCHED_QOS, RECORDER_QOS, TICK_QOS
 
 ROLES = ("plant", "trajectory", "contour", "axis_x", "axis_y", "axis_z", "counter")
 T0_NS = c.DEFAULT_T0_NS
 PERIOD_NS = c.period_ns(1000.0)
+_TYPES = {"sensor_msgs/msg/JointState": JointState, "mill_msgs/msg/Setpoint": Setpoint,
+          "mill_msgs/msg/ContourError": ContourError, "mill_msgs/msg/AxisCommand": AxisCommand,
+          "geometry_msgs/msg/Vector3Stamped": Vector3Stamped,
+          "geometry_msgs/msg/PointStamped": PointStamped}
+RAW = {"inputs": False}  # --raw: the nodes' inputs are raw subscriptions
+
+
+def subscribe(node: Node, topic: c.Topic, callback, fields: tuple[str, ...] | None = None):
+    """An input of `node` on `topic` (TICK_QOS); `callback(t_ns)` gets the header stamp.
+    Typed: rclpy deserialises the whole message; raw (`--raw`): the fixed-layout decode of
+    `fields` (None: the stamp only), as the project's node of that role decodes it."""
+    msgtype = _TYPES[topic.msgtype]
+    if not RAW["inputs"]:
+        return node.create_subscription(msgtype, topic.name, lambda m: callback(_stamp(m)),
+                                        TICK_QOS)
+    if fields is None:
+        return node.create_subscription(msgtype, topic.name,
+                                        lambda d: callback(stamp_of(d)), TICK_QOS, raw=True)
+    unpack = layout(topic.name).unpacker(*fields)
+    return node.create_subscription(msgtype, topic.name, lambda d: callback(unpack(d)[0]),
+                                    TICK_QOS, raw=True)
 
 
 def _stamp(msg) -> int:
@@ -78,9 +106,9 @@ class Plant(Node):
         self.m_dist = Vector3Stamped()
         self.m_true = PointStamped()
         for a in c.AXES:
-            self.create_subscription(AxisCommand, c.COMMANDS[a].name,
-                                     lambda m, a=a: self.on_command(a, m), TICK_QOS)
-        self.create_subscription(Setpoint, c.SETPOINT.name, self.on_setpoint, TICK_QOS)
+            subscribe(self, c.COMMANDS[a], lambda t, a=a: self.on_command(a, t),
+                      ("effort", "saturated"))
+        subscribe(self, c.SETPOINT, self.on_setpoint, ("position",))
         self.last_sp = -1
         self.counter_ready = False  # the same handshake as the project's recorder
         self.create_subscription(Bool, c.RECORDER_READY.name, self.on_ready, LATCHED_QOS)
@@ -128,15 +156,15 @@ class Plant(Node):
         _set_stamp(self.m_js, t)
         self.pub_js.publish(self.m_js)
 
-    def on_command(self, axis: str, msg) -> None:
-        self.cmd[axis] = _stamp(msg)
+    def on_command(self, axis: str, t_ns: int) -> None:
+        self.cmd[axis] = t_ns
         tk = T0_NS + self.k * PERIOD_NS
         if not self.done and all(v == tk for v in self.cmd.values()):
             self.k += 1
             self.sample()
 
-    def on_setpoint(self, msg) -> None:
-        self.last_sp = _stamp(msg)
+    def on_setpoint(self, t_ns: int) -> None:
+        self.last_sp = t_ns
 
 
 class Trajectory(Node):
@@ -146,31 +174,32 @@ class Trajectory(Node):
         self.msg = Setpoint()
         self.msg.header.frame_id = c.FRAME_ID
         self.msg.tangent.x = 1.0
-        self.create_subscription(JointState, c.JOINT_STATES.name, self.on_js, TICK_QOS)
+        subscribe(self, c.JOINT_STATES, self.on_js)
 
-    def on_js(self, msg) -> None:
-        self.msg.header.stamp = msg.header.stamp
+    def on_js(self, t_ns: int) -> None:
+        _set_stamp(self.msg, t_ns)
         self.pub.publish(self.msg)
 
 
 class Joined(Node):
     """Publishes a constant message stamped t_k once y_k and r_k are both in."""
 
-    def __init__(self, name: str, msgtype: type, topic: str) -> None:
+    def __init__(self, name: str, msgtype: type, topic: str,
+                 setpoint_fields: tuple[str, ...]) -> None:
         super().__init__(name)
         self.pub = self.create_publisher(msgtype, topic, TICK_QOS)
         self.msg = msgtype()
         self.msg.header.frame_id = c.FRAME_ID
         self.y = self.r = self.last = -1
-        self.create_subscription(JointState, c.JOINT_STATES.name, self.on_y, TICK_QOS)
-        self.create_subscription(Setpoint, c.SETPOINT.name, self.on_r, TICK_QOS)
+        subscribe(self, c.JOINT_STATES, self.on_y, ("position",))
+        subscribe(self, c.SETPOINT, self.on_r, setpoint_fields)
 
-    def on_y(self, msg) -> None:
-        self.y = _stamp(msg)
+    def on_y(self, t_ns: int) -> None:
+        self.y = t_ns
         self.check()
 
-    def on_r(self, msg) -> None:
-        self.r = _stamp(msg)
+    def on_r(self, t_ns: int) -> None:
+        self.r = t_ns
         self.check()
 
     def check(self) -> None:
@@ -182,7 +211,8 @@ class Joined(Node):
 
 
 def axis_node(axis: str) -> Joined:
-    node = Joined(f"hinf_axis_{axis}", AxisCommand, c.COMMANDS[axis].name)
+    node = Joined(f"hinf_axis_{axis}", AxisCommand, c.COMMANDS[axis].name,
+                  ("position", "velocity", "acceleration"))
     node.msg.effort = 0.5
     return node
 
@@ -197,15 +227,9 @@ class Counter(Node):
         self.done_s = 0.0
         self.subs = []
         for topic in c.tick_topics(False, True):
-            msgtype = {"sensor_msgs/msg/JointState": JointState,
-                       "mill_msgs/msg/Setpoint": Setpoint,
-                       "mill_msgs/msg/ContourError": ContourError,
-                       "mill_msgs/msg/AxisCommand": AxisCommand,
-                       "geometry_msgs/msg/Vector3Stamped": Vector3Stamped,
-                       "geometry_msgs/msg/PointStamped": PointStamped}[topic.msgtype]
             self.subs.append(self.create_subscription(
-                msgtype, topic.name, lambda data, name=topic.name: self.on_raw(name, data),
-                RECORDER_QOS, raw=True))
+                _TYPES[topic.msgtype], topic.name,
+                lambda data, name=topic.name: self.on_raw(name, data), RECORDER_QOS, raw=True))
         self.ready_pub = self.create_publisher(Bool, c.RECORDER_READY.name, LATCHED_QOS)
         self.ready_timer = self.create_timer(0.02, self.check_ready)
 
@@ -222,10 +246,10 @@ class Counter(Node):
 
 
 class BareManager(Node):
-    """The manager mode's plumbing: once the counter is ready, n ticks of the 8 per-tick
-    topics and /clock published raw back to back (fixed payloads, stamp per tick), waiting
-    for the counter's acknowledgements every 500 ticks, in a thread; writes the timing
-    (with the process CPU per tick) to --result."""
+    """The manager mode's plumbing: n ticks of the 8 per-tick topics and /clock published
+    raw back to back (fixed payloads, stamp per tick), in a thread, with no recorder (the
+    project's manager records in its own process); writes the timing (with the process CPU
+    per tick) to --result and ends the run."""
 
     def __init__(self, n: int, result: str | None) -> None:
         super().__init__("manager")
@@ -234,34 +258,22 @@ class BareManager(Node):
         from mill_common.wire import layout
 
         self.n, self.result = n, result
-        self.ready = False
+        self.done = False
         topics = c.tick_topics(False, True)
-        types = {"sensor_msgs/msg/JointState": JointState, "mill_msgs/msg/Setpoint": Setpoint,
-                 "mill_msgs/msg/ContourError": ContourError,
-                 "mill_msgs/msg/AxisCommand": AxisCommand,
-                 "geometry_msgs/msg/Vector3Stamped": Vector3Stamped,
-                 "geometry_msgs/msg/PointStamped": PointStamped}
-        self.pubs = [(self.create_publisher(types[t.msgtype], t.name, TICK_QOS),
+        self.pubs = [(self.create_publisher(_TYPES[t.msgtype], t.name, TICK_QOS),
                       layout(t.name).packer(),
                       sum(count for _, count, _ in layout(t.name).fields.values()))
                      for t in topics]
         self.pub_clock = self.create_publisher(Clock, c.CLOCK.name, 10)
-        self.create_subscription(Bool, c.RECORDER_READY.name, self.on_ready, LATCHED_QOS)
         self.thread = threading.Thread(target=self.run, daemon=True)
-        self.create_timer(0.02, self.start)
-
-    def on_ready(self, msg: Bool) -> None:
-        self.ready = bool(msg.data)
+        self.timer = self.create_timer(0.02, self.start)
 
     def start(self) -> None:
-        if self.ready and not self.thread.is_alive() and not getattr(self, "done", False):
-            self.done = True
-            self.thread.start()
+        self.timer.cancel()
+        self.thread.start()
 
     def run(self) -> None:
         import struct
-
-        from rclpy.duration import Duration
 
         clock = struct.Struct("<4siI")
         cpu0 = time.process_time()
@@ -272,15 +284,12 @@ class BareManager(Node):
                                               t % 1_000_000_000))
             for pub, pack, nvals in self.pubs:
                 pub.publish(pack(t, *([0.0] * nvals)))
-            if (k + 1) % 500 == 0 or k + 1 == self.n:
-                for pub, _, _ in self.pubs:
-                    while not pub.wait_for_all_acked(Duration(seconds=1.0)):
-                        pass
         last = time.monotonic()
         if self.result:
             with open(self.result, "w") as fh:
                 json.dump({"ticks": self.n, "first_s": first, "last_s": last,
                            "cpu_s_per_tick": (time.process_time() - cpu0) / self.n}, fh)
+        self.done = True
 
 
 def build(role: str, n: int, result: str | None) -> Node:
@@ -291,7 +300,8 @@ def build(role: str, n: int, result: str | None) -> Node:
     if role == "trajectory":
         return Trajectory()
     if role == "contour":
-        return Joined("contour_error", ContourError, c.CONTOUR_ERROR.name)
+        return Joined("contour_error", ContourError, c.CONTOUR_ERROR.name,
+                      ("position", "tangent"))
     if role.startswith("axis_"):
         return axis_node(role[-1])
     return Counter(n)
@@ -302,7 +312,10 @@ def main() -> int:
     ap.add_argument("role", choices=(*ROLES, "composed", "manager"))
     ap.add_argument("--ticks", type=int, required=True)
     ap.add_argument("--result", help="plant: write the timing JSON here")
+    ap.add_argument("--raw", action="store_true",
+                    help="raw input subscriptions with fixed-layout decodes (as the project)")
     args = ap.parse_args()
+    RAW["inputs"] = args.raw
     rclpy.init(args=[], signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
     stop = {"flag": False}
 
@@ -315,7 +328,7 @@ def main() -> int:
     nodes = [build(r, args.ticks, args.result) for r in roles]
     # Like the project's graph, only the recorder's stand-in ends the run: the plant goes on
     # spinning (a writer that leaves early would take unread samples with it).
-    finishers = [n for n in nodes if isinstance(n, Counter)]
+    finishers = [n for n in nodes if isinstance(n, Counter | BareManager)]
     executor = EventsExecutor()
     for n in nodes:
         executor.add_node(n)

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import yaml
 
-from mill_bringup import graph
+from mill_bringup import graph, rtsched
 from mill_bringup.graph import GraphError, plan, ros_env, start_processes, stop_processes
 from mill_bringup.scenario import load_scenario
 
@@ -101,22 +101,30 @@ def project_graph(scn_arg: str, work: Path, domain: int, timeout_s: float,
     nodes = plan(scn, work / "bag", realtime=realtime, stats_file=stats)
     plant = next(n for n in nodes if n.executable == "plant_sim")
     t0 = time.monotonic()
-    procs, logs = start_processes([n for n in nodes if n is not plant], work, domain)
-    try:
-        params = graph.write_params_file([plant], work / "plant_params.yaml")
-        logs[plant.name] = work / f"{plant.name}.log"
-        procs[plant.name] = _popen(
-            [sys.executable, str(PROJECT), "plant", str(work / "timing.json"), "--ros-args",
-             "-r", f"__node:={plant.name}", "--params-file", str(params)],
-            logs[plant.name], ros_env(domain))
-    except BaseException:
-        stop_processes(list(procs.values()))
-        raise
+    with _scheduling(realtime) as scheduler:  # the processes inherit it, as in `millctl run`
+        procs, logs = start_processes([n for n in nodes if n is not plant], work, domain)
+        try:
+            params = graph.write_params_file([plant], work / "plant_params.yaml")
+            logs[plant.name] = work / f"{plant.name}.log"
+            procs[plant.name] = _popen(
+                [sys.executable, str(PROJECT), "plant", str(work / "timing.json"),
+                 "--ros-args", "-r", f"__node:={plant.name}", "--params-file", str(params)],
+                logs[plant.name], ros_env(domain))
+        except BaseException:
+            stop_processes(list(procs.values()))
+            raise
     _wait(procs, logs, ["recorder"], timeout_s, "project graph", work / "timing.json")
     t = _timing(work / "timing.json", "project graph")
     t["wall_ticks_per_s"] = scn.n_ticks / (time.monotonic() - t0)
     t["plant"] = json.loads(stats.read_text()) if stats.is_file() else {}
+    t["plant"]["scheduler"] = scheduler
     return t
+
+
+def _scheduling(realtime: bool):
+    """What `millctl run --realtime` gives a graph's processes (`graph.run_graph`): SCHED_FIFO
+    at `rtsched.DEFAULT_PRIORITY` when permitted, inherited from the starting thread."""
+    return rtsched.priority_of_this_thread(rtsched.DEFAULT_PRIORITY if realtime else 0)
 
 
 def project_composed(scn_arg: str, work: Path, domain: int, timeout_s: float,
@@ -125,20 +133,22 @@ def project_composed(scn_arg: str, work: Path, domain: int, timeout_s: float,
     t0 = time.monotonic()
     stats = work / "plant_stats.json"
     logs = {"composed": work / "composed.log"}
-    procs = {"composed": _popen([sys.executable, str(PROJECT), "composed",
-                                 str(work / "timing.json"), scn_arg, str(work / "bag"),
-                                 str(domain), *(["realtime"] if realtime else [])],
-                                logs["composed"], ros_env(domain))}
+    with _scheduling(realtime) as scheduler:
+        procs = {"composed": _popen([sys.executable, str(PROJECT), "composed",
+                                     str(work / "timing.json"), scn_arg, str(work / "bag"),
+                                     str(domain), *(["realtime"] if realtime else [])],
+                                    logs["composed"], ros_env(domain))}
     _wait(procs, logs, ["composed"], timeout_s, "project composed")
     t = _timing(work / "timing.json", "project composed")
     t["wall_ticks_per_s"] = t["ticks"] / (time.monotonic() - t0)
     t["plant"] = json.loads(stats.read_text()) if stats.is_file() else {}
+    t["plant"]["scheduler"] = scheduler
     return t
 
 
 def project_manager(scn_arg: str, work: Path, domain: int, timeout_s: float,
                     realtime: bool = False) -> dict:
-    """`millctl run --mode manager` (the recorder and the manager node, two processes); the
+    """`millctl run --mode manager` (the manager node, recording in its own process); the
     manager's own figures (summary.json's `plant`: ticks, wall_s from tick 0 to the last
     acknowledgement, cpu_s_per_tick, deadline_misses, latency)."""
     t0 = time.monotonic()
@@ -165,8 +175,10 @@ def busy_process() -> subprocess.Popen:
                             stdin=subprocess.DEVNULL)
 
 
-def bare(mode: str, n: int, work: Path, domain: int, timeout_s: float) -> dict:
-    roles = (BARE_ROLES if mode == "graph" else ("counter", "manager") if mode == "manager"
+def bare(mode: str, n: int, work: Path, domain: int, timeout_s: float,
+         raw: bool = False) -> dict:
+    """`bare_graph.py` in `mode`'s process layout (`raw`: raw input subscriptions)."""
+    roles = (BARE_ROLES if mode == "graph" else ("manager",) if mode == "manager"
              else ("composed",))
     env = ros_env(domain)
     result = work / "timing.json"
@@ -175,11 +187,12 @@ def bare(mode: str, n: int, work: Path, domain: int, timeout_s: float) -> dict:
         for r in roles:
             logs[r] = work / f"bare_{r}.log"
             procs[r] = _popen([sys.executable, str(BARE), r, "--ticks", str(n),
-                               "--result", str(result)], logs[r], env)
+                               "--result", str(result), *(["--raw"] if raw else [])],
+                              logs[r], env)
     except BaseException:
         stop_processes(list(procs.values()))
         raise
-    finish = ["counter"] if mode in ("graph", "manager") else ["composed"]
+    finish = ["counter"] if mode == "graph" else [roles[0]]
     _wait(procs, logs, finish, timeout_s, f"baseline {mode}", result)
     return _timing(result, f"baseline {mode}")
 

@@ -6,7 +6,9 @@ ament index as `millctl run --mode graph` starts them) and in `composed` mode (a
 process on one EventsExecutor, `mill_bringup.graph.run_composed`). Beside each, in the same
 run, `benchmarks/bare_graph.py` runs the same topology in bare rclpy (same node count and
 process layout, EventsExecutor, TICK_QOS / KEEP_ALL RECORDER_QOS, the same message types,
-trivial laws, a counting subscriber for the recorder, the same lockstep rule).
+trivial laws, a counting subscriber for the recorder, the same lockstep rule), twice: with
+raw input subscriptions decoded by the fixed layouts, as the project's nodes read theirs
+(`--raw`: the baseline of the ratio), and with typed subscriptions (printed beside it).
 
 Both sides are timed the same way, at the plant, excluding start-up: from the first sample
 (tick 0, once the graph is connected) to the arrival of the last tick's commands, over the
@@ -18,9 +20,10 @@ baseline in [1], with localhost-only discovery (`mill_bringup.graph.ros_env`).
     .venv/bin/python benchmarks/graph_ticks.py [--scenario thesis_hinf] [--ticks N]
         [--repeat 2] [--modes graph,composed,manager] [--domain-ids 231,232]
 
-In `manager` mode (`millctl run --mode manager`: the manager node and the recorder) the
-baseline is `bare_graph.py manager`: the same publishers and pacing with fixed payloads
-beside the same counter; the manager's CPU time per tick is printed too.
+In `manager` mode (`millctl run --mode manager`: the manager node, which records the bag in
+its own process) the baseline is `bare_graph.py manager`: the same publishers publishing
+fixed payloads back to back, nothing recorded; the manager's CPU time per tick is printed
+too (process time over the ticks, its DDS threads included).
 """
 
 from __future__ import annotations
@@ -80,12 +83,14 @@ def main() -> int:
         best: dict[tuple[str, str], dict] = {}
         for i in range(args.repeat):
             for mode in modes:
-                for side in ("project", "baseline"):
+                sides = ("project", "baseline") if mode == "manager" else (
+                    "project", "baseline", "typed")
+                for side in sides:
                     work = tmp / f"{mode}-{side}-{i}"
                     work.mkdir()
                     t_start = time.monotonic()
-                    if side == "baseline":
-                        r = bare(mode, n, work, dom_bare, timeout_s)
+                    if side != "project":
+                        r = bare(mode, n, work, dom_bare, timeout_s, raw=side == "baseline")
                     elif mode == "graph":
                         r = project_graph(scn_arg, work, dom_project, timeout_s)
                     elif mode == "manager":
@@ -108,18 +113,23 @@ def main() -> int:
 
     print(f"scenario {scn.name}: {n} lockstep ticks, ticks/s from the first sample to the "
           f"last command (best of {args.repeat})")
-    print(f"{'mode':<10} {'project':>12} {'baseline':>12} {'ratio':>7}   "
-          f"{'project incl. start-up':>22}")
+    print("baseline: bare rclpy, raw inputs (graph, composed) / bare publisher (manager); "
+          "typed: bare rclpy, typed inputs")
+    print(f"{'mode':<10} {'project':>12} {'baseline':>12} {'ratio':>7} {'typed':>10} "
+          f"{'ratio':>7}   {'project incl. start-up':>22}")
     for mode in modes:
         p, b = best[(mode, "project")], best[(mode, "baseline")]
+        typed = best.get((mode, "typed"))
+        t_cols = (f"{typed['ticks_per_s']:>10,.0f} {p['ticks_per_s'] / typed['ticks_per_s']:>7.2f}"
+                  if typed else f"{'-':>10} {'-':>7}")
         layout = {"graph": "7 processes", "composed": "1 process, 7 nodes",
-                  "manager": "manager + recorder processes"}[mode]
+                  "manager": "1 process, recording itself"}[mode]
         cpu = ""
         if mode == "manager":
             cpu = (f"; CPU per tick {p['cpu_s_per_tick'] * 1e3:.3f} ms (bare "
                    f"{b.get('cpu_s_per_tick', float('nan')) * 1e3:.3f} ms)")
         print(f"{mode:<10} {p['ticks_per_s']:>12,.0f} {b['ticks_per_s']:>12,.0f} "
-              f"{p['ticks_per_s'] / b['ticks_per_s']:>7.2f}   "
+              f"{p['ticks_per_s'] / b['ticks_per_s']:>7.2f} {t_cols}   "
               f"{p['wall_ticks_per_s']:>22,.0f}   ({layout}{cpu})")
     return 0
 

@@ -14,7 +14,10 @@ The baseline, run just before and just after the graph for the same number of sl
 Python loop that sleeps to each 1 ms slot on a monotonic deadline and counts the slots it did
 not wake up in (a late wake-up serves the slot it lands in and skips the ones it overslept).
 This VM freezes for 5-90 ms several times a second, so even that misses several percent:
-only the difference counts.
+only the difference counts. `millctl run --realtime` runs the graph's processes (the manager:
+its loop thread) SCHED_FIFO at priority 50 when the OS permits it (`mill_bringup.rtsched`),
+so the baseline runs twice each time, as is and with the same privileges (the same
+`rtsched` call); the difference is taken against the baseline with the project's privileges.
 
     .venv/bin/python benchmarks/realtime_1khz.py [--seconds 5] [--mode graph|composed]
 """
@@ -37,6 +40,7 @@ from benchlib import (
     short_scenario,
 )
 
+from mill_bringup import rtsched
 from mill_bringup.scenario import load_scenario
 from mill_common.contract import AXES
 
@@ -59,6 +63,17 @@ def sleep_loop(n: int, rate_hz: float) -> dict:
         served += 1  # the slot it lands in; the ones it overslept (i..slot-1) are missed
         i = max(slot, i) + 1
     return {"slots": n, "missed": n - served, "missed_pct": 100.0 * (n - served) / n}
+
+
+def baselines(n: int, rate_hz: float) -> tuple[dict, dict]:
+    """The sleep loop as is, then with the privileges `millctl run --realtime` asks for."""
+    plain = sleep_loop(n, rate_hz)
+    with rtsched.priority_of_this_thread(rtsched.DEFAULT_PRIORITY) as used:
+        rt = sleep_loop(n, rate_hz)
+    rt["scheduler"] = used
+    log(f"  baseline: {plain['missed_pct']:.2f}% of slots missed; {used}: "
+        f"{rt['missed_pct']:.2f}%")
+    return plain, rt
 
 
 def main() -> int:
@@ -91,8 +106,7 @@ def main() -> int:
         log(f"{scn.name}: {n} slots at {rate:g} Hz; baseline, {args.mode} (domain "
             f"{args.domain_id}), baseline (work dir {tmp})")
         load = busy_process() if args.load else None
-        before = sleep_loop(n, rate)
-        log(f"  baseline before: {before['missed_pct']:.2f}% of slots missed")
+        before, before_rt = baselines(n, rate)
         work = tmp / "graph"
         work.mkdir()
         t0 = time.monotonic()
@@ -100,11 +114,10 @@ def main() -> int:
                   "manager": project_manager}[args.mode]
         run = runner(scn_arg, work, args.domain_id, 120.0 + 5 * args.seconds, realtime=True)
         log(f"  {args.mode}: done in {time.monotonic() - t0:.1f} s with start-up")
-        after = sleep_loop(n, rate)
+        after, after_rt = baselines(n, rate)
         if load is not None:
             load.kill()
             load.wait()
-        log(f"  baseline after: {after['missed_pct']:.2f}% of slots missed")
     except (GraphError, ValueError) as exc:
         if load is not None:
             load.kill()
@@ -123,7 +136,11 @@ def main() -> int:
     skipped = slots - ticks
     miss_pct = {a: 100.0 * misses[a] / ticks for a in AXES}
     lost_pct = {a: 100.0 * (misses[a] + skipped) / slots for a in AXES}
-    base = (before["missed_pct"] + after["missed_pct"]) / 2
+    plain = (before["missed_pct"] + after["missed_pct"]) / 2
+    with_rt = (before_rt["missed_pct"] + after_rt["missed_pct"]) / 2
+    scheduler = plant.get("scheduler", "SCHED_OTHER")
+    # the baseline with the project's privileges: FIFO if the project got FIFO
+    base = with_rt if scheduler.startswith("SCHED_FIFO") else plain
     worst = max(AXES, key=lambda a: lost_pct[a])
 
     def axes(d: dict) -> str:
@@ -131,7 +148,7 @@ def main() -> int:
 
     w = 46
     layout = {"graph": "7 processes", "composed": "1 process, 7 nodes",
-              "manager": "manager + recorder"}[args.mode]
+              "manager": "1 process, recording itself"}[args.mode]
     print(f"scenario {scn.name}: {n} ticks at {rate:g} Hz in real time, {args.mode} mode "
           f"({layout})" + (", one busy process beside it" if args.load else ""))
     print(f"{'project: deadline misses, % of ticks':<{w}} {axes(miss_pct)}")
@@ -141,8 +158,12 @@ def main() -> int:
     print(f"{'project: command latency':<{w}} p50 {plant['latency_p50_s'] * 1e3:.3f} ms, "
           f"p99 {plant['latency_p99_s'] * 1e3:.3f} ms")
     print(f"{'project: faults':<{w}} {', '.join(plant.get('faults') or []) or 'none'}")
-    print(f"{'baseline: bare sleep loop, % of slots missed':<{w}} {base:6.2f} "
+    print(f"{'project: scheduling':<{w}} {scheduler}")
+    print(f"{'baseline: bare sleep loop, % of slots missed':<{w}} {plain:6.2f} "
           f"(before {before['missed_pct']:.2f}, after {after['missed_pct']:.2f})")
+    print(f"{'baseline: the same, ' + before_rt['scheduler']:<{w}} {with_rt:6.2f} "
+          f"(before {before_rt['missed_pct']:.2f}, after {after_rt['missed_pct']:.2f})")
+    print(f"{'baseline compared (same privileges)':<{w}} {base:6.2f}")
     print(f"{'difference, missed or skipped - baseline':<{w}} "
           + "  ".join(f"{a} {lost_pct[a] - base:+6.2f}" for a in AXES)
           + f"  (worst {worst}, points)")

@@ -11,10 +11,11 @@ import pytest
 import yaml
 
 from mill_bringup import graph
-from mill_bringup.bagio import compare_bags
+from mill_bringup.bagio import compare_bags, raw_messages, read_run
 from mill_common import contract as c
 
-from .conftest import CCPID, HINF
+from .conftest import CCPID, HINF, short_scenario
+from .test_killed import Run
 
 MILLCTL = str(graph.executable_path("mill_bringup", "millctl"))
 
@@ -74,3 +75,38 @@ def test_closed_loop_estop_stops_the_machine_and_the_setpoints(scenario_file):
     assert loop.machine.outputs == (0.0, 0.0, 0.0)
     assert not loop.machine.backend.amplifiers_enabled
     assert loop.estop(True) == []  # latched: no second fault
+
+
+def test_manager_real_time_says_how_it_was_scheduled(tmp_path, scenario_file, domain_id):
+    """`--realtime`: every tick recorded by the manager itself (one process), and
+    summary.json says what scheduling its loop thread got: SCHED_FIFO 50 where
+    permitted (root here), else the refusal, never an error."""
+    on = millctl("run", str(scenario_file("rt")), "--mode", "manager", "--realtime",
+                 "--out", str(tmp_path / "rt"), "--no-plots", "--json", "--domain-id",
+                 str(domain_id), cwd=tmp_path)
+    assert on.returncode == 0, on.stderr
+    plant = json.loads(on.stdout)["plant"]
+    used = plant["scheduler"]
+    assert used == "SCHED_FIFO 50" or used.startswith("SCHED_OTHER (SCHED_FIFO 50 refused: ")
+    n = json.loads(on.stdout)["n_ticks"]
+    assert plant["ticks"] == n
+    counts = {t: len(m) for t, m in raw_messages(tmp_path / "rt").items()}
+    assert all(counts[t.name] == n for t in c.tick_topics(False))
+
+
+def test_manager_killed_mid_run_keeps_what_it_recorded(tmp_path, domain_id):
+    """SIGKILL of the manager (it writes the bag in its own process): millctl names it and
+    keeps the staged bag; `millctl recover` restores every tick up to the last flush (at
+    most 0.5 s of real time before the kill)."""
+    run = Run(tmp_path, "mgr_killed", short_scenario(extra="duration_s: 4\n"), domain_id,
+              "--mode", "manager", "--realtime")
+    run.wait_for_progress(1600)
+    run.kill_node("manager")
+    status, _, err = run.finish()
+    assert status != 0 and "Traceback" not in err
+    assert "manager exited with status -9 (SIGKILL)" in err, err
+    assert "kept for `millctl recover`" in err
+    rec = millctl("recover", "bags/mgr_killed", cwd=tmp_path)
+    assert rec.returncode == 0, rec.stderr
+    bag = read_run(tmp_path / "bags" / "mgr_killed")
+    assert len(bag.stamps_ns) >= 1600 - 500 - 10  # the last flush: 0.5 s of 1 kHz ticks

@@ -24,6 +24,7 @@ from typing import Any
 
 import yaml
 
+from mill_bringup import rtsched
 from mill_bringup.console import GraphError
 from mill_bringup.node_params import MANAGER, RECORDER
 from mill_bringup.output import KeepStaged
@@ -128,12 +129,14 @@ def plan(scn: Scenario, bag_dir: Path, realtime: bool = False, plant: str = "pla
 
 def plan_manager(scn: Scenario, bag_dir: Path, realtime: bool = False,
                  stats_file: Path | None = None) -> list[NodeSpec]:
-    """The controller-manager run: the recorder and one `manager` node that steps the whole
-    loop and publishes every contract topic (`mill_bringup.manager_node`)."""
-    return [_recorder(scn, bag_dir, realtime),
-            node_spec("mill_bringup", "manager", "manager", {
+    """The controller-manager run: one `manager` node that steps the whole loop, writes the
+    bag in its own process and publishes every contract topic for viewers
+    (`mill_bringup.manager_node`); in real time its loop thread asks for SCHED_FIFO 50."""
+    return [node_spec("mill_bringup", "manager", "manager", {
                 "scenario_text": stored_text(scn), "realtime": realtime,
-                "stats_file": str(stats_file or "")})]
+                "stats_file": str(stats_file or ""), "output": str(bag_dir),
+                "expect_recorder": False,
+                "rt_priority": rtsched.DEFAULT_PRIORITY if realtime else 0})]
 
 
 # executable -> its role in mill_common.contract.node_topics (axis controllers: axis_topics)
@@ -292,13 +295,13 @@ class _Watch:
         self.offset += end
 
 
-def _recorder_failed(status: int | None, log: Path) -> GraphError:
-    """A refusal or a write error of the recorder (its one `recorder: error:` line), or its
-    death (the bag so far kept for `millctl recover`)."""
+def _recorder_failed(status: int | None, log: Path, name: str = "recorder") -> GraphError:
+    """A refusal or a write error of the recorder `name` (its one `NAME: error:` line), or
+    its death (the bag so far kept for `millctl recover`)."""
     lines = [ln for ln in _tail(log, 50).split(" | ") if ": error: " in ln]
     if status in (1, 2) and lines:
         return GraphError(lines[-1].replace(": error: ", ": ", 1))
-    return RecorderDied(f"recorder exited with {_signal_name(status)}: {_tail(log, 3)}; "
+    return RecorderDied(f"{name} exited with {_signal_name(status)}: {_tail(log, 3)}; "
                         "what it recorded is kept for `millctl recover`")
 
 
@@ -314,17 +317,19 @@ def run_processes(nodes: list[NodeSpec], workdir: Path, timeout_s: float,
     after the death if no fault comes; the recorder then closes the bag (SIGINT), which is
     kept, and the dead nodes are returned. The recorder itself dying is a GraphError."""
     procs, logs = start_processes(nodes, workdir, domain_id, discovery, namespace)
+    # the process that records and ends the run: the recorder, or a manager recording itself
+    finisher = "recorder" if "recorder" in procs else "manager"
     watch = _Watch(label)
     died: dict[str, NodeExit] = {}
     died_at = fault_at = 0.0
     try:
-        recorder = procs["recorder"]
+        recorder = procs[finisher]
         deadline = time.monotonic() + timeout_s
         while recorder.poll() is None:
-            watch.read(logs["recorder"])
+            watch.read(logs[finisher])
             now = time.monotonic()
             for name, p in procs.items():
-                if name == "recorder" or name in died or p.poll() is None:
+                if name == finisher or name in died or p.poll() is None:
                     continue
                 if p.returncode == 2 and not died:  # a one-line parameter refusal
                     raise GraphError(f"node {name} exited with status 2: {_tail(logs[name])}")
@@ -345,15 +350,15 @@ def run_processes(nodes: list[NodeSpec], workdir: Path, timeout_s: float,
                     break
             if now > deadline:
                 raise GraphError(f"run did not complete within {timeout_s:.0f} s "
-                                 f"(recorder: {_tail(logs['recorder'], 2)})")
+                                 f"({finisher}: {_tail(logs[finisher], 2)})")
             time.sleep(0.05)
         if recorder.poll() is not None and recorder.returncode != 0:
-            raise _recorder_failed(recorder.returncode, logs["recorder"])
+            raise _recorder_failed(recorder.returncode, logs[finisher], finisher)
     finally:
         stop_processes(list(procs.values()))
-    watch.read(logs["recorder"])
+    watch.read(logs[finisher])
     if recorder.returncode not in (0, -signal.SIGINT, 130):
-        raise _recorder_failed(recorder.returncode, logs["recorder"])
+        raise _recorder_failed(recorder.returncode, logs[finisher], finisher)
     bad = {name: p.returncode for name, p in procs.items()
            if name not in died and p.returncode not in (0, -signal.SIGINT, 130)}
     if bad and not died:
@@ -461,22 +466,29 @@ def run_graph(scn: Scenario, bag_dir: Path, mode: str, realtime: bool = False,
         machine = next(n for n in nodes if n.package == "mill_plant")
         emulator, address = start_emulator(machine.params, workdir)
         nodes = plan(scn, bag_dir, realtime, plant, stats, backend, address)
+    # real time: the nodes' processes (started by this thread, or composed in it) run
+    # SCHED_FIFO when permitted; the manager asks for it for its loop thread only
+    priority = rtsched.DEFAULT_PRIORITY if realtime and mode != "manager" else 0
     try:
-        if mode in ("graph", "manager"):
-            # a dead controller trips the plant's watchdog: wait that long, and some more
-            watchdog_s = (scn.safety.watchdog_ticks / scn.rate_hz if realtime
-                          else scn.safety.lockstep_timeout_s)
-            exits = run_processes(nodes, workdir, timeout_s, domain_id, label=scn.name,
-                                  discovery=discovery, namespace=namespace,
-                                  fault_wait_s=watchdog_s + 5.0)
-        else:
-            run_composed(nodes, timeout_s, domain_id, discovery=discovery, namespace=namespace)
+        with rtsched.priority_of_this_thread(priority) as scheduler:
+            if mode in ("graph", "manager"):
+                # a dead controller trips the plant's watchdog: wait that long, and some more
+                watchdog_s = (scn.safety.watchdog_ticks / scn.rate_hz if realtime
+                              else scn.safety.lockstep_timeout_s)
+                exits = run_processes(nodes, workdir, timeout_s, domain_id, label=scn.name,
+                                      discovery=discovery, namespace=namespace,
+                                      fault_wait_s=watchdog_s + 5.0)
+            else:
+                run_composed(nodes, timeout_s, domain_id, discovery=discovery,
+                             namespace=namespace)
     finally:
         if emulator is not None:
             stop_emulator(emulator)
     if not (bag_dir / "metadata.yaml").is_file():
         raise RecorderDied("the recorder left no complete bag")
     figures = json.loads(stats.read_text()) if stats.is_file() else {}
+    if priority:
+        figures["scheduler"] = scheduler
     if exits:
         figures["node_exits"] = [{"node": e.name, "status": e.status, "detail": e.detail,
                                   "message": e.describe()} for e in exits]

@@ -30,6 +30,10 @@ MANAGER = Schema(
     Param("ack_every", int, 500, "lockstep: ticks between waits for the recorder's "
           "acknowledgements (below the depth of 1000)", min=1, max=999),
     Param("stats_file", str, "", "write run figures (JSON) here"),
+    Param("output", str, "", "record the bag here, in this process (a directory that must "
+          "not exist; '' = a recorder node records)"),
+    Param("rt_priority", int, 0, "real time: SCHED_FIFO priority of the loop thread when the "
+          "OS permits it (0 = normal scheduling)", min=0, max=99),
 )
 
 PATH_VIEWER = Schema(

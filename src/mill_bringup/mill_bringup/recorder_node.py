@@ -24,7 +24,7 @@ from mill_bringup.bagio import wire_form
 from mill_bringup.bagqos import discovered_qos
 from mill_bringup.bagread import cdr_strings
 from mill_bringup.node_params import RECORDER
-from mill_bringup.recording import FAULT_LINE, BagRecorder, stamp_of_cdr
+from mill_bringup.recording import BagRecorder, fault_line, stamp_of_cdr
 from mill_common import contract as c
 from mill_ros import messages as rm
 from mill_ros import qos
@@ -118,8 +118,7 @@ class RecorderNode(Node):
     def _announce_fault(self, data: bytes) -> None:
         """One log line per recorded fault: the runner ends a run whose node died on it."""
         axis, code, detail = cdr_strings(bytes(data), 3, True)
-        self.get_logger().warning(f"{FAULT_LINE}{code} {axis or '-'} {stamp_of_cdr(data)}: "
-                                  f"{detail}")
+        self.get_logger().warning(fault_line(code, axis, stamp_of_cdr(data), detail))
 
     def on_raw(self, topic: str, data: bytes, stamped: bool) -> None:
         if self.finished:

@@ -37,9 +37,15 @@ from mill_bringup.mcap_chunks import CHUNK_LIMIT, ChunkSink, RecordRun
 from mill_bringup.msgdefs import connection_info
 from mill_common import contract as c
 
-__all__ = ["FAULT_LINE", "BagRecorder", "fsync_path", "header_stamped", "stamp_of_cdr"]
+__all__ = ["FAULT_LINE", "BagRecorder", "fault_line", "fsync_path", "header_stamped",
+           "stamp_of_cdr"]
 
 FAULT_LINE = "fault recorded: "  # the recorder node's log line for each /mill/fault written
+
+
+def fault_line(code: str, axis: str, t_ns: int, detail: str) -> str:
+    """The log line a recorder writes per recorded fault (the graph runner reads it)."""
+    return f"{FAULT_LINE}{code} {axis or '-'} {t_ns}: {detail}"
 
 _CDR_LE = b"\x00\x01"
 _STAMP = struct.Struct("<iI")  # builtin_interfaces/Time: int32 sec, uint32 nanosec
