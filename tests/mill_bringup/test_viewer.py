@@ -7,9 +7,10 @@ from nav_msgs.msg import Path as PathMsg
 from rclpy.node import Node
 
 from mill_bringup import graph
-from mill_bringup.path_viewer_node import ACTUAL_PATH, DESIRED_PATH, VIEWER_QOS, PathViewerNode
+from mill_bringup.path_viewer_node import ACTUAL_PATH, DESIRED_PATH, PathViewerNode
 from mill_bringup.scenario import load_scenario
 from mill_bringup.viewer import Decimator, desired_points
+from mill_ros.qos import NEWEST_LATCHED_QOS
 
 
 class Probe(Node):
@@ -17,10 +18,10 @@ class Probe(Node):
         super().__init__("viewer_probe")
         self.desired: list = []
         self.actual: list = []
-        self.create_subscription(PathMsg, DESIRED_PATH, self.desired.append, VIEWER_QOS)
+        self.create_subscription(PathMsg, DESIRED_PATH, self.desired.append, NEWEST_LATCHED_QOS)
         self.create_subscription(PathMsg, ACTUAL_PATH, lambda m: self.actual.append(
             [(p.pose.position.x, p.pose.position.y, p.pose.position.z) for p in m.poses]),
-            VIEWER_QOS)
+            NEWEST_LATCHED_QOS)
 
 
 def test_viewer_publishes_the_desired_and_the_decimated_actual_path(tmp_path, scenario_file,

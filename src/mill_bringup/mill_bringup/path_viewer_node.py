@@ -15,7 +15,6 @@ from __future__ import annotations
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path as PathMsg
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from mill_bringup.node_params import PATH_VIEWER
 from mill_bringup.scenario import parse_scenario, scenario_name_of_text
@@ -28,12 +27,6 @@ from mill_ros.spin import main_for
 
 DESIRED_PATH = "mill/viewer/desired_path"
 ACTUAL_PATH = "mill/viewer/actual_path"
-VIEWER_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                        reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
-INPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
-                       reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.VOLATILE)
 
 
 def _pose(t_ns: int, p) -> PoseStamped:
@@ -47,14 +40,14 @@ class PathViewerNode(Node):
     def __init__(self, name: str = "path_viewer", **kw) -> None:
         super().__init__(name, **kw)
         self.out_hz = declare(self, PATH_VIEWER)["rate_hz"]
-        self.pub_desired = self.create_publisher(PathMsg, DESIRED_PATH, VIEWER_QOS)
-        self.pub_actual = self.create_publisher(PathMsg, ACTUAL_PATH, VIEWER_QOS)
+        self.pub_desired = self.create_publisher(PathMsg, DESIRED_PATH, qos.NEWEST_LATCHED_QOS)
+        self.pub_actual = self.create_publisher(PathMsg, ACTUAL_PATH, qos.NEWEST_LATCHED_QOS)
         self.actual = PathMsg(header=rm.header(0))
         self.decimator: Decimator | None = None
         self.create_subscription(rm.msg_type(c.SCENARIO), c.SCENARIO.node_name,
                                  self.on_scenario, qos.LATCHED_QOS)
         self.create_subscription(rm.msg_type(c.JOINT_STATES), c.JOINT_STATES.node_name,
-                                 self.on_measurement, INPUT_QOS)
+                                 self.on_measurement, qos.INPUT_QOS)
 
     def on_scenario(self, msg) -> None:
         if self.decimator is not None:

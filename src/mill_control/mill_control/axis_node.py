@@ -35,7 +35,7 @@ from mill_control.specs import (
 from mill_ros import messages as rm
 from mill_ros import qos
 from mill_ros.diagnostics_out import DiagnosticsOut
-from mill_ros.inputs import InputSubscription, InputWatch
+from mill_ros.inputs import raw_inputs
 from mill_ros.params import declare, declare_one
 from mill_ros.spin import main_for
 
@@ -68,20 +68,12 @@ class AxisControllerNode(Node):
         self._js = layouts()[c.JOINT_STATES.name].unpacker("position")
         self._sp = layouts()[c.SETPOINT.name].unpacker("position", "velocity", "acceleration")
         self._cc = layouts()[c.CC_CORRECTION.name].unpacker("vector")
-        self._inputs: list[InputSubscription] = []
-        self._inputs.append(InputSubscription(
-            self, rm.msg_type(c.JOINT_STATES), c.JOINT_STATES.node_name, self._on_joint_states,
-            raw=True))
-        self._inputs.append(InputSubscription(
-            self, rm.msg_type(c.SETPOINT), c.SETPOINT.node_name, self._on_setpoint, raw=True))
+        inputs = [(c.JOINT_STATES, self._on_joint_states), (c.SETPOINT, self._on_setpoint)]
         if self.cross_coupled:
-            self._inputs.append(InputSubscription(
-                self, rm.msg_type(c.CC_CORRECTION), c.CC_CORRECTION.node_name,
-                self._on_cc_correction, raw=True))
+            inputs.append((c.CC_CORRECTION, self._on_cc_correction))
+        self._inputs, self.inputs = raw_inputs(self, inputs)
         self._tally = PeriodTally()  # ticks and saturated ticks, for /diagnostics
         self.diagnostics = DiagnosticsOut(self, self._diagnostics)
-        inputs = [c.JOINT_STATES, c.SETPOINT] + ([c.CC_CORRECTION] if self.cross_coupled else [])
-        self.inputs = InputWatch(self, [t.node_name for t in inputs])
 
     def _on_joint_states(self, data: bytes) -> None:
         v = self._js(data)

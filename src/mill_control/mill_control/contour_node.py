@@ -24,7 +24,7 @@ from mill_control.pid import PidGains
 from mill_control.specs import build_cross_coupling
 from mill_ros import messages as rm
 from mill_ros import qos
-from mill_ros.inputs import InputSubscription, InputWatch
+from mill_ros.inputs import raw_inputs
 from mill_ros.params import declare
 from mill_ros.spin import main_for
 
@@ -54,13 +54,8 @@ class ContourErrorNode(Node):
         # raw subscriptions decoded by the fixed CDR layouts (mill_common.wire)
         self._js = layouts()[c.JOINT_STATES.name].unpacker("position")
         self._sp = layouts()[c.SETPOINT.name].unpacker("position", "tangent")
-        self._inputs: list[InputSubscription] = []
-        self._inputs.append(InputSubscription(
-            self, rm.msg_type(c.JOINT_STATES), c.JOINT_STATES.node_name, self._on_joint_states,
-            raw=True))
-        self._inputs.append(InputSubscription(
-            self, rm.msg_type(c.SETPOINT), c.SETPOINT.node_name, self._on_setpoint, raw=True))
-        self.inputs = InputWatch(self, [c.JOINT_STATES.node_name, c.SETPOINT.node_name])
+        self._inputs, self.inputs = raw_inputs(
+            self, [(c.JOINT_STATES, self._on_joint_states), (c.SETPOINT, self._on_setpoint)])
 
     def _on_joint_states(self, data: bytes) -> None:
         t, x, y, z = self._js(data)

@@ -10,7 +10,7 @@ input has a publisher. Checked on a steady (wall) clock: a node with use_sim_tim
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -18,7 +18,10 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.subscription import Subscription
 from rclpy.timer import Timer
 
-__all__ = ["InputWatch", "InputSubscription"]
+from mill_common.contract import Topic
+from mill_ros.messages import msg_type
+
+__all__ = ["InputWatch", "InputSubscription", "raw_inputs"]
 
 
 class InputWatch:
@@ -107,3 +110,13 @@ class InputSubscription:
         if self.sub is not None:
             self.node.destroy_subscription(self.sub)
             self.sub = None
+
+
+def raw_inputs(node: Node, inputs: Sequence[tuple[Topic, Callable[[bytes], None]]]
+               ) -> tuple[list[InputSubscription], InputWatch]:
+    """A node's raw inputs: an InputSubscription per contract topic handing its callback
+    the serialized CDR bytes (decoded by the fixed layouts of `mill_common.wire`), and the
+    InputWatch that says which of them has no publisher yet."""
+    subs = [InputSubscription(node, msg_type(topic), topic.node_name, callback, raw=True)
+            for topic, callback in inputs]
+    return subs, InputWatch(node, [topic.node_name for topic, _ in inputs])

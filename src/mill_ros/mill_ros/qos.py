@@ -13,28 +13,30 @@ from __future__ import annotations
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 __all__ = ["TICK_QOS", "LATCHED_QOS", "RECORDER_QOS", "LATCHED_RECORDER_QOS", "INPUT_QOS",
-           "EVENT_INPUT_QOS"]
+           "EVENT_INPUT_QOS", "NEWEST_LATCHED_QOS", "reliable"]
 
-TICK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
-                      reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
-LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                         reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+_LATCHED, _VOLATILE = DurabilityPolicy.TRANSIENT_LOCAL, DurabilityPolicy.VOLATILE
+
+
+def reliable(durability: DurabilityPolicy, depth: int | None) -> QoSProfile:
+    """A RELIABLE profile keeping the last `depth` samples (None: KEEP_ALL)."""
+    if depth is None:
+        return QoSProfile(history=HistoryPolicy.KEEP_ALL,
+                          reliability=ReliabilityPolicy.RELIABLE, durability=durability)
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
+                      reliability=ReliabilityPolicy.RELIABLE, durability=durability)
+
+
+TICK_QOS = reliable(_LATCHED, 1000)
+LATCHED_QOS = reliable(_LATCHED, 10)
 # Subscriptions are VOLATILE: they match any RELIABLE publisher, transient-local or not (a
 # default-QoS rclpy publisher, `ros2 topic pub`); the plant waits until the graph is
 # connected before tick 0, so no sample is published before its subscribers match.
-INPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
-                       reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.VOLATILE)
-EVENT_INPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                             reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.VOLATILE)
-RECORDER_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL,
-                          reliability=ReliabilityPolicy.RELIABLE,
-                          durability=DurabilityPolicy.VOLATILE)
+INPUT_QOS = reliable(_VOLATILE, 1000)
+EVENT_INPUT_QOS = reliable(_VOLATILE, 10)
+RECORDER_QOS = reliable(_VOLATILE, None)
 # The scenario string is published once when the plant starts, maybe before the recorder
 # has matched: the recorder takes it latched.
-LATCHED_RECORDER_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL,
-                                  reliability=ReliabilityPolicy.RELIABLE,
-                                  durability=DurabilityPolicy.TRANSIENT_LOCAL)
+LATCHED_RECORDER_QOS = reliable(_LATCHED, None)
+# The newest sample only, latched: a state a late joiner needs once (the viewer's paths).
+NEWEST_LATCHED_QOS = reliable(_LATCHED, 1)

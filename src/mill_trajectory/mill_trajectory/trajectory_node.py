@@ -18,7 +18,7 @@ from mill_common.machine import load_machine_model
 from mill_common.wire import stamp_of
 from mill_ros import messages as rm
 from mill_ros import qos
-from mill_ros.inputs import InputSubscription, InputWatch
+from mill_ros.inputs import raw_inputs
 from mill_ros.params import ParameterError, declare
 from mill_ros.spin import main_for
 from mill_trajectory.node_params import TRAJECTORY
@@ -45,13 +45,9 @@ class TrajectoryNode(Node):
         self.pub = self.create_publisher(rm.msg_type(c.SETPOINT), c.SETPOINT.node_name,
                                          qos.TICK_QOS)
         # raw: only the measurement's stamp is needed (mill_common.wire.stamp_of)
-        self._inputs: list[InputSubscription] = []
-        self._inputs.append(InputSubscription(
-            self, rm.msg_type(c.JOINT_STATES), c.JOINT_STATES.node_name, self.on_measurement,
-            raw=True))
+        self._inputs, self.inputs = raw_inputs(self, [(c.JOINT_STATES, self.on_measurement)])
         self.create_subscription(rm.msg_type(c.FAULT), c.FAULT.node_name, self.on_fault,
                                  qos.EVENT_INPUT_QOS)
-        self.inputs = InputWatch(self, [c.JOINT_STATES.node_name])
         self.get_logger().info(f"{traj.n_ticks} ticks, {traj.duration:.3f} s of motion")
 
     def _trajectory(self, v: dict[str, Any]) -> Trajectory:
