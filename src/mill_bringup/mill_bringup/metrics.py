@@ -51,21 +51,20 @@ class MetricsAccumulator:
     def _series(self, run: RunData) -> dict[str, np.ndarray]:
         series = {a: run.tracking[:, i] for i, a in enumerate(AXES)}
         series["contour"] = run.contour_magnitude
-        if run.true_position is not None and self.path is not None:
-            ok = np.all(np.isfinite(run.true_position), axis=1)
-            d = np.full(len(ok), np.nan)
-            d[ok] = self.path.distance(run.true_position[ok])
-            series["true_contour"] = d
-        else:
-            series["true_contour"] = np.full(len(run.stamps_ns), np.nan)
-        if self.path is not None and len(run.measured):
-            ok = np.all(np.isfinite(run.measured), axis=1)
-            d = np.full(len(ok), np.nan)
-            d[ok] = self.path.distance(run.measured[ok])
-            series["measured_contour"] = d
-        else:
-            series["measured_contour"] = np.full(len(run.stamps_ns), np.nan)
+        n = len(run.stamps_ns)
+        series["true_contour"] = self._path_distance(run.true_position, n)
+        series["measured_contour"] = self._path_distance(run.measured, n)
         return series
+
+    def _path_distance(self, points: np.ndarray | None, n: int) -> np.ndarray:
+        """Distance [m] of each finite row of `points` (N, 3) to the path, NaN elsewhere;
+        n NaNs without a path or points."""
+        if self.path is None or points is None or not len(points):
+            return np.full(n, np.nan)
+        ok = np.all(np.isfinite(points), axis=1)
+        d = np.full(len(ok), np.nan)
+        d[ok] = self.path.distance(points[ok])
+        return d
 
     def add(self, run: RunData) -> None:
         """The next chunk of the run (ticks after those added before)."""

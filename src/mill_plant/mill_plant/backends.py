@@ -55,7 +55,7 @@ from typing import Any
 
 from mill_plant.sim import MachineSim, Measurement
 
-__all__ = ["BACKENDS", "Backend", "BackendError", "SimBackend", "make_backend"]
+__all__ = ["BACKENDS", "Backend", "BackendError", "KnownOutputs", "SimBackend", "make_backend"]
 
 Vec3 = tuple[float, float, float]
 ZERO: Vec3 = (0.0, 0.0, 0.0)
@@ -118,7 +118,27 @@ class Backend(abc.ABC):
         return None
 
 
-class SimBackend(Backend):
+class KnownOutputs:
+    """The amplifier and brake outputs as a backend last set them or was told (for backends
+    that know them without asking the hardware); a backend starts in the safe state."""
+
+    _amps = False
+    _brake = True
+
+    @property
+    def amplifiers_enabled(self) -> bool:
+        return self._amps
+
+    @property
+    def brake_engaged(self) -> bool:
+        return self._brake
+
+    def _outputs_safe(self) -> None:
+        """Amplifiers off, brake on (what the DAQ's watchdog also leaves)."""
+        self._amps, self._brake = False, True
+
+
+class SimBackend(KnownOutputs, Backend):
     """A `MachineSim` behind the backend interface.
 
     With the amplifiers enabled and the brake released, `read_encoders(k)` is
@@ -144,8 +164,6 @@ class SimBackend(Backend):
         self._next_k = start_tick  # tick of the plant's current state
         self._held: Vec3 = ZERO  # last written commands (V), as given
         self._open = False
-        self._amps = False
-        self._brake = True
         self._last: tuple[int, Measurement] | None = None
         self.last_applied: Vec3 | None = None  # V the plant got in the last step; None = braked
 
@@ -155,12 +173,12 @@ class SimBackend(Backend):
         """Start using the simulator (the config is not used); amplifiers off, brake on."""
         if self._open:
             raise RuntimeError("sim backend is already open")
-        self._safe()
+        self._outputs_safe()
         self._open = True
 
     def close(self) -> None:
         """Safe state, then closed; idempotent."""
-        self._safe()
+        self._outputs_safe()
         self._open = False
 
     def enable_amplifiers(self) -> None:
@@ -176,14 +194,6 @@ class SimBackend(Backend):
     def release_brake(self) -> None:
         self._require_open()
         self._brake = False
-
-    @property
-    def amplifiers_enabled(self) -> bool:
-        return self._amps
-
-    @property
-    def brake_engaged(self) -> bool:
-        return self._brake
 
     @property
     def is_open(self) -> bool:
@@ -206,7 +216,7 @@ class SimBackend(Backend):
             self._advance_to(k)
             m = self.sim.measure(k)
         except Exception:
-            self._safe()
+            self._outputs_safe()
             raise
         self._last = (k, m)
         return m.measured
@@ -222,7 +232,7 @@ class SimBackend(Backend):
             self._held = u
             self._step(u)
         except Exception:
-            self._safe()
+            self._outputs_safe()
             raise
 
     def ground_truth(self, k: int) -> tuple[Vec3, Vec3] | None:
@@ -251,10 +261,6 @@ class SimBackend(Backend):
     def _advance_to(self, k: int) -> None:
         while self._next_k < k:
             self._step(self._held)
-
-    def _safe(self) -> None:
-        self._amps = False
-        self._brake = True
 
     def _require_open(self) -> None:
         if not self._open:

@@ -24,7 +24,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from mill_plant import daq_protocol as p
-from mill_plant.backends import Backend, BackendError, Vec3
+from mill_plant.backends import Backend, BackendError, KnownOutputs, Vec3
 from mill_plant.daq_emulator import parse_address
 
 __all__ = ["UdpBackend", "query_status"]
@@ -32,7 +32,7 @@ __all__ = ["UdpBackend", "query_status"]
 _NAMES = {v: k for k, v in vars(p.Kind).items() if not k.startswith("_")}
 
 
-class UdpBackend(Backend):
+class UdpBackend(KnownOutputs, Backend):
     """Backend over UDP to a DAQ (emulator) process."""
 
     def __init__(self, address: str = "127.0.0.1:47800", timeout_s: float = 0.2,
@@ -60,7 +60,6 @@ class UdpBackend(Backend):
         self._peer_hb = 0.0
         self._failed: str | None = None
         self._stop = False
-        self._amps, self._brake = False, True
         self._truth: tuple[int, Vec3, Vec3] | None = None
         self.exchanges = 0
         self.retries = 0
@@ -81,7 +80,7 @@ class UdpBackend(Backend):
     def _fail(self, why: str) -> None:
         if self._failed is None:
             self._failed = why
-        self._amps, self._brake = False, True  # what the DAQ's watchdog will make of it
+        self._outputs_safe()  # what the DAQ's watchdog will make of it
 
     def _send(self, data: bytes, per_tick: bool = True) -> None:
         assert self._sock is not None
@@ -197,7 +196,7 @@ class UdpBackend(Backend):
         try:
             self._exchange(kind)
         except BackendError:
-            self._amps, self._brake = False, True
+            self._outputs_safe()
 
     def close(self) -> None:
         """Safe state and CLOSE (best effort), then the socket; idempotent."""
@@ -211,15 +210,7 @@ class UdpBackend(Backend):
             self._thread.join(timeout=1.0)
         self._sock.close()
         self._sock, self._thread = None, None
-        self._amps, self._brake = False, True
-
-    @property
-    def amplifiers_enabled(self) -> bool:
-        return self._amps
-
-    @property
-    def brake_engaged(self) -> bool:
-        return self._brake
+        self._outputs_safe()
 
     def ground_truth(self, k: int) -> tuple[Vec3, Vec3] | None:
         """(true, disturbance) of tick k (m) as the emulator reported it with the reading."""
