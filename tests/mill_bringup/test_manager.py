@@ -110,3 +110,41 @@ def test_manager_killed_mid_run_keeps_what_it_recorded(tmp_path, domain_id):
     assert rec.returncode == 0, rec.stderr
     bag = read_run(tmp_path / "bags" / "mgr_killed")
     assert len(bag.stamps_ns) >= 1600 - 500 - 10  # the last flush: 0.5 s of 1 kHz ticks
+
+
+@pytest.fixture
+def ros_domain(domain_id, monkeypatch) -> int:
+    """`domain_id` for a run in this process (run_composed sets the ROS_* variables)."""
+    for k, v in graph.ros_env(domain_id).items():
+        if k.startswith("ROS_"):
+            monkeypatch.setenv(k, v)
+    return domain_id
+
+
+def test_manager_estop_in_real_time_is_applied_and_recorded(tmp_path, ros_domain):
+    """An e-stop pressed at tick 150 and released at tick 250 (std_msgs/Bool, latched, from
+    a node in the manager's process), in real time: one ESTOP fault a few ticks after the
+    press, the machine braked from then on, and both inputs in the bag the manager writes
+    itself."""
+    from mill_bringup.bagio import read_run as read
+
+    from .safety_nodes import EstopAt
+    from .test_safety import faults_of, period, scenario
+
+    scn = scenario("duration_s: 0.5\n")
+    made: list[EstopAt] = []
+
+    def make_estop() -> EstopAt:
+        made.append(EstopAt(scn.t0_ns + 150 * period(scn), scn.t0_ns + 250 * period(scn)))
+        return made[-1]
+
+    bag = tmp_path / "bag"
+    graph.run_composed(graph.plan_manager(scn, bag, realtime=True), timeout_s=120,
+                       domain_id=ros_domain, extra=[make_estop])
+    run = read(bag)
+    assert made and made[0].sent == [True, False]
+    assert len(run.stamps_ns) == scn.n_ticks
+    (k, axis, code, _), = faults_of(run, scn)
+    assert (axis, code) == ("", "ESTOP") and 149 <= k < 250
+    assert (run.true_position[k + 2:] == run.true_position[k + 2]).all()  # braked
+    assert [bytes(d)[4] for _, d in raw_messages(bag)[c.ESTOP.name]] == [1, 0]

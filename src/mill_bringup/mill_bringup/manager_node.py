@@ -94,9 +94,12 @@ class ManagerNode(Node):
         self._estop_applied = False
         self._estop_inputs: list[bytes] = []  # received, for the bag (list.append: atomic)
         # the e-stop from any publisher (volatile), and a latched one set before this started
-        for profile in (qos.EVENT_INPUT_QOS, qos.LATCHED_QOS):
-            self.create_subscription(rm.msg_type(c.ESTOP), c.ESTOP.node_name, self._on_estop,
-                                     profile, raw=True)
+        # (the volatile one matches every publisher: its messages go into the bag, as the
+        # recorder node's volatile subscription records them)
+        for profile, record in ((qos.EVENT_INPUT_QOS, True), (qos.LATCHED_QOS, False)):
+            self.create_subscription(rm.msg_type(c.ESTOP), c.ESTOP.node_name,
+                                     lambda data, r=record: self._on_estop(data, r), profile,
+                                     raw=True)
         self.create_subscription(rm.msg_type(c.RECORDER_READY), c.RECORDER_READY.node_name,
                                  self._on_ready, qos.LATCHED_QOS)
         self.bag: LoopRecorder | None = None
@@ -115,9 +118,10 @@ class ManagerNode(Node):
         if msg.data:
             self.ready = True
 
-    def _on_estop(self, data: bytes) -> None:
+    def _on_estop(self, data: bytes, record: bool) -> None:
         """The e-stop (std_msgs/Bool, raw): applied by the loop thread before its next tick."""
-        self._estop_inputs.append(bytes(data))
+        if record:
+            self._estop_inputs.append(bytes(data))
         self._estop_wanted = bool(data[4])
 
     def _start_when_ready(self) -> None:
