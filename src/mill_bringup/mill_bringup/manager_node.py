@@ -34,6 +34,7 @@ import struct
 import sys
 import threading
 import time
+from functools import partial
 from pathlib import Path
 
 from rclpy.node import Node
@@ -98,8 +99,7 @@ class ManagerNode(Node):
         # recorder node's volatile subscription records them)
         for profile, record in ((qos.EVENT_INPUT_QOS, True), (qos.LATCHED_QOS, False)):
             self.create_subscription(rm.msg_type(c.ESTOP), c.ESTOP.node_name,
-                                     lambda data, r=record: self._on_estop(data, r), profile,
-                                     raw=True)
+                                     partial(self._on_estop, record=record), profile, raw=True)
         self.create_subscription(rm.msg_type(c.RECORDER_READY), c.RECORDER_READY.node_name,
                                  self._on_ready, qos.LATCHED_QOS)
         self.bag: LoopRecorder | None = None
