@@ -198,50 +198,9 @@ def recover(bagdir: str | Path) -> RecoverResult:
             raise RecoverError(f"{p} exists (an interrupted recovery?); inspect and remove")
     work.mkdir()
     newbag = work / bagdir.name
-    counts: dict[str, int] = {}
-    types: dict[str, str] = {}
-    start_ns: int | None = None
-    end_ns: int | None = None
-    skipped: list[str] = []
     try:
-        writer = Writer(newbag, version=9, storage_plugin=StoragePlugin.MCAP)
-        writer.open()
-        ts = get_typestore(Stores.EMPTY)  # for the type hashes (RIHS01) of the schemas
-        schemas: dict[int, Schema] = {}
-        conns: dict[int, Connection] = {}
-        topic_of: dict[int, str] = {}
-        scan = _scan(mcap_path)
-        while True:
-            try:
-                rec = next(scan)
-            except StopIteration as stop:
-                good_end, reason = stop.value
-                break
-            if isinstance(rec, Message):
-                conn = conns.get(rec.channel_id)
-                if conn is None:
-                    continue  # a message of an unknown channel: not readable anyway
-                writer.write(conn, rec.log_time, rec.data)
-                counts[topic_of[rec.channel_id]] += 1
-                start_ns = rec.log_time if start_ns is None else min(start_ns, rec.log_time)
-                end_ns = rec.log_time if end_ns is None else max(end_ns, rec.log_time)
-            elif isinstance(rec, Schema):
-                schemas[rec.id] = rec
-            elif isinstance(rec, Channel) and rec.id not in conns:
-                schema = schemas.get(rec.schema_id)
-                if schema is None:  # schemaless: no rosbag2 connection possible
-                    skipped.append(rec.topic)
-                    continue
-                if schema.name not in ts.fielddefs:
-                    ts.register(_types_of(schema))
-                conns[rec.id] = writer.add_connection(
-                    rec.topic, schema.name, msgdef=schema.data.decode(),
-                    rihs01=ts.hash_rihs01(schema.name),
-                    serialization_format=rec.message_encoding, offered_qos_profiles=_qos(rec))
-                topic_of[rec.id] = rec.topic
-                counts.setdefault(rec.topic, 0)
-                types[rec.topic] = schema.name
-        writer.close()
+        copy = _Rewriter(newbag)
+        good_end, reason = copy.scan(mcap_path)
         fsync_path(newbag / f"{newbag.name}.mcap")
         fsync_path(newbag / "metadata.yaml")
         fsync_path(newbag)
@@ -261,9 +220,69 @@ def recover(bagdir: str | Path) -> RecoverResult:
     fsync_path(bagdir)
     fsync_path(bagdir.parent)
     return RecoverResult(
-        path=bagdir, counts=counts, start_ns=start_ns, end_ns=end_ns, broken_path=broken,
-        discarded_bytes=broken.stat().st_size - good_end, stop_reason=reason, types=types,
-        skipped_topics=skipped)
+        path=bagdir, counts=copy.counts, start_ns=copy.start_ns, end_ns=copy.end_ns,
+        broken_path=broken, discarded_bytes=broken.stat().st_size - good_end,
+        stop_reason=reason, types=copy.types, skipped_topics=copy.skipped)
+
+
+class _Rewriter:
+    """The readable records of a (possibly truncated) MCAP file into a new rosbag2 bag:
+    connections with their schemas, definitions and QoS, messages at their log times."""
+
+    def __init__(self, newbag: Path) -> None:
+        self.writer = Writer(newbag, version=9, storage_plugin=StoragePlugin.MCAP)
+        self.writer.open()
+        self._ts = get_typestore(Stores.EMPTY)  # for the type hashes (RIHS01) of the schemas
+        self._schemas: dict[int, Schema] = {}
+        self._conns: dict[int, Connection] = {}
+        self._topic_of: dict[int, str] = {}
+        self.counts: dict[str, int] = {}  # topic -> messages written
+        self.types: dict[str, str] = {}  # topic -> msgtype
+        self.skipped: list[str] = []  # schemaless channels
+        self.start_ns: int | None = None
+        self.end_ns: int | None = None
+
+    def scan(self, mcap_path: Path) -> tuple[int, str]:
+        """Copy every record `_scan` yields, close the bag; (end offset of the last complete
+        record, why the scan stopped)."""
+        scan = _scan(mcap_path)
+        while True:
+            try:
+                rec = next(scan)
+            except StopIteration as stop:
+                self.writer.close()
+                return stop.value
+            if isinstance(rec, Message):
+                self._message(rec)
+            elif isinstance(rec, Schema):
+                self._schemas[rec.id] = rec
+            elif isinstance(rec, Channel) and rec.id not in self._conns:
+                self._channel(rec)
+
+    def _message(self, rec: Message) -> None:
+        conn = self._conns.get(rec.channel_id)
+        if conn is None:
+            return  # a message of an unknown channel: not readable anyway
+        self.writer.write(conn, rec.log_time, rec.data)
+        self.counts[self._topic_of[rec.channel_id]] += 1
+        t = rec.log_time
+        self.start_ns = t if self.start_ns is None else min(self.start_ns, t)
+        self.end_ns = t if self.end_ns is None else max(self.end_ns, t)
+
+    def _channel(self, rec: Channel) -> None:
+        schema = self._schemas.get(rec.schema_id)
+        if schema is None:  # schemaless: no rosbag2 connection possible
+            self.skipped.append(rec.topic)
+            return
+        if schema.name not in self._ts.fielddefs:
+            self._ts.register(_types_of(schema))
+        self._conns[rec.id] = self.writer.add_connection(
+            rec.topic, schema.name, msgdef=schema.data.decode(),
+            rihs01=self._ts.hash_rihs01(schema.name),
+            serialization_format=rec.message_encoding, offered_qos_profiles=_qos(rec))
+        self._topic_of[rec.id] = rec.topic
+        self.counts.setdefault(rec.topic, 0)
+        self.types[rec.topic] = schema.name
 
 
 @dataclass

@@ -5,10 +5,13 @@ from __future__ import annotations
 import json
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from mill_bringup.budget import DEFAULT_MAX_TICKS
 from mill_bringup.console import Progress, UserError, finite_or_none, log
+
+if TYPE_CHECKING:
+    from mill_bringup.scenario import Scenario
 
 __all__ = ["THESIS_SCENARIOS", "BEYOND_SCENARIOS", "MODES", "run_scenario", "run_thesis",
            "run_cuts", "simulate_offline"]
@@ -49,20 +52,7 @@ def run_scenario(scenario: str, mode: str, out: str | None, plots: bool = True,
     from mill_bringup.report import plot_run
     from mill_bringup.scenario import load_program, load_scenario, scenario_path
 
-    if mode not in MODES:
-        raise UserError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
-    if mode == "offline" and (realtime or plant != "plant_sim"):
-        raise UserError("--realtime and --plant need --mode graph or composed")
-    if mode == "manager" and plant != "plant_sim":
-        raise UserError("--plant needs --mode graph or composed (the manager simulates the "
-                        "machine itself)")
-    if backend != "sim" and plant != "axis_driver":
-        raise UserError(f"--backend {backend} needs --plant axis_driver")
-    if namespace:
-        from mill_bringup.rosenv import check_namespace
-
-        check_namespace(namespace)
-    check_domain_id(domain_id)
+    _check_run_args(mode, realtime, plant, backend, namespace, domain_id)
     explicit = out is not None
     final = check_output(out if out is not None else default_output(scenario), explicit)
     if scenario.endswith(".ngc"):
@@ -81,31 +71,23 @@ def run_scenario(scenario: str, mode: str, out: str | None, plots: bool = True,
         f"{scn.controller.kind} controller, mode {mode}"
         + (", real time" if realtime else "") + (f", {plant}" if mode != "offline" else ""))
     with staged_output(final, explicit, inputs=[scenario_path(scenario)], log=log) as work:
-        t0 = time.perf_counter()
-        extra: dict[str, Any] = {}
         if mode == "offline":
             from mill_bringup.longrun import run_offline
 
             # in chunks: the bag, the figures and a thinned copy for the plot, so a long
             # run holds bounded memory (the loop's time includes writing the bag)
             offline = run_offline(scn, work, Progress(scn.name))
-            extra["loop_elapsed_s"] = offline.elapsed_s
-            extra["ticks_per_s"] = (scn.n_ticks / offline.elapsed_s if offline.elapsed_s
-                                    else None)
-            run = offline.plot_run
+            extra: dict[str, Any] = {
+                "loop_elapsed_s": offline.elapsed_s,
+                "ticks_per_s": scn.n_ticks / offline.elapsed_s if offline.elapsed_s else None}
+            run, summary = offline.plot_run, offline.metrics
         else:
             from mill_bringup.bagio import read_run
-            from mill_bringup.graph import run_graph
 
-            extra["plant"] = run_graph(scn, work, mode, realtime, plant, domain_id,
-                                       discovery=discovery, backend=backend,
-                                       namespace=namespace)
-            extra["node_exits"] = extra["plant"].pop("node_exits", [])
-            elapsed = time.perf_counter() - t0
-            extra["elapsed_s"] = elapsed
-            extra["ticks_per_s"] = scn.n_ticks / elapsed
+            extra = _run_nodes(scn, work, mode, realtime, plant, domain_id, discovery,
+                               backend, namespace)
             run = read_run(work)
-        summary = offline.metrics if mode == "offline" else run_metrics(run, scn.path)
+            summary = run_metrics(run, scn.path)
         if scn.program is not None:
             from mill_bringup.part_metrics import part_metrics
 
@@ -121,6 +103,40 @@ def run_scenario(scenario: str, mode: str, out: str | None, plots: bool = True,
     summary["bag"] = str(final)
     log(f"{scn.name}: bag written to {final}")
     return summary
+
+
+def _check_run_args(mode: str, realtime: bool, plant: str, backend: str, namespace: str,
+                    domain_id: int | None) -> None:
+    """The run options that do not go together (UserError: one line)."""
+    if mode not in MODES:
+        raise UserError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
+    if mode == "offline" and (realtime or plant != "plant_sim"):
+        raise UserError("--realtime and --plant need --mode graph or composed")
+    if mode == "manager" and plant != "plant_sim":
+        raise UserError("--plant needs --mode graph or composed (the manager simulates the "
+                        "machine itself)")
+    if backend != "sim" and plant != "axis_driver":
+        raise UserError(f"--backend {backend} needs --plant axis_driver")
+    if namespace:
+        from mill_bringup.rosenv import check_namespace
+
+        check_namespace(namespace)
+    check_domain_id(domain_id)
+
+
+def _run_nodes(scn: Scenario, work: Path, mode: str, realtime: bool, plant: str,
+               domain_id: int | None, discovery: str, backend: str, namespace: str
+               ) -> dict[str, Any]:
+    """Run the scenario's nodes (graph, composed or manager) into the bag `work`; the
+    summary's run entries (plant, node_exits, elapsed_s, ticks_per_s)."""
+    from mill_bringup.graph import run_graph
+
+    t0 = time.perf_counter()
+    plant_summary = run_graph(scn, work, mode, realtime, plant, domain_id, discovery=discovery,
+                              backend=backend, namespace=namespace)
+    elapsed = time.perf_counter() - t0
+    return {"plant": plant_summary, "node_exits": plant_summary.pop("node_exits", []),
+            "elapsed_s": elapsed, "ticks_per_s": scn.n_ticks / elapsed}
 
 
 def run_thesis(mode: str, bags: str | None, plots: bool = True,
