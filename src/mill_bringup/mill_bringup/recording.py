@@ -47,6 +47,9 @@ def fault_line(code: str, axis: str, t_ns: int, detail: str) -> str:
     """The log line a recorder writes per recorded fault (the graph runner reads it)."""
     return f"{FAULT_LINE}{code} {axis or '-'} {t_ns}: {detail}"
 
+# queued messages go into the open chunk every this many: a real-time loop that records
+# (the manager, a composed graph) then never spends more than about 0.2 ms at once on it
+_DRAIN_MESSAGES = 200
 _CDR_LE = b"\x00\x01"
 _STAMP = struct.Struct("<iI")  # builtin_interfaces/Time: int32 sec, uint32 nanosec
 _STAMPED_FIRST = ("std_msgs/msg/Header", "builtin_interfaces/msg/Time")
@@ -257,9 +260,12 @@ class BagRecorder:
         conn = self._conns.get(topic)
         if conn is None:
             raise KeyError(f"topic {topic} was not added to the recorder")
-        self._queue.append((conn.id, t_ns, data if type(data) is bytes else bytes(data)))
+        queue = self._queue
+        queue.append((conn.id, t_ns, data if type(data) is bytes else bytes(data)))
         self.counts[topic] += 1
         self._pending += 1
+        if len(queue) >= _DRAIN_MESSAGES:  # into the chunk in small steps: a flush stays short
+            self._drain_queue()
         if (self._pending >= self.flush_messages
                 or self._clock() - self._last_flush >= self.flush_period_s):
             self.flush()
