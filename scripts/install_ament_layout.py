@@ -43,12 +43,12 @@ def setup_kwargs(pkg_dir: Path) -> dict[str, Any]:
 
     captured: dict[str, Any] = {}
     real, cwd = setuptools.setup, os.getcwd()
-    setuptools.setup = lambda **kw: captured.update(kw)  # type: ignore[assignment]
+    setuptools.setup = lambda **kw: captured.update(kw)
     os.chdir(pkg_dir)
     try:
         runpy.run_path(str(pkg_dir / "setup.py"), run_name="__main__")
     finally:
-        setuptools.setup = real  # type: ignore[assignment]
+        setuptools.setup = real
         os.chdir(cwd)
     return captured
 
