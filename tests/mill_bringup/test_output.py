@@ -4,6 +4,7 @@ real processes)."""
 
 from __future__ import annotations
 
+import json
 import signal
 import subprocess
 import time
@@ -95,8 +96,8 @@ def _wait_for_stage(bags: Path, timeout_s: float = 60) -> Path:
                          ids=["offline-term", "offline-int", "composed-term", "composed-int"])
 def test_interrupted_run_leaves_nothing(tmp_path, domain_id, mode, sig):
     """SIGTERM / SIGINT mid-run: exit status 130, the staging directory and the lock file
-    removed, no bag, no traceback (graph mode: the same clean-up, and its nodes follow their
-    runner: test_killed)."""
+    removed, no bag, no traceback, a composed run's machine left safe (graph mode: the same
+    clean-up, and its nodes follow their runner: test_killed)."""
     scn = tmp_path / "long.yaml"
     scn.write_text(short_scenario(extra="duration_s: 300\n"))  # 300k ticks
     p = subprocess.Popen([MILLCTL, "run", str(scn), "--mode", mode, "--no-plots",
@@ -104,12 +105,21 @@ def test_interrupted_run_leaves_nothing(tmp_path, domain_id, mode, sig):
                          cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                          text=True)
     _wait_for_stage(tmp_path / "bags")
+    seen = ""
+    if mode == "composed":  # the machine enabled and sampling (or millctl ended: EOF)
+        while (line := p.stderr.readline()) and "graph connected" not in line:
+            seen += line
+        seen += line
     time.sleep(0.3)
     p.send_signal(sig)
-    assert p.wait(60) == 130, p.stderr.read()
-    err = p.stderr.read()
+    assert p.wait(60) == 130, seen + p.stderr.read()
+    err = seen + p.stderr.read()
     assert "interrupted" in err and "Traceback" not in err, err
     assert list((tmp_path / "bags").iterdir()) == []
+    if mode == "composed":  # the plant's run figures (its log line) give the state it left
+        line = next(ln for ln in err.splitlines() if "run figures: " in ln)
+        safe = json.loads(line.split("run figures: ", 1)[1])["safe_state"]
+        assert (safe["amplifiers_enabled"], safe["brake_engaged"]) == (False, True), line
 
 
 def test_stale_stages_are_listed_reported_and_recovered(tmp_path):

@@ -82,11 +82,7 @@ class AxisDriverNode(LifecycleNode):
         if self.io is None:
             return
         io, self.io = self.io, None
-        safe_state(io.backend)  # first: the figures taken at stop show the state it leaves
-        io.stop()
-        io.backend.close()
-        if summary:
-            io.write_summary()
+        io.shutdown(summary)
         io.close()
 
     def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:

@@ -43,7 +43,7 @@ from mill_plant.cutting import Cutting, InputLoad, input_load
 from mill_plant.disturbance import DisturbanceTable, parse_disturbances
 from mill_plant.machine_side import MachineSide, machine_limits
 from mill_plant.node_params import PLANT
-from mill_plant.safety import Fault
+from mill_plant.safety import Fault, safe_state
 from mill_plant.sim import MachineSim
 from mill_ros import messages as rm
 from mill_ros import qos
@@ -238,6 +238,16 @@ class PlantIO:
                 t.cancel()
                 self.node.destroy_timer(t)
         self._graph_timer = self._rt_timer = self._watch_timer = None
+
+    def shutdown(self, summary: bool = True) -> None:
+        """The node is going away (SIGINT/SIGTERM, lifecycle shutdown or error): the machine
+        safe first (amplifiers disabled, brake engaged; so the figures taken at stop show the
+        state it leaves), sampling stopped, the backend closed, the run figures written."""
+        safe_state(self.backend)
+        self.stop()
+        self.backend.close()
+        if summary:
+            self.write_summary()
 
     def close(self) -> None:
         """Stop, and release every publisher and subscription (lifecycle cleanup)."""

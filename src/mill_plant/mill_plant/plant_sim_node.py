@@ -25,9 +25,7 @@ class PlantSimNode(Node):
         self.io.start()
 
     def on_shutdown(self) -> None:
-        self.io.stop()
-        self.io.backend.close()
-        self.io.write_summary()
+        self.io.shutdown()
 
 
 def main() -> int:
