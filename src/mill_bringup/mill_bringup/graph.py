@@ -177,13 +177,28 @@ def write_params_file(nodes: list[NodeSpec], path: Path, namespace: str = "") ->
     return path
 
 
-def stop_processes(procs: list[subprocess.Popen], timeout_s: float = 10.0) -> None:
-    """SIGINT every process still running; SIGKILL what has not stopped after timeout_s."""
+# A node's stop statuses the runner accepts: 0, SIGINT's, and the end of a DDS teardown cut
+# short after its nodes had closed (mill_ros.spin.TEARDOWN_SIGNAL; the node logs its stacks).
+TEARDOWN_CUT = -signal.SIGALRM
+STOPPED = (0, -signal.SIGINT, 130, TEARDOWN_CUT)
+
+
+def stop_processes(procs: list[subprocess.Popen], timeout_s: float = 10.0,
+                   stacks_s: float = 1.0) -> None:
+    """SIGINT every process still running; what has not stopped after timeout_s is asked for
+    its stacks (SIGUSR1: a node writes them to its log), given stacks_s, then SIGKILLed."""
     for p in procs:
         if p.poll() is None:
             p.send_signal(signal.SIGINT)
     end = time.monotonic() + timeout_s
     for p in procs:
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            p.wait(max(0.1, end - time.monotonic()))
+    late = [p for p in procs if p.poll() is None]
+    for p in late:
+        p.send_signal(signal.SIGUSR1)  # mill_ros.spin.STACK_SIGNAL
+    end = time.monotonic() + stacks_s
+    for p in late:
         try:
             p.wait(max(0.1, end - time.monotonic()))
         except subprocess.TimeoutExpired:
@@ -357,10 +372,14 @@ def run_processes(nodes: list[NodeSpec], workdir: Path, timeout_s: float,
     finally:
         stop_processes(list(procs.values()))
     watch.read(logs[finisher])
-    if recorder.returncode not in (0, -signal.SIGINT, 130):
+    if recorder.returncode not in STOPPED:
         raise _recorder_failed(recorder.returncode, logs[finisher], finisher)
+    for name, p in procs.items():
+        if p.returncode == TEARDOWN_CUT:
+            print(f"{label}: node {name} closed, then its DDS teardown was cut short (its "
+                  f"stacks are in {logs[name]})", file=sys.stderr, flush=True)
     bad = {name: p.returncode for name, p in procs.items()
-           if name not in died and p.returncode not in (0, -signal.SIGINT, 130)}
+           if name not in died and p.returncode not in STOPPED}
     if bad and not died:
         name = next(iter(bad))
         raise GraphError(f"node {name} did not stop cleanly ({_signal_name(bad[name])}): "

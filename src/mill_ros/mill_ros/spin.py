@@ -2,23 +2,29 @@
 
 from __future__ import annotations
 
+import faulthandler
 import os
 import signal
 import sys
-import threading
 from collections.abc import Callable, Sequence
+from typing import NoReturn
 
 import rclpy
 from rclpy.node import Node
 
 from mill_ros.params import ParameterError
 
-__all__ = ["make_executor", "run_nodes", "main_for", "RUNNER_PID_ENV"]
+__all__ = ["make_executor", "run_nodes", "main_for", "exit_now", "RUNNER_PID_ENV",
+           "STACK_SIGNAL", "TEARDOWN_LIMIT_S", "TEARDOWN_SIGNAL"]
 
 RUNNER_PID_ENV = "MILL_RUNNER_PID"  # the graph runner's pid, in its nodes' environment
-# The DDS teardown after the nodes have closed (machine safe, bag closed) is bounded: it
-# occasionally hung past the runner's 10 s stop timeout, which then SIGKILLed the node.
+STACK_SIGNAL = signal.SIGUSR1  # a node prints its threads' stacks to stderr on this signal
+# A node executable's DDS teardown, after its nodes have closed (machine safe, bag closed),
+# is bounded: past TEARDOWN_LIMIT_S the node's stacks go to stderr (its log) and SIGALRM ends
+# the process (the graph runner counts that as a stop). The teardown runs in C++ holding
+# the GIL, so no Python timer could cut it short; the kernel's alarm needs no GIL.
 TEARDOWN_LIMIT_S = 3.0
+TEARDOWN_SIGNAL = signal.SIGALRM
 
 
 def make_executor():
@@ -29,8 +35,10 @@ def make_executor():
 
 
 def run_nodes(factories: Sequence[Callable[[], Node]], until: Callable[[], bool] | None = None,
-              args: Sequence[str] | None = None) -> int:
-    """Init rclpy, build the nodes, spin until shutdown (SIGINT/SIGTERM) or `until()`.
+              args: Sequence[str] | None = None, teardown_limit_s: float | None = None) -> int:
+    """Init rclpy, build the nodes, spin until shutdown (SIGINT/SIGTERM) or `until()`, run
+    each node's `on_shutdown()`, then tear down DDS (`teardown_limit_s`: at most that long,
+    then the process ends by TEARDOWN_SIGNAL; a node executable's bound, not millctl's).
 
     Returns the exit status: 0, or 2 after a one-line parameter/configuration error.
     """
@@ -44,6 +52,8 @@ def run_nodes(factories: Sequence[Callable[[], Node]], until: Callable[[], bool]
         stop["flag"] = True
 
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    # the graph runner asks a node that does not stop in time for its stacks (in its log)
+    faulthandler.register(STACK_SIGNAL, all_threads=True)
     try:
         for f in factories:
             nodes.append(f())
@@ -78,33 +88,35 @@ def run_nodes(factories: Sequence[Callable[[], Node]], until: Callable[[], bool]
             sys.stdout.flush()
             sys.stderr.flush()
             os._exit(0)
-        guard = threading.Timer(TEARDOWN_LIMIT_S, _exit_without_teardown)
-        guard.daemon = True
-        guard.start()
+        if teardown_limit_s is not None:
+            _arm_teardown_guard(teardown_limit_s)
         for n in nodes:
             executor.remove_node(n)
             n.destroy_node()
         executor.shutdown()
         rclpy.try_shutdown()
-        guard.cancel()
+        if teardown_limit_s is not None:
+            signal.setitimer(signal.ITIMER_REAL, 0.0)
+            faulthandler.cancel_dump_traceback_later()
+        faulthandler.unregister(STACK_SIGNAL)
         for s, h in old.items():
             signal.signal(s, h)
     return 0
 
 
-def _exit_without_teardown() -> None:
-    """The teardown guard: the nodes have closed; end the process without the rest of it."""
-    print(f"{_exe_name()}: DDS teardown took over {TEARDOWN_LIMIT_S:g} s; exiting without it",
-          file=sys.stderr, flush=True)
-    sys.stdout.flush()
-    os._exit(0)
+def _arm_teardown_guard(limit_s: float) -> None:
+    """Past `limit_s` (s): every thread's stack to stderr, then TEARDOWN_SIGNAL (its default
+    action ends the process). Both act without the GIL: faulthandler's watchdog is a C thread."""
+    faulthandler.dump_traceback_later(limit_s, exit=False)
+    signal.signal(TEARDOWN_SIGNAL, signal.SIG_DFL)
+    signal.setitimer(signal.ITIMER_REAL, limit_s + 0.2)  # after the stacks are written
 
 
 def _exe_name() -> str:
     return os.path.basename(sys.argv[0]) if sys.argv and sys.argv[0] else "node"
 
 
-def main_for(node_class: type, default_name: str) -> int:
+def main_for(node_class: type, default_name: str) -> NoReturn:
     """The body of a node executable's main(): parse --ros-args, build, spin. The node is
     named `default_name` unless `-r __node:=NAME` renames it (rcl applies the remap), so
     params-file sections for NAME (and `/**:`) reach it as in any ROS 2 node."""
@@ -113,4 +125,14 @@ def main_for(node_class: type, default_name: str) -> int:
     def factory() -> Node:
         return node_class(default_name)
 
-    return run_nodes([factory], args=args)
+    exit_now(run_nodes([factory], args=args, teardown_limit_s=TEARDOWN_LIMIT_S))
+
+
+def exit_now(status: int) -> NoReturn:
+    """End a node process once its nodes have closed and DDS is torn down, without the
+    interpreter's finalization (module teardown, the C++ libraries' static destructors and
+    thread joins): that took 0.2-0.5 s for one idle node and 2.5-4.5 s when the graph's
+    seven nodes stopped together on a loaded machine, most of their stop time."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(status)
