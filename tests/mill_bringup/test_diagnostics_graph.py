@@ -7,6 +7,7 @@ import signal
 import subprocess
 import time
 
+import numpy as np
 import pytest
 import rclpy
 from rcl_interfaces.msg import Log
@@ -14,7 +15,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from mill_bringup import graph
-from mill_bringup.bagio import raw_messages, typestore
+from mill_bringup.bagio import raw_messages, read_run, typestore
 from mill_bringup.rosenv import executable_path, ros_env
 from mill_bringup.scenario import load_scenario
 from mill_common import contract as c
@@ -35,13 +36,21 @@ def test_graph_bag_records_the_nodes_diagnostics(tmp_path, scenario_file, domain
         for s in arr.status:
             statuses.setdefault(s.name, []).append(s)
     assert {"plant_sim: machine side", "hinf_axis_x: axis x controller",
-            "hinf_axis_y: axis y controller", "hinf_axis_z: axis z controller"} <= set(statuses)
+            "hinf_axis_y: axis y controller", "hinf_axis_z: axis z controller",
+            "contour_error: contour"} <= set(statuses)
     plant = statuses["plant_sim: machine side"][-1]
     values = {kv.key: kv.value for kv in plant.values}
     assert plant.level == 0 and values["faults"] == "none"  # OK
     assert 0 < int(values["ticks"]) <= 1500 and "command latency p50 (s)" in values
     ctrl = {kv.key: kv.value for kv in statuses["hinf_axis_x: axis x controller"][-1].values}
     assert ctrl["axis"] == "x" and float(ctrl["saturation share in period (%)"]) == 0.0
+    # the contour node's largest contour error is the bag's own /mill/contour_error maximum
+    contour = {kv.key: kv.value for kv in statuses["contour_error: contour"][-1].values}
+    run = read_run(tmp_path / "bag")
+    n = int(contour["ticks"])
+    assert 0 < n <= 1500 and contour["cross-coupled"] == "false"
+    assert float(contour["max contour error (um)"]) == pytest.approx(
+        float(f"{np.nanmax(run.contour_magnitude[:n]) * 1e6:.6g}"), rel=1e-12)
 
 
 @pytest.fixture

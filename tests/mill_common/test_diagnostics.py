@@ -45,3 +45,22 @@ def test_controller_status_saturation_share():
     assert d.controller_status("c", "x", ticks=5, period_ticks=5, period_saturated=0,
                                saturated_total=0, waiting_s=0).level == d.OK
     assert math.isnan(d.percentile([], 0.5)) and d.percentile([3.0, 1.0, 2.0], 0.99) == 3.0
+
+
+def test_contour_status_and_period_max():
+    worst = d.PeriodMax()
+    for v in (1e-6, 3e-6, 2e-6):
+        worst.add(v)
+    assert worst.close_period() == 3e-6 and worst.close_period() == 0.0
+    worst.add(1e-6)
+    assert (worst.period, worst.total) == (1e-6, 3e-6)
+    s = d.contour_status("contour_error", ticks=900, period_ticks=400, period_max_m=2.5e-6,
+                         max_m=3e-6, cross_coupled=True, waiting_s=0.0)
+    assert s.level == d.OK and s.message == "contour error and cross-coupling"
+    assert s.name == "contour_error: contour" and s.hardware_id == "contour_error"
+    v = dict(s.values)
+    assert v["max contour error in period (um)"] == "2.5" and v["max contour error (um)"] == "3"
+    assert v["cross-coupled"] == "true" and v["ticks in period"] == "400"
+    idle = d.contour_status("c", ticks=0, period_ticks=0, period_max_m=0.0, max_m=0.0,
+                            cross_coupled=False, waiting_s=0.0)
+    assert idle.message == "waiting for the first measurement and setpoint"

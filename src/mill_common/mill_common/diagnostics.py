@@ -4,8 +4,9 @@
 Each node reports one status: its level (OK, WARN, ERROR, STALE as in
 `diagnostic_msgs/DiagnosticStatus`), a one-line message and key-value figures with their
 units in the key. The machine side reports faults, ticks, deadline misses (real time) and the
-command latency; a controller reports its ticks and saturation share; both report how long
-they have waited for their inputs (lockstep: the graph is stalled if this grows).
+command latency; a controller reports its ticks and saturation share; the contour node its
+ticks and the largest contour error; each reports how long it has waited for its inputs
+(lockstep: the graph is stalled if this grows).
 """
 
 from __future__ import annotations
@@ -14,8 +15,8 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
-__all__ = ["OK", "WARN", "ERROR", "STALE", "Status", "PeriodTally", "percentile",
-           "machine_status", "controller_status"]
+__all__ = ["OK", "WARN", "ERROR", "STALE", "Status", "PeriodTally", "PeriodMax", "percentile",
+           "machine_status", "controller_status", "contour_status"]
 
 OK, WARN, ERROR, STALE = 0, 1, 2, 3
 
@@ -54,6 +55,23 @@ class PeriodTally:
     def waiting_s(self, now_s: float) -> float:
         """Seconds since the last tick (0 before the first: nothing is awaited yet)."""
         return 0.0 if self.last_tick_s is None else max(0.0, now_s - self.last_tick_s)
+
+
+class PeriodMax:
+    """The largest value in total and in the current period (0 before any)."""
+
+    def __init__(self) -> None:
+        self.total = self.period = 0.0
+
+    def add(self, value: float) -> None:
+        if value > self.period:
+            self.period = value
+            self.total = max(self.total, value)
+
+    def close_period(self) -> float:
+        """The largest value of the period that ends now; starts the next."""
+        out, self.period = self.period, 0.0
+        return out
 
 
 def percentile(values: Sequence[float], q: float) -> float:
@@ -108,3 +126,18 @@ def controller_status(node: str, axis: str, *, ticks: int, period_ticks: int,
               ("saturated ticks", str(saturated_total)),
               ("waiting for inputs (s)", _fmt(waiting_s)))
     return Status(f"{node}: axis {axis} controller", node, level, msg, values)
+
+
+def contour_status(node: str, *, ticks: int, period_ticks: int, period_max_m: float,
+                   max_m: float, cross_coupled: bool, waiting_s: float) -> Status:
+    """The contour node's status (the largest contour error magnitude, m, shown in um)."""
+    if ticks == 0:
+        level, msg = OK, "waiting for the first measurement and setpoint"
+    else:
+        level, msg = OK, "contour error" + (" and cross-coupling" if cross_coupled else "")
+    values = (("ticks", str(ticks)), ("ticks in period", str(period_ticks)),
+              ("max contour error in period (um)", _fmt(period_max_m * 1e6)),
+              ("max contour error (um)", _fmt(max_m * 1e6)),
+              ("cross-coupled", str(cross_coupled).lower()),
+              ("waiting for inputs (s)", _fmt(waiting_s)))
+    return Status(f"{node}: contour", node, level, msg, values)

@@ -6,15 +6,18 @@ the CC-PID; m per axis, a reference shift, for the internal-model cross-coupling
 `controller_yaml` and `model` parameters (what `millctl run` passes) the CC is built as the
 offline loop builds it; without them, from the CC gain parameters
 (`mill_control.node_params.CONTOUR_ERROR`).
+Once a second, /diagnostics: its ticks and the largest contour error (mill_common.diagnostics).
 """
 
 from __future__ import annotations
 
+import time
 from typing import Any
 
 from rclpy.node import Node
 
 from mill_common import contract as c
+from mill_common.diagnostics import PeriodMax, PeriodTally, Status, contour_status
 from mill_common.tickjoin import TickJoin
 from mill_common.wire import layouts
 from mill_control.contour import CrossCoupling
@@ -24,6 +27,7 @@ from mill_control.pid import PidGains
 from mill_control.specs import build_cross_coupling
 from mill_ros import messages as rm
 from mill_ros import qos
+from mill_ros.diagnostics_out import DiagnosticsOut
 from mill_ros.inputs import raw_inputs
 from mill_ros.params import declare
 from mill_ros.spin import main_for
@@ -56,6 +60,16 @@ class ContourErrorNode(Node):
         self._sp = layouts()[c.SETPOINT.name].unpacker("position", "tangent")
         self._inputs, self.inputs = raw_inputs(
             self, [(c.JOINT_STATES, self._on_joint_states), (c.SETPOINT, self._on_setpoint)])
+        self._tally = PeriodTally()  # ticks, for /diagnostics
+        self._worst = PeriodMax()  # contour error magnitude (m)
+        self.diagnostics = DiagnosticsOut(self, self._diagnostics)
+
+    def _diagnostics(self) -> list[Status]:
+        period_ticks, _ = self._tally.close_period()
+        return [contour_status(self.get_name(), ticks=self._tally.total,
+                               period_ticks=period_ticks, period_max_m=self._worst.close_period(),
+                               max_m=self._worst.total, cross_coupled=self.cross_coupled,
+                               waiting_s=self._tally.waiting_s(time.monotonic()))]
 
     def _on_joint_states(self, data: bytes) -> None:
         t, x, y, z = self._js(data)
@@ -74,6 +88,8 @@ class ContourErrorNode(Node):
         if corr is not None and self.cc_pub is not None:
             self.cc_pub.publish(self._cc_out(t, corr))
         self.pub.publish(self._out(t, ce.tracking, ce.contour, ce.magnitude))
+        self._tally.add(time.monotonic())
+        self._worst.add(ce.magnitude)
 
 
 def main() -> int:
