@@ -281,3 +281,31 @@ def test_a_faulted_run_prints_the_fault_and_exits_3(tmp_path, domain_id, mode):
     summary = json.loads((tmp_path / "bags" / "trip" / "summary.json").read_text())
     assert [(f["code"], f["axis"]) for f in summary["faults"]] == [("TRAVEL_LIMIT", "x")]
     assert read_run(tmp_path / "bags" / "trip").faults[0][2] == "TRAVEL_LIMIT"
+
+
+def test_a_lost_daq_ends_the_run_by_a_backend_fault_and_exits_3(tmp_path, domain_id):
+    """`--plant axis_driver --backend udp`, the DAQ emulator killed mid-run: the driver's
+    BACKEND fault ends the run (no node died), millctl prints it and exits 3, the bag kept
+    with the fault in it and the machine left safe."""
+    name = "daq_lost"
+    run = Run(tmp_path, name, short_scenario(extra="duration_s: 5\n"), domain_id,
+              "--plant", "axis_driver", "--backend", "udp")
+    run.wait_for_progress(90)
+    daq = [p for p, cmd in _children(run.proc.pid).items() if "daq_emulator" in cmd]
+    assert len(daq) == 1, _children(run.proc.pid)
+    os.kill(daq[0], signal.SIGKILL)
+    status, out, err = run.finish()
+    assert status == 3, err
+    assert "Traceback" not in err
+    assert f"millctl: fault: {name}: BACKEND: backend lost at the " in err, err
+    assert err.rstrip().splitlines()[-1].startswith(
+        "millctl: run ended by a fault (BACKEND); the bag is kept: "), err
+    row = next(ln for ln in out.splitlines() if ln.startswith(f"{name} "))
+    assert row.endswith("FAULT: BACKEND")
+    bag = tmp_path / "bags" / name
+    summary = json.loads((bag / "summary.json").read_text())
+    assert [f["code"] for f in summary["faults"]] == ["BACKEND"]
+    assert "node_exits" not in summary or summary["node_exits"] == []
+    safe = summary["plant"]["safe_state"]
+    assert (safe["amplifiers_enabled"], safe["brake_engaged"]) == (False, True)
+    assert [f[2] for f in read_run(bag).faults] == ["BACKEND"]
