@@ -275,3 +275,83 @@ def test_pack_and_unpack_one_message() -> None:
                                                                              *v[9:12])
     with pytest.raises(LayoutMismatch):
         sp.unpacker()(cases[c.JOINT_STATES.name][1][:40])
+
+
+def test_fast_reader_reads_records_in_any_order(tmp_path, cc_run) -> None:
+    """A recorder's bag has each tick's messages in arrival order, not tick-major: the
+    gathers read it as they read the offline layout, equal to rosbags' reading."""
+    msgs = reference_messages(cc_run, int(cc_run.stamps_ns[0]))
+    rng = np.random.default_rng(3)
+    head, body = msgs[:1], msgs[1:]
+    order = np.lexsort((rng.random(len(body)), [t for _, t, _ in body]))  # shuffled per tick
+    topics = c.tick_topics(True) + [c.SCENARIO, c.FAULT]
+    rosbags_write(tmp_path / "bag", topics, head + [body[i] for i in order], close_every=333)
+    index = index_mcap(tmp_path / "bag" / "bag.mcap")
+    steps = np.diff(index.channels[c.SETPOINT.name].offsets)
+    assert len(np.unique(steps)) > 50  # records unevenly spaced
+    fast = read_run(tmp_path / "bag")
+    runs_equal(fast, _assemble(tmp_path / "bag", *_read_rosbags(tmp_path / "bag", None)))
+    assert np.array_equal(fast.effort, cc_run.effort)
+
+
+def test_fast_reader_refuses_what_it_cannot_prove(tmp_path, cc_run) -> None:
+    """An index entry that points at another channel's record is not read as data: the
+    bag goes to rosbags."""
+    bag = tmp_path / "bag"
+    write_run_bag(bag, cc_run, int(cc_run.stamps_ns[0]))
+    index = index_mcap(bag / "bag.mcap")
+    sp, js = index.channels[c.SETPOINT.name], index.channels[c.JOINT_STATES.name]
+    lay = layout(c.SETPOINT.name)
+    assert np.array_equal(index.fields(sp, lay)["position"], cc_run.setpoint)
+    sp.offsets = sp.offsets.copy()
+    sp.offsets[7] = js.offsets[7]
+    assert index.fields(sp, lay) is None
+    sp.offsets[7] = len(index.data) - 10  # past the end of the file
+    assert index.fields(sp, lay) is None
+    with pytest.raises(ValueError):
+        index.payload(sp, 7)
+
+
+def test_layout_values_of_strided_rows() -> None:
+    """`values` reads payload rows inside wider records (a view, not a copy) as `decode`
+    reads contiguous ones, also into a preallocated output at an offset."""
+    lay = layout(c.CONTOUR_ERROR.name)
+    rng = np.random.default_rng(5)
+    v = rng.normal(size=(6, 7))
+    rows = lay.encode(np.arange(6) * 10, tracking_error=v[:, :3], contour_error=v[:, 3:6],
+                      magnitude=v[:, 6])
+    wide = np.zeros((6, lay.size + 31), np.uint8)
+    wide[:, 31:] = rows
+    out = lay.empty(9)
+    lay.values(wide[:, 31:], out, 3)
+    want = lay.decode(rows)[1]
+    for name, arr in want.items():
+        assert np.array_equal(out[name][3:], arr) and arr.tobytes() == lay.values(
+            wide[:, 31:])[name].tobytes()
+    wide[4, 31 + 14] ^= 1  # a byte of the frame id
+    with pytest.raises(LayoutMismatch):
+        lay.values(wide[:, 31:])
+
+
+@pytest.mark.parametrize("text, plain", [
+    ("rosbag2_bagfile_information: {version: 9}\n", True),
+    ("a: 1\nrosbag2_bagfile_information:\n  version: 9\nb: [1, {c: 2}]\n", True),
+    ("rosbag2_bagfile_information: 1\n", False),
+    ("rosbag2_bagfile_information: [1]\n", False),
+    ("- rosbag2_bagfile_information: {}\n", False),
+    ("a:\n  rosbag2_bagfile_information: {}\n", False),
+    ("rosbag2_bagfile_information: !!map {a: 1}\n", False),
+    ("rosbag2_bagfile_information: &x {a: 1}\n", False),
+    ("rosbag2_bagfile_information: {}\n---\nb: 1\n", False),
+    ("plain words\n", False),
+])
+def test_plain_metadata_is_what_a_full_load_says(text, plain) -> None:
+    """The event check accepts only what a full safe load accepts (it may pass the rest to
+    that load, never accept more)."""
+    import yaml
+
+    from mill_bringup.bagmeta import KEY, plain_metadata
+
+    assert plain_metadata(text) is plain
+    if plain:
+        assert isinstance(yaml.safe_load(text)[KEY], dict)

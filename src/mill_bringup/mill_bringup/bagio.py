@@ -171,13 +171,17 @@ def check_metadata(bagdir: Path) -> None:
     it, a user's other tools do): refused with one BagError line otherwise."""
     import yaml
 
+    from mill_bringup.bagmeta import KEY, loader, plain_metadata
+
     try:
-        doc = yaml.safe_load((bagdir / "metadata.yaml").read_text(encoding="utf-8"))
+        text = (bagdir / "metadata.yaml").read_text(encoding="utf-8")
+        if plain_metadata(text):  # the parser's events, no document built: what rosbag2 writes
+            return
+        doc = yaml.load(text, Loader=loader())
     except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise BagError(f"cannot read bag {bagdir}: bad metadata.yaml: {first}") from None
-    if not isinstance(doc, dict) or not isinstance(doc.get("rosbag2_bagfile_information"),
-                                                    dict):
+    if not isinstance(doc, dict) or not isinstance(doc.get(KEY), dict):
         raise BagError(f"cannot read bag {bagdir}: metadata.yaml has no "
                        "rosbag2_bagfile_information")
 
@@ -252,10 +256,10 @@ def _read_fast(bagdir: Path, wanted: set[str] | None
     tables: Tables = {}
     text = ""
     faults: list[tuple[int, str, str, str]] = []
+    known = {t.name: t.msgtype for t in (c.tick_topics(True) + [c.SCENARIO, c.FAULT])}
     for topic, ch in index.channels.items():
         if wanted is not None and topic not in wanted:
             continue
-        known = {t.name: t.msgtype for t in (c.tick_topics(True) + [c.SCENARIO, c.FAULT])}
         if topic not in known:
             continue
         if ch.msgtype != known[topic] or ch.encoding != "cdr":
@@ -270,11 +274,11 @@ def _read_fast(bagdir: Path, wanted: set[str] | None
                     faults.append((int(ch.times[i]), axis, code, detail))
             else:
                 lay = layout(topic)
-                data = index.payloads(ch)
-                if lay is None or data is None or (len(data) and data.shape[1] != lay.size):
+                values = None if lay is None else index.fields(ch, lay)
+                if values is None:
                     return None
-                if len(data):
-                    tables[topic] = (ch.times, lay.decode(data)[1])
+                if len(ch.times):
+                    tables[topic] = (ch.times, values)
         except (LayoutMismatch, ValueError, UnicodeDecodeError):
             return None
     return tables, text, faults
@@ -334,7 +338,8 @@ def _assemble(bagdir: Path, tables: Tables, text: str,
     base = tables.get(c.JOINT_STATES.name) or tables.get(c.SETPOINT.name)
     if base is None or not len(base[0]):
         raise BagError(f"{bagdir}: no {c.JOINT_STATES.name} or {c.SETPOINT.name} messages")
-    stamps = np.unique(base[0])
+    t = base[0]
+    stamps = t if len(t) < 2 or np.all(t[1:] > t[:-1]) else np.unique(t)
     n = len(stamps)
     cols: dict[str, np.ndarray] = {}
     for topic, (times, values) in tables.items():
@@ -385,8 +390,12 @@ def raw_messages(bagdir: str | Path) -> dict[str, list[tuple[int, bytes]]]:
     files = sorted(Path(bagdir).glob("*.mcap"))
     index = index_mcap(files[0]) if len(files) == 1 else None
     if index is not None:
-        return {topic: [(int(ch.times[i]), index.payload(ch, i)) for i in range(len(ch.times))]
-                for topic, ch in index.channels.items()}
+        try:
+            return {topic: [(int(ch.times[i]), index.payload(ch, i))
+                            for i in range(len(ch.times))]
+                    for topic, ch in index.channels.items()}
+        except ValueError:
+            pass  # an index pointing elsewhere than at its messages: rosbags says what
     from rosbags.highlevel import AnyReader
 
     out: dict[str, list[tuple[int, bytes]]] = {}

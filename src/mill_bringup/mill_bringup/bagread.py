@@ -1,32 +1,39 @@
 """Reading rosbag2 MCAP bags at array speed: numpy over the chunk payloads.
 
-`index_mcap` reads an MCAP file's summary (channels, schemas, chunk indexes) and each
-chunk's MessageIndex records with `numpy.frombuffer`: per channel, every message's log time
-and byte offset in the file, without touching the messages. `payloads` then gathers one
-channel's payloads as an (N, size) uint8 array when they all have the same size, which
-`mill_common.wire.Layout.decode` turns into field arrays. Strings (the scenario, faults) are decoded
-here by hand. No rosbags, no per-message Python.
+`index_mcap` memory-maps an MCAP file and reads its summary (channels, schemas, chunk
+indexes) and each chunk's MessageIndex records with `numpy.frombuffer`: per channel, every
+message's log time and byte offset in the file, without touching the messages.
+`McapIndex.fields` then decodes one channel of a fixed layout (`mill_common.wire.Layout`)
+into field arrays: the records are gathered a block at a time (one numpy gather each,
+whatever their spacing: tick-major offline bags and graph recorders' bags alike), their
+headers and every template byte checked, the fields copied out. Strings (the scenario,
+faults) are decoded here by hand. No rosbags, no per-message Python.
 
 `index_mcap` returns None for what it does not read (no summary, i.e. a killed recorder's
-bag before `millctl recover`; compressed chunks; chunks without message indexes): callers
-fall back to rosbags' AnyReader, the reader of record for foreign bags.
+bag before `millctl recover`; compressed chunks; chunks without message indexes; a damaged
+summary): callers fall back to rosbags' AnyReader, the reader of record for foreign bags.
 """
 
 from __future__ import annotations
 
+import mmap
+import os
 import struct
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from mill_common.wire import Layout
+
 __all__ = ["McapIndex", "ChannelIndex", "index_mcap", "cdr_strings"]
 
 _MAGIC = b"\x89MCAP0\r\n"
 _OP_SCHEMA, _OP_CHANNEL, _OP_CHUNK_INDEX, _OP_FOOTER = 0x03, 0x04, 0x08, 0x02
 _OP_MESSAGE, _OP_MESSAGE_INDEX, _OP_CHUNK = 0x05, 0x07, 0x06
-_INDEX_DTYPE = np.dtype([("t", "<u8"), ("offset", "<u8")])
 _HEAD = 31  # Message record: opcode, length, channel, sequence, log time, publish time
+_RECORD_DTYPE = np.dtype({"names": ["op", "length", "channel"], "formats": ["u1", "<u8", "<u2"],
+                          "offsets": [0, 1, 9], "itemsize": _HEAD})
 
 
 @dataclass
@@ -44,56 +51,54 @@ class ChannelIndex:
 
 @dataclass
 class McapIndex:
-    """The whole file (as a uint8 array) and its channels by topic."""
+    """The whole file (a read-only uint8 view of its memory map) and its channels by topic."""
 
     data: np.ndarray
     channels: dict[str, ChannelIndex]
 
-    def _rows(self, starts: np.ndarray, width: int) -> np.ndarray:
-        """(N, width) uint8: `width` bytes from each offset. Runs of equally spaced offsets
-        (a tick-major chunk) are copied as strided views, the rest gathered."""
-        n = len(starts)
-        out = np.empty((n, width), np.uint8)
+    def fields(self, ch: ChannelIndex, lay: Layout, block: int = 4096
+               ) -> dict[str, np.ndarray] | None:
+        """{field: (N, count) float or (N,) bool} of a channel's messages in the fixed
+        layout `lay` (`Layout.values`); None unless every one is a Message record of this
+        channel with a payload of the layout's size. Raises LayoutMismatch for payloads of
+        that size whose template bytes differ.
+
+        The records are copied `block` at a time (one gather each, whatever their spacing)
+        into a buffer that stays in the CPU cache, and decoded from there."""
+        n, data, width = len(ch.offsets), self.data, _HEAD + lay.size
+        out = lay.empty(n)
         if not n:
             return out
-        step = np.diff(starts)
-        cuts = np.flatnonzero(step[1:] != step[:-1]) + 1  # a run ends where the step changes
-        bounds = np.concatenate([[0], cuts + 1, [n]]) if n > 2 else np.array([0, n])
-        data = self.data
-        for i, j in zip(bounds[:-1].tolist(), bounds[1:].tolist()):
-            if j - i == 0:
-                continue
-            base = int(starts[i])
-            stride = int(starts[i + 1] - base) if j - i > 1 else width
-            if stride <= 0 or base + stride * (j - i - 1) + width > len(data):
-                out[i:j] = data[starts[i:j, None] + np.arange(width)[None, :]]
-                continue
-            out[i:j] = np.lib.stride_tricks.as_strided(data[base:], shape=(j - i, width),
-                                                       strides=(stride, 1))
+        if int(ch.offsets.min()) < 0 or int(ch.offsets.max()) + width > len(data):
+            return None
+        # every record as one item of a byte-stepped window over the file ('S' items are
+        # copied as plain bytes, faster than 'V')
+        window = np.ndarray((len(data) - width + 1,), f"S{width}", data, 0, (1,))
+        # opcode, record length and channel id (bytes 0..10) are the same in every record
+        head = struct.pack("<BQH", _OP_MESSAGE, width - 9, ch.id)
+        words = [(a, b, int.from_bytes(head[a:b], "little")) for a, b in ((0, 8), (3, 11))]
+        for i in range(0, n, block):
+            rows = window[ch.offsets[i:i + block]].view(np.uint8).reshape(-1, width)
+            for a, b, want in words:  # as two overlapping uint64 columns
+                if np.any(rows[:, a:b].view("<u8") != want):
+                    return None
+            lay.values(rows[:, _HEAD:], out, i)
         return out
 
-    def record_lengths(self, ch: ChannelIndex) -> np.ndarray:
-        """Payload sizes (bytes) of a channel's messages."""
-        raw = self._rows(ch.offsets + 1, 8)
-        return raw.view("<u8").reshape(-1).astype(np.int64) - 22
-
-    def payloads(self, ch: ChannelIndex) -> np.ndarray | None:
-        """(N, size) uint8 payloads of a channel whose messages all have one size, else None."""
-        if not len(ch.offsets):
-            return np.zeros((0, 0), np.uint8)
-        sizes = self.record_lengths(ch)
-        if np.any(sizes != sizes[0]):
-            return None
-        return self._rows(ch.offsets + _HEAD, int(sizes[0]))
-
     def payload(self, ch: ChannelIndex, i: int) -> bytes:
-        """Message i's payload bytes."""
-        off = int(ch.offsets[i])
-        size = int(self.data[off + 1:off + 9].view("<u8")[0]) - 22
-        return self.data[off + _HEAD:off + _HEAD + size].tobytes()
+        """Message i's payload bytes; ValueError if the index does not point at a Message
+        record of the channel inside the file."""
+        off, data = int(ch.offsets[i]), self.data
+        if off < 0 or off + _HEAD > len(data) or data[off] != _OP_MESSAGE:
+            raise ValueError("MessageIndex entry is not a Message record")
+        head = data[off:off + _HEAD].copy().view(_RECORD_DTYPE)[0]
+        end = off + 9 + int(head["length"])
+        if head["channel"] != ch.id or end > len(data) or end < off + _HEAD:
+            raise ValueError("MessageIndex entry is not a Message record of its channel")
+        return data[off + _HEAD:end].tobytes()
 
 
-def _string(buf: bytes, pos: int) -> tuple[str, int]:
+def _string(buf: bytes | mmap.mmap, pos: int) -> tuple[str, int]:
     (n,) = struct.unpack_from("<I", buf, pos)
     pos += 4
     return buf[pos:pos + n].decode(), pos + n
@@ -101,9 +106,27 @@ def _string(buf: bytes, pos: int) -> tuple[str, int]:
 
 def index_mcap(path: str | Path) -> McapIndex | None:
     """The message index of an MCAP file written with a summary and uncompressed,
-    indexed chunks; None if the file is not of that kind (read it with rosbags)."""
-    raw = Path(path).read_bytes()
-    if len(raw) < 2 * len(_MAGIC) + 29 or raw[:8] != _MAGIC or raw[-8:] != _MAGIC:
+    indexed chunks; None if the file is not of that kind (read it with rosbags).
+
+    The file is memory-mapped, not copied (its pages populated at once on Linux: cheaper
+    than faulting them in one by one)."""
+    with open(path, "rb") as f:
+        size = os.fstat(f.fileno()).st_size
+        if size < 2 * len(_MAGIC) + 29:
+            return None
+        try:
+            raw = mmap.mmap(f.fileno(), 0, prot=mmap.PROT_READ,
+                            flags=mmap.MAP_SHARED | getattr(mmap, "MAP_POPULATE", 0))
+        except (OSError, ValueError):
+            return None  # not a regular file: rosbags reads or refuses it
+    try:
+        return _index(raw)
+    except (struct.error, IndexError, ValueError, UnicodeDecodeError):
+        return None  # a damaged summary or index: rosbags says what is wrong
+
+
+def _index(raw: mmap.mmap) -> McapIndex | None:
+    if raw[:8] != _MAGIC or raw[-8:] != _MAGIC:
         return None
     foot = len(raw) - 8 - 29
     if raw[foot] != _OP_FOOTER:
@@ -130,7 +153,7 @@ def index_mcap(path: str | Path) -> McapIndex | None:
         elif op == _OP_CHUNK_INDEX:
             chunk_start = struct.unpack_from("<Q", raw, body + 16)[0]
             (n_idx,) = struct.unpack_from("<I", raw, body + 32)
-            offs = [struct.unpack_from("<HQ", raw, body + 36 + 10 * i) for i in range(n_idx // 10)]
+            offs = list(struct.iter_unpack("<HQ", raw[body + 36:body + 36 + n_idx]))
             p = body + 36 + n_idx + 8
             compression, _ = _string(raw, p)
             if compression:
@@ -138,7 +161,9 @@ def index_mcap(path: str | Path) -> McapIndex | None:
             chunks.append((chunk_start, offs))
         pos = body + length
     data = np.frombuffer(raw, np.uint8)
-    parts: dict[int, list[tuple[np.ndarray, np.ndarray]]] = {cid: [] for cid in channels}
+    # per channel: its MessageIndex entries of every chunk and the chunk's first record
+    parts: dict[int, list[np.ndarray]] = {cid: [] for cid in channels}
+    bases: dict[int, list[tuple[int, int]]] = {cid: [] for cid in channels}
     for chunk_start, offs in chunks:
         if raw[chunk_start] != _OP_CHUNK:
             return None
@@ -152,14 +177,19 @@ def index_mcap(path: str | Path) -> McapIndex | None:
             if raw[off] != _OP_MESSAGE_INDEX or cid not in parts:
                 return None
             (nbytes,) = struct.unpack_from("<I", raw, off + 11)
-            entries = np.frombuffer(raw, _INDEX_DTYPE, nbytes // 16, off + 15)
-            parts[cid].append((entries["t"].astype(np.int64),
-                               entries["offset"].astype(np.int64) + records))
+            parts[cid].append(np.frombuffer(raw, "<i8", nbytes // 8, off + 15))
+            bases[cid].append((records, nbytes // 16))
     by_topic: dict[str, ChannelIndex] = {}
     for cid, ch in channels.items():
         if parts[cid]:
-            t = np.concatenate([p[0] for p in parts[cid]])
-            o = np.concatenate([p[1] for p in parts[cid]])
+            # (log time, offset in the chunk's records) pairs; uint64 read as int64 (a
+            # negative offset is refused by `records`)
+            entries = np.concatenate(parts[cid]).reshape(-1, 2)
+            i = 0
+            for start, count in bases[cid]:  # offsets in the file (in place: no temporaries)
+                entries[i:i + count, 1] += start
+                i += count
+            t, o = entries[:, 0], entries[:, 1]
             if len(t) > 1 and np.any(t[1:] < t[:-1]):  # log-time order, as readers give it
                 order = np.argsort(t, kind="stable")
                 t, o = t[order], o[order]
@@ -167,13 +197,10 @@ def index_mcap(path: str | Path) -> McapIndex | None:
         if ch.topic in by_topic:  # one topic on two channels (two types): not ours
             return None
         by_topic[ch.topic] = ch
-    for ch in by_topic.values():
-        if len(ch.offsets) and (np.any(data[ch.offsets] != _OP_MESSAGE)):
-            return None
     return McapIndex(data, by_topic)
 
 
-def _has_messages(raw: bytes, pos: int, end: int) -> bool:
+def _has_messages(raw: mmap.mmap, pos: int, end: int) -> bool:
     while pos < end:
         if raw[pos] == _OP_MESSAGE:
             return True

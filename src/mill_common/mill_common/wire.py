@@ -17,7 +17,7 @@ from __future__ import annotations
 import struct
 from collections.abc import Callable
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cached_property, lru_cache
 from typing import Any
 
 import numpy as np
@@ -171,27 +171,55 @@ class Layout:
                 rec[name] = v.reshape(n).astype(bool)
         return out
 
+    @cached_property
+    def _constant_runs(self) -> list[tuple[int, int, np.dtype, np.ndarray]]:
+        """The template's constant byte runs (start, end) with the widest unsigned integer
+        type dividing their length and the template's values in it."""
+        mask = self._constant_mask()
+        edges = np.flatnonzero(np.diff(np.concatenate([[0], mask.astype(np.int8), [0]])))
+        out = []
+        for a, b in zip(edges[0::2].tolist(), edges[1::2].tolist()):
+            width = next(w for w in (8, 4, 2, 1) if (b - a) % w == 0)
+            dt = np.dtype(f"<u{width}")
+            out.append((a, b, dt, np.frombuffer(self.template[a:b], dt)))
+        return out
+
+    def empty(self, n: int) -> dict[str, np.ndarray]:
+        """{field: (n, count) float or (n,) bool} arrays to fill with `values(..., out=)`."""
+        return {name: np.empty((n, count)) if kind == "f8" else np.empty(n, bool)
+                for name, (_, count, kind) in self.fields.items()}
+
+    def values(self, data: np.ndarray, out: dict[str, np.ndarray] | None = None,
+               at: int = 0) -> dict[str, np.ndarray]:
+        """{field: (N, count) float or (N,) bool} of (N, size) uint8 rows (rows may be
+        strided, e.g. payloads inside a buffer of whole records); raises LayoutMismatch if
+        any template byte differs. With `out` (from `empty`), rows at..at+N of it are
+        filled and `out` returned."""
+        data = np.asarray(data, dtype=np.uint8).reshape(-1, self.size)
+        if data.strides[1] != 1:
+            data = np.ascontiguousarray(data)
+        for a, b, dt, want in self._constant_runs:  # every template byte, a run at a time
+            if np.any(data[:, a:b].view(dt) != want):
+                raise LayoutMismatch(f"{self.msgtype}: messages do not have the fixed layout")
+        rec = data.view(self.dtype)[:, 0]
+        n = len(data)
+        if out is None:
+            out = self.empty(n)
+        for name, (_, count, kind) in self.fields.items():
+            dest = out[name][at:at + n]
+            if kind == "f8":
+                dest[:] = rec[name].reshape(n, count)
+            else:
+                np.not_equal(rec[name], 0, out=dest)
+        return out
+
     def decode(self, data: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """(stamps ns (N,), {field: (N, count) float or (N,) bool}) of (N, size) uint8 rows;
         raises LayoutMismatch if any template byte differs."""
-        data = np.ascontiguousarray(data, dtype=np.uint8).reshape(-1, self.size)
-        # every template byte, compared four at a time: (row ^ template) & constant-byte mask
-        words = self.size // 4
-        mask = np.where(self._constant_mask(), 0xFF, 0).astype(np.uint8)
-        diff = np.bitwise_xor(data[:, :4 * words].view("<u4"),
-                              np.frombuffer(self.template[:4 * words], "<u4"))
-        if np.any(diff & np.frombuffer(mask[:4 * words].tobytes(), "<u4")) or (
-                self.size % 4 and not np.array_equal(
-                    data[:, 4 * words:] & mask[4 * words:],
-                    np.broadcast_to(np.frombuffer(self.template[4 * words:], np.uint8)
-                                    & mask[4 * words:], (len(data), self.size % 4)))):
-            raise LayoutMismatch(f"{self.msgtype}: messages do not have the fixed layout")
-        rec = data.view(self.dtype).reshape(len(data))
-        stamps = rec["sec"].astype(np.int64) * 1_000_000_000 + rec["nanosec"]
-        out: dict[str, np.ndarray] = {}
-        for name, (_, count, kind) in self.fields.items():
-            out[name] = (np.array(rec[name], dtype=float).reshape(len(data), count)
-                         if kind == "f8" else rec[name] != 0)
+        data = np.asarray(data, dtype=np.uint8).reshape(-1, self.size)
+        out = self.values(data)
+        rec = np.ascontiguousarray(data[:, 4:12]).view("<i4")
+        stamps = rec[:, 0].astype(np.int64) * 1_000_000_000 + rec[:, 1].view("<u4")
         return stamps, out
 
 
