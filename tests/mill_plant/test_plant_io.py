@@ -108,3 +108,34 @@ def test_a_missing_command_trips_watchdog_after_tick_0(ros_context):
         for n in (p, probe):
             ex.remove_node(n)
             n.destroy_node()
+
+
+def test_tick_0_waits_for_every_nodes_readiness_report(ros_context):
+    """The plan: one other node (one mill/ready publisher) whose setpoint input must match one
+    publisher. Its report of 0 matched holds tick 0 back although every endpoint is
+    discovered; its report of 1 lets the plant sample (mill_common.readiness)."""
+    from std_msgs.msg import String
+
+    from mill_common.readiness import ready_report
+
+    endpoints = f"{{{c.READY.name}: [1, 1], {c.SETPOINT.name}: [1, 1]}}"
+    p = plant(ros_context, n_ticks=20, lockstep_timeout_s=30.0, graph_endpoints=endpoints)
+    other = Node("test_other", context=ros_context)
+    other.create_publisher(rm.msg_type(c.SETPOINT), c.SETPOINT.name, qos.TICK_QOS)
+    ready = other.create_publisher(String, c.READY.name, qos.LATCHED_QOS)
+    ex = SingleThreadedExecutor(context=ros_context)
+    for n in (p, other):
+        ex.add_node(n)
+    try:
+        ready.publish(String(data=ready_report("/test_other", {}, {c.SETPOINT.name: 0})))
+        spin_until(ex, lambda: False, 1.5)
+        assert p.io.stats.ticks == 0
+        assert p.io.unready() == ["/test_other: /mill/setpoint matched 0 of 1 publishers"]
+        ready.publish(String(data=ready_report("/test_other", {}, {c.SETPOINT.name: 1})))
+        spin_until(ex, lambda: p.io.stats.ticks > 0, 20.0)
+        assert p.io.stats.ticks == 1 and p.io.unready() == []
+    finally:
+        p.on_shutdown()
+        for n in (p, other):
+            ex.remove_node(n)
+            n.destroy_node()

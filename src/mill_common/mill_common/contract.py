@@ -53,6 +53,11 @@ CLOCK = Topic("/clock", "rosgraph_msgs/msg/Clock", global_name=True)
 # The recorder says (latched) when every one of its subscriptions is matched: the plant
 # waits for it before the first sample, so a bag never misses the start of a topic.
 RECORDER_READY = Topic("/mill/recorder/ready", "std_msgs/msg/Bool", per_tick=False)
+# Every other node of the graph says (latched, JSON text: `ready_report`) how many endpoints
+# each of its contract publishers and input subscriptions has matched, again on each change:
+# the plant samples tick 0 only when every planned node reports what the plan expects, so a
+# late DDS match between two other nodes cannot cost ticks.
+READY = Topic("/mill/ready", "std_msgs/msg/String", per_tick=False)
 # The scenario itself, stored once in every bag (YAML text).
 SCENARIO = Topic("/mill/scenario", "std_msgs/msg/String", per_tick=False)
 # Each node's status once per second of its clock (diagnostic_msgs; graph runs only).
@@ -97,7 +102,7 @@ def tick_topics(cross_coupled: bool, simulated: bool = True) -> list[Topic]:
 # Every topic of the contract by name.
 CONTRACT_TOPICS: dict[str, Topic] = {t.name: t for t in (
     SETPOINT, JOINT_STATES, *COMMANDS.values(), CONTOUR_ERROR, CC_CORRECTION, DISTURBANCE,
-    TRUE_POSITION, FAULT, ESTOP, CLOCK, RECORDER_READY, SCENARIO, DIAGNOSTICS)}
+    TRUE_POSITION, FAULT, ESTOP, CLOCK, RECORDER_READY, READY, SCENARIO, DIAGNOSTICS)}
 
 
 
@@ -130,11 +135,11 @@ def node_topics(role: str, cross_coupled: bool, simulated: bool = True) -> NodeT
     truth = (DISTURBANCE, TRUE_POSITION) if simulated else ()
     if role == "plant":
         return NodeTopics((CLOCK, JOINT_STATES, *truth, FAULT, SCENARIO),
-                          (*COMMANDS.values(), SETPOINT, ESTOP, RECORDER_READY))
+                          (*COMMANDS.values(), SETPOINT, ESTOP, RECORDER_READY, READY))
     if role == "trajectory":
-        return NodeTopics((SETPOINT,), (JOINT_STATES, FAULT))
+        return NodeTopics((SETPOINT, READY), (JOINT_STATES, FAULT))
     if role == "contour":
-        return NodeTopics((CONTOUR_ERROR, *cc), (JOINT_STATES, SETPOINT))
+        return NodeTopics((CONTOUR_ERROR, *cc, READY), (JOINT_STATES, SETPOINT))
     if role == "recorder":
         return NodeTopics((RECORDER_READY,),
                           (*tick_topics(cross_coupled, simulated), SCENARIO, FAULT, ESTOP))
@@ -145,7 +150,7 @@ def node_topics(role: str, cross_coupled: bool, simulated: bool = True) -> NodeT
 def axis_topics(axis: str, cross_coupled: bool) -> NodeTopics:
     """The topics of the controller of `axis`."""
     cc = (CC_CORRECTION,) if cross_coupled else ()
-    return NodeTopics((COMMANDS[axis],), (JOINT_STATES, SETPOINT, *cc))
+    return NodeTopics((COMMANDS[axis], READY), (JOINT_STATES, SETPOINT, *cc))
 
 
 def standard_graph(cross_coupled: bool, recorder: bool, simulated: bool = True

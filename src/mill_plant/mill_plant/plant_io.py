@@ -8,8 +8,9 @@ a tick does is `mill_plant.machine_side.MachineSide`, the object the offline loo
 - lockstep: tick k+1 is sampled only when the commands of tick k for all three axes have
   arrived; the first sample waits until the graph is connected (the publishers and
   subscriptions of parameter `graph_endpoints`, which the graph runner computes from its
-  plan, discovered and matched); a command missing for `lockstep_timeout_s` (counted from
-  the sample of tick 0 on) trips WATCHDOG;
+  plan, discovered and matched, and every other node's readiness report on mill/ready
+  saying its own endpoints are matched as often: `mill_common.readiness`); a command
+  missing for `lockstep_timeout_s` (counted from the sample of tick 0 on) trips WATCHDOG;
 - real time: a wall timer samples at the control rate; a command that missed its tick is
   counted and the last one held (one tick of delay); `watchdog_ticks` (>= 1) consecutive
   ticks without a command trip.
@@ -37,6 +38,7 @@ from mill_common import contract as c
 from mill_common.config import ConfigError, parse_yaml
 from mill_common.diagnostics import PeriodTally, Status, machine_status
 from mill_common.machine import MachineModel, load_machine_model
+from mill_common.readiness import parse_report, unready
 from mill_common.wire import layouts
 from mill_plant.backends import Backend
 from mill_plant.cutting import Cutting, InputLoad, input_load
@@ -57,6 +59,7 @@ from mill_trajectory.planning import (
 )
 
 GRAPH_SETTLE_S = 0.2  # from the graph discovered to tick 0 (s)
+UNREADY_LOG_S = 10.0  # while a node's readiness report is short, say so this often (s)
 
 
 @dataclass
@@ -200,6 +203,10 @@ class PlantIO:
         # the e-stop from any publisher (volatile), and a latched one set before this started
         sub(rm.msg_type(c.ESTOP), c.ESTOP.node_name, self.on_estop, qos.EVENT_INPUT_QOS)
         sub(rm.msg_type(c.ESTOP), c.ESTOP.node_name, self.on_estop, qos.LATCHED_QOS)
+        sub(rm.msg_type(c.READY), c.READY.node_name, self.on_ready, qos.LATCHED_QOS)
+        self._ready: dict[str, dict] = {}  # node -> its newest readiness report
+        self._ready_counts: dict[str, tuple[int, int]] | None = None  # resolved names
+        self._unready_logged = 0.0  # monotonic time: first seen unready, then last logged
         sub(rm.msg_type(c.RECORDER_READY), c.RECORDER_READY.node_name, self.on_recorder_ready,
             qos.LATCHED_QOS)
         self._connected_at: float | None = None  # when the graph was first seen connected
@@ -277,8 +284,16 @@ class PlantIO:
             return
         if self.cfg.expect_recorder and not self._recorder_ready:
             return
-        # Discovery is complete; the other nodes' subscriptions match their publishers at
-        # about the same moment: a short settle before tick 0 covers that.
+        missing = self.unready()  # every other node's endpoints matched as the plan expects
+        if missing:
+            now = time.monotonic()
+            if now - self._unready_logged >= UNREADY_LOG_S:
+                if self._unready_logged > 0:
+                    n.get_logger().info("waiting for the nodes' readiness: "
+                                        + "; ".join(missing))
+                self._unready_logged = now
+            return
+        # Discovered and matched, as every node reports: a short settle before tick 0.
         now = time.monotonic()
         if self._connected_at is None:
             self._connected_at = now
@@ -349,6 +364,22 @@ class PlantIO:
         m = self.machine
         t, x, y, z = self._unpack_setpoint(data)
         m.note_setpoint((t - m.t0_ns) // m.period_ns, (x, y, z))
+
+    def on_ready(self, msg) -> None:
+        report = parse_report(msg.data)
+        if report is not None:
+            self._ready[report["node"]] = report
+
+    def unready(self) -> list[str]:
+        """What the other nodes' readiness reports still lack ([] = ready; mill_common.
+        readiness): as many reports as the plan has publishers of mill/ready, each endpoint
+        matched as often as the plan's counts of its topic."""
+        if self._ready_counts is None:
+            n = self.node
+            self._ready_counts = {n.resolve_topic_name(c.node_name_of(t)): counts
+                                  for t, counts in self.endpoints.items()}
+        return unready(self._ready, self._ready_counts, self.endpoints.get(c.READY.name,
+                                                                           (0, 0))[0])
 
     def on_recorder_ready(self, msg) -> None:
         self._recorder_ready = self._recorder_ready or bool(msg.data)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
+from typing import Any
 
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -33,6 +34,7 @@ class InputWatch:
         self.topics = list(topics)
         self.every_s = every_s
         self.reports = 0  # waiting messages logged
+        self.ready: Any = None  # the node's ReadyOut, when raw_inputs made it
         self._last = -float("inf")
         self._timer = node.create_timer(period_s, self.check,
                                         clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -116,7 +118,12 @@ def raw_inputs(node: Node, inputs: Sequence[tuple[Topic, Callable[[bytes], None]
                ) -> tuple[list[InputSubscription], InputWatch]:
     """A node's raw inputs: an InputSubscription per contract topic handing its callback
     the serialized CDR bytes (decoded by the fixed layouts of `mill_common.wire`), and the
-    InputWatch that says which of them has no publisher yet."""
+    InputWatch that says which of them has no publisher yet; the watch's `ready` reports
+    the node's matched endpoints for the plant's start (`mill_ros.ready`)."""
+    from mill_ros.ready import ReadyOut
+
     subs = [InputSubscription(node, msg_type(topic), topic.node_name, callback, raw=True)
             for topic, callback in inputs]
-    return subs, InputWatch(node, [topic.node_name for topic, _ in inputs])
+    watch = InputWatch(node, [topic.node_name for topic, _ in inputs])
+    watch.ready = ReadyOut(node, subs)
+    return subs, watch
