@@ -355,3 +355,52 @@ def test_plain_metadata_is_what_a_full_load_says(text, plain) -> None:
     assert plain_metadata(text) is plain
     if plain:
         assert isinstance(yaml.safe_load(text)[KEY], dict)
+
+
+@pytest.mark.parametrize("name", ["bag", "thesis_hinf-2.run", "b" * 60, "b" * 75, "7"])
+def test_metadata_is_rosbags_own_text(tmp_path, cc_run, name) -> None:
+    """BagRecorder's YAML (metadata.yaml, the MCAP metadata record, each channel's
+    offered_qos_profiles) is ruamel's through rosbags, byte for byte: names near the line
+    width, a digit name (quoted: ruamel's own emitter), a topic with no QoS profiles and
+    one with no messages."""
+    msgs = reference_messages(cc_run, int(cc_run.stamps_ns[0]))[:500]
+    topics = c.tick_topics(True) + [c.SCENARIO, c.FAULT]
+    (tmp_path / "ref").mkdir()
+    (tmp_path / "rec").mkdir()
+    extra = "/a/topic/of/another/tool/with/a/long/enough/name/to/reach/the/line/width"
+    w = Writer(tmp_path / "ref" / name, version=9, storage_plugin=StoragePlugin.MCAP)
+    w.open()
+    conns = {t.name: w.add_connection(t.name, t.msgtype, typestore=bagio.typestore(),
+                                      offered_qos_profiles=bagqos.contract_qos(t))
+             for t in topics}
+    w.add_connection(extra, "std_msgs/msg/String", typestore=bagio.typestore())
+    for topic, t, data in msgs:
+        w.write(conns[topic], t, data)
+    w.close()
+    with BagRecorder(tmp_path / "rec" / name, topics, flush_period_s=1e9,
+                     flush_messages=2**40, fsync="off") as bag:
+        bag.add_topic(extra, "std_msgs/msg/String")
+        for topic, t, data in msgs:
+            bag.write(topic, t, data)
+    same_bag(tmp_path / "ref" / name, tmp_path / "rec" / name)
+
+
+def test_block_yaml_is_ruamels_for_any_plain_scalar() -> None:
+    """Strings the fast emitter writes unquoted are those ruamel writes unquoted, with the
+    same line breaks after long keys; the others go to ruamel."""
+    import random
+
+    from mill_bringup import bagmeta
+
+    rng = random.Random(1)
+    docs: list[object] = []
+    for alphabet in ("ab1_./-09eE:+x", "yesnoNOtrufalsYNOFonul_/.", "az09_./-AZ #'\""):
+        for n in range(1, 9):
+            docs += [{"k": "".join(rng.choice(alphabet) for _ in range(n))} for _ in range(20)]
+    for n in range(60, 80):
+        docs += [{"k" * n: "v" * (80 - n)}, {"a": {"k" * n: "v" * (78 - n)}},
+                 [{"k" * n: "v" * (78 - n)}], {"a": [{"k" * (n - 4): "v" * (80 - n)}]}]
+    docs += [{"a": [], "b": {}, "c": None, "e": "", "f": True, "g": -3, "h": ["x" * 90],
+              "i": [{"k": "y" * 78}], "j": 1.5}, [], {}]
+    for doc in docs:
+        assert bagmeta.block_yaml(doc) == bagmeta._ruamel(doc), doc

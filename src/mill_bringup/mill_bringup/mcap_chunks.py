@@ -14,20 +14,23 @@ is byte for byte the bag rosbags writes message by message (tested).
 The rosbags (0.11) internals this relies on are touched in this module only:
 `Writer.storage` (`McapWriter`: `bio`, `chunk` (`PendingChunk`), `chunks`, `channel_stats`,
 `message_start_time`, `message_end_time`) and `Writer.counts`, `min_timestamp`,
-`max_timestamp`.
+`max_timestamp`; and the name `YAML` in `rosbags.rosbag2.writer`, which `fast_yaml`
+replaces while it is entered (`bagmeta.FastSafeYAML`: the same text, 50x faster).
 """
 
 from __future__ import annotations
 
+import contextlib
 import struct
-from collections.abc import Sequence
+import threading
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from io import BytesIO
 from typing import Any
 
 import numpy as np
 
-__all__ = ["CHUNK_LIMIT", "RecordRun", "ChunkSink"]
+__all__ = ["CHUNK_LIMIT", "RecordRun", "ChunkSink", "fast_yaml"]
 
 CHUNK_LIMIT = 2**20  # rosbags closes a chunk once its records exceed this many bytes
 _OP_MESSAGE, _OP_CHUNK, _OP_MESSAGE_INDEX = 0x05, 0x06, 0x07
@@ -237,3 +240,30 @@ class ChunkSink:
         rec.write(struct.pack("<QIQQ", f.tell() - chunk_end, 0, size, size))
         s.chunks.append(rec)
         s.chunk = type(s.chunk)(_NO_START, 0, BytesIO(), type(s.chunk.msgs)(list))
+
+
+_YAML_LOCK = threading.Lock()
+
+
+@contextlib.contextmanager
+def fast_yaml() -> Iterator[None]:
+    """Inside the block rosbags' writer emits its YAML (each channel's offered QoS
+    profiles in `add_connection`, metadata.yaml and the MCAP metadata record in `close`)
+    through `bagmeta.FastSafeYAML`: the same bytes without ruamel's emitter, which took
+    about 0.05 s per bag. (Another thread's rosbags writer in the meantime gets the same
+    bytes too.)"""
+    from rosbags.rosbag2 import writer as rosbags_writer
+
+    from mill_bringup.bagmeta import FastSafeYAML
+
+    names = vars(rosbags_writer)  # the module's globals, where its functions look YAML up
+    with _YAML_LOCK:
+        original = names.get("YAML")
+        if not isinstance(original, type) or original.__name__ != "YAML":
+            raise RuntimeError("rosbags.rosbag2.writer.YAML is not ruamel's YAML: "
+                               "mill_bringup.mcap_chunks.fast_yaml needs updating")
+        names["YAML"] = FastSafeYAML
+        try:
+            yield
+        finally:
+            names["YAML"] = original

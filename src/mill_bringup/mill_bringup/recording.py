@@ -33,7 +33,7 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
 from mill_bringup import bagio, bagqos
-from mill_bringup.mcap_chunks import CHUNK_LIMIT, ChunkSink, RecordRun
+from mill_bringup.mcap_chunks import CHUNK_LIMIT, ChunkSink, RecordRun, fast_yaml
 from mill_bringup.msgdefs import connection_info
 from mill_common import contract as c
 
@@ -245,9 +245,10 @@ class BagRecorder:
         if offered_qos is None:
             known = c.CONTRACT_TOPICS.get(name)
             offered_qos = bagqos.contract_qos(known) if known is not None else []
-        self._conns[name] = self._writer.add_connection(name, msgtype, msgdef=full,
-                                                        rihs01=rihs01,
-                                                        offered_qos_profiles=offered_qos)
+        with fast_yaml():  # rosbags' add_connection, its QoS YAML without ruamel's emitter
+            self._conns[name] = self._writer.add_connection(name, msgtype, msgdef=full,
+                                                            rihs01=rihs01,
+                                                            offered_qos_profiles=offered_qos)
         self.counts[name] = 0
         self.durable_counts[name] = 0
 
@@ -334,7 +335,8 @@ class BagRecorder:
         mcap_path = Path(self._file.name)
         self._drain_queue()
         self._sink.close_chunk()
-        self._writer.close()
+        with fast_yaml():  # rosbags' close: metadata.yaml without ruamel's emitter
+            self._writer.close()
         self.durable_counts = dict(self.counts)
         if self._fsync_mode != "off":
             fsync_path(mcap_path)
