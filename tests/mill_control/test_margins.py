@@ -19,7 +19,8 @@ import pytest
 
 from mill_bringup.scenario import load_scenario
 from mill_common.lti import freqresp_ss
-from mill_control.gate import check_axis, loop_margins, margin_grid
+from mill_control.gate import check_axis
+from mill_control.margins import loop_margins, margin_grid
 from mill_control.pid import pid_system
 from mill_control.specs import build_axis_controller
 

@@ -7,7 +7,7 @@ it, both at the control rate):
   margin_db` (10 dB), derivative filter N fixed (`n_rad_s`);
 - among the (ki, kd) that meet it, the largest integral gain ki: for each kd on a grid, ki
   by bisection, kp solved in closed form so that |L(j wc)| = 1.
-The margins are the gate's (`mill_control.gate.loop_margins`), so what the rule accepts the
+The margins are the gate's (`mill_control.margins.loop_margins`), so what the rule accepts the
 gate accepts. Gains in SI (V/m, V/(m s), V s/m).
 """
 
@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mill_common.lti import ModalSystem
-from mill_control.gate import LoopMargins, loop_margins
+from mill_control.margins import LoopMargins, loop_margins
 from mill_control.pid import PidGains, pid_system
 
 __all__ = ["PidRule", "tune_pid", "pid_loop_margins"]
