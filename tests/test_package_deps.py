@@ -17,7 +17,7 @@ SRC = Path(__file__).resolve().parents[1] / "src"
 PYTHON_KEYS = {"numpy": "python3-numpy", "scipy": "python3-scipy", "yaml": "python3-yaml",
                "matplotlib": "python3-matplotlib", "mcap": "python3-mcap",
                "rosbags": "python3-rosbags", "slycot": "python3-slycot",
-               "control": "python3-control"}
+               "control": "python3-control", "ruamel": "python3-ruamel.yaml"}
 # Needed at run time without an import: files read from another package's share directory.
 RUNTIME = {"mill_common": {"mill_msgs"}}  # contract.msg_dir reads mill_msgs' .msg files
 PACKAGES = sorted(p.parent.name for p in SRC.glob("*/package.xml")
