@@ -10,7 +10,7 @@ loop itself and publishes every contract topic) both step it, so their bags are 
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from typing import NamedTuple
 
 from mill_bringup.scenario import Scenario
 from mill_common import contract as c
@@ -29,9 +29,8 @@ Vec3 = tuple[float, float, float]
 ZERO3: Vec3 = (0.0, 0.0, 0.0)
 
 
-@dataclass(frozen=True)
-class Tick:
-    """What tick k publishes (SI units: m, m/s, m/s^2, V)."""
+class Tick(NamedTuple):
+    """What tick k publishes (SI units: m, m/s, m/s^2, V); a tuple: made every tick."""
 
     k: int
     t_ns: int
@@ -44,7 +43,7 @@ class Tick:
     magnitude: float
     cc: Vec3 | None  # the cross-coupling correction, cross-coupled runs only
     commands: tuple[tuple[float, bool], tuple[float, bool], tuple[float, bool]]
-    faults: list[tuple[int, str, str, str]] = field(default_factory=list)
+    faults: list[tuple[int, str, str, str]]
 
 
 def machine_side(scn: Scenario, plant: MachineModel | None = None) -> MachineSide:
@@ -74,6 +73,10 @@ class ClosedLoop:
         limits = [scn.machine.axes[a].command_limit_v for a in c.AXES]
         self.axes = tuple(build_axis_law(scn.controller, a, rate, scn.machine) for a in c.AXES)
         self.contour = ContourLoop.from_spec(scn.controller, rate, min(limits), scn.machine)
+        # the feedback laws' own step(e, c) where AxisLaw.step is exactly that (one frame
+        # less per axis and tick); None: step the AxisLaw
+        self._plain = (tuple(a.feedback.step for a in self.axes)
+                       if all(a.plain for a in self.axes) else None)
 
     @property
     def k(self) -> int:
@@ -96,17 +99,22 @@ class ClosedLoop:
         m.note_setpoint(k, pos)
         ce, corr = self.contour.step(pos, y, tan)
         cc = corr if corr is not None else ZERO3
-        cx, cy, cz = self.axes
-        cmds = (cx.step(pos[0], vel[0], acc[0], y[0], cc[0]),
-                cy.step(pos[1], vel[1], acc[1], y[1], cc[1]),
-                cz.step(pos[2], vel[2], acc[2], y[2], cc[2]))
+        if self._plain is not None:
+            sx, sy, sz = self._plain
+            cmds = (sx(pos[0] - y[0], cc[0]), sy(pos[1] - y[1], cc[1]), sz(pos[2] - y[2], cc[2]))
+        else:
+            cx, cy, cz = self.axes
+            cmds = (cx.step(pos[0], vel[0], acc[0], y[0], cc[0]),
+                    cy.step(pos[1], vel[1], acc[1], y[1], cc[1]),
+                    cz.step(pos[2], vel[2], acc[2], y[2], cc[2]))
         faults = m.apply((cmds[0][0], cmds[1][0], cmds[2][0]))
+        stamped = []
         if faults:
             self.source.stop(k)
+            stamped = [(sample.t_ns, f.axis, f.code, f.detail) for f in faults]
         true, dist = sample.truth
         return Tick(k, sample.t_ns, true, dist, y, sp, ce.tracking,  # type: ignore[arg-type]
-                    ce.contour, ce.magnitude, corr, cmds,
-                    [(sample.t_ns, f.axis, f.code, f.detail) for f in faults])
+                    ce.contour, ce.magnitude, corr, cmds, stamped)
 
     def estop(self, active: bool) -> list[tuple[int, str, str, str]]:
         """The e-stop input between ticks (as the plant node's /mill/estop callback): its

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mill_bringup.bagio import RunData
-from mill_bringup.closed_loop import ClosedLoop
+from mill_bringup.closed_loop import ClosedLoop, Tick
 from mill_bringup.runbag import write_run_bag
 from mill_bringup.scenario import Scenario, stored_text
 from mill_common import contract as c
@@ -45,6 +45,21 @@ class TickLog:
     safe_state: dict | None = None  # the machine side's enable/brake/output figures at the end
     elapsed_s: float = 0.0
     start: int = 0  # the tick of the first row (a chunk of a long run starts later)
+
+    @classmethod
+    def of_ticks(cls, scn: Scenario, ticks: list[Tick], start: int) -> TickLog:
+        """The log of consecutive ticks from tick `start` (one transpose, no per-tick
+        appends)."""
+        log = cls(scn, start=start)
+        if not ticks:
+            return log
+        _, _, true, dist, meas, sp, tracking, contour, mag, cc, cmds, faults = zip(*ticks)
+        log.true, log.disturbance, log.measured = list(true), list(dist), list(meas)
+        log.setpoint, log.commands = list(sp), list(cmds)
+        log.contour = list(zip(tracking, contour, mag))
+        log.cc = [v for v in cc if v is not None]
+        log.faults = [f for fs in faults if fs for f in fs]
+        return log
 
     def to_run_data(self) -> RunData:
         scn = self.scenario
@@ -82,28 +97,27 @@ def simulate(scn: Scenario, progress: Callable[[int, int], None] | None = None,
     differs from the model the controllers are designed on (`scn.machine`): plant
     variations for robustness studies."""
     loop = ClosedLoop(scn, plant)
-    log = TickLog(scn)
-    step_every = max(1, scn.n_ticks // 20)
+    n = scn.n_ticks
+    step_every = max(1, n // 20)
+    per_chunk = chunk_ticks if on_chunk is not None else n
+    ticks: list[Tick] = []
+    start = 0
+    step, keep = loop.step, ticks.append
     t_start = time.perf_counter()
     while not loop.done:
+        # up to the next progress report or chunk end without a check per tick
         k = loop.k
-        tick = loop.step()
-        log.true.append(tick.true)
-        log.disturbance.append(tick.disturbance)
-        log.measured.append(tick.measured)
-        log.setpoint.append(tick.setpoint)
-        log.contour.append((tick.tracking, tick.contour, tick.magnitude))
-        if tick.cc is not None:
-            log.cc.append(tick.cc)
-        log.commands.append(tick.commands)
-        if tick.faults:
-            log.faults += tick.faults
+        stop = min(n, k - k % step_every + step_every, start + per_chunk)
         if progress is not None and k % step_every == 0:
-            progress(k, scn.n_ticks)
-        if on_chunk is not None and len(log.measured) >= chunk_ticks:
-            on_chunk(log)
-            log = TickLog(scn, start=k + 1)
-    if on_chunk is not None and log.measured:
+            progress(k, n)
+        for _ in range(k, stop):
+            keep(step())
+        if on_chunk is not None and len(ticks) >= chunk_ticks:
+            on_chunk(TickLog.of_ticks(scn, ticks, start))
+            start += len(ticks)
+            ticks.clear()
+    log = TickLog.of_ticks(scn, ticks, start)
+    if on_chunk is not None and ticks:
         on_chunk(log)
     log.elapsed_s = time.perf_counter() - t_start
     log.safe_state = loop.machine.safe_state_figures()

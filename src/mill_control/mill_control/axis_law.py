@@ -36,6 +36,13 @@ class AxisLaw:
         self.reference_correction = reference_correction
         self._observe = getattr(feedback, "observe", None)  # laws that read y_k itself
 
+    @property
+    def plain(self) -> bool:
+        """True when `step(r, v, a, y, c)` is exactly `feedback.step(r - y, c)` (no
+        feedforward, no y_k observer, the correction in volts): a loop may call that."""
+        return self._observe is None and self.feedforward is None and not (
+            self.reference_correction)
+
     def step(self, position: float, velocity: float, acceleration: float, measured: float,
              correction: float = 0.0) -> tuple[float, bool]:
         """u_k (V, clamped) and the saturated flag for setpoint r_k and measurement y_k (m)."""

@@ -11,7 +11,7 @@ axes along the contour-error direction, as in Koren's cross-coupled control.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from mill_control.pid import PidController, PidGains
 
@@ -20,8 +20,7 @@ __all__ = ["ContourSample", "contour_error", "CrossCoupling"]
 Vec3 = tuple[float, float, float]
 
 
-@dataclass(frozen=True)
-class ContourSample:
+class ContourSample(NamedTuple):  # a tuple: made every tick, cheaply
     tracking: Vec3  # r - y, m
     contour: Vec3  # normal component of the tracking error, m
     magnitude: float  # |contour|, m

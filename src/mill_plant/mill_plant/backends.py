@@ -209,11 +209,13 @@ class SimBackend(KnownOutputs, Backend):
 
     def read_encoders(self, k: int) -> Vec3:
         """`sim.measure(k).measured` (m), after advancing the plant to tick k if needed."""
-        self._require_open()
+        if not self._open:
+            self._require_open()
         try:
-            if k < self._next_k:
-                raise ValueError(f"tick {k} is in the past (plant is at tick {self._next_k})")
-            self._advance_to(k)
+            if k != self._next_k:
+                if k < self._next_k:
+                    raise ValueError(f"tick {k} is in the past (plant is at tick {self._next_k})")
+                self._advance_to(k)
             m = self.sim.measure(k)
         except Exception:
             self._outputs_safe()
@@ -223,12 +225,15 @@ class SimBackend(KnownOutputs, Backend):
 
     def write_commands(self, k: int, volts: Vec3) -> None:
         """Apply the commands of tick k (V) over [t_k, t_k+1) and advance the plant to k+1."""
-        self._require_open()
+        if not self._open:
+            self._require_open()
         try:
-            if k < self._next_k:
-                raise ValueError(f"tick {k} was already written (plant is at tick {self._next_k})")
+            if k != self._next_k:
+                if k < self._next_k:
+                    raise ValueError(f"tick {k} was already written (plant is at tick "
+                                     f"{self._next_k})")
+                self._advance_to(k)
             u = (float(volts[0]), float(volts[1]), float(volts[2]))
-            self._advance_to(k)
             self._held = u
             self._step(u)
         except Exception:

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 from mill_common import contract as c
 from mill_common.machine import MachineModel
@@ -47,9 +48,8 @@ def machine_limits(model: MachineModel, following_error_m: float = 0.0,
     return SafetyLimits.from_model(model, (fe, fe, fe) if fe else None, watchdog_ticks)
 
 
-@dataclass(frozen=True)
-class Sample:
-    """One tick read from the machine (m)."""
+class Sample(NamedTuple):
+    """One tick read from the machine (m); a tuple: made every tick, cheaply."""
 
     k: int
     t_ns: int
@@ -118,18 +118,16 @@ class MachineSide:
         k = self.k
         sup = self.safety
         sup.check_measurement(k, self._measured or ZERO3, self._setpoints.pop(k, None))
-        v0 = sup.check_command("x", commands[0])[0]
-        v1 = sup.check_command("y", commands[1])[0]
-        v2 = sup.check_command("z", commands[2])[0]
+        self.outputs = sup.check_commands(commands[0], commands[1], commands[2])
         faults = self.new_faults()  # a new fault puts the backend safe before this write
-        self.outputs = (v0, v1, v2)
         try:
             self.backend.write_commands(k, self.outputs)
         except BackendError as exc:
             self._lost(k, "write", exc)
             faults += self.new_faults()
-        for old in [s for s in self._setpoints if s <= k]:
-            del self._setpoints[old]
+        if self._setpoints:
+            for old in [s for s in self._setpoints if s <= k]:
+                del self._setpoints[old]
         self.k = k + 1
         self.sampled = False
         self.progress_s = now_s
@@ -143,6 +141,8 @@ class MachineSide:
 
     def new_faults(self) -> list[Fault]:
         """Faults latched since the last call; on any, the backend goes to its safe state."""
+        if len(self.safety.faults) == self._reported:
+            return []
         new = self.safety.faults[self._reported:]
         if new:
             self._reported = len(self.safety.faults)

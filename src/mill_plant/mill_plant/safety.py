@@ -186,10 +186,37 @@ class SafetySupervisor:
             return 0.0, None
         return (-lim if u < -lim else (lim if u > lim else u)), None
 
+    def check_commands(self, u0: float, u1: float, u2: float) -> Vec3:
+        """`check_command` of x, y and z in that order (V): the three outputs. (The loop
+        calls this every tick: finite commands of an untripped supervisor are only limited.)"""
+        if self.faults or not (math.isfinite(u0) and math.isfinite(u1) and math.isfinite(u2)):
+            return (self.check_command("x", u0)[0], self.check_command("y", u1)[0],
+                    self.check_command("z", u2)[0])
+        l0, l1, l2 = self.limits.command_limit_v
+        return ((-l0 if u0 < -l0 else (l0 if u0 > l0 else u0)),
+                (-l1 if u1 < -l1 else (l1 if u1 > l1 else u1)),
+                (-l2 if u2 < -l2 else (l2 if u2 > l2 else u2)))
+
     def check_measurement(self, k: int, measured: Sequence[float],
                           setpoint: Sequence[float] | None = None) -> Fault | None:
         """Travel limits on the measured position (m), then the following error against the
         setpoint of the same tick (m; None = no setpoint known). Returns the first new fault."""
+        lim = self.limits
+        y0, y1, y2 = measured[0], measured[1], measured[2]
+        lo, hi = lim.travel_min_m, lim.travel_max_m
+        if lo[0] <= y0 <= hi[0] and lo[1] <= y1 <= hi[1] and lo[2] <= y2 <= hi[2]:
+            fe = lim.following_error_m  # every tick: all within limits, nothing to latch
+            if setpoint is None or fe is None:
+                return None
+            f0, f1, f2 = fe
+            if ((f0 is None or abs(setpoint[0] - y0) <= f0)
+                    and (f1 is None or abs(setpoint[1] - y1) <= f1)
+                    and (f2 is None or abs(setpoint[2] - y2) <= f2)):
+                return None
+        return self._measurement_faults(k, measured, setpoint)
+
+    def _measurement_faults(self, k: int, measured: Sequence[float],
+                            setpoint: Sequence[float] | None) -> Fault | None:
         lim = self.limits
         found: Fault | None = None
         for i, a in enumerate(AXES):

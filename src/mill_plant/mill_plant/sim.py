@@ -9,7 +9,7 @@ plant applies u_{k-1} instead (u_-1 = 0), as a real-time loop with one sample of
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from mill_common.contract import AXES
 from mill_common.machine import AxisModel, Friction, MachineModel
@@ -38,6 +38,7 @@ class AxisPlant:
         self.model = model
         self.system = model.discrete(rate_hz)
         self._stepper = self.system.stepper()
+        self._update = self._stepper.update
         self.limit = model.command_limit_v
         self.friction = model.friction
         self._rate = rate_hz
@@ -50,12 +51,13 @@ class AxisPlant:
     def apply(self, u_v: float, load_v: float = 0.0) -> float:
         """Hold u over one period (clamped to the command limit), plus a load [V] that acts
         at the plant input beyond the amplifier (cutting forces); returns the plant's input."""
-        u = clamp(u_v, self.limit)
+        lim = self.limit  # clamp(u_v, lim), inline: every axis, every tick
+        u = -lim if u_v < -lim else (lim if u_v > lim else u_v)
         if load_v:
             u += load_v
         if self.friction is not None:
             u = self._with_friction(u, self.friction)
-        self._stepper.update(u)
+        self._update(u)
         return u
 
     def _with_friction(self, u: float, f: Friction) -> float:
@@ -74,8 +76,7 @@ class AxisPlant:
         self._y_prev = 0.0
 
 
-@dataclass(frozen=True)
-class Measurement:
+class Measurement(NamedTuple):  # a tuple: made every tick, cheaply
     true: tuple[float, float, float]  # plant output, m
     disturbance: tuple[float, float, float]  # m
     measured: tuple[float, float, float]  # encoder reading of true + disturbance, m
@@ -93,17 +94,21 @@ class MachineSim:
         self.delay_ticks = delay_ticks
         self._held = (0.0, 0.0, 0.0)
         self._res = [model.axes[a].encoder_resolution_m for a in AXES]
+        self._outputs = [p._stepper.output for p in self.axes]  # AxisPlant.output, unwrapped
         self.load = load  # volts at the plant input per tick (cutting), None = none
         self._k = 0
 
     def measure(self, k: int) -> Measurement:
         self._k = k
-        px, py, pz = self.axes  # unrolled: this runs every tick
-        true = (px.output(), py.output(), pz.output())
+        ox, oy, oz = self._outputs  # unrolled and `quantize` inline: this runs every tick
+        true = (ox(0.0), oy(0.0), oz(0.0))
         d = self.disturbance.at(k)
         rx, ry, rz = self._res
-        meas = (quantize(true[0] + d[0], rx), quantize(true[1] + d[1], ry),
-                quantize(true[2] + d[2], rz))
+        floor = math.floor
+        mx, my, mz = true[0] + d[0], true[1] + d[1], true[2] + d[2]
+        meas = (floor(mx / rx + 0.5) * rx if rx > 0.0 else mx,
+                floor(my / ry + 0.5) * ry if ry > 0.0 else my,
+                floor(mz / rz + 0.5) * rz if rz > 0.0 else mz)
         return Measurement(true, d, meas)
 
     def apply(self, commands: tuple[float, float, float]) -> tuple[float, float, float]:
