@@ -148,9 +148,10 @@ def test_killed_controller_in_lockstep_trips_the_watchdog_and_keeps_the_bag(tmp_
 
 
 KILL_RATE_HZ = 200  # a 5 ms period: the 7-process graph's round trip (2-3 ms) fits
-KILL_WATCHDOG = 800  # 4 s of ticks without any command: longer than a stall of the shared
-# machine and than a late DDS match between two other nodes at start (one more discovery
-# announcement, about 3 s: the controller then catches up from the transient-local history)
+KILL_WATCHDOG = 400  # 2 s of ticks without any command: longer than a stall of the shared
+# machine (8 runs beside the whole suite: at most 6 missed ticks of x and z in a run, and a
+# 1 s watchdog never tripped before the kill); a late DDS match at start (about 3 s, which
+# needed 4 s here) the readiness handshake keeps from tick 0 now (mill_common.readiness)
 # (late commands are held and counted, and do not feed the watchdog's count)
 KILL_AT = 300
 # PID gains the gate passes at 200 Hz with margins (PM >= 30 deg, GM >= 6 dB) that also carry
