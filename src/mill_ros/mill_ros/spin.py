@@ -133,6 +133,9 @@ def exit_now(status: int) -> NoReturn:
     interpreter's finalization (module teardown, the C++ libraries' static destructors and
     thread joins): that took 0.2-0.5 s for one idle node and 2.5-4.5 s when the graph's
     seven nodes stopped together on a loaded machine, most of their stop time."""
+    import ctypes
+
     sys.stdout.flush()
     sys.stderr.flush()
+    ctypes.CDLL(None).fflush(None)  # the C libraries' stdio buffers (a log file is buffered)
     os._exit(status)
