@@ -36,6 +36,7 @@ import threading
 import time
 from functools import partial
 from pathlib import Path
+from typing import NoReturn
 
 from rclpy.node import Node
 
@@ -51,7 +52,7 @@ from mill_common.wire import fault_message, layouts, string_message
 from mill_ros import messages as rm
 from mill_ros import qos
 from mill_ros.params import ParameterError, declare
-from mill_ros.spin import run_nodes
+from mill_ros.spin import exit_now, run_nodes
 
 __all__ = ["ManagerNode", "main"]
 
@@ -285,7 +286,7 @@ def rclpy_duration(seconds: float):
     return Duration(seconds=seconds)
 
 
-def main() -> int:
+def main() -> NoReturn:
     """The `manager` executable: spins until stopped or, recording itself, until the bag is
     closed; exit status 1 after a write error of the bag."""
     holder: list[ManagerNode] = []
@@ -298,4 +299,5 @@ def main() -> int:
         return bool(holder) and holder[0].bag is not None and holder[0].finished
 
     status = run_nodes([factory], until=done, args=sys.argv)
-    return status or (1 if holder and holder[0].error else 0)
+    # the bag is closed: end without the interpreter's finalization (mill_ros.spin.exit_now)
+    exit_now(status or (1 if holder and holder[0].error else 0))

@@ -17,6 +17,7 @@ import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import NoReturn
 
 from rclpy.node import Node
 
@@ -29,7 +30,7 @@ from mill_common import contract as c
 from mill_ros import messages as rm
 from mill_ros import qos
 from mill_ros.params import ParameterError, declare
-from mill_ros.spin import run_nodes
+from mill_ros.spin import exit_now, run_nodes
 
 
 class RecorderNode(Node):
@@ -181,7 +182,7 @@ class RecorderNode(Node):
             self.finished = True
 
 
-def main() -> int:
+def main() -> NoReturn:
     holder: list[RecorderNode] = []
 
     def factory() -> RecorderNode:
@@ -190,4 +191,5 @@ def main() -> int:
 
     status = run_nodes([factory], until=lambda: bool(holder) and holder[0].finished,
                           args=sys.argv)
-    return status or (1 if holder and holder[0].error else 0)
+    # the bag is closed: end without the interpreter's finalization (mill_ros.spin.exit_now)
+    exit_now(status or (1 if holder and holder[0].error else 0))
