@@ -38,6 +38,7 @@ import os
 import signal
 import sys
 import time
+from functools import partial
 
 import rclpy
 from geometry_msgs.msg import PointStamped, Vector3Stamped
@@ -229,7 +230,7 @@ class Counter(Node):
         for topic in c.tick_topics(False, True):
             self.subs.append(self.create_subscription(
                 _TYPES[topic.msgtype], topic.name,
-                lambda data, name=topic.name: self.on_raw(name, data), RECORDER_QOS, raw=True))
+                partial(self.on_raw, topic.name), RECORDER_QOS, raw=True))
         self.ready_pub = self.create_publisher(Bool, c.RECORDER_READY.name, LATCHED_QOS)
         self.ready_timer = self.create_timer(0.02, self.check_ready)
 
@@ -259,6 +260,7 @@ class BareManager(Node):
 
         self.n, self.result = n, result
         self.done = False
+        self.done_s = 0.0  # monotonic time of the last publish
         topics = c.tick_topics(False, True)
         self.pubs = [(self.create_publisher(_TYPES[t.msgtype], t.name, TICK_QOS),
                       layout(t.name).packer(),
@@ -284,7 +286,7 @@ class BareManager(Node):
                                               t % 1_000_000_000))
             for pub, pack, nvals in self.pubs:
                 pub.publish(pack(t, *([0.0] * nvals)))
-        last = time.monotonic()
+        last = self.done_s = time.monotonic()
         if self.result:
             with open(self.result, "w") as fh:
                 json.dump({"ticks": self.n, "first_s": first, "last_s": last,
