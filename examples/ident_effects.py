@@ -47,38 +47,47 @@ def run(kind: str, model_file: Path, disturbance: str | None, seed: int):
     return scn.controller.signal, u, y
 
 
+def identify_variant(name: str, base: MachineModel, tmp: Path):
+    """Simulate the X experiments on variant `name` of `base` and identify X (2 poles,
+    1 zero): (estimates in rad/s, IdentResult). The model file is written into `tmp`."""
+    v = VARIANTS[name]
+    ax = base.axes["x"]
+    ax = replace(ax, encoder_resolution_m=v.get("resolution_m", ax.encoder_resolution_m),
+                 friction=v.get("friction"))
+    model = MachineModel(name, {**base.axes, "x": ax}, "")
+    path = write_machine_model(model, tmp / f"{name}.yaml", name)
+    print(f"{name}: simulating ident_x and verify_x", file=sys.stderr, flush=True)
+    ms, u, y = run("ident", path, v.get("disturbance"), 1)
+    vms, vu, vy = run("verify", path, v.get("disturbance"), 2)
+    print(f"{name}: identifying", file=sys.stderr, flush=True)
+    r = identify(u, y, ms.rate_hz, ms.period_ticks, ms.repetitions,
+                 ms.transient_periods, ms.harmonics, 2, 1, verify=(vu, vy))
+    poles = sorted(r.poles.real)
+    return {"fast pole": poles[0], "slow pole": poles[1], "zero": r.zeros.real[0]}, r
+
+
+def format_row(name: str, est: dict[str, float], r) -> str:
+    """One row of the printed table (the README quotes it)."""
+    cells = [f"{est[k]:9.5f} ({100 * (est[k] / TRUE[k] - 1):+5.1f}%)" for k in TRUE]
+    return (f"{name:<10} {cells[0]:>16} {cells[1]:>16} {cells[2]:>16} "
+            f"{r.fit_id_percent:8.2f} {r.fit_val_percent:8.2f} "
+            f"{r.fit_id_freq_percent:8.2f} {r.fit_val_freq_percent:8.2f}")
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--variants", default=",".join(VARIANTS))
     args = ap.parse_args()
     base = load_machine_model()
-    rows = []
     with tempfile.TemporaryDirectory() as tmp:
-        for name in args.variants.split(","):
-            v = VARIANTS[name]
-            ax = base.axes["x"]
-            ax = replace(ax, encoder_resolution_m=v.get("resolution_m", ax.encoder_resolution_m),
-                         friction=v.get("friction"))
-            model = MachineModel(name, {**base.axes, "x": ax}, "")
-            path = write_machine_model(model, Path(tmp) / f"{name}.yaml", name)
-            print(f"{name}: simulating ident_x and verify_x", file=sys.stderr, flush=True)
-            ms, u, y = run("ident", path, v.get("disturbance"), 1)
-            vms, vu, vy = run("verify", path, v.get("disturbance"), 2)
-            print(f"{name}: identifying", file=sys.stderr, flush=True)
-            r = identify(u, y, ms.rate_hz, ms.period_ticks, ms.repetitions,
-                         ms.transient_periods, ms.harmonics, 2, 1, verify=(vu, vy))
-            poles = sorted(r.poles.real)
-            est = {"fast pole": poles[0], "slow pole": poles[1], "zero": r.zeros.real[0]}
-            rows.append((name, est, r))
+        rows = [format_row(name, *identify_variant(name, base, Path(tmp)))
+                for name in args.variants.split(",")]
     print("X identified from the shipped experiments (2 poles, 1 zero); errors vs the true "
           "model, fits by eq. 2.2 in %")
     print(f"{'variant':<10} {'fast pole':>16} {'slow pole':>16} {'zero':>16} "
           f"{'time id':>8} {'time val':>8} {'freq id':>8} {'freq val':>8}")
-    for name, est, r in rows:
-        cells = [f"{est[k]:9.5f} ({100 * (est[k] / TRUE[k] - 1):+5.1f}%)" for k in TRUE]
-        print(f"{name:<10} {cells[0]:>16} {cells[1]:>16} {cells[2]:>16} "
-              f"{r.fit_id_percent:8.2f} {r.fit_val_percent:8.2f} "
-              f"{r.fit_id_freq_percent:8.2f} {r.fit_val_freq_percent:8.2f}")
+    for row in rows:
+        print(row)
     print(f"{'source':<10} {'':>16} {'':>16} {'':>16} {71.92:8.2f} {68.23:8.2f} "
           f"{86.34:8.2f} {84.2:8.2f}")
     return 0

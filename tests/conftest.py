@@ -40,3 +40,20 @@ def ros_context(domain_id, monkeypatch):
     rclpy.init(context=ctx)
     yield ctx
     rclpy.shutdown(context=ctx)
+
+
+@pytest.fixture(scope="session")
+def gated():
+    """`gated(name)`: the stability gate of a shipped scenario (`ScenarioGate`), computed once
+    per session and shared by the tests that read its figures (read only)."""
+    from mill_bringup.scenario import load_scenario
+    from mill_bringup.scenario_gate import gate_scenario
+
+    cache: dict[str, object] = {}
+
+    def gate(name: str):
+        if name not in cache:
+            cache[name] = gate_scenario(load_scenario(name))
+        return cache[name]
+
+    return gate

@@ -176,14 +176,23 @@ def test_graph_bag_of_a_program_with_cutting_equals_offline(tmp_path: Path,
     assert diff[0] == 0.0 and diff[1] > 1e-10 and diff[2] > 1e-10  # across the spindle only
 
 
-def test_readme_cut_table_row_of_the_hinf_circle() -> None:
-    """The README's `millctl cuts` row of cut_circle_hinf, to its printed precision: the
-    full 4-minute cut (the other rows come from the same command; they take 40 s more)."""
+@pytest.mark.parametrize("name", ["cut_circle_hinf", "cut_square_hinf"])
+def test_readme_cut_table_row(name: str) -> None:
+    """The README's `millctl cuts` rows of the H-infinity cuts, to their printed precision:
+    each a full cut at 4 mm/min (about 10 s offline). The CC-PID rows come from the same
+    command and are not recomputed here (10 and 14 s more); for the square also the prose's
+    Y and Z sides and corner error."""
     readme = (REPO / "README.md").read_text()
     table = readme[readme.index("Chapter 4 cuts (size error"):].split("```")[0]
-    row = next(x for x in table.splitlines() if x.startswith("cut_circle_hinf "))
-    scn = load_scenario("cut_circle_hinf")
+    row = next(x for x in table.splitlines() if x.startswith(f"{name} "))
+    scn = load_scenario(name)
     run = simulate(scn).to_run_data()
     part = part_metrics(run, scn.program, scn.rate_hz, scn.tool_diameter_m)
-    ours = format_cuts([{"scenario": "cut_circle_hinf", "part": part}]).splitlines()[-1]
+    ours = format_cuts([{"scenario": name, "part": part}]).splitlines()[-1]
     assert ours == row
+    if part["kind"] == "square":  # sides in program order: Y0 -> Y5, -> Z5, -> Y0, -> Z0
+        sides = part["side_lengths_um"]
+        (y_um,), (z_um,) = ({f"{v:.0f}" for v in sides[0::2]}, {f"{v:.0f}" for v in sides[1::2]})
+        prose = " ".join(readme.split())
+        assert (f"(the square's Z sides {z_um} um, its Y sides {y_um} um; corners "
+                f"{part['corner_error_um']:.0f} um off)") in prose

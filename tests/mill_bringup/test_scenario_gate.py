@@ -39,8 +39,8 @@ def test_excitation_gates_the_holding_law():
     assert math.isnan(z["crossover_rad_s"]) and z["phase_margin_deg"] == math.inf
 
 
-def test_hinf_gates_the_discretised_published_controllers():
-    gate = gate_scenario(load_scenario("thesis_hinf"))
+def test_hinf_gates_the_discretised_published_controllers(gated):
+    gate = gated("thesis_hinf")
     assert len(gate.reports) == 3 and gate.cross_coupled is None
     d = gate.summary_dict()
     assert all(f["phase_margin_deg"] >= 30 and f["gain_margin_db"] >= 6

@@ -4,12 +4,12 @@ and anti-windup keeping the controller state bounded under the clamp."""
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from mill_bringup.scenario import load_scenario
-from mill_bringup.scenario_gate import gate_scenario
 from mill_common.machine import load_machine_model
 from mill_control.hinf import load_controller_file, shipped_controller_path
 from mill_control.internal_model import PlugInController, design_bank
@@ -75,10 +75,11 @@ def test_anti_windup_keeps_the_state_bounded_under_the_clamp():
     assert max(with_aw) < without[-1] / 10
 
 
-def test_gate_margins_of_the_best_controller():
+def test_gate_margins_of_the_best_controller(gated):
     """Every axis loop K (1 + R) and the reference-shift cross-coupled loop pass the gate with
-    PM >= 40 deg, GM >= 10 dB and a modulus margin >= 0.5 (the scenario asks 0.5)."""
-    gate = gate_scenario(load_scenario("contour_best_disturbed"))
+    PM >= 40 deg, GM >= 10 dB and a modulus margin >= 0.5 (the scenario asks 0.5);
+    contour_best, whose controller and path contour_best_disturbed shares."""
+    gate = gated("contour_best")
     axes, cc = gate.reports[:3], gate.reports[3]
     for rep in axes:
         for f in rep.axes.values():
@@ -110,10 +111,23 @@ def test_adaptive_internal_model_finds_a_frequency_it_is_not_told():
     from mill_bringup.offline import simulate as sim
 
     log = sim(scn)
+    track = []
     for y, cmd in zip(log.measured, log.commands):
         law.feedback.tracker.update(y[0])
         law.feedback.tracker.applied(cmd[0][0])
+        track.append(law.feedback.tracker.frequency_rad_s)
     assert law.feedback.tracker.frequency_rad_s == pytest.approx(60.0, abs=0.3)
+    # README, to its printed precision: the estimate, when it stays within 5 % and 1 %, and
+    # the contour error of the same controller held at 75 rad/s
+    f = np.asarray(track)
+    settle_s = [(np.nonzero(np.abs(f - 60.0) > tol * 60.0)[0][-1] + 1) / scn.rate_hz
+                for tol in (0.05, 0.01)]
+    ec_held = held["rms_um"]["contour"]
+    assert ec_held == pytest.approx(23.21919798738435, rel=1e-6)
+    readme = " ".join((Path(__file__).resolve().parents[2] / "README.md").read_text().split())
+    assert (f"tracks the frequency ({f[-1]:.1f} rad/s; within 5 % after {settle_s[0]:.2f} s, "
+            f"1 % after {settle_s[1]:.1f} s)") in readme
+    assert f"The same controller held at 75 rad/s gives {ec_held:.1f} um;" in readme
 
 
 def test_adaptive_band_keeps_every_axis_loop_stable():

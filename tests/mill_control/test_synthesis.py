@@ -1,5 +1,7 @@
 """Tests for mill_control.synthesis: re-synthesis of the published controllers."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import scipy.signal
@@ -73,7 +75,11 @@ def test_z_reproduces_published_kz(res_z):
     assert res_z.gamma == pytest.approx(1.00152 * res_z.gamma_opt, rel=1e-12)
     assert res_z.achieved_norm <= res_z.gamma * 1.01
     assert res_z.achieved_norm == pytest.approx(res_z.gamma, rel=1e-4)
-    assert _max_db(res_z, KZ) < 0.1  # measured 0.006 dB
+    max_db = _max_db(res_z, KZ)
+    assert max_db < 0.1
+    readme = " ".join((Path(__file__).resolve().parents[2] / "README.md").read_text().split())
+    assert (f"at {res_z.gamma / res_z.gamma_opt:.4f} x gamma_opt it reproduces the published Kz "
+            f"within {max_db:.3f} dB over 1e-2..1e5 rad/s") in readme
     assert res_z.gain == pytest.approx(3.8912e5, rel=5e-3)
     assert res_z.controller.order == 5
 

@@ -7,7 +7,6 @@ from dataclasses import replace
 import pytest
 
 from mill_bringup.scenario import load_scenario
-from mill_bringup.scenario_gate import gate_scenario
 from mill_control.tuning import PidRule, pid_loop_margins, tune_pid
 
 RULE = PidRule()
@@ -44,11 +43,10 @@ def test_the_rule_reproduces_the_shipped_x_gains(tuned):
         assert getattr(g, k) == pytest.approx(getattr(want, k), rel=1e-8)
 
 
-def test_gate_figures_of_the_tuned_loops(tuned):
+def test_gate_figures_of_the_tuned_loops(gated):
     """The gate's report: each axis loop at 150 rad/s with PM 45 deg; the cross-coupled loop
     (the PI of 1 V/mm, 20 V/(mm s) on the contour error) keeps PM >= 44 deg, |GM| >= 9.5 dB."""
-    scn, _ = tuned
-    gate = gate_scenario(scn)
+    gate = gated("thesis_ccpid_tuned")
     for rep in gate.reports[:3]:
         (f,) = rep.axes.values()
         assert f.crossover_rad_s == pytest.approx(150.0, rel=1e-6)

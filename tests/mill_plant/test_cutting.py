@@ -4,6 +4,7 @@ ploughing, force directions, the force-to-volts factor, aliasing at the control 
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -104,3 +105,15 @@ def test_input_load_rows() -> None:
     load = InputLoad(np.array([[0.1, 0.2, 0.3]]))
     assert load.at(0) == (0.1, 0.2, 0.3)
     assert load.at(5) == (0.0, 0.0, 0.0)
+
+
+def test_readme_figures_of_the_cutting_load() -> None:
+    """The README's tooth-passing frequency, its alias, the feed per tooth at 4 mm/min and
+    the mean passes per chip (h_min / f_t), at their printed precision."""
+    readme = " ".join((Path(__file__).resolve().parents[2] / "README.md").read_text().split())
+    tooth_hz = 2 * 35000 / 60
+    ft_um = 4e3 / 60 / tooth_hz  # um per tooth pass
+    assert f"35 krpm with 2 flutes is {tooth_hz:.0f} Hz" in readme
+    assert f"|{tooth_hz:.0f} - 1000| = {abs(tooth_hz - RATE):.0f} Hz (tested)" in readme
+    assert f"At 4 mm/min the feed per tooth is {ft_um:.3f} um" in readme
+    assert f"one chip every {0.5 / ft_um:.2f} passes here" in readme
