@@ -30,7 +30,7 @@ README = HERE.parents[1] / "README.md"
 
 
 def _module(name: str) -> ModuleType:
-    spec = importlib.util.spec_from_file_location(f"pins_{name}", HERE / f"{name}.py")
+    spec = importlib.util.spec_from_file_location(f"_golden_values_{name}", HERE / f"{name}.py")
     assert spec is not None and spec.loader is not None
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
