@@ -109,7 +109,9 @@ def index_mcap(path: str | Path) -> McapIndex | None:
     indexed chunks; None if the file is not of that kind (read it with rosbags).
 
     The file is memory-mapped, not copied (its pages populated at once on Linux: cheaper
-    than faulting them in one by one)."""
+    than faulting them in one by one). A file truncated by another process while it is
+    read ends this one with SIGBUS: finished bags are never truncated (the recorder only
+    appends until it closes; `millctl recover` writes a new file)."""
     with open(path, "rb") as f:
         size = os.fstat(f.fileno()).st_size
         if size < 2 * len(_MAGIC) + 29:
