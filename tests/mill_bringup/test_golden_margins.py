@@ -51,3 +51,11 @@ def test_readme_margins_table_is_what_the_gate_computes(gates):
     for label, (scenarios, group) in ROWS.items():
         for name in scenarios:
             assert [cell(gates[name][group][a]) for a in "xyz"] == rows[label], (label, name)
+
+
+def test_readme_closed_loop_pole_radius_of_the_published_loops(gated):
+    """The slow plant poles the published H-inf designs cancel stay in the closed loop: the
+    largest pole radius over the three axis loops, at its printed six decimals."""
+    radius = gated("thesis_hinf").summary_dict()["max_pole_radius"]
+    text = " ".join(README.read_text().split())
+    assert f"which stay in the closed loop at |z| = {radius:.6f})" in text

@@ -56,6 +56,11 @@ def test_the_prose_of_the_benchmark_quotes_the_golden_figures(text, golden):
         return golden[name]["rms_um"][key]
 
     ec = {n: rms(n, "contour") for n in golden}
+    # the encoder's quantisation floor the feedforward rows sit on (10 nm counts), nm RMS
+    floor_nm = 10.0 / math.sqrt(12.0)
+    _phrase(text, f"(10 nm counts: 10/sqrt(12) = {floor_nm:.1f} nm RMS per axis)")
+    for a in "xyz":  # "tracks to the floor": 3.0 nm against 2.9, within 5 %
+        assert rms("thesis_hinf_ff", a) * 1e3 == pytest.approx(floor_nm, rel=0.05), a
     _phrase(text, f"the published Ky gives {rms('thesis_hinf', 'y'):.1f} um RMS against the "
             "source's 6.60")
     sat = golden["thesis_hinf_disturbed"]["saturation_percent"]["z"]
