@@ -60,6 +60,12 @@ def test_lost_daq_trips_the_driver_within_its_watchdog_and_leaves_it_safe(
             assert time.monotonic() - t0 < 2.0 + 1.0, log.read_text()  # the watchdog, + slack
             time.sleep(0.02)
         tripped_s = time.monotonic() - t0
+        # the recorder gets the fault over DDS a little later (about 0.1 s under load):
+        # stopping the graph before would close the bag without it (millctl waits for the
+        # recorder's line too: graph.run_processes)
+        while "fault recorded: BACKEND" not in logs["recorder"].read_text(errors="replace"):
+            assert time.monotonic() - t0 < 30, logs["recorder"].read_text()
+            time.sleep(0.02)
     finally:
         graph.stop_processes(list(procs.values()))
         stop_emulator(emulator)

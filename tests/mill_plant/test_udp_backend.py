@@ -6,6 +6,7 @@ import math
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -118,6 +119,31 @@ def test_packet_loss_beyond_the_retries_faults(emulator):
     with pytest.raises(BackendError, match=r"no reply to \w+ of tick \d+ .*2 x 0.02 s"):
         run(b, 1000)
     assert b.failure is not None and not b.amplifiers_enabled
+    b.close()
+
+
+def test_a_late_reply_is_waited_for_at_bring_up_but_is_a_lost_link_per_tick(emulator):
+    """The emulator stopped for 0.15 s (a reply as late as a busy machine may make it) with a
+    per-tick timeout of 2 x 0.02 s: open, ENABLE and RELEASE wait for it (the bring-up
+    handshake's own timeout), a READ does not (the per-tick timeout detects the loss)."""
+    proc, addr = emulator(hb_timeout_s=5.0)
+    b = UdpBackend(addr, timeout_s=0.02, attempts=2, heartbeat_timeout_s=2.0)
+
+    def late(call):
+        proc.send_signal(signal.SIGSTOP)
+        resume = threading.Timer(0.15, proc.send_signal, (signal.SIGCONT,))
+        resume.start()
+        try:
+            return call()
+        finally:
+            resume.join()
+
+    late(b.open)
+    late(b.enable_amplifiers)
+    late(b.release_brake)
+    assert b.amplifiers_enabled and not b.brake_engaged and b.failure is None
+    with pytest.raises(BackendError, match=r"no reply to READ of tick 0 .*2 x 0.02 s"):
+        late(lambda: b.read_encoders(0))
     b.close()
 
 

@@ -43,7 +43,9 @@ DRIVER = Schema(
     Param("autostart", bool, False, "configure and activate at start (else wait for a "
           "lifecycle manager)"),
     Param("address", str, "127.0.0.1:47800", "udp backend: the DAQ's address, host:port"),
-    Param("udp_timeout_s", float, 0.2, "udp backend: reply timeout of one exchange", "s",
+    Param("udp_timeout_s", float, 0.2, "udp backend: reply timeout of one per-tick exchange "
+          "(READ, WRITE); the bring-up handshake (configure's OPEN and safe state, activate's "
+          "ENABLE and RELEASE) waits max(this, 1 s) per try", "s",
           positive=True),
     Param("udp_attempts", int, 3, "udp backend: tries per exchange", min=1),
     Param("heartbeat_period_s", float, 0.02, "udp backend: heartbeat period", "s",

@@ -3,7 +3,11 @@
 Every backend call is one exchange of `mill_plant.daq_protocol` datagrams with the DAQ at
 `address`: the request goes out with a fresh sequence number and is repeated (same number:
 the DAQ answers a repeat from its cache, never executes it twice) until the reply arrives,
-at most `attempts` times `timeout_s`. A background thread sends the driver's heartbeat every
+at most `attempts` times `timeout_s`. The bring-up handshake (OPEN and the safe state in
+`open`, ENABLE, RELEASE: once per activation, nothing waits on them tick by tick) waits
+`handshake_timeout_s` per try instead (at least `timeout_s`), so a per-tick timeout tight
+enough to detect a lost link within a few ticks does not also fail the start when one
+reply of a busy machine is late. A background thread sends the driver's heartbeat every
 `heartbeat_period_s` and notes the DAQ's.
 
 Losing the link is a hardware fault: a request left unanswered, an error reply, or no
@@ -38,15 +42,17 @@ class UdpBackend(KnownOutputs, Backend):
     def __init__(self, address: str = "127.0.0.1:47800", timeout_s: float = 0.2,
                  attempts: int = 3, heartbeat_period_s: float = 0.02,
                  heartbeat_timeout_s: float = 0.25, loss_rate: float = 0.0,
-                 loss_seed: int = 0) -> None:
+                 loss_seed: int = 0, handshake_timeout_s: float = 1.0) -> None:
         """`loss_rate` (tests only): the share of the per-tick requests (READ, WRITE) and
         heartbeats sent that are dropped, as a failing link would."""
-        if not (timeout_s > 0 and attempts >= 1 and heartbeat_period_s > 0
+        if not (timeout_s > 0 and handshake_timeout_s > 0 and attempts >= 1
+                and heartbeat_period_s > 0
                 and heartbeat_timeout_s > heartbeat_period_s and 0 <= loss_rate < 1):
-            raise ValueError("udp backend: need timeout > 0, attempts >= 1, heartbeat "
+            raise ValueError("udp backend: need timeouts > 0, attempts >= 1, heartbeat "
                              "period > 0, heartbeat timeout > period, 0 <= loss rate < 1")
         self.address = parse_address(address)
         self.timeout_s, self.attempts = timeout_s, attempts
+        self.handshake_timeout_s = max(timeout_s, handshake_timeout_s)
         self.hb_period, self.hb_timeout = heartbeat_period_s, heartbeat_timeout_s
         self._loss = random.Random(loss_seed) if loss_rate > 0 else None
         self._loss_rate = loss_rate
@@ -114,7 +120,11 @@ class UdpBackend(KnownOutputs, Backend):
                     self._reply = m
                     self._cond.notify_all()
 
-    def _exchange(self, kind: int, tick: int = 0, payload: bytes = b"") -> p.Message:
+    def _exchange(self, kind: int, tick: int = 0, payload: bytes = b"",
+                  handshake: bool = False) -> p.Message:
+        """One request and its reply; each try waits `timeout_s` (`handshake_timeout_s` for
+        a `handshake` exchange)."""
+        timeout_s = self.handshake_timeout_s if handshake else self.timeout_s
         with self._xlock:
             if self._sock is None:
                 raise BackendError("udp backend is not open (call open() in configure)")
@@ -134,13 +144,13 @@ class UdpBackend(KnownOutputs, Backend):
                     self._fail(f"{_NAMES[kind]} of tick {tick} to {self._where()}: {exc}")
                     raise BackendError(f"DAQ link lost: {self._failed}") from None
                 with self._cond:
-                    self._cond.wait_for(lambda: self._reply is not None, self.timeout_s)
+                    self._cond.wait_for(lambda: self._reply is not None, timeout_s)
                     reply = self._reply
                 if reply is not None:
                     break
             else:
                 self._fail(f"no reply to {_NAMES[kind]} of tick {tick} from {self._where()} "
-                           f"({self.attempts} x {self.timeout_s:g} s)")
+                           f"({self.attempts} x {timeout_s:g} s)")
                 raise BackendError(f"DAQ link lost: {self._failed}")
             if reply.flags & p.ERROR:
                 self._fail(f"DAQ refused {_NAMES[kind]} of tick {tick}: "
@@ -164,9 +174,9 @@ class UdpBackend(KnownOutputs, Backend):
         self._thread = threading.Thread(target=self._run, name="udp-backend", daemon=True)
         self._thread.start()
         try:
-            self._exchange(p.Kind.OPEN)
-            self._exchange(p.Kind.DISABLE)
-            self._exchange(p.Kind.ENGAGE)
+            self._exchange(p.Kind.OPEN, handshake=True)
+            self._exchange(p.Kind.DISABLE, handshake=True)
+            self._exchange(p.Kind.ENGAGE, handshake=True)
         except BaseException:
             self.close()
             raise
@@ -181,10 +191,10 @@ class UdpBackend(KnownOutputs, Backend):
             (float(volts[0]), float(volts[1]), float(volts[2]))))
 
     def enable_amplifiers(self) -> None:
-        self._exchange(p.Kind.ENABLE)
+        self._exchange(p.Kind.ENABLE, handshake=True)
 
     def release_brake(self) -> None:
-        self._exchange(p.Kind.RELEASE)
+        self._exchange(p.Kind.RELEASE, handshake=True)
 
     def disable_amplifiers(self) -> None:
         self._best_effort(p.Kind.DISABLE)
