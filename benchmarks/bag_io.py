@@ -5,7 +5,9 @@ Same run, same thesis run's arrays (--scenario, offline loop), best of --repeat:
   --mode offline` does) beside the per-message writer it replaced (rosbags' serializer and
   `Writer.write` per message, the baseline; the two files are checked byte-identical);
 - read: `bagio.read_run` (numpy over the chunk payloads) beside rosbags' AnyReader with
-  per-message deserialisation (the fallback for foreign bags, and the old reader).
+  per-message deserialisation (the fallback for foreign bags, and the old reader). A fast
+  read takes milliseconds, so it is the best of 5 x --repeat reads (one preemption on a
+  loaded machine would otherwise decide the figure).
 
     .venv/bin/python benchmarks/bag_io.py [--scenario thesis_hinf] [--repeat 3]
 """
@@ -106,10 +108,14 @@ def main() -> int:
             return d / "bag"
 
         bulk = best(lambda: write_run_bag(fresh("b"), run, scn.t0_ns), args.repeat)
+        a = work / "b1" / "bag"
+        # before the per-message baselines, whose millions of small objects leave a heap
+        # that makes later large allocations fault in fresh pages (as `millctl report`,
+        # a process that did nothing else)
+        fast = best(lambda: read_run(a), 5 * args.repeat)
         per = best(lambda: per_message_write(fresh("p"), run, scn.t0_ns), args.repeat)
-        a, b = work / "b1" / "bag", work / f"p{args.repeat + 1}" / "bag"
+        b = work / f"p{args.repeat + 1}" / "bag"
         same = filecmp.cmp(a / "bag.mcap", b / "bag.mcap", shallow=False)
-        fast = best(lambda: read_run(a), args.repeat)
         slow = best(lambda: _assemble(a, *_read_rosbags(a, None)), max(1, args.repeat - 1))
     finally:
         shutil.rmtree(work, ignore_errors=True)
@@ -120,7 +126,7 @@ def main() -> int:
     print(f"{'baseline: write per message (rosbags)':<46} {n / per:>12,.0f} ticks/s "
           f"({per:.3f} s)  ratio {per / bulk:.1f}x; files identical: {same}")
     print(f"{'read, numpy over chunks (millctl report)':<46} {n / fast:>12,.0f} ticks/s "
-          f"({fast:.3f} s)")
+          f"({fast:.3f} s, best of {5 * args.repeat})")
     print(f"{'baseline: read per message (rosbags AnyReader)':<46} {n / slow:>12,.0f} ticks/s "
           f"({slow:.3f} s)  ratio {slow / fast:.1f}x")
     return 0
