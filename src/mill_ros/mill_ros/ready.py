@@ -17,9 +17,6 @@ from mill_ros import qos
 
 __all__ = ["ReadyOut"]
 
-FAST_CHECKS = 250  # unchanged checks at period_s before checking at slow_period_s
-
-
 class Input(Protocol):  # an InputSubscription
     topic: str
 
@@ -29,12 +26,9 @@ class Input(Protocol):  # an InputSubscription
 class ReadyOut:
     """Publishes the node's readiness report every time its matched counts change."""
 
-    def __init__(self, node: Node, inputs: Sequence[Input], period_s: float = 0.02,
-                 slow_period_s: float = 0.5) -> None:
+    def __init__(self, node: Node, inputs: Sequence[Input], period_s: float = 0.1) -> None:
         self.node = node
         self.inputs = list(inputs)
-        self.slow_period_s = slow_period_s
-        self._same = 0  # checks since the last change
         self.pub = node.create_publisher(String, c.READY.node_name, qos.LATCHED_QOS)
         # the contract's topics as this node resolves them (its namespace), but its own report
         self._contract = {node.resolve_topic_name(t.node_name) for t in c.CONTRACT_TOPICS.values()
@@ -55,8 +49,3 @@ class ReadyOut:
         if text != self._last:
             self._last = text
             self.pub.publish(String(data=text))
-            self._same = 0
-            return
-        self._same += 1
-        if self._same == FAST_CHECKS:  # settled: keep watching, at a cost a real-time run
-            self.timer.timer_period_ns = int(self.slow_period_s * 1e9)  # does not notice
