@@ -44,7 +44,9 @@ class UdpBackend(KnownOutputs, Backend):
                  heartbeat_timeout_s: float = 0.25, loss_rate: float = 0.0,
                  loss_seed: int = 0, handshake_timeout_s: float = 1.0) -> None:
         """`loss_rate` (tests only): the share of the per-tick requests (READ, WRITE) and
-        heartbeats sent that are dropped, as a failing link would."""
+        heartbeats sent that are dropped, as a failing link would, from the first per-tick
+        request on (the bring-up itself is not struck: a lost heartbeat run there could
+        drop the DAQ's session before ENABLE and fail the activation instead)."""
         if not (timeout_s > 0 and handshake_timeout_s > 0 and attempts >= 1
                 and heartbeat_period_s > 0
                 and heartbeat_timeout_s > heartbeat_period_s and 0 <= loss_rate < 1):
@@ -56,6 +58,7 @@ class UdpBackend(KnownOutputs, Backend):
         self.hb_period, self.hb_timeout = heartbeat_period_s, heartbeat_timeout_s
         self._loss = random.Random(loss_seed) if loss_rate > 0 else None
         self._loss_rate = loss_rate
+        self._ticking = False  # a per-tick request has been sent (the loss may strike)
         self._sock: socket.socket | None = None
         self._thread: threading.Thread | None = None
         self._cond = threading.Condition()
@@ -90,7 +93,8 @@ class UdpBackend(KnownOutputs, Backend):
 
     def _send(self, data: bytes, per_tick: bool = True) -> None:
         assert self._sock is not None
-        if per_tick and self._loss is not None and self._loss.random() < self._loss_rate:
+        if per_tick and self._ticking and self._loss is not None and \
+                self._loss.random() < self._loss_rate:
             return  # test only: the datagram is lost (per-tick traffic and heartbeats)
         self._sock.send(data)
 
@@ -135,6 +139,7 @@ class UdpBackend(KnownOutputs, Backend):
             with self._cond:
                 self._awaited, self._reply = self._seq, None
             self.exchanges += 1
+            self._ticking = self._ticking or kind in (p.Kind.READ, p.Kind.WRITE)
             for attempt in range(self.attempts):
                 if attempt:
                     self.retries += 1
