@@ -48,8 +48,8 @@ def test_cached_offline_run_and_report_import_no_control(tmp_path) -> None:
     assert len(list((cache / "gate").glob("*.json"))) == 1  # ... and its verdict stored
     _, warm = millctl("run", "thesis_hinf", "--mode", "offline", "--no-plots", "--out",
                       "warm", cwd=tmp_path, cache=cache)
-    assert not {"control", "slycot", "matplotlib", "scipy.optimize", "scipy.signal",
-                "rosbags.typesys.stores.ros2_jazzy"} & set(warm), warm
+    assert not {"control", "slycot", "matplotlib", "scipy", "rosbags.typesys.stores.ros2_jazzy"
+                } & set(warm), warm  # scipy's ZOH exponentials come from the cache too
     for key in ("gate", "rms_um", "max_um", "saturation_percent"):
         a = json.loads((tmp_path / "cold" / "summary.json").read_text())[key]
         b = json.loads((tmp_path / "warm" / "summary.json").read_text())[key]

@@ -34,6 +34,7 @@ import numpy as np
 
 from mill_bringup.scenario import Scenario
 from mill_common.contract import AXES
+from mill_common.numcache import cache_dir
 from mill_control.specs import CcPidSpec, ExcitationSpec, HinfSpec
 
 __all__ = ["CachedGate", "cache_dir", "gate_key", "cached_gate_scenario"]
@@ -53,14 +54,6 @@ class CachedGate:
 
     def summary_dict(self) -> dict[str, Any]:
         return self.summary
-
-
-def cache_dir() -> Path:
-    """The project's cache directory (not created here)."""
-    if os.environ.get("MILL_CACHE_DIR"):
-        return Path(os.environ["MILL_CACHE_DIR"])
-    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return Path(base) / "mill-motion"
 
 
 def _code_digest() -> bytes:

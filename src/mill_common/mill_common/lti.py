@@ -22,6 +22,8 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from numpy.typing import ArrayLike
 
+from mill_common import numcache
+
 __all__ = ["ModalSystem", "Stepper", "modal_from_zpk", "modal_from_tf", "modal_from_ss",
            "SS", "block_diag_ss", "lft", "feedback_a", "eig_balanced", "freqresp_ss",
            "modal_from_dense", "series"]
@@ -123,12 +125,10 @@ class ModalSystem:
         for blk in self.blocks:
             m = blk.order
             if method == "zoh":
-                import scipy.linalg  # here only: a report imports no scipy
-
                 em = np.zeros((m + 1, m + 1))
                 em[:m, :m] = blk.a * dt
                 em[:m, m] = blk.b * dt
-                ex = scipy.linalg.expm(em)
+                ex = numcache.expm(em)  # scipy's, cached: a cached run imports no scipy
                 blocks.append(Block(ex[:m, :m], ex[:m, m].copy(), blk.c.copy()))
             elif method == "tustin":
                 # scipy.signal.cont2discrete's generalised bilinear form, alpha = 1/2.
