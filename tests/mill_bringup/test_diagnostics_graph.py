@@ -54,23 +54,18 @@ def test_graph_bag_records_the_nodes_diagnostics(tmp_path, scenario_file, domain
 
 
 @pytest.fixture
-def rosout(domain_id, monkeypatch):
-    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain_id))
-    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    node = rclpy.create_node("rosout_probe", context=ctx)
+def rosout(ros_context):
+    node = rclpy.create_node("rosout_probe", context=ros_context)
     got: list[Log] = []
     # /rosout is transient-local (rcl keeps the last 10 s): a late match still gets the line
     node.create_subscription(Log, "/rosout", got.append, QoSProfile(
         depth=1000, reliability=ReliabilityPolicy.RELIABLE,
         durability=DurabilityPolicy.TRANSIENT_LOCAL))
-    ex = SingleThreadedExecutor(context=ctx)
+    ex = SingleThreadedExecutor(context=ros_context)
     ex.add_node(node)
     yield ex, got
     ex.shutdown()
     node.destroy_node()
-    rclpy.shutdown(context=ctx)
 
 
 def test_lone_node_logs_once_what_it_waits_for(rosout, domain_id):

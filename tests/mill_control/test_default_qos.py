@@ -19,18 +19,13 @@ HINF = str(executable_path("mill_control", "hinf_axis"))
 
 
 @pytest.fixture
-def probe(domain_id, monkeypatch):
-    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain_id))
-    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    node = rclpy.create_node("default_qos_probe", context=ctx)
-    executor = SingleThreadedExecutor(context=ctx)
+def probe(ros_context):
+    node = rclpy.create_node("default_qos_probe", context=ros_context)
+    executor = SingleThreadedExecutor(context=ros_context)
     executor.add_node(node)
     yield node, executor
     executor.shutdown()
     node.destroy_node()
-    rclpy.shutdown(context=ctx)
 
 
 def _stamp(msg, t_ns: int) -> None:

@@ -3,18 +3,7 @@
 from __future__ import annotations
 
 import pytest
-import rclpy
 from rclpy.parameter import Parameter
-
-
-@pytest.fixture
-def ros_context(domain_id, monkeypatch):
-    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain_id))
-    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    ctx = rclpy.context.Context()
-    rclpy.init(context=ctx)
-    yield ctx
-    rclpy.shutdown(context=ctx)
 
 
 def test_lifecycle_transitions_drive_the_backend_safely(ros_context):

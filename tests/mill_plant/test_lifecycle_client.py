@@ -58,15 +58,10 @@ class LifecycleClient:
 
 
 @pytest.fixture
-def client_node(domain_id, monkeypatch):
-    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain_id))
-    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    node = rclpy.create_node("lifecycle_probe", context=ctx)
+def client_node(ros_context):
+    node = rclpy.create_node("lifecycle_probe", context=ros_context)
     yield node
     node.destroy_node()
-    rclpy.shutdown(context=ctx)
 
 
 def _start(tmp_path: Path, domain_id: int, *params: str) -> subprocess.Popen:
