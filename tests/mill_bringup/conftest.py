@@ -2,9 +2,27 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import pytest
+
+README = Path(__file__).resolve().parents[2] / "README.md"
+
+
+def benchmark_rows(label: str, name: str = r"\w+") -> dict[str, list[str]]:
+    """The README's benchmark table (section "Benchmark against the source"): scenario
+    (matching the regex `name`) -> the printed numbers of its row whose second column is
+    `label` ("ours", "beyond")."""
+    text = README.read_text()
+    block = text.split("## Benchmark against the source", 1)[1].split("```")[1]
+    rows = {}
+    for line in block.splitlines():
+        m = re.match(rf"({name})\s+{label}\s+(.*)$", line)
+        if m:
+            rows[m.group(1)] = m.group(2).split()
+    return rows
+
 
 HINF = """\
 controller:

@@ -13,8 +13,6 @@ table and the values below, and say why in the commit message.
 from __future__ import annotations
 
 import math
-import re
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -25,8 +23,9 @@ from mill_bringup.report import format_table
 from mill_bringup.scenario import load_scenario
 from mill_control.hinf import load_controller_file, shipped_controller_path
 
+from .conftest import README, benchmark_rows
+
 REL = 1e-6  # relative tolerance of the golden figures (repeatable runs agree to the bit)
-README = Path(__file__).resolve().parents[2] / "README.md"
 KEYS = ("x", "y", "z", "contour", "measured_contour", "true_contour")
 
 GOLDEN: dict[str, dict[str, dict[str, float]]] = {
@@ -90,20 +89,8 @@ def test_every_figure_equals_its_golden_value(thesis_runs, name):
             assert got == pytest.approx(want, rel=REL, abs=0.0), f"{name} {group} {key}"
 
 
-def _readme_rows() -> dict[str, list[str]]:
-    """The benchmark table of the README: scenario -> its `ours` row's printed numbers."""
-    text = README.read_text()
-    block = text.split("## Benchmark against the source", 1)[1].split("```")[1]
-    rows = {}
-    for line in block.splitlines():
-        m = re.match(r"(thesis_\w+)\s+ours\s+(.*)$", line)
-        if m:
-            rows[m.group(1)] = m.group(2).split()
-    return rows
-
-
 def test_readme_table_prints_the_golden_values():
-    rows = _readme_rows()
+    rows = benchmark_rows("ours", r"thesis_\w+")
     missing = sorted(set(rows) - set(GOLDEN))
     assert not missing, f"README rows without golden figures (add them to GOLDEN): {missing}"
     assert sorted(rows) == sorted(GOLDEN)

@@ -9,9 +9,6 @@ update README and the values below, and say why in the commit message.
 
 from __future__ import annotations
 
-import re
-from pathlib import Path
-
 import pytest
 
 from mill_bringup.metrics import run_metrics
@@ -20,9 +17,10 @@ from mill_bringup.report import format_table
 from mill_bringup.runs import BEYOND_SCENARIOS
 from mill_bringup.scenario import load_scenario
 
+from .conftest import README, benchmark_rows
+
 # ruff: noqa: E501
 REL = 1e-6
-README = Path(__file__).resolve().parents[2] / "README.md"
 KEYS = ("x", "y", "z", "contour", "measured_contour", "true_contour")
 
 GOLDEN: dict[str, dict[str, dict[str, float]]] = {
@@ -121,19 +119,8 @@ def test_the_goals_of_the_best_controller(beyond_runs):
     assert disturbed["rms_um"]["contour"] < 8.3
 
 
-def _readme_rows() -> dict[str, list[str]]:
-    text = README.read_text()
-    block = text.split("## Benchmark against the source", 1)[1].split("```")[1]
-    rows = {}
-    for line in block.splitlines():
-        m = re.match(r"(\w+)\s+beyond\s+(.*)$", line)
-        if m:
-            rows[m.group(1)] = m.group(2).split()
-    return rows
-
-
 def test_readme_prints_every_new_row():
-    rows = _readme_rows()
+    rows = benchmark_rows("beyond")
     assert sorted(rows) == sorted(GOLDEN)
     for name, printed in rows.items():
         g = GOLDEN[name]

@@ -3,17 +3,14 @@ which hold the runs' figures) and looked up in the README text at its printed pr
 
 The README's text is compared with its line breaks folded into spaces, so a figure moved in
 the code or in the text fails here. Full-precision values of the four thesis rows and the
-rows beyond the source live in test_golden.py and test_golden_beyond.py (loaded by path).
+rows beyond the source live in test_golden.py and test_golden_beyond.py.
 """
 
 from __future__ import annotations
 
-import importlib.util
 import math
 import re
 from dataclasses import replace
-from pathlib import Path
-from types import ModuleType
 
 import numpy as np
 import pytest
@@ -25,16 +22,9 @@ from mill_common.machine import load_machine_model
 from mill_control.hinf import load_controller_file, shipped_controller_path
 from mill_control.pid import PidGains
 
-HERE = Path(__file__).resolve().parent
-README = HERE.parents[1] / "README.md"
-
-
-def _module(name: str) -> ModuleType:
-    spec = importlib.util.spec_from_file_location(f"_golden_values_{name}", HERE / f"{name}.py")
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+from .conftest import README
+from .test_golden import GOLDEN as GOLDEN_THESIS
+from .test_golden_beyond import GOLDEN as GOLDEN_BEYOND
 
 
 @pytest.fixture(scope="module")
@@ -44,7 +34,7 @@ def text() -> str:
 
 @pytest.fixture(scope="module")
 def golden() -> dict[str, dict[str, dict[str, float]]]:
-    return {**_module("test_golden").GOLDEN, **_module("test_golden_beyond").GOLDEN}
+    return {**GOLDEN_THESIS, **GOLDEN_BEYOND}
 
 
 def _phrase(text: str, phrase: str) -> None:
