@@ -18,6 +18,7 @@ import hashlib
 import importlib.metadata
 import os
 import tempfile
+from functools import cache
 from pathlib import Path
 
 import numpy as np
@@ -33,7 +34,9 @@ def cache_dir() -> Path:
     return Path(base) / "mill-motion"
 
 
+@cache
 def _scipy_version() -> str:
+    """scipy's version from its metadata (looked up once: a run discretises six blocks)."""
     try:
         return importlib.metadata.version("scipy")
     except importlib.metadata.PackageNotFoundError:

@@ -17,6 +17,7 @@ from mill_ros import qos
 
 __all__ = ["ReadyOut"]
 
+
 class Input(Protocol):  # an InputSubscription
     topic: str
 
