@@ -139,3 +139,58 @@ def test_tick_0_waits_for_every_nodes_readiness_report(ros_context):
         for n in (p, other):
             ex.remove_node(n)
             n.destroy_node()
+
+
+
+BURST = """
+import sys, time
+import rclpy
+from rclpy.context import Context
+from rclpy.node import Node
+from std_msgs.msg import String
+from mill_common.readiness import ready_report
+from mill_ros import qos
+ctxs = [Context() for _ in range(4)]  # four DDS participants, as four node processes
+for ctx in ctxs:
+    rclpy.init(context=ctx)
+nodes = [Node(f"test_node{i}", context=ctx) for i, ctx in enumerate(ctxs)]
+pubs = [n.create_publisher(String, "/mill/ready", qos.LATCHED_QOS) for n in nodes]
+end = time.monotonic() + 10.0
+while any(p.get_subscription_count() < 1 for p in pubs) and time.monotonic() < end:
+    time.sleep(0.02)
+for i, p in enumerate(pubs):  # one node settles, then the next (staggered starts)
+    for k in range(6):
+        p.publish(String(data=ready_report(f"/test_node{i}", {"/x": k}, {})))
+    time.sleep(0.05)
+print("published", flush=True)
+sys.stdin.read()  # latched: stay until the test is done
+"""
+
+
+def test_a_burst_of_reports_before_the_plant_spins_keeps_every_nodes_report(ros_context):
+    """Four nodes (participants of another process) publish 6 reports each, one node after
+    the other, while the plant does not spin yet: 24 samples. The plant's reader keeps them
+    all, so it hears all four nodes and samples tick 0. A KEEP_LAST 10 reader (one queue
+    for every publisher of the keyless topic) kept the newest 10 only, lost the two nodes
+    that settled first, and the graph never started (the CI run at the end of session 3)."""
+    import subprocess
+    import sys
+
+    endpoints = f"{{{c.READY.name}: [4, 1]}}"
+    p = plant(ros_context, n_ticks=20, lockstep_timeout_s=30.0, graph_endpoints=endpoints)
+    ex = SingleThreadedExecutor(context=ros_context)
+    ex.add_node(p)
+    proc = subprocess.Popen([sys.executable, "-c", BURST], stdin=subprocess.PIPE,
+                            stdout=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout is not None and proc.stdout.readline() == "published\n"
+        time.sleep(0.5)  # every sample delivered into the plant's reader, none taken yet
+        spin_until(ex, lambda: p.io.stats.ticks > 0, 20.0)
+        assert sorted(p.io._ready) == [f"/test_node{i}" for i in range(4)]
+        assert all(r["publishes"] == {"/x": 5} for r in p.io._ready.values())
+        assert p.io.stats.ticks == 1
+    finally:
+        proc.communicate(timeout=10)
+        p.on_shutdown()
+        ex.remove_node(p)
+        p.destroy_node()

@@ -364,6 +364,9 @@ def run_processes(nodes: list[NodeSpec], workdir: Path, timeout_s: float,
                         not fault_at and now - died_at > fault_wait_s):
                     break
             if now > deadline:
+                for name in procs:  # where each node stands (the plant: what it waits for)
+                    print(f"{label}: at the timeout, {name}: {_tail(logs[name], 1)}",
+                          file=sys.stderr, flush=True)
                 raise GraphError(f"run did not complete within {timeout_s:.0f} s "
                                  f"({finisher}: {_tail(logs[finisher], 2)})")
             time.sleep(0.05)

@@ -59,7 +59,8 @@ from mill_trajectory.planning import (
 )
 
 GRAPH_SETTLE_S = 0.2  # from the graph discovered to tick 0 (s)
-UNREADY_LOG_S = 10.0  # while a node's readiness report is short, say so this often (s)
+UNREADY_FIRST_S = 2.0  # tick 0 held back this long: the plant says what it waits for (s)
+UNREADY_LOG_S = 10.0  # and again this often while it waits (s)
 
 
 @dataclass
@@ -203,7 +204,7 @@ class PlantIO:
         # the e-stop from any publisher (volatile), and a latched one set before this started
         sub(rm.msg_type(c.ESTOP), c.ESTOP.node_name, self.on_estop, qos.EVENT_INPUT_QOS)
         sub(rm.msg_type(c.ESTOP), c.ESTOP.node_name, self.on_estop, qos.LATCHED_QOS)
-        sub(rm.msg_type(c.READY), c.READY.node_name, self.on_ready, qos.LATCHED_QOS)
+        sub(rm.msg_type(c.READY), c.READY.node_name, self.on_ready, qos.READY_INPUT_QOS)
         self._ready: dict[str, dict] = {}  # node -> its newest readiness report
         self._ready_counts: dict[str, tuple[int, int]] | None = None  # resolved names
         self._unready_logged = 0.0  # monotonic time: first seen unready, then last logged
@@ -234,6 +235,7 @@ class PlantIO:
         self.running = True
         self._final_state = None
         self._connected_at = None
+        self._unready_logged = 0.0
         self._graph_timer = self.node.create_timer(0.01, self._check_graph)
 
     def stop(self) -> None:
@@ -269,29 +271,43 @@ class PlantIO:
             self.node.destroy_publisher(pub)
         self._subs, self._pubs = [], []
 
-    def _check_graph(self) -> None:
+    def _waiting_for(self) -> str:
+        """What keeps tick 0 back ("" = nothing): the plan's endpoints not yet discovered,
+        the plant's own not yet matched, the recorder, or the other nodes' readiness."""
         n = self.node
         req = self.endpoints
         for topic, (pubs, subs) in req.items():
             name = c.node_name_of(topic)
             if n.count_publishers(name) < pubs or n.count_subscribers(name) < subs:
-                return
+                return (f"{topic}: {n.count_publishers(name)} of {pubs} publishers, "
+                        f"{n.count_subscribers(name)} of {subs} subscriptions discovered")
         # Discovered is not yet matched: the plant's own endpoints must be matched too, or the
         # first samples go unanswered (in real time: a WATCHDOG trip at start).
-        if self.pub_js.get_subscription_count() < req.get(c.JOINT_STATES.name, (0, 0))[1] \
-                or any(s.get_publisher_count() < req.get(c.COMMANDS[a].name, (0, 0))[0]
-                       for a, s in self._cmd_subs.items()):
-            return
+        want = req.get(c.JOINT_STATES.name, (0, 0))[1]
+        if self.pub_js.get_subscription_count() < want:
+            return f"{c.JOINT_STATES.name}: {self.pub_js.get_subscription_count()} of {want} " \
+                   "subscriptions matched"
+        for a, s in self._cmd_subs.items():
+            want = req.get(c.COMMANDS[a].name, (0, 0))[0]
+            if s.get_publisher_count() < want:
+                return f"{c.COMMANDS[a].name}: {s.get_publisher_count()} of {want} " \
+                       "publishers matched"
         if self.cfg.expect_recorder and not self._recorder_ready:
-            return
+            return "the recorder's ready signal"
         missing = self.unready()  # every other node's endpoints matched as the plan expects
-        if missing:
+        return "the nodes' readiness: " + "; ".join(missing) if missing else ""
+
+    def _check_graph(self) -> None:
+        n = self.node
+        waiting = self._waiting_for()
+        if waiting:
             now = time.monotonic()
-            if now - self._unready_logged >= UNREADY_LOG_S:
-                if self._unready_logged > 0:
-                    n.get_logger().info("waiting for the nodes' readiness: "
-                                        + "; ".join(missing))
+            if not self._unready_logged:
+                self._unready_logged = now - UNREADY_LOG_S + UNREADY_FIRST_S
+            elif now - self._unready_logged >= UNREADY_LOG_S:
+                n.get_logger().info(f"waiting for {waiting}")
                 self._unready_logged = now
+            self._connected_at = None
             return
         # Discovered and matched, as every node reports: a short settle before tick 0.
         now = time.monotonic()

@@ -13,7 +13,7 @@ from __future__ import annotations
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 __all__ = ["TICK_QOS", "LATCHED_QOS", "RECORDER_QOS", "LATCHED_RECORDER_QOS", "INPUT_QOS",
-           "EVENT_INPUT_QOS", "NEWEST_LATCHED_QOS", "reliable"]
+           "EVENT_INPUT_QOS", "READY_INPUT_QOS", "NEWEST_LATCHED_QOS", "reliable"]
 
 _LATCHED, _VOLATILE = DurabilityPolicy.TRANSIENT_LOCAL, DurabilityPolicy.VOLATILE
 
@@ -38,5 +38,10 @@ RECORDER_QOS = reliable(_VOLATILE, None)
 # The scenario string is published once when the plant starts, maybe before the recorder
 # has matched: the recorder takes it latched.
 LATCHED_RECORDER_QOS = reliable(_LATCHED, None)
+# The plant's subscription to every node's readiness reports (mill/ready): KEEP_ALL. A
+# KEEP_LAST reader history of a keyless topic is one queue for all its publishers, so the
+# reports of a burst of changes while the plant is not yet spinning pushed out the only
+# report of a node that had settled early, and the graph never started.
+READY_INPUT_QOS = reliable(_LATCHED, None)
 # The newest sample only, latched: a state a late joiner needs once (the viewer's paths).
 NEWEST_LATCHED_QOS = reliable(_LATCHED, 1)
