@@ -20,6 +20,7 @@ import shutil
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 from rosbags.rosbag2 import StoragePlugin, Writer
 
@@ -42,10 +43,12 @@ def per_message_write(path: Path, run: bagio.RunData, t0_ns: int) -> None:
              for t in topics}
     w.write(conns[c.SCENARIO.name], t0_ns, enc.string(run.scenario_text))
     cmd = [conns[c.COMMANDS[a].name] for a in c.AXES]
+    acc, dist, true = run.setpoint_acceleration, run.disturbance, run.true_position
+    assert acc is not None and dist is not None and true is not None  # an offline run's
     for k, t in enumerate(run.stamps_ns.tolist()):
         w.write(conns[c.JOINT_STATES.name], t, enc.joint_state(t, run.measured[k]))
         w.write(conns[c.SETPOINT.name], t, enc.setpoint(
-            t, run.setpoint[k], run.setpoint_velocity[k], run.setpoint_acceleration[k],
+            t, run.setpoint[k], run.setpoint_velocity[k], acc[k],
             run.tangent[k]))
         w.write(conns[c.CONTOUR_ERROR.name], t, enc.contour(
             t, run.tracking[k], run.contour[k], float(run.contour_magnitude[k])))
@@ -53,8 +56,8 @@ def per_message_write(path: Path, run: bagio.RunData, t0_ns: int) -> None:
             w.write(conns[c.CC_CORRECTION.name], t, enc.vector3_stamped(t, run.cc_correction[k]))
         for j in range(3):
             w.write(cmd[j], t, enc.command(t, float(run.effort[k, j]), bool(run.saturated[k, j])))
-        w.write(conns[c.DISTURBANCE.name], t, enc.vector3_stamped(t, run.disturbance[k]))
-        w.write(conns[c.TRUE_POSITION.name], t, enc.point_stamped(t, run.true_position[k]))
+        w.write(conns[c.DISTURBANCE.name], t, enc.vector3_stamped(t, dist[k]))
+        w.write(conns[c.TRUE_POSITION.name], t, enc.point_stamped(t, true[k]))
     w.close()
 
 
@@ -66,7 +69,7 @@ def stretched(run: bagio.RunData, n: int) -> bagio.RunData:
 
     idx = np.arange(n) % len(run.stamps_ns)
     period = int(run.stamps_ns[1] - run.stamps_ns[0])
-    fields = {}
+    fields: dict[str, Any] = {}
     for f in dataclasses.fields(run):
         v = getattr(run, f.name)
         if isinstance(v, np.ndarray) and f.name != "stamps_ns" and len(v) == len(run.stamps_ns):

@@ -39,6 +39,7 @@ import signal
 import sys
 import time
 from functools import partial
+from typing import Any
 
 import rclpy
 from geometry_msgs.msg import PointStamped, Vector3Stamped
@@ -49,7 +50,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
 
 from mill_common import contract as c
-from mill_common.wire import layout, stamp_of
+from mill_common.wire import layouts, stamp_of
 from mill_msgs.msg import AxisCommand, ContourError, Setpoint
 from mill_ros.qos import LATCHED_QOS, RECORDER_QOS, TICK_QOS
 
@@ -71,12 +72,12 @@ def subscribe(node: Node, topic: c.Topic, callback, fields: tuple[str, ...] | No
     if not RAW["inputs"]:
         return node.create_subscription(msgtype, topic.name, lambda m: callback(_stamp(m)),
                                         TICK_QOS)
-    if fields is None:
-        return node.create_subscription(msgtype, topic.name,
-                                        lambda d: callback(stamp_of(d)), TICK_QOS, raw=True)
-    unpack = layout(topic.name).unpacker(*fields)
-    return node.create_subscription(msgtype, topic.name, lambda d: callback(unpack(d)[0]),
-                                    TICK_QOS, raw=True)
+    unpack = layouts()[topic.name].unpacker(*fields) if fields is not None else None
+
+    def on_raw(data: Any) -> None:  # a raw subscription hands the serialized bytes
+        callback(stamp_of(data) if unpack is None else unpack(data)[0])
+
+    return node.create_subscription(msgtype, topic.name, on_raw, TICK_QOS, raw=True)
 
 
 def _stamp(msg) -> int:
@@ -256,15 +257,15 @@ class BareManager(Node):
         super().__init__("manager")
         import threading
 
-        from mill_common.wire import layout
+        from mill_common.wire import layouts
 
         self.n, self.result = n, result
         self.done = False
         self.done_s = 0.0  # monotonic time of the last publish
         topics = c.tick_topics(False, True)
         self.pubs = [(self.create_publisher(_TYPES[t.msgtype], t.name, TICK_QOS),
-                      layout(t.name).packer(),
-                      sum(count for _, count, _ in layout(t.name).fields.values()))
+                      layouts()[t.name].packer(),
+                      sum(f[1] for f in layouts()[t.name].fields.values()))
                      for t in topics]
         self.pub_clock = self.create_publisher(Clock, c.CLOCK.name, 10)
         self.thread = threading.Thread(target=self.run, daemon=True)

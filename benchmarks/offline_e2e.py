@@ -83,7 +83,7 @@ def main() -> int:
     args = ap.parse_args()
     work = Path(tempfile.mkdtemp(prefix="e2e-"))
     try:
-        trees = {"now": {}}
+        trees: dict[str, dict[str, str]] = {"now": {}}
         if args.before:
             trees[f"at {args.before}"] = old_tree(args.before, work)
         py = sys.executable

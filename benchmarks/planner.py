@@ -38,8 +38,8 @@ def freeform_program(blocks: int) -> str:
     for i in range(blocks):  # constant chord length along r(theta)
         r = 2.0 + 0.3 * math.sin(3 * th[i])
         th[i + 1] = th[i] + CHORD_MM / r
-    r = 2.0 + 0.3 * np.sin(3 * th)
-    x, y = r * np.cos(th), r * np.sin(th)
+    radius = 2.0 + 0.3 * np.sin(3 * th)
+    x, y = radius * np.cos(th), radius * np.sin(th)
     lines = ["G21 G90 G17 G64 P0.001", f"G0 X{x[0]:.6f} Y{y[0]:.6f}", "F240"]
     lines += [f"G1 X{a:.6f} Y{b:.6f}" for a, b in zip(x[1:], y[1:])]
     return "\n".join([*lines, "M2", ""])

@@ -19,6 +19,7 @@ import os
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 
 def install_plant_timer(path: str, recorder: bool = False) -> None:
@@ -30,7 +31,7 @@ def install_plant_timer(path: str, recorder: bool = False) -> None:
     """
     from mill_plant.plant_io import PlantIO
 
-    state = {"first": None, "written": False}
+    state: dict[str, Any] = {"first": None, "written": False}
 
     def finish(ticks: int, now: float) -> None:
         state["written"] = True
@@ -50,7 +51,7 @@ def install_plant_timer(path: str, recorder: bool = False) -> None:
         if m.done and not state["written"]:
             finish(m.k, now)
 
-    PlantIO._sample = timed_sample
+    setattr(PlantIO, "_sample", timed_sample)  # noqa: B010 (instrumenting a method)
     if not recorder:
         return
     from mill_bringup.recorder_node import RecorderNode
@@ -63,7 +64,7 @@ def install_plant_timer(path: str, recorder: bool = False) -> None:
         if self.finished and not state["written"] and state["first"] is not None:
             finish(self.expected, now)
 
-    RecorderNode.on_raw = timed_on_raw
+    setattr(RecorderNode, "on_raw", timed_on_raw)  # noqa: B010 (instrumenting a method)
 
 
 def main(argv: list[str]) -> int:
