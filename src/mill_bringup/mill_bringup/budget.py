@@ -15,12 +15,12 @@ from pathlib import Path
 
 from mill_common import contract as c
 from mill_common.config import ConfigError
+from mill_common.timing import MAX_RATE_HZ
 
 __all__ = ["DEFAULT_MAX_TICKS", "MAX_RATE_HZ", "BudgetError", "bag_bytes", "check_disk",
            "check_memory", "check_ticks", "run_memory_bytes"]
 
 DEFAULT_MAX_TICKS = 20_000_000
-MAX_RATE_HZ = 1e6  # a 1 us period; stamps are integer ns
 _MCAP_PER_MESSAGE = 31 + 16  # Message record header + its MessageIndex entry (bytes)
 _FIXED_BYTES = 2 * 1024 * 1024  # schemas, chunk and summary records, metadata, summary, plots
 

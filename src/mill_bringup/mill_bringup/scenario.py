@@ -17,16 +17,16 @@ import yaml
 
 from mill_bringup.budget import (
     DEFAULT_MAX_TICKS,
-    MAX_RATE_HZ,
     check_memory,
     check_ticks,
     run_memory_bytes,
 )
 from mill_common.config import ConfigError, Section, load_yaml, parse_yaml
 from mill_common.config import _Loader as YamlLoader
-from mill_common.contract import AXES, DEFAULT_T0_NS, period_ns
+from mill_common.contract import AXES, period_ns
 from mill_common.machine import MachineModel, load_machine_model
 from mill_common.resources import shipped_file
+from mill_common.timing import scenario_timing
 from mill_control.gate import GateThresholds
 from mill_control.specs import ControllerSpec, ExcitationSpec, parse_controller
 from mill_plant.cutting import Cutting, InputLoad, input_load
@@ -208,13 +208,7 @@ def parse_scenario(text: str, name: str, max_ticks: int = DEFAULT_MAX_TICKS,
     """Validate and plan a scenario text; G-code files are relative to `base_dir`."""
     top = parse_yaml(text, name)
     top.string("description", "")
-    rate = top.number("rate_hz", positive=True, max=MAX_RATE_HZ)
-    t0_s = top.quantity("t0", "time", default=DEFAULT_T0_NS / 1e9)
-    if not 0 < t0_s < 2**31:
-        raise ConfigError(f"{name}.t0: must be > 0 and below {2**31} s, got {t0_s:g} s")
-    t0_ns = round(t0_s * 1e9)
-    if t0_ns <= 0:
-        raise ConfigError(f"{name}.t0: must be > 0 (a zero stamp reads as no time yet)")
+    rate, t0_ns = scenario_timing(top, name)
     seed = top.integer("seed", 0, min=0)
     delay = top.integer("delay_ticks", 0, min=0)
     if delay > 1:

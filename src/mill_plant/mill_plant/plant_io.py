@@ -39,6 +39,7 @@ from mill_common.config import ConfigError, parse_yaml
 from mill_common.diagnostics import PeriodTally, Status, machine_status
 from mill_common.machine import MachineModel, load_machine_model
 from mill_common.readiness import parse_report, unready
+from mill_common.timing import check_node_timing
 from mill_common.wire import layouts
 from mill_plant.backends import Backend
 from mill_plant.cutting import Cutting, InputLoad, input_load
@@ -111,7 +112,16 @@ class PlantConfig:
 
 
 def plant_config(v: dict[str, Any]) -> PlantConfig:
-    """The machine side's configuration from its declared parameters (`node_params.PLANT`)."""
+    """The machine side's configuration from its declared parameters (`node_params.PLANT`);
+    ParameterError if `rate_hz` / `t0_ns` disagree with a given `scenario_text`."""
+    if v["scenario_text"]:
+        try:
+            mismatch = check_node_timing(parse_yaml(v["scenario_text"], "scenario"),
+                                         v["rate_hz"], v["t0_ns"])
+        except ConfigError as exc:
+            raise ParameterError(f"parameter scenario_text: {exc}") from None
+        if mismatch:
+            raise ParameterError(mismatch)
     return PlantConfig(
         model=load_machine_model(v["model"]), rate_hz=v["rate_hz"], t0_ns=v["t0_ns"],
         n_ticks=v["n_ticks"], seed=v["seed"], disturbance_text=v["disturbance"],

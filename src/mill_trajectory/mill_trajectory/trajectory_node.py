@@ -15,6 +15,7 @@ from rclpy.node import Node
 from mill_common import contract as c
 from mill_common.config import ConfigError, parse_yaml
 from mill_common.machine import load_machine_model
+from mill_common.timing import check_node_timing
 from mill_common.wire import stamp_of
 from mill_ros import messages as rm
 from mill_ros import qos
@@ -54,9 +55,14 @@ class TrajectoryNode(Node):
         """The scenario's setpoints (`scenario_text`), or those of the path parameters."""
         if v["scenario_text"]:
             try:
-                return scenario_trajectory(v["scenario_text"], self.rate_hz)
+                mismatch = check_node_timing(parse_yaml(v["scenario_text"], "scenario"),
+                                             self.rate_hz, self.t0_ns)
+                traj = scenario_trajectory(v["scenario_text"], self.rate_hz)
             except (ConfigError, ValueError) as exc:
                 raise ParameterError(f"parameter scenario_text: {exc}") from None
+            if mismatch:
+                raise ParameterError(mismatch)
+            return traj
         model = load_machine_model(v["model"])
         limits = PathLimits(v["feed_m_s"], v["acceleration_m_s2"], v["jerk_m_s3"],
                             v["rapid_m_s"] or v["feed_m_s"])
