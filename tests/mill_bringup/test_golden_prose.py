@@ -132,8 +132,7 @@ def test_the_source_pid_gains_read_as_volts_per_micrometre(text):
 
 def test_the_prose_of_the_cuts_quotes_the_cuts_table(text):
     """The cut figures of the prose equal the README's `millctl cuts` table at their printed
-    precision (its cut_circle_hinf row is recomputed in test_programs.py; the other rows
-    take a full-feed cut each, about 15-25 s: not recomputed in the suite)."""
+    precision (the table's rows are recomputed in test_programs.py)."""
     block = README.read_text().split("Chapter 4 cuts (size error", 1)[1].split("```", 1)[0]
     rows: dict[str, tuple[float, float, float, float]] = {}  # size um, error %, osc Hz, osc um
     for line in block.splitlines():

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import subprocess
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -16,7 +17,12 @@ from mill_bringup.bagio import compare_bags, read_run
 from mill_bringup.offline import simulate
 from mill_bringup.part_metrics import part_metrics
 from mill_bringup.part_table import CUT_SCENARIOS, format_cuts
-from mill_bringup.scenario import load_scenario, parse_scenario, program_of_scenario_text
+from mill_bringup.scenario import (
+    load_scenario,
+    parse_scenario,
+    program_of_scenario_text,
+    scenario_path,
+)
 from mill_common import contract as c
 
 MILLCTL = str(graph.executable_path("mill_bringup", "millctl"))
@@ -176,23 +182,67 @@ def test_graph_bag_of_a_program_with_cutting_equals_offline(tmp_path: Path,
     assert diff[0] == 0.0 and diff[1] > 1e-10 and diff[2] > 1e-10  # across the spindle only
 
 
-@pytest.mark.parametrize("name", ["cut_circle_hinf", "cut_square_hinf"])
-def test_readme_cut_table_row(name: str) -> None:
-    """The README's `millctl cuts` rows of the H-infinity cuts, to their printed precision:
-    each a full cut at 4 mm/min (about 10 s offline). The CC-PID rows come from the same
-    command and are not recomputed here (10 and 14 s more); for the square also the prose's
-    Y and Z sides and corner error."""
+PartOf = Callable[..., dict]
+
+
+@pytest.fixture(scope="module")
+def full_cut() -> PartOf:
+    """`full_cut(name, load=True)`: the part metrics of a shipped cut at its programmed
+    4 mm/min (a full cut, 4-9 s CPU), with or without the cutting load (the scenario's
+    `force_to_volts_v_per_n: 0`); each run once per module."""
+    parts: dict[tuple[str, bool], dict] = {}
+
+    def part(name: str, load: bool = True) -> dict:
+        if (name, load) not in parts:
+            path = scenario_path(name)
+            text = path.read_text()
+            if not load:
+                assert text.count("force_to_volts_v_per_n: 0.1") == 1
+                text = text.replace("force_to_volts_v_per_n: 0.1", "force_to_volts_v_per_n: 0")
+            scn = parse_scenario(text, name, base_dir=path.resolve().parent)
+            run = simulate(scn).to_run_data()
+            parts[name, load] = part_metrics(run, scn.program, scn.rate_hz,
+                                             scn.tool_diameter_m)
+        return parts[name, load]
+
+    return part
+
+
+def _prose() -> str:
+    return " ".join((REPO / "README.md").read_text().split())
+
+
+@pytest.mark.parametrize("name", CUT_SCENARIOS)
+def test_readme_cut_table_row(name: str, full_cut: PartOf) -> None:
+    """The README's `millctl cuts` rows, to their printed precision: each a full cut at
+    4 mm/min (4-9 s CPU offline); for the H-infinity square also the prose's Y and Z sides
+    and corner error."""
     readme = (REPO / "README.md").read_text()
     table = readme[readme.index("Chapter 4 cuts (size error"):].split("```")[0]
     row = next(x for x in table.splitlines() if x.startswith(f"{name} "))
-    scn = load_scenario(name)
-    run = simulate(scn).to_run_data()
-    part = part_metrics(run, scn.program, scn.rate_hz, scn.tool_diameter_m)
+    part = full_cut(name)
     ours = format_cuts([{"scenario": name, "part": part}]).splitlines()[-1]
     assert ours == row
-    if part["kind"] == "square":  # sides in program order: Y0 -> Y5, -> Z5, -> Y0, -> Z0
+    if name == "cut_square_hinf":  # sides in program order: Y0 -> Y5, -> Z5, -> Y0, -> Z0
         sides = part["side_lengths_um"]
         (y_um,), (z_um,) = ({f"{v:.0f}" for v in sides[0::2]}, {f"{v:.0f}" for v in sides[1::2]})
-        prose = " ".join(readme.split())
         assert (f"(the square's Z sides {z_um} um, its Y sides {y_um} um; corners "
-                f"{part['corner_error_um']:.0f} um off)") in prose
+                f"{part['corner_error_um']:.0f} um off)") in _prose()
+
+
+def test_readme_figures_of_the_cuts_without_the_load(full_cut: PartOf) -> None:
+    """The cuts prose's no-load figures: the circles' oscillation without the cutting load
+    (CC-PID 0.0003 um, H-infinity 0.003 um) and what the load does to the H-infinity circle
+    (diameter 0.6 um smaller, roundness 2.4 um worse), each to its printed precision."""
+    prose = _prose()
+    pid_free = full_cut("cut_circle_ccpid", load=False)
+    hinf, hinf_free = full_cut("cut_circle_hinf"), full_cut("cut_circle_hinf", load=False)
+    assert (f"oscillation of the CC-PID circle ({pid_free['oscillation_um']:.4f} um with "
+            "`force_to_volts_v_per_n: 0`)") in prose
+    assert f"of the H-infinity one ({hinf_free['oscillation_um']:.3f} um without the load)" \
+        in prose
+    d_um = hinf["diameter_um"] - hinf_free["diameter_um"]
+    r_um = hinf["roundness_um"] - hinf_free["roundness_um"]
+    assert d_um < 0 < r_um  # the load shrinks the circle and makes it less round
+    assert (f"the load moves the diameter by {-d_um:.1f} um and the roundness by "
+            f"{r_um:.1f} um") in prose

@@ -12,8 +12,9 @@ No rclpy here.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
+from itertools import chain
 
 import numpy as np
 
@@ -22,6 +23,7 @@ from mill_bringup.closed_loop import ClosedLoop, Tick
 from mill_bringup.runbag import write_run_bag
 from mill_bringup.scenario import Scenario, stored_text
 from mill_common import contract as c
+from mill_common.gcpause import gc_paused
 from mill_common.machine import MachineModel
 
 __all__ = ["TickLog", "simulate", "write_bag"]
@@ -64,23 +66,31 @@ class TickLog:
     def to_run_data(self) -> RunData:
         scn = self.scenario
         n = len(self.measured)
-        sp = np.array(self.setpoint).reshape(n, 4, 3)
+        sp = _floats(chain.from_iterable(self.setpoint), n, 4, 3)
         ce = self.contour
-        cmd = self.commands
+        axes = len(self.commands[0]) if n else 3
+        cmd = _floats(chain.from_iterable(self.commands), n, axes, 2)  # (u, saturated) per axis
         return RunData(
             name=scn.name, scenario_text=stored_text(scn),
-            stamps_ns=np.array([c.stamp_ns(k, scn.rate_hz, scn.t0_ns)
-                                for k in range(self.start, self.start + n)], dtype=np.int64),
+            stamps_ns=c.stamp_ns(self.start, scn.rate_hz, scn.t0_ns)
+            + c.period_ns(scn.rate_hz) * np.arange(n, dtype=np.int64),
             setpoint=sp[:, 0], setpoint_velocity=sp[:, 1], tangent=sp[:, 3],
-            measured=np.array(self.measured), true_position=np.array(self.true),
-            disturbance=np.array(self.disturbance),
-            effort=np.array([[u for u, _ in row] for row in cmd]),
-            saturated=np.array([[s for _, s in row] for row in cmd]),
-            tracking=np.array([t for t, _, _ in ce]), contour=np.array([e for _, e, _ in ce]),
-            contour_magnitude=np.array([m for _, _, m in ce]),
+            measured=_floats(self.measured, n, 3), true_position=_floats(self.true, n, 3),
+            disturbance=_floats(self.disturbance, n, 3),
+            effort=cmd[:, :, 0], saturated=cmd[:, :, 1] != 0.0,
+            tracking=_floats((t for t, _, _ in ce), n, 3),
+            contour=_floats((e for _, e, _ in ce), n, 3),
+            contour_magnitude=np.fromiter((m for _, _, m in ce), float, n),
             cc_correction=np.array(self.cc) if self.cc else None,
             faults=list(self.faults), setpoint_acceleration=sp[:, 2],
         )
+
+
+def _floats(rows: Iterable[tuple[float, ...]], n: int, *shape: int) -> np.ndarray:
+    """n rows of `shape` floats each as one (n, *shape) array (np.fromiter over the flat
+    values: about three times np.array's speed on tuples)."""
+    return np.fromiter(chain.from_iterable(rows), float, n * int(np.prod(shape))).reshape(
+        n, *shape)
 
 
 CHUNK_TICKS = 20_000  # ticks per chunk handed to `on_chunk` (bounded memory for long runs)
@@ -110,8 +120,9 @@ def simulate(scn: Scenario, progress: Callable[[int, int], None] | None = None,
         stop = min(n, k - k % step_every + step_every, start + per_chunk)
         if progress is not None and k % step_every == 0:
             progress(k, n)
-        for _ in range(k, stop):
-            keep(step())
+        with gc_paused():  # the kept ticks are millions of tuples and no cycles
+            for _ in range(k, stop):
+                keep(step())
         if on_chunk is not None and len(ticks) >= chunk_ticks:
             on_chunk(TickLog.of_ticks(scn, ticks, start))
             start += len(ticks)

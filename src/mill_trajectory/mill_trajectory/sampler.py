@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
-import gc
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+
+from mill_common.gcpause import gc_paused
 
 from .paths import Curve
 from .scurve import ScurveLimits, plan_scurve
@@ -121,13 +122,8 @@ class TrajectoryTable:
         cols = (t.position[k0:k0 + n], t.velocity[k0:k0 + n], t.acceleration[k0:k0 + n],
                 t.tangent[k0:k0 + n])
         # many small tuples: pausing the cyclic GC makes this several times faster
-        gc_was_enabled = gc.isenabled()
-        gc.disable()
-        try:
+        with gc_paused():
             return list(zip(*(map(tuple, c.tolist()) for c in cols), strict=True))
-        finally:
-            if gc_was_enabled:
-                gc.enable()
 
     def __len__(self) -> int:
         return self.n_ticks

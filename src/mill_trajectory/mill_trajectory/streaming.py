@@ -9,11 +9,12 @@ whole arrays (tests, metrics, the gate's tangents).
 
 from __future__ import annotations
 
-import gc
 import math
 from collections.abc import Sequence
 
 import numpy as np
+
+from mill_common.gcpause import gc_paused
 
 from .gcode import Program
 from .pieces import MotionLimits, Pieces, build_pieces
@@ -120,13 +121,8 @@ class ProgramTrajectory:
     def _rows_of(self, ticks: np.ndarray) -> list[Row]:
         p, vel, acc, tan, _ = self.sample(ticks)
         # thousands of small tuples: the cyclic GC paused meanwhile (as TrajectoryTable does)
-        was_enabled = gc.isenabled()
-        gc.disable()
-        try:
+        with gc_paused():
             return list(zip(*(map(tuple, x.tolist()) for x in (p, vel, acc, tan))))
-        finally:
-            if was_enabled:
-                gc.enable()
 
     def setpoint(self, k: int) -> Row:
         """(position [m], velocity [m/s], acceleration [m/s^2], tangent) at tick k >= 0."""
