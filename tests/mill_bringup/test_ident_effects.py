@@ -1,8 +1,7 @@
 """The README's table of examples/ident_effects.py (real-machine effects on the identified X
-model), row by row as the example prints it: the drift and friction variants are recomputed
-(two 120 s experiments and one identification each, about 6 s per variant); the 10nm row is
-held by test_ident_cli.py. The ideal and noise rows are not recomputed here (about 6 s each:
-outside the suite's budget; they print the 10nm row's poles)."""
+model), row by row as the example prints it: the ideal, noise, drift and friction variants
+are recomputed (two 120 s experiments and one identification each, about 4-5 s CPU per
+variant); the 10nm row is held by test_ident_cli.py."""
 
 from __future__ import annotations
 
@@ -32,7 +31,7 @@ def readme_rows() -> dict[str, str]:
     return {line.split()[0]: line for line in block.splitlines() if line.strip()}
 
 
-@pytest.mark.parametrize("variant", ["drift", "friction"])
+@pytest.mark.parametrize("variant", ["ideal", "noise", "drift", "friction"])
 def test_readme_row_of_an_effect_is_what_the_example_prints(variant, tmp_path):
     ex = _example()
     row = ex.format_row(variant, *ex.identify_variant(variant, load_machine_model(), tmp_path))

@@ -55,12 +55,13 @@ class TickLog:
         log = cls(scn, start=start)
         if not ticks:
             return log
-        _, _, true, dist, meas, sp, tracking, contour, mag, cc, cmds, faults = zip(*ticks)
-        log.true, log.disturbance, log.measured = list(true), list(dist), list(meas)
-        log.setpoint, log.commands = list(sp), list(cmds)
-        log.contour = list(zip(tracking, contour, mag))
-        log.cc = [v for v in cc if v is not None]
-        log.faults = [f for fs in faults if fs for f in fs]
+        with gc_paused():  # n new tuples beside the n kept ticks
+            _, _, true, dist, meas, sp, tracking, contour, mag, cc, cmds, faults = zip(*ticks)
+            log.true, log.disturbance, log.measured = list(true), list(dist), list(meas)
+            log.setpoint, log.commands = list(sp), list(cmds)
+            log.contour = list(zip(tracking, contour, mag))
+            log.cc = [v for v in cc if v is not None]
+            log.faults = [f for fs in faults if fs for f in fs]
         return log
 
     def to_run_data(self) -> RunData:
