@@ -16,8 +16,9 @@ from mill_common.machine import Friction
 RTOL = 1e-12
 
 
-def offline_signals(scn) -> dict[str, np.ndarray]:
-    log = simulate(scn)
+def offline_signals(scn, plant=None) -> tuple[dict[str, np.ndarray], dict]:
+    """The offline run's signals and metrics (`plant`: simulated instead of scn.machine)."""
+    log = simulate(scn, plant=plant)
     run = log.to_run_data()
     out = {"true_position": run.true_position, "measured": run.measured,
            "tracking": run.tracking, "contour": run.contour,

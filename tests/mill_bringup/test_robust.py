@@ -10,17 +10,20 @@ import numpy as np
 import pytest
 
 from mill_bringup import graph
-from mill_bringup.robust import perturb_machine
-from mill_bringup.scenario import scenario_path
+from mill_bringup.metrics import run_metrics
+from mill_bringup.offline import simulate
+from mill_bringup.robust import perturb_machine, run_robust
+from mill_bringup.scenario import load_scenario, scenario_path
 from mill_common.machine import load_machine_model
 
 MILLCTL = str(graph.executable_path("mill_bringup", "millctl"))
 
 
-def _short(tmp_path: Path, name: str = "contour_best_disturbed", ticks: int = 300) -> Path:
+def _short(tmp_path: Path, name: str = "contour_best_disturbed", ticks: int = 300,
+           extra: str = "") -> Path:
     text = scenario_path(name).read_text().replace(
-        "rate_hz: 1000\n", f"rate_hz: 1000\nduration_s: {ticks / 1000}\n", 1)
-    p = tmp_path / "short_best.yaml"
+        "rate_hz: 1000\n", f"rate_hz: 1000\nduration_s: {ticks / 1000}\n", 1) + extra
+    p = tmp_path / f"short_{name}.yaml"
     p.write_text(text)
     return p
 
@@ -103,3 +106,60 @@ def test_nominal_cross_coupled_pid_is_stable(tmp_path):
     r = _robust(str(scn), "--samples", "1", "--spread", "0", "--json", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     assert json.loads(r.stdout)["stable_fraction"] == 1.0
+
+
+def offline_robust(scenario: str, samples: int, spread: float, seed: int) -> dict:
+    """`millctl robust`'s document by its route before the batch loop: per sample the gate,
+    then the offline loop and `run_metrics` (an independent route to the same floats)."""
+    from mill_bringup.scenario_gate import axis_controllers, gate_tangents
+    from mill_control.gate import closed_loop_radius
+    from mill_control.pid import PidGains, pid_system
+    from mill_control.specs import build_cross_coupling
+
+    scn = load_scenario(scenario)
+    ctrls = axis_controllers(scn)
+    contour = getattr(scn.controller, "contour", None)
+    rng = np.random.default_rng(seed)
+    rms: dict[str, list[float]] = {k: [] for k in "xyz"} | {"contour": []}
+    for _ in range(samples):
+        plant = perturb_machine(scn.machine, spread, rng)
+        plants = {a: plant.axes[a].discrete(scn.rate_hz) for a in "xyz"}
+        if contour is None:
+            radius = closed_loop_radius(plants, ctrls)
+        elif isinstance(contour, PidGains):
+            radius = closed_loop_radius(plants, ctrls, pid_system(contour, 1 / scn.rate_hz),
+                                        gate_tangents(scn))
+        else:
+            cc = build_cross_coupling(scn.controller, scn.rate_hz, 10.0, scn.machine)
+            radius = closed_loop_radius(plants, ctrls, cc.laws, gate_tangents(scn),
+                                        reference=True)
+        if radius >= 1.0:
+            continue
+        try:
+            with np.errstate(all="ignore"):
+                m = run_metrics(simulate(scn, plant=plant).to_run_data(), scn.path)["rms_um"]
+        except (ValueError, OverflowError):
+            continue
+        if all(np.isfinite(m[k]) for k in rms):
+            for k in rms:
+                rms[k].append(m[k])
+    n = len(rms["x"])
+    return {"scenario": scn.name, "samples": samples, "spread": spread, "seed": seed,
+            "stable_fraction": n / samples,
+            "rms_um": {k: {"p50": float(np.percentile(v, 50)), "p95": float(np.percentile(v, 95)),
+                           "max": float(np.max(v))} for k, v in rms.items()}}
+
+
+@pytest.mark.parametrize("name,extra,spread,seed", [
+    ("contour_best_disturbed", "", 0.2, 0),  # internal models, feedforward, reference CC
+    ("thesis_hinf_ff", "safety: {following_error_um: 2}\n", 0.2, 0),  # 4 of 6 trip: offline
+    ("contour_adaptive_disturbed", "", 0.2, 0),  # not vectorised: offline
+    ("thesis_ccpid", "", 0.95, 0),  # a sample not stable
+])
+def test_robust_on_the_batch_loop_gives_the_offline_loops_floats(tmp_path, name, extra, spread,
+                                                                 seed):
+    scn = str(_short(tmp_path, name, ticks=600, extra=extra))
+    doc = run_robust(scn, 6, spread, seed)
+    assert doc == offline_robust(scn, 6, spread, seed)  # every float, exactly
+    if name == "thesis_ccpid":
+        assert doc["stable_fraction"] == 5 / 6

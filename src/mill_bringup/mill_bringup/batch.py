@@ -42,14 +42,16 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from mill_bringup.batch_banks import LtiBank, PidBank, clip, law_bank
+from mill_bringup.batch_banks import LtiBank, PidBank, clip, law_bank, pow_half
+from mill_bringup.batch_models import FeedforwardBank, ReferenceCcBank
 from mill_bringup.scenario import Scenario
 from mill_common.contract import AXES
 from mill_common.lti import ModalSystem
 from mill_common.machine import AxisModel, MachineModel
+from mill_control.axis_law import AxisLaw
 from mill_control.contour import CrossCoupling
-from mill_control.pid import PidController, PidGains
-from mill_control.specs import ControllerSpec, build_axis_controller
+from mill_control.internal_model import ReferenceCrossCoupling
+from mill_control.specs import ControllerSpec, build_axis_law, build_cross_coupling
 from mill_plant.cutting import Cutting
 from mill_trajectory.planning import Trajectory
 from mill_trajectory.streaming import ProgramTrajectory
@@ -97,22 +99,45 @@ def perturbed_machine(machine: MachineModel, gain: float | dict[str, float] | No
     return replace(machine, axes=axes, source=f"{machine.source} (perturbed)")
 
 
-def _cc_pids(spec: ControllerSpec, rate_hz: float, limit_v: float) -> list[PidController]:
-    """The three PIDs of a spec's CC-PID cross-coupling (the only one vectorised)."""
-    contour = getattr(spec, "contour", None)
-    if not isinstance(contour, PidGains):
-        raise ValueError("batch: only a PID cross-coupling (contour gains) is vectorised")
-    return CrossCoupling(contour, rate_hz, limit_v)._pids
+def _needs_model(spec: ControllerSpec) -> bool:
+    """True when a spec's laws are designed on the axis models (not only their limits)."""
+    return (getattr(spec, "feedforward", None) is not None
+            or getattr(spec, "internal_model", None) is not None)
 
 
-def _setpoint_table(traj: Trajectory, n_ticks: int) -> tuple[np.ndarray, np.ndarray]:
-    """Setpoint position [m] and path tangent of ticks 0..n_ticks-1, (n, 3) each, held at
-    the last sample beyond the trajectory (as its `setpoint(k)`)."""
+def _build_laws(specs: Sequence[ControllerSpec], designs: Sequence[MachineModel], rate: float
+                ) -> tuple[list[list[AxisLaw]], list[object]]:
+    """Per sample the three `AxisLaw`s and the cross-coupling (or None) the offline loop
+    builds for `spec` on the design model; built once for samples that share them."""
+    axis_built: dict[tuple, AxisLaw] = {}
+    cc_built: dict[tuple, object] = {}
+    laws, ccs = [], []
+    for spec, d in zip(specs, designs):
+        model = _needs_model(spec)
+        limits = [d.axes[a].command_limit_v for a in AXES]
+        row = []
+        for a, lim in zip(AXES, limits):
+            key = (id(spec), a, lim, id(d.axes[a]) if model else None)
+            if key not in axis_built:
+                axis_built[key] = build_axis_law(spec, a, rate, d)
+            row.append(axis_built[key])
+        laws.append(row)
+        cc_key = (id(spec), min(limits), tuple(id(d.axes[a]) for a in AXES) if model else None)
+        if cc_key not in cc_built:
+            cc_built[cc_key] = build_cross_coupling(spec, rate, min(limits), d)
+        ccs.append(cc_built[cc_key])
+    return laws, ccs
+
+
+def _setpoint_table(traj: Trajectory, n_ticks: int) -> tuple[np.ndarray, ...]:
+    """Setpoint position [m], velocity [m/s], acceleration [m/s^2] and path tangent of ticks
+    0..n_ticks-1, (n, 3) each, held at the last sample beyond the trajectory (as its
+    `setpoint(k)`)."""
     rows = np.minimum(np.arange(n_ticks), traj.n_ticks - 1)
     if isinstance(traj, ProgramTrajectory):
-        pos, _, _, tangent, _ = traj.sample(rows)
-        return pos, tangent
-    return traj.position[rows], traj.tangent[rows]
+        pos, vel, acc, tangent, _ = traj.sample(rows)
+        return pos, vel, acc, tangent
+    return traj.position[rows], traj.velocity[rows], traj.acceleration[rows], traj.tangent[rows]
 
 
 # --------------------------------------------------------------------------------------
@@ -128,14 +153,21 @@ class BatchRun:
     signals: dict[str, np.ndarray]  # name -> (N, T, 3) (contour_magnitude: (N, T))
     metrics: dict[str, dict[str, np.ndarray]]  # rms_um / max_um / saturation_percent
     diverged: np.ndarray  # (N,) bool
+    tripped: np.ndarray  # (N,) bool: the offline loop's safety supervisor would trip
     elapsed_s: float  # stepping time (s)
 
 
 class BatchLoop:
-    """N closed loops of one scenario (own machines and controller specs per sample)."""
+    """N closed loops of one scenario (own machines and controller specs per sample).
+
+    `design`: the model every sample's laws are designed on (feedforward, internal models;
+    the safety supervisor's travel), as `offline.simulate(scn, plant=m)` designs them on
+    `scn.machine`; None: each sample's own machine, as `simulate(replace(scn, machine=m))`.
+    """
 
     def __init__(self, scn: Scenario, machines: Sequence[MachineModel],
-                 controllers: Sequence[ControllerSpec] | None = None) -> None:
+                 controllers: Sequence[ControllerSpec] | None = None,
+                 design: MachineModel | None = None) -> None:
         if not machines:
             raise ValueError("batch: need at least one sample")
         specs = list(controllers) if controllers is not None else [scn.controller] * len(
@@ -154,7 +186,9 @@ class BatchLoop:
             for ax in m.axes.values():
                 if id(ax) not in discrete:
                     discrete[id(ax)] = ax.discrete(rate)
-        self.plant = LtiBank([[discrete[id(m.axes[a])] for a in AXES] for m in machines])
+        # per sample the ZOH plant of each axis (m/V), as the simulator steps it
+        self.plant_systems = [{a: discrete[id(m.axes[a])] for a in AXES} for m in machines]
+        self.plant = LtiBank([[p[a] for a in AXES] for p in self.plant_systems])
         col = np.array  # (3, S) tables from per-sample rows
         self.plant_limit = col([[m.axes[a].command_limit_v for a in AXES] for m in machines]).T
         self.resolution = col([[m.axes[a].encoder_resolution_m for a in AXES]
@@ -164,36 +198,41 @@ class BatchLoop:
         self.f_static, self.f_coulomb, self.f_stuck = (
             col([[getattr(f, k) if f is not None else 0.0 for f in r] for r in fr]).T
             for k in ("static_v", "coulomb_v", "stuck_velocity_m_s"))
-        # the axis laws: the controllers the offline loop builds, read into arrays
-        limits = [[m.axes[a].command_limit_v for a in AXES] for m in machines]
-        built: dict[tuple[int, str, float], object] = {}  # shared specs are built once
-
-        def law(spec: ControllerSpec, a: str, lim: float) -> object:
-            key = (id(spec), a, lim)
-            if key not in built:
-                built[key] = build_axis_controller(spec, a, rate, lim)
-            return built[key]
-
-        laws = [[law(spec, a, lim) for a, lim in zip(AXES, lims)]
-                for spec, lims in zip(specs, limits)]
-        self.laws, self.excitation = law_bank(laws)
-        self.cc = None
-        if specs[0].cross_coupled:
-            self.cc = PidBank([_cc_pids(spec, rate, min(lims))
-                               for spec, lims in zip(specs, limits)])
+        # the laws: what the offline loop builds (`build_axis_law`, `build_cross_coupling`)
+        # on each sample's design model, read into arrays
+        designs = [design or m for m in machines]
+        self.travel = tuple(col([[getattr(d.axes[a], k) for a in AXES] for d in designs]).T
+                            for k in ("travel_min_m", "travel_max_m"))
+        axis_laws, ccs = _build_laws(specs, designs, rate)
+        self.laws, self.excitation = law_bank([[law.feedback for law in row]
+                                               for row in axis_laws])
+        ffs = [[law.feedforward for law in row] for row in axis_laws]
+        self.feedforward = (FeedforwardBank(ffs) if any(f is not None for r in ffs for f in r)
+                            else None)
+        self.cc: PidBank | None = None
+        self.reference_cc: ReferenceCcBank | None = None
+        kinds = {type(cc) for cc in ccs}
+        if len(kinds) != 1:
+            raise ValueError("batch: mixes kinds of cross-coupling")
+        if kinds == {CrossCoupling}:
+            self.cc = PidBank([cc._pids for cc in ccs])  # type: ignore[attr-defined]
+        elif kinds == {ReferenceCrossCoupling}:
+            self.reference_cc = ReferenceCcBank(ccs)  # type: ignore[arg-type]
 
     @classmethod
     def from_scenario(cls, scn: Scenario, machines: Sequence[MachineModel] | None = None,
                       n: int | None = None,
-                      controllers: Sequence[ControllerSpec] | None = None) -> BatchLoop:
-        """`machines` (one per sample), or `n` copies of the scenario's machine."""
+                      controllers: Sequence[ControllerSpec] | None = None,
+                      design: MachineModel | None = None) -> BatchLoop:
+        """`machines` (one per sample), or `n` copies of the scenario's machine; `design`:
+        see the class."""
         if machines is None:
             if n is None or n < 1:
                 raise ValueError("batch: give machines or n >= 1")
             machines = [scn.machine] * n
         elif n is not None and n != len(machines):
             raise ValueError(f"batch: n={n} but {len(machines)} machines")
-        return cls(scn, machines, controllers)
+        return cls(scn, machines, controllers, design)
 
     def run(self, n_ticks: int | None = None, keep: Sequence[str] = (),
             progress: Callable[[int, int], None] | None = None,
@@ -209,7 +248,7 @@ class BatchLoop:
         scn = self.scenario
         t_count = scn.n_ticks if n_ticks is None else int(n_ticks)
         s_count = self.size
-        pos_t, tan_t = _setpoint_table(scn.trajectory, t_count)
+        pos_t, vel_t, acc_t, tan_t = _setpoint_table(scn.trajectory, t_count)
         dist_t = scn.disturbance_table().array
         dist = np.zeros((t_count, 3))
         m = min(t_count, len(dist_t))
@@ -231,6 +270,10 @@ class BatchLoop:
         held = zero3
         y_prev = zero3
         diverged = np.zeros(s_count, bool)
+        tripped = np.zeros(s_count, bool)
+        lo, hi = self.travel
+        fe = scn.safety.following_error_m
+        cc, ref_cc, ffb = self.cc, self.reference_cc, self.feedforward
         step_every = max(1, t_count // 20)
         t_start = time.perf_counter()
         for k in range(t_count):
@@ -240,13 +283,30 @@ class BatchLoop:
             pos = pos_t[k][:, None]
             tan = tan_t[k]
             e = pos - y
+            # the safety supervisor's measurement checks (travel, following error)
+            ok = (lo <= y) & (y <= hi)
+            if fe:
+                ok &= np.abs(e) <= fe
+            tripped |= ~ok.all(axis=0)
             along = e[0] * tan[0] + e[1] * tan[1] + e[2] * tan[2]
             ce = e - along * tan[:, None]
-            mag = np.sqrt(ce[0] * ce[0] + ce[1] * ce[1] + ce[2] * ce[2])
-            ff = self.cc.step(ce, zero3)[0] if self.cc is not None else zero3
+            mag2 = ce[0] * ce[0] + ce[1] * ce[1] + ce[2] * ce[2]
+            mag = np.sqrt(mag2)  # the kept signal: mag2 ** 0.5 as the cores, after the loop
+            # the cross-coupling (volts to the command, or metres to the error) and the
+            # feedforward, in `AxisLaw.step`'s order
+            corr = zero3
+            ff = zero3
+            e_law = e
+            if cc is not None:
+                corr = ff = cc.step(ce, zero3)[0]
+            elif ref_cc is not None:
+                corr = ref_cc.step(ce)
+                e_law = e + corr
+            if ffb is not None:
+                ff = ff + ffb.step(pos_t[k], vel_t[k], acc_t[k])
             if exc is not None:
                 ff = ff + exc_t[k][:, None]
-            u, sat = self.laws.step(e, ff)
+            u, sat = self.laws.step(e_law, ff)
             diverged |= np.isnan(u).any(axis=0)
             applied = u
             if scn.delay_ticks:
@@ -258,16 +318,19 @@ class BatchLoop:
             acc.add(k, e, mag, sat, true, y)
             for name, arr in stores.items():
                 arr[k] = {"true_position": true, "measured": y, "tracking": e, "contour": ce,
-                          "contour_magnitude": mag, "cc_correction": ff if self.cc else zero3,
+                          "contour_magnitude": mag2, "cc_correction": corr,
                           "effort": u, "saturated": sat}[name]
             if progress is not None and k % step_every == 0:
                 progress(k, t_count)
         elapsed = time.perf_counter() - t_start
         if progress is not None:
             progress(t_count, t_count)
+        if "contour_magnitude" in stores:
+            stores["contour_magnitude"] = pow_half(stores["contour_magnitude"])
         signals = {name: (arr.transpose(1, 0) if arr.ndim == 2 else arr.transpose(2, 0, 1))
                    for name, arr in stores.items()}
-        return BatchRun(t_count, pos_t, dist, signals, acc.result(t_count), diverged, elapsed)
+        return BatchRun(t_count, pos_t, dist, signals, acc.result(t_count), diverged,
+                        tripped | diverged, elapsed)
 
     def _friction(self, u: np.ndarray, y: np.ndarray, y_prev: np.ndarray
                   ) -> tuple[np.ndarray, np.ndarray]:

@@ -6,16 +6,19 @@ scalar loop bit for bit. Volts and metres as the laws they batch.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 
+from mill_bringup.batch_models import RotatingTerms, plug_in_terms
 from mill_common.lti import ModalSystem
 from mill_control.excited import Excited
 from mill_control.hinf import LtiAxisController
+from mill_control.internal_model import AdaptivePlugInController, PlugInController
 from mill_control.pid import PidController
 
-__all__ = ["LtiBank", "PidBank", "LtiLawBank", "law_bank", "clip"]
+__all__ = ["LtiBank", "PidBank", "LtiLawBank", "law_bank", "clip", "pow_half"]
 
 
 # --------------------------------------------------------------------------------------
@@ -106,6 +109,40 @@ def clip(u: np.ndarray, lim: np.ndarray) -> np.ndarray:
     return np.where(u < -lim, -lim, np.where(u > lim, lim, u))
 
 
+# The libm `pow` behind Python's x ** 0.5 (the cores' |contour error|) is within 0.52 ulp
+# of the square root: it can differ from the correctly rounded np.sqrt only where that lies
+# within 0.02 ulp of a rounding midpoint. Closer to a midpoint than this (in ulp of the
+# root), an element is recomputed with Python's pow.
+_POW_HALF_MARGIN = 0.48
+
+
+def pow_half(x: np.ndarray) -> np.ndarray:
+    """x ** 0.5 elementwise with the bits of Python's float power (x >= 0; any shape).
+
+    numpy's power is vectorised (SIMD) and differs from libm's pow in about 1 of 1000
+    elements; np.sqrt is correctly rounded. So: the root, its distance from the exact root
+    (an exact square by Dekker's split), and Python's pow where that is near a midpoint
+    (about 4 % of the elements), at powers of two and outside the normal range. In
+    cache-sized pieces (fresh temporaries of a whole run cost more than the arithmetic)."""
+    flat_x = np.ascontiguousarray(x).reshape(-1)
+    out = np.sqrt(flat_x)
+    piece = 1 << 15
+    with np.errstate(all="ignore"):
+        for i in range(0, len(flat_x), piece):
+            xs, s = flat_x[i:i + piece], out[i:i + piece]
+            c = 134217729.0 * s  # 2^27 + 1
+            hi = c - (c - s)
+            lo = s - hi
+            p = s * s
+            exact = ((hi * hi - p) + 2.0 * hi * lo) + lo * lo  # s * s = p + exact
+            frac = np.abs((p - xs) + exact) / (2.0 * s * np.spacing(s))
+            check = ~((xs > 1e-290) & (xs < 1e290) & (frac <= _POW_HALF_MARGIN)
+                      & (np.frexp(s)[0] != 0.5))
+            idx = np.flatnonzero(check)
+            s[idx] = [v ** 0.5 for v in xs[idx].tolist()]
+    return out.reshape(np.shape(x))
+
+
 # --------------------------------------------------------------------------------------
 # batched control laws
 # --------------------------------------------------------------------------------------
@@ -143,32 +180,52 @@ class PidBank:
 
 
 class LtiLawBank:
-    """`mill_control.hinf.LtiAxisController` for the three axes of S samples."""
+    """`mill_control.hinf.LtiAxisController` and the plug-in internal model
+    (`mill_control.internal_model.PlugInController`: K (1 + R), its resonators and
+    integrators as `RotatingTerms`) for the three axes of S samples, mixed freely."""
 
-    def __init__(self, laws: Sequence[Sequence[LtiAxisController]]) -> None:
-        self.bank = LtiBank([[law.discrete for law in row] for row in laws])
-        self.limit = np.array([[law.limit_v for law in row] for row in laws]).T
-        aw = np.array([[law.anti_windup for law in row] for row in laws]).T
-        # the conditioning gain 1/D of each law; None there = hold the state while clamped
-        dinv = [[law._d_inv for law in row] for row in laws]
-        self.d_inv = np.array([[v if v is not None else 0.0 for v in r] for r in dinv]).T
-        self.correct = aw & np.array([[v is not None for v in r] for r in dinv]).T
+    def __init__(self, laws: Sequence[Sequence[LtiAxisController | PlugInController]]) -> None:
+        def table(f: Callable[[Any], Any]) -> np.ndarray:  # (3, S) from laws[s][j]
+            return np.array([[f(law) for law in row] for row in laws]).T
+
+        plug = table(lambda law: isinstance(law, PlugInController))
+        self.bank = LtiBank([[law.controller if isinstance(law, PlugInController)
+                              else law.discrete for law in row] for row in laws])
+        self.limit = table(lambda law: law.limit_v)
+        aw = table(lambda law: law.anti_windup)
+        # the conditioning gain 1/D of each law; an LTI law's None = hold the state while
+        # clamped (the plug-in conditions always, with 1/D = 0 for D = 0)
+        self.d_inv = table(lambda law: law._d_inv if law._d_inv is not None else 0.0)
+        self.correct = aw & (plug | table(lambda law: law._d_inv is not None))
         self.hold = aw & ~self.correct
         self._any_aw = bool(aw.any())
+        self._any_hold = bool(self.hold.any())
+        self.resonators = None
+        self.resonator_w = aw & plug  # the resonators see the clamp only with anti-windup
+        if plug.any():
+            self.resonators = RotatingTerms([[plug_in_terms(law._terms)
+                                              if isinstance(law, PlugInController) else []
+                                              for law in row] for row in laws])
 
     def step(self, error: np.ndarray, ff: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        u = self.bank.output(error) + ff
+        res = self.resonators
+        e_k = error if res is None else res.add_outputs(error)  # K's input e (1 + R)
+        u = self.bank.output(e_k) + ff
         lim = self.limit
         inside = (-lim <= u) & (u <= lim)
         uc = np.where(inside, u, np.where(u > lim, lim, -lim))
         if not self._any_aw or inside.all():
-            self.bank.update(error)
+            self.bank.update(e_k)
         else:
             clamped = ~inside
-            e_in = np.where(clamped & self.correct, error + (uc - u) * self.d_inv, error)
+            e_in = np.where(clamped & self.correct, e_k + (uc - u) * self.d_inv, e_k)
             x_new = self.bank.next_state(e_in)
-            frozen = (clamped & self.hold)[self.bank.axis_of_row]
-            self.bank.x = np.where(frozen, self.bank.x, x_new)
+            if self._any_hold:
+                frozen = (clamped & self.hold)[self.bank.axis_of_row]
+                x_new = np.where(frozen, self.bank.x, x_new)
+            self.bank.x = x_new
+        if res is not None:
+            res.update(error, np.where(self.resonator_w, uc - u, 0.0))
         return uc, ~inside
 
 
@@ -191,7 +248,11 @@ def law_bank(laws: list[list[object]]) -> tuple[PidBank | LtiLawBank, np.ndarray
                 exc[j] = table
     if kinds == {PidController}:
         return PidBank(inner), exc  # type: ignore[arg-type]
-    if kinds == {LtiAxisController}:
+    if kinds <= {LtiAxisController, PlugInController}:
         return LtiLawBank(inner), exc  # type: ignore[arg-type]
-    raise ValueError(f"batch: axis laws {sorted(k.__name__ for k in kinds)} are not vectorised "
-                     "(one of PidController, LtiAxisController, Excited per batch)")
+    names = sorted(k.__name__ for k in kinds)
+    if AdaptivePlugInController in kinds:
+        raise ValueError("batch: the adaptive internal model (its frequency tracker) is not "
+                         "vectorised")
+    raise ValueError(f"batch: axis laws {names} are not vectorised (PidController, or "
+                     "LtiAxisController and PlugInController; Excited around either)")

@@ -6,13 +6,16 @@ independent uniform factors in [1 - spread, 1 + spread]; the zeros stay. The con
 feedforward and internal models stay designed on the nominal model, as on a real machine
 whose model is off. Every sample is gated for stability (closed-loop pole radius < 1 of the
 axis loops and, cross-coupled, the 3-axis loop on tangents along the path) and the stable
-ones are simulated by the offline loop (per sample: the batch simulator has no feedforward
-or internal-model laws). Percentiles of the RMS errors are over the stable samples.
+ones are simulated together by the batch loop (`mill_bringup.batch`, equal to the offline
+loop sample by sample; the offline loop for a sample the machine side's safety supervisor
+would trip, and for laws or loads the batch does not model). Percentiles of the RMS errors
+are over the stable samples.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import replace
 from typing import Any
 
@@ -26,6 +29,12 @@ __all__ = ["perturb_machine", "run_robust", "MAX_SAMPLES", "format_robust"]
 
 MAX_SAMPLES = 10_000
 _KEYS = ("x", "y", "z", "contour")
+UM = 1e6
+# Samples per batch run: the kept tracking error and |contour error| take 32 bytes per
+# tick and sample; a group holds at most about 256 MB of them.
+_GROUP_MAX = 500
+_GROUP_BYTES = 256 << 20
+_BYTES_PER_TICK = 32
 
 
 def _perturb_axis(m: AxisModel, rng: np.random.Generator, spread: float) -> AxisModel:
@@ -56,29 +65,98 @@ def perturb_machine(machine: MachineModel, spread: float, rng: np.random.Generat
                                   for a in AXES})
 
 
-def _radius(scn: Any, plant: MachineModel, ctrls: dict[str, Any], cc: Any) -> float:
-    from mill_control.gate import closed_loop_radius
-    from mill_control.pid import PidGains, pid_system
+class _Gate:
+    """The stability check of a scenario's loops over plant variations: closed-loop pole
+    radius < 1 of the axis loops and, cross-coupled, of the 3-axis loop on tangents along
+    the path. The controllers (and the coupled ones per tangent) are built once."""
 
-    plants = {a: plant.axes[a].discrete(scn.rate_hz) for a in AXES}
-    contour = getattr(scn.controller, "contour", None)
-    if contour is None:
-        return closed_loop_radius(plants, ctrls)
-    from mill_bringup.scenario_gate import gate_tangents
+    def __init__(self, scn: Any) -> None:
+        from mill_bringup.scenario_gate import axis_controllers, gate_tangents
+        from mill_control.gate import coupled_controllers
+        from mill_control.pid import PidGains, pid_system
+        from mill_control.specs import build_cross_coupling
 
-    t = gate_tangents(scn)
-    if isinstance(contour, PidGains):
-        return closed_loop_radius(plants, ctrls, pid_system(contour, 1.0 / scn.rate_hz), t)
-    return closed_loop_radius(plants, ctrls, cc.laws, t, reference=True)
+        self.ctrls = axis_controllers(scn)
+        self.cc_laws: Any = None
+        self.coupled: list[Any] | None = None
+        contour = getattr(scn.controller, "contour", None)
+        if contour is not None:
+            t = gate_tangents(scn)
+            if isinstance(contour, PidGains):
+                self.cc_laws = pid_system(contour, 1.0 / scn.rate_hz)
+                self.coupled = coupled_controllers(self.ctrls, self.cc_laws, t)
+            else:
+                cc = build_cross_coupling(scn.controller, scn.rate_hz, 10.0, scn.machine)
+                self.cc_laws = cc.laws  # type: ignore[union-attr]
+                self.coupled = coupled_controllers(self.ctrls, self.cc_laws, t, reference=True)
+
+    def stable(self, plants: dict[str, Any]) -> bool:
+        """`plants`: the discrete axis plants (m/V) of one variation."""
+        from mill_control.gate import closed_loop_radius
+
+        return closed_loop_radius(plants, self.ctrls, self.cc_laws,
+                                  controllers=self.coupled) < 1.0
+
+
+def _rms_um(v: np.ndarray) -> float:
+    """RMS (um) of one run's series as `metrics.run_metrics` computes it (the finite values,
+    np.sum of their squares), so a batch sample gives the offline run's float."""
+    v = v[np.isfinite(v)]
+    return float(np.sqrt(float(np.sum(v * v)) / v.size)) * UM if v.size else math.nan
+
+
+def _offline_rms(scn: Any, plant: MachineModel) -> dict[str, float] | None:
+    """The RMS errors (um) of one variation by the offline loop (None: it failed)."""
+    from mill_bringup.metrics import run_metrics
+    from mill_bringup.offline import simulate
+
+    try:
+        with np.errstate(all="ignore"):
+            m = run_metrics(simulate(scn, plant=plant).to_run_data(), scn.path)
+    except (ValueError, OverflowError):
+        return None
+    return {k: m["rms_um"][k] for k in _KEYS}
+
+
+def _group_rms(scn: Any, gate: _Gate, plants: list[MachineModel],
+               progress: Callable[[int], None]) -> list[dict[str, float] | None]:
+    """Per variation its RMS errors (um), None when unstable: the gate, then the batch loop
+    (the offline loop for what the batch does not model, and for samples the safety
+    supervisor would trip, whose offline run holds after the fault)."""
+    from mill_bringup.batch import BatchLoop
+
+    try:
+        loop: BatchLoop | None = BatchLoop.from_scenario(scn, plants, design=scn.machine)
+    except ValueError:  # a law or load the batch does not model
+        loop = None
+    if loop is None:
+        out = []
+        for i, p in enumerate(plants):
+            ok = gate.stable({a: p.axes[a].discrete(scn.rate_hz) for a in AXES})
+            out.append(_offline_rms(scn, p) if ok else None)
+            progress(i + 1)
+        return out
+    stable = [gate.stable(systems) for systems in loop.plant_systems]
+    with np.errstate(all="ignore"):
+        run = loop.run(keep=("tracking", "contour_magnitude"), true_contour=False,
+                       progress=lambda k, n: progress(len(plants) * k // n))
+    out = []
+    for i, p in enumerate(plants):
+        if not stable[i]:
+            out.append(None)
+        elif run.tripped[i]:
+            out.append(_offline_rms(scn, p))
+        else:
+            series = [run.signals["tracking"][i][:, j] for j in range(3)]
+            out.append(dict(zip(_KEYS, (_rms_um(v) for v in [
+                *series, run.signals["contour_magnitude"][i]]))))
+    return out
 
 
 def run_robust(scenario: str, samples: int, spread: float, seed: int = 0) -> dict[str, Any]:
     """Monte Carlo of `samples` plant variations of `scenario`; the JSON document."""
-    from mill_bringup.metrics import run_metrics
-    from mill_bringup.offline import simulate
     from mill_bringup.scenario import load_scenario
-    from mill_bringup.scenario_gate import axis_controllers
-    from mill_control.specs import ExcitationSpec, build_cross_coupling
+    from mill_control.specs import ExcitationSpec
 
     if not 1 <= samples <= MAX_SAMPLES:
         raise UserError(f"--samples must be in 1..{MAX_SAMPLES}, got {samples}")
@@ -87,28 +165,26 @@ def run_robust(scenario: str, samples: int, spread: float, seed: int = 0) -> dic
     if seed < 0:
         raise UserError(f"--seed must be >= 0, got {seed}")
     scn = load_scenario(scenario)
-    spec = scn.controller
-    if isinstance(spec, ExcitationSpec):
+    if isinstance(scn.controller, ExcitationSpec):
         raise UserError(f"{scn.name}: an excitation experiment has no controller to study")
-    ctrls = axis_controllers(scn)
-    cc = build_cross_coupling(spec, scn.rate_hz, 10.0, scn.machine)
+    gate = _Gate(scn)
     rng = np.random.default_rng(seed)
+    plants = [perturb_machine(scn.machine, spread, rng) for _ in range(samples)]
     rms: dict[str, list[float]] = {k: [] for k in _KEYS}
     stable = 0
     progress = Progress(f"robust {scn.name}")
-    for i in range(samples):
-        plant = perturb_machine(scn.machine, spread, rng)
-        if _radius(scn, plant, ctrls, cc) < 1.0:
-            try:
-                with np.errstate(all="ignore"):
-                    m = run_metrics(simulate(scn, plant=plant).to_run_data(), scn.path)
-            except (ValueError, OverflowError):
-                m = None
-            if m is not None and all(math.isfinite(m["rms_um"][k]) for k in _KEYS):
+    group = max(1, min(_GROUP_MAX, _GROUP_BYTES // (_BYTES_PER_TICK * max(scn.n_ticks, 1))))
+    for start in range(0, samples, group):
+        chunk = plants[start:start + group]
+
+        def done(k: int, start: int = start) -> None:  # samples of this group done
+            progress(start + k, samples)
+
+        for m in _group_rms(scn, gate, chunk, done):
+            if m is not None and all(math.isfinite(m[k]) for k in _KEYS):
                 stable += 1
                 for k in _KEYS:
-                    rms[k].append(m["rms_um"][k])
-        progress(i + 1, samples)
+                    rms[k].append(m[k])
     log(f"robust {scn.name}: {stable} of {samples} samples stable")
 
     def stats(v: list[float]) -> dict[str, float | None]:

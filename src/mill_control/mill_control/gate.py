@@ -18,7 +18,7 @@ Units: plants in m/V, controllers in V/m (any consistent pair works), frequencie
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -34,6 +34,7 @@ __all__ = [
     "check_axis",
     "check_cross_coupled",
     "closed_loop_radius",
+    "coupled_controllers",
     "enforce",
 ]
 
@@ -415,28 +416,46 @@ def _general_cc_controller(kdiag: SS, laws: Mapping[str, ModalSystem], proj: np.
     return a, np.vstack([bk, bc]), np.hstack([ck, cc_]), dk + dc
 
 
+def coupled_controllers(axis_controllers: Mapping[str, ModalSystem],
+                        cc_laws: Mapping[str, ModalSystem] | ModalSystem,
+                        tangents: np.ndarray | None = None, reference: bool = False
+                        ) -> list[SS]:
+    """The dense 3x3 controller (e -> u) of the coupled loop on each tangent sample, as
+    `closed_loop_radius` checks it; it does not depend on the plant, so a Monte Carlo over
+    plants builds it once and passes it as `controllers`."""
+    axes = ("x", "y", "z")
+    laws = cc_laws if isinstance(cc_laws, Mapping) else {a: cc_laws for a in axes}
+    kdiag = block_diag_ss([axis_controllers[a].to_ss() for a in axes])
+    out = []
+    for tv in _unit_tangents(tangents if tangents is not None else np.eye(3)[:1]):
+        if isinstance(cc_laws, ModalSystem) and not reference:
+            # one law on every component: the merged realisation (no hidden modes at z = 1)
+            out.append(_mimo_controller(axis_controllers, cc_laws, tv))
+        else:
+            out.append(_general_cc_controller(kdiag, laws, np.eye(3) - np.outer(tv, tv),
+                                              reference))
+    return out
+
+
 def closed_loop_radius(plants: Mapping[str, ModalSystem],
                        axis_controllers: Mapping[str, ModalSystem],
                        cc_laws: Mapping[str, ModalSystem] | ModalSystem | None = None,
-                       tangents: np.ndarray | None = None, reference: bool = False) -> float:
+                       tangents: np.ndarray | None = None, reference: bool = False,
+                       controllers: Sequence[SS] | None = None) -> float:
     """The largest closed-loop pole radius of the 3-axis loop (stability only, no margins:
     for Monte Carlo over plants). Without CC laws the axes are checked one by one; with
-    them, the coupled loop on each tangent sample."""
+    them, the coupled loop on each tangent sample (`controllers`: those loops' controllers
+    from `coupled_controllers`, if already built)."""
     axes = ("x", "y", "z")
     if cc_laws is None:
         return max(float(np.max(np.abs(eig_balanced(feedback_a(plants[a].to_ss(),
                                                                 axis_controllers[a].to_ss()))),
                                 initial=0.0)) for a in axes)
-    laws = cc_laws if isinstance(cc_laws, Mapping) else {a: cc_laws for a in axes}
+    if controllers is None:
+        controllers = coupled_controllers(axis_controllers, cc_laws, tangents, reference)
     plant = block_diag_ss([plants[a].to_ss() for a in axes])
-    kdiag = block_diag_ss([axis_controllers[a].to_ss() for a in axes])
     radius = 0.0
-    for tv in _unit_tangents(tangents if tangents is not None else np.eye(3)[:1]):
-        if isinstance(cc_laws, ModalSystem) and not reference:
-            # one law on every component: the merged realisation (no hidden modes at z = 1)
-            ctrl = _mimo_controller(axis_controllers, cc_laws, tv)
-        else:
-            ctrl = _general_cc_controller(kdiag, laws, np.eye(3) - np.outer(tv, tv), reference)
+    for ctrl in controllers:
         radius = max(radius, float(np.max(np.abs(eig_balanced(feedback_a(plant, ctrl))),
                                           initial=0.0)))
     return radius

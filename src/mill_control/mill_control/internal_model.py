@@ -127,6 +127,7 @@ class PlugInController:
             raise ValueError("plug-in: controller and resonators must share the period")
         self.limit_v = float(limit_v)
         self.anti_windup = bool(anti_windup)
+        self.controller = ctrl  # K alone (the batch loop steps it as an array)
         self._k = ctrl.stepper()
         d = float(ctrl.d)
         self._d_inv = 1.0 / d if d != 0.0 else 0.0
