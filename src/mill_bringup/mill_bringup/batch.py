@@ -4,11 +4,14 @@ For Monte Carlo and parameter sweeps. Every sample runs the offline loop of one 
 (`mill_bringup.offline.simulate`: measurement with disturbance and encoder quantisation ->
 setpoint -> contour error and, cross-coupled, the CC correction -> axis commands, clamped
 -> plant, with the scenario's one tick of delay and friction if the model has them), but
-its own plant (machine model) and, optionally, its own controller spec. The arithmetic is
-the cores' own, in the same order (modal state-space steps term by term as
-`mill_common.lti.Stepper` generates them, the PID and contour laws of `mill_control`), so a
-batch of N copies of the nominal loop gives the offline loop's numbers (tested: equal to
-1e-12 relative, in practice bit for bit).
+its own plant (machine model) and, optionally, its own controller spec. The laws: PID and
+LTI (H-infinity) axis laws, the plug-in internal models (resonators, integral action, their
+anti-windup), the model-inverse feedforward, the CC-PID and the internal-model (reference
+shift) cross-coupling, excitation; not the adaptive internal model. The arithmetic is the
+cores' own, in the same order (modal state-space steps term by term as
+`mill_common.lti.Stepper` generates them, the laws of `mill_control`; `batch_banks`,
+`batch_models`), so a batch of varied plants gives the offline loop's numbers for each
+(tested: equal to 1e-12 relative, in practice bit for bit).
 
 Entry point::
 
@@ -22,16 +25,23 @@ Entry point::
     run.metrics["rms_um"]["x"]                       # (N,) per sample, as `millctl report`
     run.signals["effort"]                            # (N, n_ticks, 3) V
 
+Each sample's laws are designed on its own machine (as `simulate(replace(scn, machine=m))`)
+or, with `design=model`, all on that model (as `simulate(scn, plant=m)` with
+scn.machine = model: what `millctl robust` runs). A loop is run once.
+
 `run.metrics` holds, per sample, what `mill_bringup.metrics.run_metrics` gives for a bag:
 `rms_um` and `max_um` (keys x, y, z, contour, true_contour, measured_contour) and
-`saturation_percent` (x, y, z), each an array of shape (N,); `run.diverged` (N,) flags
-samples whose command became NaN (an unstable plant variation: the offline loop would stop
-with an error). Kept signals (`keep=`, any of SIGNALS) are arrays (N, n_ticks, 3)
-(`contour_magnitude`: (N, n_ticks)); the setpoint and the disturbance are the same for every sample
-(`run.setpoint`, `run.disturbance`: (n_ticks, 3)).
+`saturation_percent` (x, y, z), each an array of shape (N,), summed tick by tick (the
+report's np.sum of a run can differ in the last bits); `run.diverged` (N,) flags samples
+whose command became NaN (an unstable plant variation: the offline loop would stop with an
+error). Kept signals (`keep=`, any of SIGNALS) are arrays (N, n_ticks, 3)
+(`contour_magnitude`: (N, n_ticks)); the setpoint and the disturbance are the same for
+every sample (`run.setpoint`, `run.disturbance`: (n_ticks, 3)).
 
-Not modelled here: the safety supervisor (following-error, travel-limit trips) of the
-machine side; a sample that would trip keeps running.
+Not modelled here: the safety supervisor of the machine side. `run.tripped` (N,) flags the
+samples it would trip (a measurement beyond the travel, a following error beyond the
+scenario's limit, a NaN command): the offline loop holds them from that tick on, the batch
+keeps running them (rerun those offline for their numbers).
 """
 
 from __future__ import annotations
@@ -269,11 +279,16 @@ class BatchLoop:
         res_div = np.where(quantised, res, 1.0)
         held = zero3
         y_prev = zero3
-        diverged = np.zeros(s_count, bool)
-        tripped = np.zeros(s_count, bool)
-        lo, hi = self.travel
+        # NaN-propagating extremes: the commands (NaN: diverged), the measurement against
+        # the travel and the tracking error against the following-error limit (the safety
+        # supervisor's checks of each tick, judged after the run)
+        u_nan = np.zeros((3, s_count))
+        y_min, y_max = np.full((3, s_count), np.inf), np.full((3, s_count), -np.inf)
+        e_max = np.zeros((3, s_count))
         fe = scn.safety.following_error_m
-        cc, ref_cc, ffb = self.cc, self.reference_cc, self.feedforward
+        cc, ref_cc = self.cc, self.reference_cc
+        ffb = self.feedforward
+        ff_t = ffb.table(pos_t, vel_t, acc_t) if ffb is not None else None
         step_every = max(1, t_count // 20)
         t_start = time.perf_counter()
         for k in range(t_count):
@@ -283,11 +298,10 @@ class BatchLoop:
             pos = pos_t[k][:, None]
             tan = tan_t[k]
             e = pos - y
-            # the safety supervisor's measurement checks (travel, following error)
-            ok = (lo <= y) & (y <= hi)
+            np.minimum(y_min, y, out=y_min)
+            np.maximum(y_max, y, out=y_max)
             if fe:
-                ok &= np.abs(e) <= fe
-            tripped |= ~ok.all(axis=0)
+                np.maximum(e_max, np.abs(e), out=e_max)
             along = e[0] * tan[0] + e[1] * tan[1] + e[2] * tan[2]
             ce = e - along * tan[:, None]
             mag2 = ce[0] * ce[0] + ce[1] * ce[1] + ce[2] * ce[2]
@@ -302,12 +316,14 @@ class BatchLoop:
             elif ref_cc is not None:
                 corr = ref_cc.step(ce)
                 e_law = e + corr
-            if ffb is not None:
+            if ff_t is not None:
+                ff = ff + ff_t[k]
+            elif ffb is not None:
                 ff = ff + ffb.step(pos_t[k], vel_t[k], acc_t[k])
             if exc is not None:
                 ff = ff + exc_t[k][:, None]
             u, sat = self.laws.step(e_law, ff)
-            diverged |= np.isnan(u).any(axis=0)
+            np.maximum(u_nan, u, out=u_nan)
             applied = u
             if scn.delay_ticks:
                 applied, held = held, u
@@ -316,10 +332,12 @@ class BatchLoop:
                 ua, y_prev = self._friction(ua, true, y_prev)
             self.plant.update(ua)
             acc.add(k, e, mag, sat, true, y)
-            for name, arr in stores.items():
-                arr[k] = {"true_position": true, "measured": y, "tracking": e, "contour": ce,
-                          "contour_magnitude": mag2, "cc_correction": corr,
-                          "effort": u, "saturated": sat}[name]
+            if stores:
+                now = {"true_position": true, "measured": y, "tracking": e, "contour": ce,
+                       "contour_magnitude": mag2, "cc_correction": corr, "effort": u,
+                       "saturated": sat}
+                for name, arr in stores.items():
+                    arr[k] = now[name]
             if progress is not None and k % step_every == 0:
                 progress(k, t_count)
         elapsed = time.perf_counter() - t_start
@@ -329,8 +347,13 @@ class BatchLoop:
             stores["contour_magnitude"] = pow_half(stores["contour_magnitude"])
         signals = {name: (arr.transpose(1, 0) if arr.ndim == 2 else arr.transpose(2, 0, 1))
                    for name, arr in stores.items()}
+        lo, hi = self.travel
+        diverged = np.asarray(np.isnan(u_nan).any(axis=0))
+        inside = np.asarray(((lo <= y_min) & (y_max <= hi)).all(axis=0))
+        if fe:
+            inside &= (e_max <= fe).all(axis=0)
         return BatchRun(t_count, pos_t, dist, signals, acc.result(t_count), diverged,
-                        tripped | diverged, elapsed)
+                        diverged | ~inside, elapsed)
 
     def _friction(self, u: np.ndarray, y: np.ndarray, y_prev: np.ndarray
                   ) -> tuple[np.ndarray, np.ndarray]:

@@ -127,6 +127,24 @@ class FeedforwardBank:
         self.w = np.zeros((poles, 3, d_count))
         self.a_prev = np.zeros(3)
         self.col = None if d_count == 1 else np.array(col)
+        self._designs = designs[0] if d_count == 1 else None
+
+    def table(self, position: np.ndarray, velocity: np.ndarray, acceleration: np.ndarray
+              ) -> np.ndarray | None:
+        """With one design: u_ff of every tick, (T, 3, 1), from the setpoint's (T, 3)
+        tables, by the design's own `ModelInverseFeedforward` objects (stepped here: each
+        is the bank's); None with several (step them tick by tick)."""
+        if self._designs is None:
+            return None
+        out = np.zeros((len(position), 3, 1))
+        for j, f in enumerate(self._designs):
+            if f is None:
+                continue
+            col = out[:, j, 0]
+            for k, (p, v, a) in enumerate(zip(position[:, j].tolist(), velocity[:, j].tolist(),
+                                              acceleration[:, j].tolist())):
+                col[k] = f.step(p, v, a)
+        return out
 
     def step(self, position: np.ndarray, velocity: np.ndarray, acceleration: np.ndarray
              ) -> np.ndarray:

@@ -119,16 +119,20 @@ def _offline_rms(scn: Any, plant: MachineModel) -> dict[str, float] | None:
 
 
 def _group_rms(scn: Any, gate: _Gate, plants: list[MachineModel],
-               progress: Callable[[int], None]) -> list[dict[str, float] | None]:
+               progress: Callable[[int], None], batch: bool = True
+               ) -> list[dict[str, float] | None]:
     """Per variation its RMS errors (um), None when unstable: the gate, then the batch loop
     (the offline loop for what the batch does not model, and for samples the safety
-    supervisor would trip, whose offline run holds after the fault)."""
+    supervisor would trip, whose offline run holds after the fault; `batch=False`: the
+    offline loop for every sample)."""
     from mill_bringup.batch import BatchLoop
 
-    try:
-        loop: BatchLoop | None = BatchLoop.from_scenario(scn, plants, design=scn.machine)
-    except ValueError:  # a law or load the batch does not model
-        loop = None
+    loop: BatchLoop | None = None
+    if batch:
+        try:
+            loop = BatchLoop.from_scenario(scn, plants, design=scn.machine)
+        except ValueError:  # a law or load the batch does not model
+            pass
     if loop is None:
         out = []
         for i, p in enumerate(plants):
@@ -153,8 +157,10 @@ def _group_rms(scn: Any, gate: _Gate, plants: list[MachineModel],
     return out
 
 
-def run_robust(scenario: str, samples: int, spread: float, seed: int = 0) -> dict[str, Any]:
-    """Monte Carlo of `samples` plant variations of `scenario`; the JSON document."""
+def run_robust(scenario: str, samples: int, spread: float, seed: int = 0,
+               batch: bool = True) -> dict[str, Any]:
+    """Monte Carlo of `samples` plant variations of `scenario`; the JSON document.
+    `batch=False`: every sample by the offline loop (the same document, for comparison)."""
     from mill_bringup.scenario import load_scenario
     from mill_control.specs import ExcitationSpec
 
@@ -180,7 +186,7 @@ def run_robust(scenario: str, samples: int, spread: float, seed: int = 0) -> dic
         def done(k: int, start: int = start) -> None:  # samples of this group done
             progress(start + k, samples)
 
-        for m in _group_rms(scn, gate, chunk, done):
+        for m in _group_rms(scn, gate, chunk, done, batch):
             if m is not None and all(math.isfinite(m[k]) for k in _KEYS):
                 stable += 1
                 for k in _KEYS:
