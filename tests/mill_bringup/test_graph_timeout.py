@@ -15,8 +15,9 @@ from mill_common import contract as c
 def test_a_timed_out_run_prints_each_nodes_last_line(tmp_path, scenario_file, domain_id,
                                                      capfd):
     """The plant's plan asks for one readiness report more than the graph has, so tick 0
-    never comes: after 8 s the run is a GraphError, and stderr holds each node's last log line,
-the plant's saying what it waits for."""
+    never comes: after 8 s the run is a GraphError, and stderr holds each node's last log line
+(on a loaded machine a node may not have logged anything yet; what the plant says it waits
+for: test_plant_io.py)."""
     scn = load_scenario(str(scenario_file("stuck", extra="duration_s: 0.1\n")))
     nodes = graph.plan(scn, tmp_path / "bag")
     plant = next(i for i, n in enumerate(nodes) if n.executable == "plant_sim")
@@ -29,5 +30,3 @@ the plant's saying what it waits for."""
     err = capfd.readouterr().err
     for n in nodes:
         assert f"stuck: at the timeout, {n.name}: " in err
-    # the plant says what holds tick 0 back (after 2 s, then every 10 s)
-    assert "plant_sim: [INFO] " in err and "waiting for /mill/ready: 5 of 6 publishers" in err

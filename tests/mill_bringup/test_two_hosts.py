@@ -150,7 +150,12 @@ def test_realtime_run_over_the_veth_pair_reports_misses_and_latency(hosts, scena
     assert set(fig["deadline_misses"]) == {"x", "y", "z"}
     assert all(0 <= m <= 500 for m in fig["deadline_misses"].values())
     p50, p99 = fig["latency_p50_s"], fig["latency_p99_s"]
-    assert math.isfinite(p50) and 0 < p50 <= p99 < 1.0
+    # latencies are those of the commands on time: none when a heavily loaded machine made
+    # every axis miss every tick (seen once beside two busy loops, load average 17)
+    if any(m < 500 for m in fig["deadline_misses"].values()):
+        assert math.isfinite(p50) and 0 < p50 <= p99 < 1.0
+    else:
+        assert math.isnan(p50) and math.isnan(p99)
     print(f"two hosts, real time at 1 kHz: deadline misses {fig['deadline_misses']}, "
           f"latency p50 {p50 * 1e3:.2f} ms p99 {p99 * 1e3:.2f} ms, faults {fig['faults']}, "
           f"{elapsed:.1f} s with start-up")

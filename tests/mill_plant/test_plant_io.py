@@ -67,6 +67,9 @@ def test_a_plant_started_long_before_its_controllers_does_not_trip(ros_context):
     try:
         spin_until(ex, lambda: False, 1.0)
         assert p.io.stats.ticks == 0  # still waiting for its controllers
+        # (its own input subscription is made when the first publisher is discovered)
+        assert p.io._waiting_for() == ("/mill/x/command: 0 of 1 publishers, 0 of 1 "
+                                       "subscriptions discovered")
         ctl = Controllers(ros_context)
         ex.add_node(ctl)
         spin_until(ex, lambda: p.io.machine.done, 30.0)
@@ -131,6 +134,9 @@ def test_tick_0_waits_for_every_nodes_readiness_report(ros_context):
         spin_until(ex, lambda: False, 1.5)
         assert p.io.stats.ticks == 0
         assert p.io.unready() == ["/test_other: /mill/setpoint matched 0 of 1 publishers"]
+        # what the plant logs after 2 s (then every 10 s) while tick 0 waits
+        assert p.io._waiting_for() == ("the nodes' readiness: /test_other: /mill/setpoint "
+                                       "matched 0 of 1 publishers")
         ready.publish(String(data=ready_report("/test_other", {}, {c.SETPOINT.name: 1})))
         spin_until(ex, lambda: p.io.stats.ticks > 0, 20.0)
         assert p.io.stats.ticks == 1 and p.io.unready() == []
