@@ -1,7 +1,8 @@
 """The batch loop's model-based laws equal the offline loop's, sample by sample: the
 model-inverse feedforward, the plug-in internal models (resonators and integral action,
-with their anti-windup under the clamp) and the internal-model cross-coupling, over varied
-plants, with the disturbance and the encoder quantisation (mill_bringup.batch)."""
+with their anti-windup under the clamp; the adaptive variant's frequency trackers) and the
+internal-model cross-coupling, over varied plants, with the disturbance and the encoder
+quantisation (mill_bringup.batch)."""
 
 from __future__ import annotations
 
@@ -14,7 +15,7 @@ from mill_bringup.batch import SIGNALS, BatchLoop
 from mill_bringup.batch_banks import pow_half
 from mill_bringup.offline import simulate
 from mill_bringup.robust import perturb_machine
-from mill_bringup.scenario import Scenario, load_scenario, parse_scenario, scenario_path
+from mill_bringup.scenario import Scenario, parse_scenario, scenario_path
 
 from .test_batch import check_sample, offline_signals
 
@@ -43,6 +44,11 @@ CASES = {
     "mixed": ("contour_best_disturbed", (MIXED_HARMONICS,), "delay_ticks: 1\n"),
     # the published loops + feedforward, no anti-windup
     "hinf_ff": ("thesis_hinf_ff_disturbed", (), ""),
+    # the adaptive internal model (frequency trackers retuning the resonators), one axis
+    # without it
+    "adaptive": ("contour_adaptive_disturbed", (("harmonics: {x: [0, 1], y: [0, 1], z: [0, 1]}",
+                                                 "harmonics: {x: [0, 1], y: [], z: [0, 1]}"),),
+                 ""),
     # PID + feedforward + CC-PID (the correction and the feedforward added to the command)
     "ccpid_ff": ("thesis_ccpid_tuned_disturbed", (("controller:\n", "controller:\n  "
                                                    "feedforward: {type: model_inverse}\n"),),
@@ -92,11 +98,6 @@ def test_samples_the_supervisor_would_trip_are_flagged() -> None:
     for i, m in enumerate(machines):
         if not tripped[i]:
             check_sample(run, i, *offline_signals(scn, plant=m))
-
-
-def test_the_adaptive_internal_model_is_refused() -> None:
-    with pytest.raises(ValueError, match="adaptive internal model"):
-        BatchLoop.from_scenario(load_scenario("contour_adaptive_disturbed"), n=1)
 
 
 def test_pow_half_has_the_bits_of_python_pow() -> None:

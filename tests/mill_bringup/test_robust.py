@@ -21,8 +21,10 @@ MILLCTL = str(graph.executable_path("mill_bringup", "millctl"))
 
 def _short(tmp_path: Path, name: str = "contour_best_disturbed", ticks: int = 300,
            extra: str = "") -> Path:
-    text = scenario_path(name).read_text().replace(
+    src = scenario_path(name)
+    text = src.read_text().replace(
         "rate_hz: 1000\n", f"rate_hz: 1000\nduration_s: {ticks / 1000}\n", 1) + extra
+    text = text.replace("file: ../parts/", f"file: {src.parent.parent / 'parts'}/")  # programs
     p = tmp_path / f"short_{name}.yaml"
     p.write_text(text)
     return p
@@ -153,7 +155,7 @@ def offline_robust(scenario: str, samples: int, spread: float, seed: int) -> dic
 @pytest.mark.parametrize("name,extra,spread,seed", [
     ("contour_best_disturbed", "", 0.2, 0),  # internal models, feedforward, reference CC
     ("thesis_hinf_ff", "safety: {following_error_um: 2}\n", 0.2, 0),  # 4 of 6 trip: offline
-    ("contour_adaptive_disturbed", "", 0.2, 0),  # not vectorised: offline
+    ("cut_circle_hinf", "", 0.2, 0),  # the cutting load is not in the batch: offline
     ("thesis_ccpid", "", 0.95, 0),  # a sample not stable
 ])
 def test_robust_on_the_batch_loop_gives_the_offline_loops_floats(tmp_path, name, extra, spread,

@@ -6,9 +6,9 @@ setpoint -> contour error and, cross-coupled, the CC correction -> axis commands
 -> plant, with the scenario's one tick of delay and friction if the model has them), but
 its own plant (machine model) and, optionally, its own controller spec. The laws: PID and
 LTI (H-infinity) axis laws, the plug-in internal models (resonators, integral action, their
-anti-windup), the model-inverse feedforward, the CC-PID and the internal-model (reference
-shift) cross-coupling, excitation; not the adaptive internal model. The arithmetic is the
-cores' own, in the same order (modal state-space steps term by term as
+anti-windup; the adaptive variant's frequency trackers), the model-inverse feedforward, the
+CC-PID and the internal-model (reference shift) cross-coupling, excitation. The arithmetic
+is the cores' own, in the same order (modal state-space steps term by term as
 `mill_common.lti.Stepper` generates them, the laws of `mill_control`; `batch_banks`,
 `batch_models`), so a batch of varied plants gives the offline loop's numbers for each
 (tested: equal to 1e-12 relative, in practice bit for bit).
@@ -52,7 +52,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from mill_bringup.batch_banks import LtiBank, PidBank, clip, law_bank, pow_half
+from mill_bringup.batch_banks import LtiBank, LtiLawBank, PidBank, clip, law_bank, pow_half
 from mill_bringup.batch_models import FeedforwardBank, ReferenceCcBank
 from mill_bringup.scenario import Scenario
 from mill_common.contract import AXES
@@ -287,6 +287,8 @@ class BatchLoop:
         e_max = np.zeros((3, s_count))
         fe = scn.safety.following_error_m
         cc, ref_cc = self.cc, self.reference_cc
+        observe = (self.laws.observe if isinstance(self.laws, LtiLawBank)
+                   and self.laws.adaptive is not None else None)
         ffb = self.feedforward
         ff_t = ffb.table(pos_t, vel_t, acc_t) if ffb is not None else None
         step_every = max(1, t_count // 20)
@@ -322,6 +324,8 @@ class BatchLoop:
                 ff = ff + ffb.step(pos_t[k], vel_t[k], acc_t[k])
             if exc is not None:
                 ff = ff + exc_t[k][:, None]
+            if observe is not None:
+                observe(y)
             u, sat = self.laws.step(e_law, ff)
             np.maximum(u_nan, u, out=u_nan)
             applied = u

@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from mill_bringup.batch_models import RotatingTerms, plug_in_terms
+from mill_bringup.batch_models import AdaptiveTerms, RotatingTerms, plug_in_terms
 from mill_common.lti import ModalSystem
 from mill_control.excited import Excited
 from mill_control.hinf import LtiAxisController
@@ -202,10 +202,18 @@ class LtiLawBank:
         self._any_hold = bool(self.hold.any())
         self.resonators = None
         self.resonator_w = aw & plug  # the resonators see the clamp only with anti-windup
+        self.adaptive: AdaptiveTerms | None = None
         if plug.any():
             self.resonators = RotatingTerms([[plug_in_terms(law._terms)
                                               if isinstance(law, PlugInController) else []
                                               for law in row] for row in laws])
+            if table(lambda law: isinstance(law, AdaptivePlugInController)).any():
+                self.adaptive = AdaptiveTerms(laws, self.resonators, LtiBank)
+
+    def observe(self, measured: np.ndarray) -> None:
+        """The measurement y_k (3, S) m, before `step`: the adaptive laws' trackers."""
+        if self.adaptive is not None:
+            self.adaptive.observe(measured)
 
     def step(self, error: np.ndarray, ff: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         res = self.resonators
@@ -226,6 +234,8 @@ class LtiLawBank:
             self.bank.x = x_new
         if res is not None:
             res.update(error, np.where(self.resonator_w, uc - u, 0.0))
+        if self.adaptive is not None:
+            self.adaptive.applied(uc)
         return uc, ~inside
 
 
@@ -248,11 +258,9 @@ def law_bank(laws: list[list[object]]) -> tuple[PidBank | LtiLawBank, np.ndarray
                 exc[j] = table
     if kinds == {PidController}:
         return PidBank(inner), exc  # type: ignore[arg-type]
-    if kinds <= {LtiAxisController, PlugInController}:
+    if kinds <= {LtiAxisController, PlugInController, AdaptivePlugInController}:
         return LtiLawBank(inner), exc  # type: ignore[arg-type]
     names = sorted(k.__name__ for k in kinds)
-    if AdaptivePlugInController in kinds:
-        raise ValueError("batch: the adaptive internal model (its frequency tracker) is not "
-                         "vectorised")
     raise ValueError(f"batch: axis laws {names} are not vectorised (PidController, or "
-                     "LtiAxisController and PlugInController; Excited around either)")
+                     "LtiAxisController and the plug-in internal models; Excited around "
+                     "either)")

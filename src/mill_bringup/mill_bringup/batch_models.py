@@ -5,7 +5,8 @@ samples, as in `batch_banks`).
 - `RotatingTerms`: the resonators (and integrators) of the plug-in internal model
   (`mill_control.internal_model.PlugInController`) and of the reference-shift
   cross-coupling (`ReferenceCrossCoupling`);
-- `ReferenceCcBank`: that cross-coupling (contour error m in, reference shift m out).
+- `ReferenceCcBank`: that cross-coupling (contour error m in, reference shift m out);
+- `AdaptiveTerms`: the adaptive plug-in's frequency trackers, retuning the resonators.
 
 Each repeats the scalar law's arithmetic in its order, so a sample's numbers are the
 per-tick object's (tested against the offline loop to 1e-12 relative). Terms an axis or a
@@ -14,14 +15,17 @@ sample lacks are zero padding, which adds exactly nothing (at most the sign of a
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import math
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 
+from mill_common.lti import ModalSystem
 from mill_control.feedforward import ModelInverseFeedforward
 from mill_control.internal_model import ReferenceCrossCoupling
 
-__all__ = ["FeedforwardBank", "RotatingTerms", "ReferenceCcBank"]
+__all__ = ["AdaptiveTerms", "FeedforwardBank", "RotatingTerms", "ReferenceCcBank"]
 
 # (cos theta, sin theta, g real, g imag, g_w real, g_w imag) of one term
 Term = tuple[float, float, float, float, float, float]
@@ -164,3 +168,85 @@ class FeedforwardBank:
             u = u + res[i] * w[i]
             w[i] = phi[i] * w[i] + g0[i] * p + g1[i] * v + g2[i] * acc
         return u if self.col is None else u[:, self.col]
+
+
+class AdaptiveTerms:
+    """`AdaptivePlugInController`'s frequency trackers (`mill_control.frequency_tracker`)
+    and the retuning of its resonators, for the (axis, sample) entries that have one.
+
+    `observe(y)` (the measurement y_k, (3, S) m) updates each tracker and interpolates the
+    resonator terms from the law's grid of designs into `terms` (a `RotatingTerms`);
+    `applied(u)` (the clamped command, V) advances the trackers' nominal models. The arccos
+    is libm's (Python's math.acos: numpy's is vectorised and differs in the last bits)."""
+
+    def __init__(self, laws: Sequence[Sequence[object]], terms: RotatingTerms,
+                 bank: Callable[[list[list[ModalSystem]]], Any]) -> None:
+        """`bank`: batches the trackers' nominal models ([sample][axis] -> an object with
+        `output(u)` and `update(u)` on (3, S), as `batch_banks.LtiBank`)."""
+        from mill_control.internal_model import AdaptivePlugInController
+
+        s_count = len(laws)
+        self.terms = terms
+        self.mask = np.array([[isinstance(law, AdaptivePlugInController) for law in row]
+                              for row in laws]).T
+        entries = [(j, s, law) for s, row in enumerate(laws) for j, law in enumerate(row)
+                   if isinstance(law, AdaptivePlugInController)]
+        first = entries[0][2]
+        self.grid_n = len(first._grid)
+        if any(len(law._grid) != self.grid_n or law.tracker.dt != first.tracker.dt
+               for _, _, law in entries):
+            raise ValueError("batch: adaptive internal models on different grids or rates")
+        self.dt = first.tracker.dt
+        shape = (3, s_count)
+        zeros = np.zeros(shape)
+        self.g0, self.dg, self.rho, self.mu, self.lam, self.lo, self.hi, self.a = (
+            zeros.copy() for _ in range(8))
+        self.x1, self.x2, self.p = zeros.copy(), zeros.copy(), zeros.copy()
+        # grid x 6 coefficients x terms, flattened over (axis, sample): (G, 6 R, 3 S)
+        table = np.zeros((self.grid_n, 6, terms.count, 3, s_count))
+        models = [[first.tracker.model] * 3 for _ in range(s_count)]
+        for j, s, law in entries:
+            tr = law.tracker
+            self.g0[j, s], self.dg[j, s] = law._grid[0], law._grid[1] - law._grid[0]
+            self.rho[j, s], self.mu[j, s], self.lam[j, s] = tr.rho, tr.mu, tr.lam
+            self.lo[j, s], self.hi[j, s], self.a[j, s] = tr._lo, tr._hi, tr._a
+            models[s][j] = tr.model
+            for g, row in enumerate(law._table):
+                for r, term in enumerate(plug_in_terms(row)):
+                    table[g, :, r, j, s] = term
+        self.table = table.reshape(self.grid_n, 6 * terms.count, 3 * s_count)
+        self.model = bank(models)
+        self._flat = np.flatnonzero(self.mask.reshape(-1))
+        self._cols = np.arange(3 * s_count)
+        self._zero = zeros
+
+    def observe(self, y: np.ndarray) -> None:
+        """`FrequencyTracker.update` then `AdaptivePlugInController.observe`'s retuning."""
+        d = y - self.model.output(self._zero)
+        a, rho = self.a, self.rho
+        x = d + rho * a * self.x1 - rho * rho * self.x2
+        eps = x - a * self.x1 + self.x2
+        self.p = self.lam * self.p + (1.0 - self.lam) * self.x1 * self.x1
+        with np.errstate(all="ignore"):
+            moved = a + self.mu * eps * self.x1 / self.p
+        moved = np.where(moved < self.lo, self.lo, np.where(moved > self.hi, self.hi, moved))
+        self.a = np.where(self.mask & (self.p > 0.0), moved, a)
+        self.x2, self.x1 = self.x1, x
+        half = (0.5 * self.a).reshape(-1)
+        w = np.zeros(half.shape)
+        w[self._flat] = [math.acos(v) for v in half[self._flat].tolist()]
+        w = w.reshape(self.a.shape) / self.dt
+        with np.errstate(all="ignore"):
+            f = (w - self.g0) / self.dg
+        f = np.where(self.mask, f, 0.0)
+        i = np.minimum(np.maximum(np.trunc(f), 0.0), self.grid_n - 2.0)
+        t = np.minimum(np.maximum(f - i, 0.0), 1.0)
+        row = i.reshape(-1).astype(np.intp)
+        lo = self.table[row, :, self._cols].T  # (6 R, 3 S)
+        hi = self.table[row + 1, :, self._cols].T
+        tuned = (lo + t.reshape(-1) * (hi - lo)).reshape(6, self.terms.count, *self.a.shape)
+        for k, name in enumerate(("c", "s", "gr", "gi", "wr", "wi")):
+            setattr(self.terms, name, np.where(self.mask, tuned[k], getattr(self.terms, name)))
+
+    def applied(self, u: np.ndarray) -> None:
+        self.model.update(u)

@@ -25,8 +25,8 @@ __all__ = ["FrequencyTracker"]
 class FrequencyTracker:
     """Tracks the dominant frequency (rad/s) of y - G_model(u_applied) in a band."""
 
-    __slots__ = ("_model", "_a", "_lo", "_hi", "_x1", "_x2", "_p", "rho", "mu", "lam", "dt",
-                 "_pending")
+    __slots__ = ("model", "_model", "_a", "_lo", "_hi", "_x1", "_x2", "_p", "rho", "mu", "lam",
+                 "dt", "_pending")
 
     def __init__(self, model_d: ModalSystem, initial_rad_s: float, band_rad_s: tuple[float, float],
                  rho: float = 0.98, mu: float = 0.002, lam: float = 0.995) -> None:
@@ -37,6 +37,7 @@ class FrequencyTracker:
         if not (0 < lo <= initial_rad_s <= hi < math.pi / self.dt):
             raise ValueError(f"frequency tracker: need 0 < f_min <= initial <= f_max < Nyquist, "
                              f"got {lo:g} <= {initial_rad_s:g} <= {hi:g} rad/s")
+        self.model = model_d  # the nominal axis model (the batch loop steps it as an array)
         self._model = model_d.stepper()
         self._a = 2.0 * math.cos(initial_rad_s * self.dt)
         self._hi = 2.0 * math.cos(lo * self.dt)  # a falls as the frequency rises
