@@ -70,10 +70,9 @@ def test_the_prose_of_the_benchmark_quotes_the_golden_figures(text, golden):
             f"Ec {ec['contour_best_disturbed']:.2f} um and meas Ec "
             f"{rms('contour_best_disturbed', 'measured_contour'):.2f} um")
     _phrase(text, f"over the band: Ec {ec['contour_adaptive_disturbed']:.2f} um.")
-    # the floor (5.1 um) is the README's own figure (no code computes it): the ratio to it
+    # the floor and the ratio to it: test_disturbance_floor.py (examples/disturbance_floor.py)
     _phrase(text, f"the controller's Z error is {rms('contour_best_disturbed', 'z'):.2f} um over "
-            f"the run, and its Ec {ec['contour_best_disturbed']:.2f} um is "
-            f"{ec['contour_best_disturbed'] / 5.1:.2f} x the floor")
+            f"the run")
     _phrase(text, f"the published H-infinity loops give {ec['thesis_hinf_disturbed']:.1f})")
 
 
@@ -92,7 +91,7 @@ def test_the_adaptive_controller_told_the_frequency(text):
 
 def test_the_z_axis_arithmetic_of_the_disturbance(text):
     """|Gzz(jw)| of the model (um/V), the volts 100 um needs at 60 and 75 rad/s, Kz's gain
-    at 75 rad/s (V/um), the span of the DC bias the tilted circle needs on Z (V)."""
+    at 75 rad/s (V/um); the input the path needs on Z: test_disturbance_floor.py."""
     z = load_machine_model().axes["z"]
 
     def gzz_um_per_v(w: float) -> float:
@@ -104,10 +103,6 @@ def test_the_z_axis_arithmetic_of_the_disturbance(text):
     kz = load_controller_file(shipped_controller_path("published_hinf"))["z"]
     kz75 = abs(kz.freqresp(np.array([75.0]))[0]) * 1e-6
     _phrase(text, f"its gain near 75 rad/s is about {kz75:.1f} V/um")
-    scn = load_scenario("contour_best_disturbed")
-    z_um = np.asarray(scn.trajectory.position[:, 2]) * 1e6
-    span_v = float(np.ptp(z_um)) / gzz_um_per_v(0.0)  # the bias's span over the path, +-0.85 V
-    _phrase(text, f"where the path needs {span_v:.1f} V of bias on Z")
 
 
 def test_one_revolution_of_the_thesis_circle(text):
