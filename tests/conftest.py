@@ -21,6 +21,16 @@ def _private_cache(tmp_path_factory: pytest.TempPathFactory) -> None:
     os.environ["MILL_CACHE_DIR"] = str(tmp_path_factory.mktemp("mill-cache"))
 
 
+@pytest.fixture(scope="session", autouse=True)
+def _fastdds_shm_cleanup():
+    """At the session's end, remove the Fast DDS shared-memory segments that killed nodes
+    (the tests' SIGKILLs) left in /dev/shm; live processes' are never touched."""
+    yield
+    from mill_ros.fastdds_shm import clean_segments
+
+    clean_segments()
+
+
 @pytest.fixture
 def domain_id() -> int:
     """A ROS domain id in 10..99 for this test (distinct within a run, pid-salted across
