@@ -94,3 +94,14 @@ def test_every_shipped_scenario_plans():
     for name in shipped_scenarios():
         if name != "program_default":  # a template for `millctl run PROGRAM.ngc`
             assert len(graph.plan(load_scenario(name), Path("/nonexistent"))) == 7
+
+
+def test_the_plant_waits_for_the_planned_nodes_by_name():
+    """The plant gets the names of the planned nodes that report readiness (mill/ready):
+    every node but the recorder (its own ready signal) and the plant itself."""
+    for _scn, nodes in list(_plans("thesis_ccpid_tuned"))[:2]:
+        names = [n.name for n in nodes if n.package != "mill_plant" and n.name != "recorder"]
+        plant = next(n for n in nodes if n.package == "mill_plant")
+        assert plant.params["ready_nodes"].split() == names
+        assert len(names) == 5 == yaml.safe_load(plant.params["graph_endpoints"])[
+            "/mill/ready"][0]

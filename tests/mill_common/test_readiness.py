@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from mill_common.readiness import parse_report, ready_report, unready
+from mill_common.readiness import parse_report, qualified_names, ready_report, unready
 
 PLAN = {"/mill/setpoint": (1, 5), "/mill/x/command": (1, 2), "/joint_states": (1, 6)}
 
@@ -28,3 +28,25 @@ def test_unready_names_missing_nodes_and_short_matches():
     axis["publishes"]["/mill/x/command"] = 3  # a viewer beside the plan's two is fine
     axis["subscribes"]["/mill/setpoint"] = 1
     assert unready({"/hinf_axis_x": axis, "/trajectory": traj}, PLAN, 2) == []
+
+
+def test_a_named_plan_waits_for_its_nodes_an_extra_report_stands_in_for_none():
+    full = parse_report(ready_report("/hinf_axis_x", {"/mill/x/command": 2},
+                                     {"/mill/setpoint": 1}))
+    extra = parse_report(ready_report("/viewer", {}, {"/mill/setpoint": 0}))
+    reports = {"/hinf_axis_x": full, "/viewer": extra}
+    assert unready(reports, PLAN, 2) == ["/viewer: /mill/setpoint matched 0 of 1 publishers"]
+    del extra["subscribes"]["/mill/setpoint"]
+    assert unready(reports, PLAN, 2) == []  # counted: the viewer stands in for /trajectory
+    named = ["/hinf_axis_x", "/trajectory"]
+    assert unready(reports, PLAN, named) == ["no report from /trajectory"]
+    extra["subscribes"]["/mill/setpoint"] = 0  # another node's report is not checked
+    reports["/trajectory"] = parse_report(ready_report("/trajectory", {"/mill/setpoint": 5}, {}))
+    assert unready(reports, PLAN, named) == []
+
+
+def test_node_names_resolve_in_the_plants_namespace():
+    assert qualified_names("trajectory  /other/x hinf_axis_y", "/cell1") == [
+        "/cell1/trajectory", "/other/x", "/cell1/hinf_axis_y"]
+    assert qualified_names("trajectory", "/") == ["/trajectory"]
+    assert qualified_names("", "/") == []

@@ -148,6 +148,39 @@ def test_tick_0_waits_for_every_nodes_readiness_report(ros_context):
 
 
 
+def test_a_named_plan_waits_for_its_node_not_for_any_report(ros_context):
+    """The plan names the node that reports (`ready_nodes`): a fully matched report of
+    another node (which a count would take for it) leaves tick 0 waiting for the named
+    node's own report; that report lets the plant sample."""
+    from std_msgs.msg import String
+
+    from mill_common.readiness import ready_report
+
+    endpoints = f"{{{c.READY.name}: [1, 1]}}"
+    p = plant(ros_context, n_ticks=20, lockstep_timeout_s=30.0, graph_endpoints=endpoints,
+              ready_nodes="test_named")
+    named, extra = Node("test_named", context=ros_context), Node("test_extra",
+                                                                 context=ros_context)
+    pubs = {n: n.create_publisher(String, c.READY.name, qos.LATCHED_QOS) for n in (named, extra)}
+    ex = SingleThreadedExecutor(context=ros_context)
+    for n in (p, named, extra):
+        ex.add_node(n)
+    try:
+        pubs[extra].publish(String(data=ready_report("/test_extra", {}, {})))
+        spin_until(ex, lambda: "/test_extra" in p.io._ready, 20.0)
+        spin_until(ex, lambda: False, 0.5)
+        assert p.io.stats.ticks == 0
+        assert p.io.unready() == ["no report from /test_named"]
+        pubs[named].publish(String(data=ready_report("/test_named", {}, {})))
+        spin_until(ex, lambda: p.io.stats.ticks > 0, 20.0)
+        assert p.io.stats.ticks == 1 and p.io.unready() == []
+    finally:
+        p.on_shutdown()
+        for n in (p, named, extra):
+            ex.remove_node(n)
+            n.destroy_node()
+
+
 BURST = """
 import sys, time
 import rclpy

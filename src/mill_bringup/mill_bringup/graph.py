@@ -121,9 +121,10 @@ def plan(scn: Scenario, bag_dir: Path, realtime: bool = False, plant: str = "pla
              node_spec("mill_control", "contour_error", "contour_error", law),
              *(node_spec("mill_control", axis_exe, f"{axis_exe}_{a}", {"axis": a, **law})
                for a in AXES)]
-    # the plant waits for the endpoints of this plan before tick 0
+    # the plant waits for the endpoints of this plan, and its nodes' readiness, before tick 0
     nodes[1] = node_spec("mill_plant", plant, plant,
-                     {**plant_params, "graph_endpoints": _endpoints_yaml(nodes, cc)})
+                     {**plant_params, "graph_endpoints": _endpoints_yaml(nodes, cc),
+                      "ready_nodes": _ready_nodes(nodes, cc)})
     return nodes
 
 
@@ -144,20 +145,27 @@ _ROLES = {"plant_sim": "plant", "axis_driver": "plant", "trajectory": "trajector
           "contour_error": "contour", "recorder": "recorder"}
 
 
+def _topics_of(n: NodeSpec, cross_coupled: bool) -> c.NodeTopics:
+    """The contract topics of a planned node."""
+    if "axis" in n.params:
+        return c.axis_topics(n.params["axis"], cross_coupled)
+    if n.executable in _ROLES:
+        return c.node_topics(_ROLES[n.executable], cross_coupled)
+    raise ValueError(f"no topic list for executable {n.executable!r}: add its role to "
+                     "contract.node_topics and graph._ROLES")
+
+
 def _endpoints_yaml(nodes: list[NodeSpec], cross_coupled: bool) -> str:
     """What the plant waits for before tick 0: {topic: [publishers, subscriptions]} of the
     planned nodes (YAML flow mapping)."""
-    topics = []
-    for n in nodes:
-        if "axis" in n.params:
-            topics.append(c.axis_topics(n.params["axis"], cross_coupled))
-        elif n.executable in _ROLES:
-            topics.append(c.node_topics(_ROLES[n.executable], cross_coupled))
-        else:
-            raise ValueError(f"no topic list for executable {n.executable!r}: add its role to "
-                             "contract.node_topics and graph._ROLES")
+    topics = [_topics_of(n, cross_coupled) for n in nodes]
     doc = {t: [p, s] for t, (p, s) in sorted(c.expected_endpoints(topics).items())}
     return yaml.safe_dump(doc, default_flow_style=True, width=10_000).strip()
+
+
+def _ready_nodes(nodes: list[NodeSpec], cross_coupled: bool) -> str:
+    """The planned nodes that report their readiness (publish mill/ready), by name."""
+    return " ".join(n.name for n in nodes if c.READY in _topics_of(n, cross_coupled).publishes)
 
 
 # -- processes ---------------------------------------------------------------------------

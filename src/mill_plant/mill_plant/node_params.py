@@ -36,6 +36,9 @@ PLANT = Schema(
     Param("stats_file", str, "", "write run figures (JSON) here at shutdown"),
     Param("graph_endpoints", str, "", "{topic: [publishers, subscriptions]} (YAML) discovered "
           "before tick 0; empty = the standard graph"),
+    Param("ready_nodes", str, "", "the nodes whose readiness report (mill/ready) tick 0 waits "
+          "for, space-separated names (relative: in the plant's namespace); empty = as many "
+          "reports as graph_endpoints has mill/ready publishers, from any node"),
 )
 
 DRIVER = Schema(

@@ -9,7 +9,8 @@ a tick does is `mill_plant.machine_side.MachineSide`, the object the offline loo
   arrived; the first sample waits until the graph is connected (the publishers and
   subscriptions of parameter `graph_endpoints`, which the graph runner computes from its
   plan, discovered and matched, and every other node's readiness report on mill/ready
-  saying its own endpoints are matched as often: `mill_common.readiness`); a command
+  saying its own endpoints are matched as often: `mill_common.readiness`; the plan names
+  those nodes, `ready_nodes`, or the plant counts the reports); a command
   missing for `lockstep_timeout_s` (counted from the sample of tick 0 on) trips WATCHDOG;
 - real time: a wall timer samples at the control rate; a command that missed its tick is
   counted and the last one held (one tick of delay); `watchdog_ticks` (>= 1) consecutive
@@ -38,7 +39,7 @@ from mill_common import contract as c
 from mill_common.config import ConfigError, parse_yaml
 from mill_common.diagnostics import PeriodTally, Status, machine_status
 from mill_common.machine import MachineModel, load_machine_model
-from mill_common.readiness import parse_report, unready
+from mill_common.readiness import parse_report, qualified_names, unready
 from mill_common.timing import check_node_timing
 from mill_common.wire import layouts
 from mill_plant.backends import Backend
@@ -84,6 +85,7 @@ class PlantConfig:
     lockstep_timeout_s: float
     stats_file: str  # where to write the run figures (JSON) at shutdown; "" = nowhere
     graph_endpoints: str = ""  # {topic: [pubs, subs]} to wait for; "" = the standard graph
+    ready_nodes: str = ""  # the nodes whose readiness report tick 0 waits for; "" = counted
 
     def make_sim(self) -> MachineSim:
         try:
@@ -129,7 +131,7 @@ def plant_config(v: dict[str, Any]) -> PlantConfig:
         expect_recorder=v["expect_recorder"], scenario_text=v["scenario_text"],
         watchdog_ticks=v["watchdog_ticks"], following_error_m=v["following_error_um"] * 1e-6,
         lockstep_timeout_s=v["lockstep_timeout_s"], stats_file=v["stats_file"],
-        graph_endpoints=v["graph_endpoints"])
+        graph_endpoints=v["graph_endpoints"], ready_nodes=v["ready_nodes"])
 
 
 def declare_plant_params(node: Node) -> PlantConfig:
@@ -217,6 +219,7 @@ class PlantIO:
         sub(rm.msg_type(c.READY), c.READY.node_name, self.on_ready, qos.READY_INPUT_QOS)
         self._ready: dict[str, dict] = {}  # node -> its newest readiness report
         self._ready_counts: dict[str, tuple[int, int]] | None = None  # resolved names
+        self._ready_names: list[str] = []  # fully qualified `ready_nodes`
         self._unready_logged = 0.0  # monotonic time: first seen unready, then last logged
         sub(rm.msg_type(c.RECORDER_READY), c.RECORDER_READY.node_name, self.on_recorder_ready,
             qos.LATCHED_QOS)
@@ -398,14 +401,16 @@ class PlantIO:
 
     def unready(self) -> list[str]:
         """What the other nodes' readiness reports still lack ([] = ready; mill_common.
-        readiness): as many reports as the plan has publishers of mill/ready, each endpoint
-        matched as often as the plan's counts of its topic."""
+        readiness): a report of each node of `ready_nodes` (without names: as many reports
+        as the plan has publishers of mill/ready), each endpoint matched as often as the
+        plan's counts of its topic."""
         if self._ready_counts is None:
             n = self.node
             self._ready_counts = {n.resolve_topic_name(c.node_name_of(t)): counts
                                   for t, counts in self.endpoints.items()}
-        return unready(self._ready, self._ready_counts, self.endpoints.get(c.READY.name,
-                                                                           (0, 0))[0])
+            self._ready_names = qualified_names(self.cfg.ready_nodes, n.get_namespace())
+        return unready(self._ready, self._ready_counts,
+                       self._ready_names or self.endpoints.get(c.READY.name, (0, 0))[0])
 
     def on_recorder_ready(self, msg) -> None:
         self._recorder_ready = self._recorder_ready or bool(msg.data)
