@@ -34,7 +34,7 @@ node = rclpy.create_node(sys.argv[1])
 pub = node.create_publisher(String, "shm_probe", 10)
 print("up", flush=True)
 end = time.monotonic() + 60
-while time.monotonic() < end:
+while rclpy.ok() and time.monotonic() < end:  # SIGINT: rclpy's handler shuts it down
     pub.publish(String(data="x"))
     time.sleep(0.05)
 """
@@ -105,11 +105,12 @@ def _ino(path: Path) -> int:
 
 def test_killed_nodes_segments_are_removed_a_live_nodes_kept(domain_id):
     """Two real rclpy nodes: the SIGKILLed one's segments go (`millctl shm --clean`), the
-    live one's stay and it goes on publishing."""
-    env = {**os.environ, "ROS_DOMAIN_ID": str(domain_id),
-           "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
-    procs = [subprocess.Popen([sys.executable, "-c", NODE, f"shm_probe_{i}"], env=env,
-                              stdout=subprocess.PIPE, text=True) for i in range(2)]
+    live one's stay and it goes on publishing. Each in a domain of its own: a participant
+    that had the other's segment open would remove it itself once its owner is gone."""
+    domains = (domain_id, 10 + (domain_id - 10 + 45) % 90)
+    procs = [subprocess.Popen([sys.executable, "-c", NODE, f"shm_probe_{i}"], env={
+        **os.environ, "ROS_DOMAIN_ID": str(d), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"},
+        stdout=subprocess.PIPE, text=True) for i, d in enumerate(domains)]
     live, killed = procs
     try:
         for p in procs:

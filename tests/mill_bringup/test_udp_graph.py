@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import json
+import signal
 import subprocess
+import sys
 import time
 
 import pytest
@@ -13,6 +15,7 @@ from mill_bringup.bagio import compare_bags, raw_messages, read_run
 from mill_bringup.daq import start_emulator, stop_emulator
 from mill_bringup.scenario import load_scenario
 from mill_common import contract as c
+from mill_plant.udp_backend import query_status
 
 MILLCTL = str(graph.executable_path("mill_bringup", "millctl"))
 TOPICS = [t.name for t in c.tick_topics(False)] + [c.SCENARIO.name]
@@ -77,3 +80,51 @@ def test_lost_daq_trips_the_driver_within_its_watchdog_and_leaves_it_safe(
     faults = raw_messages(tmp_path / "bag").get(c.FAULT.name, [])
     assert any(b"BACKEND" in bytes(data) for _, data in faults), faults
     print(f"{how}: BACKEND fault {tripped_s:.3f} s after the loss")
+
+
+DRIVER = """
+import sys, time
+from mill_plant.udp_backend import UdpBackend
+b = UdpBackend(sys.argv[1], heartbeat_timeout_s=5.0)
+b.open(); b.enable_amplifiers(); b.release_brake()
+print("active", flush=True)
+time.sleep(60)
+"""
+
+
+def test_the_emulator_watches_the_drivers_heartbeat_with_the_drivers_timeout(tmp_path,
+                                                                            scenario_file):
+    """The emulator millctl starts takes its heartbeat timeout from the driver's parameters
+    (2 s here; default 1 s): the driver stopped for 1.3 s keeps the session (the default
+    timeout would drop it); killed, it loses the session after the 2 s."""
+    scn = load_scenario(str(scenario_file("udphb", extra="duration_s: 0.1\n")))
+    nodes = graph.plan(scn, tmp_path / "bag", plant="axis_driver", backend="udp")
+    machine = next(n for n in nodes if n.package == "mill_plant")
+    emulator, address = start_emulator({**machine.params, "heartbeat_timeout_s": 2.0}, tmp_path)
+    driver = subprocess.Popen([sys.executable, "-c", DRIVER, address], stdout=subprocess.PIPE,
+                              text=True)
+    try:
+        assert driver.stdout is not None and driver.stdout.readline().strip() == "active"
+        driver.send_signal(signal.SIGSTOP)
+        time.sleep(1.3)
+        driver.send_signal(signal.SIGCONT)
+        time.sleep(0.1)
+        state, age = query_status(address)
+        assert state.amplifiers_enabled and not state.brake_engaged and 0 <= age < 2.0
+        driver.kill()
+        driver.wait()
+        t0 = time.monotonic()
+        while query_status(address)[0].amplifiers_enabled and time.monotonic() - t0 < 6.0:
+            time.sleep(0.01)
+        elapsed = time.monotonic() - t0
+        state, age = query_status(address)
+        assert not state.amplifiers_enabled and state.brake_engaged and age == -1.0
+        assert 1.4 < elapsed < 2.0 + 0.5, elapsed  # the driver's timeout, not the default's
+    finally:
+        if driver.poll() is None:
+            driver.kill()
+        stop_emulator(emulator)
+    log = (tmp_path / "daq_emulator.log").read_text()
+    assert "driver heartbeat lost (" in log and "> 2 s)" in log
+    gap = float(log.split("longest driver heartbeat gap ")[1].split()[0])
+    assert 1.3 <= gap < 2.0  # the stop, and the emulator says so

@@ -24,11 +24,13 @@ EMULATOR = str(Path(get_package_prefix("mill_plant")) / "lib" /
                "mill_plant" / "daq_emulator")
 
 
-def start_emulator(*extra: str, hb_timeout_s: float = 0.25) -> tuple[subprocess.Popen, str]:
+def start_emulator(*extra: str, hb_timeout_s: float | None = None
+                   ) -> tuple[subprocess.Popen, str]:
+    """The emulator on a free port (heartbeat timeout: its default unless given)."""
+    hb = ["--heartbeat-timeout-s", str(hb_timeout_s)] if hb_timeout_s is not None else []
     proc = subprocess.Popen(
         [EMULATOR, "--bind", "127.0.0.1:0", "--seed", "7", "--n-ticks", "400",
-         "--disturbance", DIST, "--heartbeat-timeout-s", str(hb_timeout_s), *extra],
-        stderr=subprocess.PIPE, text=True)
+         "--disturbance", DIST, *hb, *extra], stderr=subprocess.PIPE, text=True)
     assert proc.stderr is not None
     line = proc.stderr.readline()  # "daq_emulator: listening on 127.0.0.1:PORT"
     assert "listening on" in line, line + proc.stderr.read()
@@ -76,8 +78,8 @@ def reference(n: int) -> list[tuple]:
 
 def test_emulator_run_equals_the_in_process_simulator_bit_for_bit(emulator):
     _, addr = emulator()
-    b = make_backend("udp", address=addr)
-    got = run(b, 300)
+    b = make_backend("udp", address=addr, timeout_s=1.0)  # equality, not timing: a loaded
+    got = run(b, 300)  # machine may starve the emulator longer than the default 3 x 0.2 s
     assert b.amplifiers_enabled and not b.brake_engaged
     b.close()
     assert got == reference(300)
@@ -86,7 +88,9 @@ def test_emulator_run_equals_the_in_process_simulator_bit_for_bit(emulator):
 
 def test_repeated_requests_are_answered_from_the_cache_not_executed_twice(emulator):
     _, addr = emulator("--loss-rate", "0.1")  # the emulator drops a tenth of its replies
-    b = UdpBackend(addr, timeout_s=0.02, attempts=8, loss_rate=0.1, loss_seed=3)
+    # short tries, so the losses are retried; many, so a starved emulator (a loaded machine:
+    # 8 x 0.02 s were seen to run out) is waited for
+    b = UdpBackend(addr, timeout_s=0.02, attempts=50, loss_rate=0.1, loss_seed=3)
     got = run(b, 150)
     assert b.retries > 10 and b.failure is None
     b.close()
@@ -158,13 +162,14 @@ time.sleep(60)
 
 
 def test_emulator_disables_its_amplifiers_when_the_driver_heartbeat_stops(emulator):
-    emu, addr = emulator(hb_timeout_s=0.2)
+    """The defaults of both ends (heartbeat 20 ms, timeout 1 s: daq_protocol)."""
+    emu, addr = emulator()
     driver = subprocess.Popen([sys.executable, "-c", DRIVER, addr], stdout=subprocess.PIPE,
                               text=True)
     assert driver.stdout is not None and driver.stdout.readline().strip() == "active"
-    time.sleep(0.3)  # longer than the heartbeat timeout: the heartbeat keeps it enabled
+    time.sleep(1.2)  # longer than the heartbeat timeout: the heartbeat keeps it enabled
     state, age = query_status(addr)
-    assert state.amplifiers_enabled and not state.brake_engaged and 0 <= age < 0.2
+    assert state.amplifiers_enabled and not state.brake_engaged and 0 <= age < 1.0
     driver.kill()
     driver.wait()
     t0 = time.monotonic()
@@ -173,7 +178,7 @@ def test_emulator_disables_its_amplifiers_when_the_driver_heartbeat_stops(emulat
     elapsed = time.monotonic() - t0
     state, age = query_status(addr)
     assert not state.amplifiers_enabled and state.brake_engaged and age == -1.0
-    assert elapsed < 0.2 + 0.3  # the heartbeat timeout plus scheduling slack
+    assert 0.5 < elapsed < 1.0 + 0.5  # the heartbeat timeout plus scheduling slack
     assert emu.poll() is None
 
 
@@ -199,3 +204,67 @@ def test_emulator_refuses_bad_arguments_in_one_line():
     assert res.returncode == 2
     assert res.stderr.strip().splitlines() == [res.stderr.strip()]
     assert res.stderr.startswith("daq_emulator: error: unknown machine model 'nope'")
+
+
+def test_the_drivers_handshake_timeout_parameter_waits_for_a_late_daq(emulator, ros_context):
+    """axis_driver's `udp_handshake_timeout_s` reaches the backend: the DAQ stopped for
+    0.3 s during configure, per-tick timeout 1 x 0.02 s: a 2 s handshake waits for its OPEN
+    reply, a 0.05 s one fails the transition (safe, nothing configured)."""
+    from rclpy.lifecycle import TransitionCallbackReturn
+    from rclpy.parameter import Parameter
+
+    from mill_plant.axis_driver_node import AxisDriverNode
+
+    proc, addr = emulator(hb_timeout_s=5.0)
+    for wait_s, ok in ((2.0, True), (0.05, False)):  # the failed one last: it leaves a session
+        node = AxisDriverNode("axis_driver", context=ros_context, parameter_overrides=[
+            Parameter(k, value=v) for k, v in {
+                "backend": "udp", "address": addr, "udp_timeout_s": 0.02, "udp_attempts": 1,
+                "udp_handshake_timeout_s": wait_s, "heartbeat_timeout_s": 5.0,
+                "n_ticks": 10}.items()])
+        try:
+            proc.send_signal(signal.SIGSTOP)
+            resume = threading.Timer(0.3, proc.send_signal, (signal.SIGCONT,))
+            resume.start()
+            try:
+                result = node.trigger_configure()
+            finally:
+                resume.join()
+            assert (result == TransitionCallbackReturn.SUCCESS) is ok, node._why
+            if ok:
+                assert node.io is not None and node.io.backend.failure is None
+                node.trigger_cleanup()
+            else:
+                assert node.io is None
+                assert "no reply to OPEN of tick 0" in node._why and "1 x 0.05 s" in node._why
+        finally:
+            node.destroy_node()
+
+
+def test_a_failed_activation_says_why_and_leaves_the_driver_safe(emulator, ros_context):
+    """The DAQ stops answering between configure and activate (0.05 s handshake): activate
+    fails with the backend's reason logged and kept (with `autostart` the node then exits
+    2 with it), and the driver is back to unconfigured, its backend closed."""
+    from rclpy.lifecycle import TransitionCallbackReturn
+    from rclpy.parameter import Parameter
+
+    from mill_plant.axis_driver_node import AxisDriverNode
+
+    proc, addr = emulator(hb_timeout_s=5.0)
+    node = AxisDriverNode("axis_driver", context=ros_context, parameter_overrides=[
+        Parameter(k, value=v) for k, v in {
+            "backend": "udp", "address": addr, "udp_timeout_s": 0.02, "udp_attempts": 1,
+            "udp_handshake_timeout_s": 0.05, "heartbeat_timeout_s": 5.0, "n_ticks": 10}.items()])
+    try:
+        assert node.trigger_configure() == TransitionCallbackReturn.SUCCESS
+        backend = node.io.backend
+        proc.send_signal(signal.SIGSTOP)
+        try:
+            assert node.trigger_activate() == TransitionCallbackReturn.ERROR
+        finally:
+            proc.send_signal(signal.SIGCONT)
+        assert node._why.startswith("backend 'udp' did not activate: DAQ link lost: no reply "
+                                    "to ENABLE of tick 0"), node._why
+        assert node.io is None and not backend.amplifiers_enabled and backend.brake_engaged
+    finally:
+        node.destroy_node()

@@ -1,8 +1,9 @@
 """The DAQ emulator process of a run whose driver uses the `udp` backend.
 
 `millctl run ... --plant axis_driver --backend udp` starts `daq_emulator` (mill_plant) with
-the plant's simulation parameters (model, rate, seed, disturbance, ticks, delay) on a free
-UDP port of the loopback, hands its address to `axis_driver`, and stops it after the run.
+the plant's simulation parameters (model, rate, seed, disturbance, ticks, delay) and the
+driver's heartbeat period and timeout on a free UDP port of the loopback, hands its address
+to `axis_driver`, and stops it after the run (a failed run prints its last log lines).
 """
 
 from __future__ import annotations
@@ -15,21 +16,28 @@ from typing import Any
 
 from mill_bringup.console import GraphError
 from mill_bringup.rosenv import executable_path
+from mill_plant.node_params import AXIS_DRIVER
 
 __all__ = ["emulator_args", "start_emulator", "stop_emulator"]
 
 
 def emulator_args(plant_params: dict[str, Any], bind: str = "127.0.0.1:0") -> list[str]:
-    """The emulator's command-line options for the plant parameters of a run's plan."""
-    p = plant_params
+    """The emulator's command-line options for the driver parameters of a run's plan: the
+    plant simulation's, and the heartbeat of the driver's (its own defaults if unset), so
+    the emulator drops the session after as long without the driver's heartbeat as the
+    driver allows the emulator's."""
+    p = {**AXIS_DRIVER.defaults(), **plant_params}
     return ["--bind", bind, "--model", str(p["model"]), "--rate-hz", repr(float(p["rate_hz"])),
             "--seed", str(int(p["seed"])), "--disturbance", str(p["disturbance"]),
-            "--n-ticks", str(int(p["n_ticks"])), "--delay-ticks", str(int(p["delay_ticks"]))]
+            "--n-ticks", str(int(p["n_ticks"])), "--delay-ticks", str(int(p["delay_ticks"])),
+            "--heartbeat-period-s", repr(float(p["heartbeat_period_s"])),
+            "--heartbeat-timeout-s", repr(float(p["heartbeat_timeout_s"]))]
 
 
 def start_emulator(plant_params: dict[str, Any], workdir: Path,
-                   timeout_s: float = 20.0) -> tuple[subprocess.Popen, str]:
-    """Start the emulator (log: <workdir>/daq_emulator.log); return it and its address."""
+                   timeout_s: float = 60.0) -> tuple[subprocess.Popen, str]:
+    """Start the emulator (log: <workdir>/daq_emulator.log); return it and its address
+    (`timeout_s`: a generous bound; its start took 20 s once on a machine at load 20)."""
     exe = executable_path("mill_plant", "daq_emulator")
     port_file = workdir / "daq_emulator.address"
     with open(workdir / "daq_emulator.log", "wb") as log:

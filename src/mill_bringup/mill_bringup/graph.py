@@ -511,6 +511,12 @@ def run_graph(scn: Scenario, bag_dir: Path, mode: str, realtime: bool = False,
             else:
                 run_composed(nodes, timeout_s, domain_id, discovery=discovery,
                              namespace=namespace)
+    except GraphError:
+        if emulator is not None:  # the DAQ's side of a failed run (a dropped session?)
+            stop_emulator(emulator)
+            print(f"{scn.name}: daq_emulator: {_tail(workdir / 'daq_emulator.log', 3)}",
+                  file=sys.stderr, flush=True)
+        raise
     finally:
         if emulator is not None:
             stop_emulator(emulator)

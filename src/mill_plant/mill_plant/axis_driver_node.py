@@ -7,6 +7,8 @@ Transitions (ros2 lifecycle, managed through the standard lifecycle services, e.
   (on_error: safe state, everything released, back to unconfigured);
 - activate: enable the amplifiers, then release the brake (the axis is under servo control
   before the brake lets go), start sampling (commands reach the hardware only from here on);
+  a backend that fails them fails the transition (on_error, as configure's); with
+  `autostart` a failed configure or activate ends the node (one `error:` line, status 2);
 - deactivate: stop sampling, disable the amplifiers, engage the brake;
 - cleanup: close the backend and release the topics (a new configure makes new ones);
 - shutdown (and SIGINT), on_error: stop, safe state, close the backend.
@@ -40,15 +42,17 @@ class AxisDriverNode(LifecycleNode):
         self.udp = {"address": v["address"], "timeout_s": v["udp_timeout_s"],
                     "attempts": v["udp_attempts"], "heartbeat_period_s": v["heartbeat_period_s"],
                     "heartbeat_timeout_s": v["heartbeat_timeout_s"],
-                    "loss_rate": v["udp_loss_rate"]}
+                    "loss_rate": v["udp_loss_rate"],
+                    "handshake_timeout_s": v["udp_handshake_timeout_s"]}
         self.cfg = declare_plant_params(self)
         self.io: PlantIO | None = None
-        self._why = ""  # why the last configure failed
+        self._why = ""  # why the last configure or activate failed
         refuse_invalid_transitions(self)
         if self.autostart:
             if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
                 raise ParameterError(f"configure failed: {self._why}")
-            self.trigger_activate()
+            if self.trigger_activate() != TransitionCallbackReturn.SUCCESS:
+                raise ParameterError(f"activate failed: {self._why}")  # exit 2, one line
 
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         kwargs = {"sim": self.cfg.make_sim()} if self.backend_name == "sim" else self.udp
@@ -66,8 +70,13 @@ class AxisDriverNode(LifecycleNode):
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         assert self.io is not None
         result = super().on_activate(state)  # activates the lifecycle publishers first
-        self.io.backend.enable_amplifiers()  # first: the axis is held when the brake lets go
-        self.io.backend.release_brake()
+        try:
+            self.io.backend.enable_amplifiers()  # first: the axis is held when the brake lets go
+            self.io.backend.release_brake()
+        except BackendError as exc:  # on_error follows: safe state, backend closed
+            self._why = f"backend '{self.backend_name}' did not activate: {exc}"
+            self.get_logger().error(self._why)
+            return TransitionCallbackReturn.ERROR
         self.io.start()
         return result
 

@@ -8,7 +8,9 @@ encoders and its amplifier enables and brake, and speaks `mill_plant.daq_protoco
 One driver at a time holds the session (its OPEN). The emulator sends a heartbeat to it
 every `heartbeat_period_s` and watches the driver's: when none has arrived for
 `heartbeat_timeout_s` it disables the amplifiers and engages the brake on its own and drops
-the session (the driver must OPEN again), whatever the driver still believes.
+the session (the driver must OPEN again), whatever the driver still believes. `millctl run`
+passes the driver's own `heartbeat_period_s` and `heartbeat_timeout_s` (mill_bringup.daq);
+the longest gap between the driver's heartbeats is logged when a session ends.
 
     daq_emulator --bind 127.0.0.1:47800 --model machine_default --rate-hz 1000 --seed 0
 """
@@ -70,7 +72,8 @@ class DaqEmulator:
     """The protocol server around a `SimBackend` (single-threaded: `serve()` loops)."""
 
     def __init__(self, backend: SimBackend, sock: socket.socket,
-                 heartbeat_period_s: float = 0.02, heartbeat_timeout_s: float = 0.25,
+                 heartbeat_period_s: float = p.HEARTBEAT_PERIOD_S,
+                 heartbeat_timeout_s: float = p.HEARTBEAT_TIMEOUT_S,
                  loss_rate: float = 0.0, log: Callable[[str], None] | None = None) -> None:
         self.backend = backend
         self.sock = sock
@@ -78,6 +81,7 @@ class DaqEmulator:
         self.timeout = heartbeat_timeout_s
         self.peer: Any = None
         self.peer_heartbeat = 0.0  # monotonic time of the driver's last heartbeat
+        self.longest_gap = 0.0  # between the driver's heartbeats in this session (s)
         self._cache: tuple[int, bytes] | None = None  # (seq, reply) of the last exchange
         self._next_hb = 0.0
         self._loss = random.Random(1) if loss_rate > 0 else None
@@ -90,11 +94,11 @@ class DaqEmulator:
         while not until():
             r, _, _ = select.select([self.sock], [], [], self.period / 2)
             now = time.monotonic()
-            if r:
-                try:
-                    data, addr = self.sock.recvfrom(p.MAX_DATAGRAM)
-                except OSError:
-                    data = b""
+            while r:  # every datagram that has arrived, before the watchdog judges: a
+                try:  # heartbeat queued while this process was not scheduled still counts
+                    data, addr = self.sock.recvfrom(p.MAX_DATAGRAM, socket.MSG_DONTWAIT)
+                except OSError:  # nothing more (or a refused send's error)
+                    break
                 if data:
                     self.handle(data, addr, now)
             self._watch(now)
@@ -107,7 +111,8 @@ class DaqEmulator:
             self.backend.disable_amplifiers()
             self.backend.engage_brake()
             self.log(f"driver heartbeat lost ({now - self.peer_heartbeat:.3f} s > "
-                     f"{self.timeout:g} s): amplifiers disabled, brake engaged, session dropped")
+                     f"{self.timeout:g} s): amplifiers disabled, brake engaged, session dropped"
+                     f" ({self._gap_text()})")
             self.peer = None
             self._cache = None
             return
@@ -115,6 +120,9 @@ class DaqEmulator:
             self._next_hb = now + self.period
             self._send_raw(p.encode(p.Message(p.Kind.HEARTBEAT, 0, self.backend.next_tick, 0,
                                               p.pack_state(self.state()))), self.peer)
+
+    def _gap_text(self) -> str:
+        return f"longest driver heartbeat gap {self.longest_gap:.3f} s"
 
     def state(self) -> p.State:
         b = self.backend
@@ -130,6 +138,7 @@ class DaqEmulator:
             return
         if m.kind == p.Kind.HEARTBEAT:
             if addr == self.peer:
+                self.longest_gap = max(self.longest_gap, now - self.peer_heartbeat)
                 self.peer_heartbeat = now
             return
         if m.kind == p.Kind.STATUS:
@@ -142,6 +151,7 @@ class DaqEmulator:
                 return
             if self.peer is None:
                 self.peer, self.peer_heartbeat, self._cache = addr, now, None
+                self.longest_gap = 0.0
                 if not self.backend.is_open:
                     self.backend.open()
                 self.backend.disable_amplifiers()
@@ -182,7 +192,7 @@ class DaqEmulator:
         elif m.kind == k.CLOSE:
             b.close()
             self.peer = None
-            self.log("session closed by the driver")
+            self.log(f"session closed by the driver ({self._gap_text()})")
         else:
             raise ValueError(f"unknown request kind {m.kind}")
         return p.pack_state(self.state())
@@ -214,9 +224,10 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--disturbance", default="[]", help="disturbance terms (scenario YAML)")
     ap.add_argument("--n-ticks", type=int, default=0, help="ticks of the disturbance table")
     ap.add_argument("--delay-ticks", type=int, default=0, choices=(0, 1))
-    ap.add_argument("--heartbeat-period-s", type=float, default=0.02)
-    ap.add_argument("--heartbeat-timeout-s", type=float, default=0.25,
-                    help="no driver heartbeat this long: amplifiers off, brake on")
+    ap.add_argument("--heartbeat-period-s", type=float, default=p.HEARTBEAT_PERIOD_S,
+                    help="heartbeat period (s)")
+    ap.add_argument("--heartbeat-timeout-s", type=float, default=p.HEARTBEAT_TIMEOUT_S,
+                    help="no driver heartbeat this long (s): amplifiers off, brake on")
     ap.add_argument("--loss-rate", type=float, default=0.0,
                     help="test only: drop this share of outgoing datagrams")
     ap.add_argument("--port-file", default=None,

@@ -27,7 +27,8 @@ import struct
 from dataclasses import dataclass
 
 __all__ = ["Kind", "Message", "State", "ProtocolError", "encode", "decode", "pack_state",
-           "unpack_state", "pack_floats", "unpack_floats", "REPLY", "ERROR"]
+           "unpack_state", "pack_floats", "unpack_floats", "REPLY", "ERROR",
+           "HEARTBEAT_PERIOD_S", "HEARTBEAT_TIMEOUT_S", "HANDSHAKE_TIMEOUT_S"]
 
 MAGIC = b"MDAQ"
 VERSION = 1
@@ -36,6 +37,14 @@ _STATE = struct.Struct("<BBq")
 REPLY = 0x1
 ERROR = 0x2
 MAX_DATAGRAM = 512
+
+# The defaults of both ends (the driver's parameters, the emulator's options). A heartbeat
+# every 20 ms; 1 s without one is a lost link either way: on a loaded 2-core machine (load
+# 13-18) the emulator saw gaps of up to 0.71 s between a live driver's heartbeats, and a
+# 0.25 s timeout dropped 2 of 6 sessions of a lockstep run (session 4).
+HEARTBEAT_PERIOD_S = 0.02
+HEARTBEAT_TIMEOUT_S = 1.0
+HANDSHAKE_TIMEOUT_S = 1.0  # per try of a bring-up exchange (OPEN, safe state, ENABLE, RELEASE)
 
 
 class Kind:

@@ -10,6 +10,7 @@ from __future__ import annotations
 from mill_common.contract import DEFAULT_T0_NS
 from mill_common.paramschema import Param, Schema
 from mill_plant.backends import BACKENDS
+from mill_plant.daq_protocol import HANDSHAKE_TIMEOUT_S, HEARTBEAT_PERIOD_S, HEARTBEAT_TIMEOUT_S
 
 __all__ = ["PLANT", "DRIVER", "AXIS_DRIVER"]
 
@@ -47,14 +48,16 @@ DRIVER = Schema(
           "lifecycle manager)"),
     Param("address", str, "127.0.0.1:47800", "udp backend: the DAQ's address, host:port"),
     Param("udp_timeout_s", float, 0.2, "udp backend: reply timeout of one per-tick exchange "
-          "(READ, WRITE); the bring-up handshake (configure's OPEN and safe state, activate's "
-          "ENABLE and RELEASE) waits max(this, 1 s) per try", "s",
-          positive=True),
+          "(READ, WRITE)", "s", positive=True),
+    Param("udp_handshake_timeout_s", float, HANDSHAKE_TIMEOUT_S, "udp backend: reply timeout "
+          "of one try of the bring-up handshake (configure's OPEN and safe state, activate's "
+          "ENABLE and RELEASE); at least udp_timeout_s is waited", "s", positive=True),
     Param("udp_attempts", int, 3, "udp backend: tries per exchange", min=1),
-    Param("heartbeat_period_s", float, 0.02, "udp backend: heartbeat period", "s",
-          positive=True),
-    Param("heartbeat_timeout_s", float, 0.5, "udp backend: no DAQ heartbeat this long is a "
-          "fault", "s", positive=True),
+    Param("heartbeat_period_s", float, HEARTBEAT_PERIOD_S, "udp backend: heartbeat period "
+          "(the DAQ emulator millctl starts gets it too)", "s", positive=True),
+    Param("heartbeat_timeout_s", float, HEARTBEAT_TIMEOUT_S, "udp backend: no DAQ heartbeat "
+          "this long is a fault; the DAQ emulator millctl starts goes safe after as long "
+          "without the driver's", "s", positive=True),
     Param("udp_loss_rate", float, 0.0, "udp backend, tests only: drop this share of the "
           "datagrams sent", min=0.0, max=0.99),
 )

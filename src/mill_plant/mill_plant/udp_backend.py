@@ -40,9 +40,10 @@ class UdpBackend(KnownOutputs, Backend):
     """Backend over UDP to a DAQ (emulator) process."""
 
     def __init__(self, address: str = "127.0.0.1:47800", timeout_s: float = 0.2,
-                 attempts: int = 3, heartbeat_period_s: float = 0.02,
-                 heartbeat_timeout_s: float = 0.25, loss_rate: float = 0.0,
-                 loss_seed: int = 0, handshake_timeout_s: float = 1.0) -> None:
+                 attempts: int = 3, heartbeat_period_s: float = p.HEARTBEAT_PERIOD_S,
+                 heartbeat_timeout_s: float = p.HEARTBEAT_TIMEOUT_S, loss_rate: float = 0.0,
+                 loss_seed: int = 0,
+                 handshake_timeout_s: float = p.HANDSHAKE_TIMEOUT_S) -> None:
         """`loss_rate` (tests only): the share of the per-tick requests (READ, WRITE) and
         heartbeats sent that are dropped, as a failing link would, from the first per-tick
         request on (the bring-up itself is not struck: a lost heartbeat run there could
