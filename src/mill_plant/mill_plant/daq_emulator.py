@@ -61,10 +61,13 @@ def parse_address(text: str, default_port: int = DEFAULT_PORT) -> tuple[str, int
 
 def machine_sim(model: str, rate_hz: float, disturbance_text: str = "[]", n_ticks: int = 0,
                 seed: int = 0, delay_ticks: int = 0) -> MachineSim:
-    """The simulated machine from the plant parameters (`disturbance` in scenario syntax)."""
+    """The simulated machine from the plant parameters (`disturbance` in scenario syntax),
+    its disturbance table's first chunk computed now: lazily, at the first READ, it took 43 ms
+    (about 1 s on a loaded machine), longer than the driver waits for a per-tick reply."""
     sec = parse_yaml(f"terms: {disturbance_text}", "disturbance")
     terms = parse_disturbances(sec.sections("terms", []))
     table = DisturbanceTable(terms, rate_hz, n_ticks or 1, seed)
+    table.at(0)
     return MachineSim(load_machine_model(model), rate_hz, table, delay_ticks)
 
 
