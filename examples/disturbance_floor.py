@@ -34,7 +34,7 @@ from mill_plant.disturbance import Sinusoid
 
 SCENARIO = "contour_best_disturbed"
 PERIOD_STEPS = 84  # held input steps per disturbance period (83.8 ms: about 1 ms each)
-BIAS_POINTS = 7  # biases from 0 to the path's largest where the periodic optimum is solved
+BIAS_POINTS = 5  # biases from 0 to the path's largest where the periodic optimum is solved
 # (a cubic spline between them: within 0.001 um of 33 points on the nominal and varied plants)
 UM = 1e6
 

@@ -1,7 +1,7 @@
 """The README's floor under the disturbance, from examples/disturbance_floor.py: the
 periodic optimum of Z (5.26 um at rest, 6.29 um at the path's largest input), the run's
 Ec floor (5.05 um) and the controller's ratio to it, and over the plant variations of
-`millctl robust` (200 plants: about 10 s CPU) the p95 of the floor and the volts Z needs;
+`millctl robust` (200 plants: about 6 s CPU) the p95 of the floor and the volts Z needs;
 beside independent checks of the periodic pulse responses (the simulator's own ZOH plant
 stepped into steady state) and of the bounded least squares (a feasible input bounds it).
 """
