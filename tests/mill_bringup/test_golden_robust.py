@@ -3,8 +3,8 @@
 scenario) and looked up in the README text at its printed precision.
 
 The README's text is compared with its line breaks folded into spaces. The floor of a
-bounded input over those plants (p95 17.8 um, 9 to 18.6 V) comes from an outside study, not
-from this command.
+bounded input over those plants (p95 15.7 um, 9.1 to 18.5 V) is not this command's: it is
+examples/disturbance_floor.py's, pinned by test_disturbance_floor.py.
 """
 
 from __future__ import annotations
