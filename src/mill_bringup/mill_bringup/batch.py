@@ -252,26 +252,15 @@ class BatchLoop:
         `true_contour=False` skips the distance of the true position to the path (NaN in
         the metrics), which costs about as much as the stepping itself.
         """
-        unknown = set(keep) - set(SIGNALS)
-        if unknown:
-            raise ValueError(f"batch: unknown signals {sorted(unknown)} (of {SIGNALS})")
         scn = self.scenario
         t_count = scn.n_ticks if n_ticks is None else int(n_ticks)
         s_count = self.size
         pos_t, vel_t, acc_t, tan_t = _setpoint_table(scn.trajectory, t_count)
-        dist_t = scn.disturbance_table().array
-        dist = np.zeros((t_count, 3))
-        m = min(t_count, len(dist_t))
-        dist[:m] = dist_t[:m]
+        dist = _rows(scn.disturbance_table().array, t_count)
         exc = self.excitation
         if exc is not None:
-            exc_t = np.zeros((t_count, 3))
-            m = min(t_count, exc.shape[1])
-            exc_t[:m] = exc[:, :m].T
-        stores = {name: np.zeros((t_count, 3, s_count), dtype=bool if name == "saturated"
-                                 else float) for name in keep if name != "contour_magnitude"}
-        if "contour_magnitude" in keep:
-            stores["contour_magnitude"] = np.zeros((t_count, s_count))
+            exc_t = _rows(exc.T, t_count)
+        stores = _stores(keep, t_count, s_count)
         acc = _Metrics(scn, s_count, chunk_ticks if true_contour else 0)
         zero3 = np.zeros((3, s_count))
         res = self.resolution
@@ -279,13 +268,7 @@ class BatchLoop:
         res_div = np.where(quantised, res, 1.0)
         held = zero3
         y_prev = zero3
-        # NaN-propagating extremes: the commands (NaN: diverged), the measurement against
-        # the travel and the tracking error against the following-error limit (the safety
-        # supervisor's checks of each tick, judged after the run)
-        u_nan = np.zeros((3, s_count))
-        y_min, y_max = np.full((3, s_count), np.inf), np.full((3, s_count), -np.inf)
-        e_max = np.zeros((3, s_count))
-        fe = scn.safety.following_error_m
+        ext = _Extremes(s_count, bool(scn.safety.following_error_m))
         cc, ref_cc = self.cc, self.reference_cc
         observe = (self.laws.observe if isinstance(self.laws, LtiLawBank)
                    and self.laws.adaptive is not None else None)
@@ -300,10 +283,7 @@ class BatchLoop:
             pos = pos_t[k][:, None]
             tan = tan_t[k]
             e = pos - y
-            np.minimum(y_min, y, out=y_min)
-            np.maximum(y_max, y, out=y_max)
-            if fe:
-                np.maximum(e_max, np.abs(e), out=e_max)
+            ext.measured(y, e)
             along = e[0] * tan[0] + e[1] * tan[1] + e[2] * tan[2]
             ce = e - along * tan[:, None]
             mag2 = ce[0] * ce[0] + ce[1] * ce[1] + ce[2] * ce[2]
@@ -327,7 +307,7 @@ class BatchLoop:
             if observe is not None:
                 observe(y)
             u, sat = self.laws.step(e_law, ff)
-            np.maximum(u_nan, u, out=u_nan)
+            np.maximum(ext.u_nan, u, out=ext.u_nan)
             applied = u
             if scn.delay_ticks:
                 applied, held = held, u
@@ -351,13 +331,20 @@ class BatchLoop:
             stores["contour_magnitude"] = pow_half(stores["contour_magnitude"])
         signals = {name: (arr.transpose(1, 0) if arr.ndim == 2 else arr.transpose(2, 0, 1))
                    for name, arr in stores.items()}
-        lo, hi = self.travel
-        diverged = np.asarray(np.isnan(u_nan).any(axis=0))
-        inside = np.asarray(((lo <= y_min) & (y_max <= hi)).all(axis=0))
-        if fe:
-            inside &= (e_max <= fe).all(axis=0)
+        diverged = np.asarray(np.isnan(ext.u_nan).any(axis=0))
+        inside = self._inside(ext.y_min, ext.y_max, ext.e_max)
         return BatchRun(t_count, pos_t, dist, signals, acc.result(t_count), diverged,
                         diverged | ~inside, elapsed)
+
+    def _inside(self, y_min: np.ndarray, y_max: np.ndarray, e_max: np.ndarray) -> np.ndarray:
+        """(S,) bool: each sample's measurement stayed within the travel and its tracking
+        error within the following-error limit (when set) over the whole run."""
+        lo, hi = self.travel
+        inside = np.asarray(((lo <= y_min) & (y_max <= hi)).all(axis=0))
+        fe = self.scenario.safety.following_error_m
+        if fe:
+            inside &= (e_max <= fe).all(axis=0)
+        return inside
 
     def _friction(self, u: np.ndarray, y: np.ndarray, y_prev: np.ndarray
                   ) -> tuple[np.ndarray, np.ndarray]:
@@ -429,3 +416,44 @@ class _Metrics:
                        "measured_contour": self.meas_peak * UM},
             "saturation_percent": dict(zip(AXES, 100.0 * self.sat / n)),
         }
+
+
+def _rows(table: np.ndarray, t_count: int) -> np.ndarray:
+    """(t_count, 3): the table's first rows, zeros past its end (a disturbance or excitation
+    table shorter than the run)."""
+    out = np.zeros((t_count, 3))
+    m = min(t_count, len(table))
+    out[:m] = table[:m]
+    return out
+
+
+def _stores(keep: Sequence[str], t_count: int, s_count: int) -> dict[str, np.ndarray]:
+    """Arrays for the kept signals, tick-major: (T, 3, S), `contour_magnitude` (T, S);
+    ValueError for a name not in SIGNALS."""
+    unknown = set(keep) - set(SIGNALS)
+    if unknown:
+        raise ValueError(f"batch: unknown signals {sorted(unknown)} (of {SIGNALS})")
+    stores = {name: np.zeros((t_count, 3, s_count), dtype=bool if name == "saturated"
+                             else float) for name in keep if name != "contour_magnitude"}
+    if "contour_magnitude" in keep:
+        stores["contour_magnitude"] = np.zeros((t_count, s_count))
+    return stores
+
+
+class _Extremes:
+    """NaN-propagating extremes over a batch run, per axis and sample (3, S): the commands
+    (NaN: diverged), the measurement (against the travel) and |tracking error| (against the
+    following-error limit): the safety supervisor's checks of each tick, judged after."""
+
+    def __init__(self, s_count: int, following_error: bool) -> None:
+        self.u_nan = np.zeros((3, s_count))
+        self.y_min, self.y_max = np.full((3, s_count), np.inf), np.full((3, s_count), -np.inf)
+        self.e_max = np.zeros((3, s_count))
+        self._fe = following_error
+
+    def measured(self, y: np.ndarray, e: np.ndarray) -> None:
+        """One tick's measurement y and tracking error e (m)."""
+        np.minimum(self.y_min, y, out=self.y_min)
+        np.maximum(self.y_max, y, out=self.y_max)
+        if self._fe:
+            np.maximum(self.e_max, np.abs(e), out=self.e_max)
