@@ -13,10 +13,12 @@ not from wall time); wall time only bounds the waiting. These tests never skip.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
 import subprocess
+import threading
 import time
 from pathlib import Path
 
@@ -58,27 +60,53 @@ def _alive(pid: int) -> bool:
 
 
 class Run:
-    """`millctl run` of a scenario file in `cwd`, its stderr read line by line."""
+    """`millctl run` of a scenario file in `cwd`, its stderr read line by line.
+
+    The nodes talk over UDP loopback only (FASTDDS_BUILTIN_TRANSPORTS=UDPv4): a process
+    SIGKILLed while it pushes a sample into a peer's shared-memory port can leave that port
+    stalled, so the plant also missed the z command of the kill's tick for 1.5 s (a CI run
+    of session 4: WATCHDOG z beside y, both commands in the recorder's bag). These tests
+    are about the watchdog, not about Fast DDS's recovery of a port; a killed process then
+    also leaves no segment in /dev/shm."""
 
     def __init__(self, cwd: Path, name: str, text: str, domain: int, *args: str) -> None:
         (cwd / f"{name}.yaml").write_text(text)
         self.name, self.cwd = name, cwd
         self.proc = subprocess.Popen(
             [MILLCTL, "run", f"{name}.yaml", "--no-plots", "--domain-id", str(domain), *args],
-            cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+            env={**os.environ, "FASTDDS_BUILTIN_TRANSPORTS": "UDPv4"})
         self.err: list[str] = []
 
+    def kill_all(self) -> None:
+        """SIGKILL millctl's node processes, then millctl."""
+        try:
+            children = list(_children(self.proc.pid))
+        except FileNotFoundError:  # millctl is gone already
+            children = []
+        for pid in children:
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(pid, signal.SIGKILL)
+        with contextlib.suppress(ProcessLookupError):
+            self.proc.kill()
+
     def wait_for_progress(self, ticks: int, timeout_s: float = 120) -> None:
-        """Until the recorder reports holding at least `ticks` ticks."""
-        end = time.monotonic() + timeout_s
-        for line in self.proc.stderr:
-            self.err.append(line)
-            if line.startswith(f"{self.name}: ") and "/" in line and "ticks" in line:
-                done = int(line.split(": ", 1)[1].split("/")[0])
-                if done >= ticks:
-                    return
-            assert time.monotonic() < end, "".join(self.err)
-        raise AssertionError(f"millctl ended first: {''.join(self.err)}")
+        """Until the recorder reports holding at least `ticks` ticks; after `timeout_s`
+        everything is killed, so a run that prints nothing more ends too (a hang on a
+        loaded machine waited on the next line forever)."""
+        guard = threading.Timer(timeout_s, self.kill_all)
+        guard.start()
+        try:
+            for line in self.proc.stderr:
+                self.err.append(line)
+                if line.startswith(f"{self.name}: ") and "/" in line and "ticks" in line:
+                    done = int(line.split(": ", 1)[1].split("/")[0])
+                    if done >= ticks:
+                        return
+        finally:
+            guard.cancel()
+        raise AssertionError(f"millctl ended (or was killed after {timeout_s:.0f} s) first: "
+                             f"{''.join(self.err)}")
 
     def kill_node(self, node: str) -> None:
         pids = [p for p, cmd in _children(self.proc.pid).items() if f"__node:={node}" in cmd]
