@@ -291,20 +291,19 @@ class PlantIO:
         req = self.endpoints
         for topic, (pubs, subs) in req.items():
             name = c.node_name_of(topic)
-            if n.count_publishers(name) < pubs or n.count_subscribers(name) < subs:
-                return (f"{topic}: {n.count_publishers(name)} of {pubs} publishers, "
-                        f"{n.count_subscribers(name)} of {subs} subscriptions discovered")
+            found_pubs, found_subs = n.count_publishers(name), n.count_subscribers(name)
+            if found_pubs < pubs or found_subs < subs:
+                return (f"{topic}: {found_pubs} of {pubs} publishers, "
+                        f"{found_subs} of {subs} subscriptions discovered")
         # Discovered is not yet matched: the plant's own endpoints must be matched too, or the
         # first samples go unanswered (in real time: a WATCHDOG trip at start).
-        want = req.get(c.JOINT_STATES.name, (0, 0))[1]
-        if self.pub_js.get_subscription_count() < want:
-            return f"{c.JOINT_STATES.name}: {self.pub_js.get_subscription_count()} of {want} " \
-                   "subscriptions matched"
+        want, got = req.get(c.JOINT_STATES.name, (0, 0))[1], self.pub_js.get_subscription_count()
+        if got < want:
+            return f"{c.JOINT_STATES.name}: {got} of {want} subscriptions matched"
         for a, s in self._cmd_subs.items():
-            want = req.get(c.COMMANDS[a].name, (0, 0))[0]
-            if s.get_publisher_count() < want:
-                return f"{c.COMMANDS[a].name}: {s.get_publisher_count()} of {want} " \
-                       "publishers matched"
+            want, got = req.get(c.COMMANDS[a].name, (0, 0))[0], s.get_publisher_count()
+            if got < want:
+                return f"{c.COMMANDS[a].name}: {got} of {want} publishers matched"
         if self.cfg.expect_recorder and not self._recorder_ready:
             return "the recorder's ready signal"
         missing = self.unready()  # every other node's endpoints matched as the plan expects
