@@ -28,11 +28,11 @@ import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from mill_common.config import ConfigError, parse_yaml
+from mill_common.config import ConfigError
 from mill_common.machine import load_machine_model
 from mill_plant import daq_protocol as p
 from mill_plant.backends import SimBackend
-from mill_plant.disturbance import DisturbanceTable, parse_disturbances
+from mill_plant.disturbance import DisturbanceTable, parse_disturbance_text
 from mill_plant.sim import MachineSim
 
 __all__ = ["DaqEmulator", "machine_sim", "parse_address", "main"]
@@ -64,9 +64,7 @@ def machine_sim(model: str, rate_hz: float, disturbance_text: str = "[]", n_tick
     """The simulated machine from the plant parameters (`disturbance` in scenario syntax),
     its disturbance table's first chunk computed now: lazily, at the first READ, it took 43 ms
     (about 1 s on a loaded machine), longer than the driver waits for a per-tick reply."""
-    sec = parse_yaml(f"terms: {disturbance_text}", "disturbance")
-    terms = parse_disturbances(sec.sections("terms", []))
-    table = DisturbanceTable(terms, rate_hz, n_ticks or 1, seed)
+    table = DisturbanceTable(parse_disturbance_text(disturbance_text), rate_hz, n_ticks or 1, seed)
     table.at(0)
     return MachineSim(load_machine_model(model), rate_hz, table, delay_ticks)
 

@@ -14,11 +14,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mill_common.config import ConfigError, Section
+from mill_common.config import ConfigError, Section, parse_yaml
 from mill_common.contract import AXES
 from mill_plant.cutting import Cutting, parse_cutting
 
 __all__ = ["Sinusoid", "Step", "Ramp", "Noise", "DisturbanceTable", "parse_disturbances",
+           "parse_disturbance_text",
            "check_rate"]
 
 _NOISE_COMPONENTS = 64
@@ -140,6 +141,13 @@ def _axes(sec: Section) -> tuple[str, ...]:
     if not isinstance(raw, list) or not raw or any(a not in AXES for a in raw):
         raise ConfigError(f"{sec.where}.axes: expected a list of axes from x, y, z, got {raw!r}")
     return tuple(raw)
+
+
+def parse_disturbance_text(text: str) -> list[Term]:
+    """Disturbance terms from a `disturbance:` list in scenario syntax given as YAML text
+    (the plant's `disturbance` parameter, the DAQ emulator's option); ConfigError if bad."""
+    sec = parse_yaml(f"terms: {text}", "disturbance")
+    return parse_disturbances(sec.sections("terms", []))
 
 
 def parse_disturbances(sections: list[Section]) -> list[Term]:

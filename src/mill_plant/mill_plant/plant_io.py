@@ -44,7 +44,7 @@ from mill_common.timing import check_node_timing
 from mill_common.wire import layouts
 from mill_plant.backends import Backend
 from mill_plant.cutting import Cutting, InputLoad, input_load
-from mill_plant.disturbance import DisturbanceTable, parse_disturbances
+from mill_plant.disturbance import DisturbanceTable, parse_disturbance_text
 from mill_plant.machine_side import MachineSide, machine_limits
 from mill_plant.node_params import PLANT
 from mill_plant.safety import Fault, safe_state
@@ -89,8 +89,7 @@ class PlantConfig:
 
     def make_sim(self) -> MachineSim:
         try:
-            sec = parse_yaml(f"terms: {self.disturbance_text}", "disturbance")
-            terms = parse_disturbances(sec.sections("terms", []))
+            terms = parse_disturbance_text(self.disturbance_text)
         except ConfigError as exc:
             raise ParameterError(f"parameter disturbance: {exc}") from None
         table = DisturbanceTable(terms, self.rate_hz, self.n_ticks or 1, self.seed)
