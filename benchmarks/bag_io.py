@@ -24,12 +24,12 @@ from typing import Any
 
 from rosbags.rosbag2 import StoragePlugin, Writer
 
-from mill_bringup import bagio, bagqos
-from mill_bringup.bagio import Encoder, _assemble, _read_rosbags, read_run
-from mill_bringup.offline import simulate
-from mill_bringup.runbag import write_run_bag
-from mill_bringup.scenario import load_scenario
+from mill_bag import bagio, bagqos
+from mill_bag.bagio import Encoder, _assemble, _read_rosbags, read_run
+from mill_bag.runbag import write_run_bag
 from mill_common import contract as c
+from mill_sim.offline import simulate
+from mill_sim.scenario import load_scenario
 
 
 def per_message_write(path: Path, run: bagio.RunData, t0_ns: int) -> None:

@@ -1,6 +1,6 @@
 """Batch simulation: aggregate closed-loop ticks/s at N samples beside the per-tick loop.
 
-`mill_bringup.batch.BatchLoop` steps N copies of the scenario's loop (here the nominal
+`mill_sim.batch.BatchLoop` steps N copies of the scenario's loop (here the nominal
 machine N times; varied machines cost the same) for --ticks ticks, per-sample metrics
 without the true-contour distance (`true_contour=False`; with it: the second column);
 the baseline, in the same run, is the offline per-tick loop (`offline.simulate`) of the same
@@ -13,9 +13,9 @@ from __future__ import annotations
 
 import argparse
 
-from mill_bringup.batch import BatchLoop
-from mill_bringup.offline import simulate
-from mill_bringup.scenario import load_scenario
+from mill_sim.batch import BatchLoop
+from mill_sim.offline import simulate
+from mill_sim.scenario import load_scenario
 
 
 def main() -> int:

@@ -1,7 +1,7 @@
 """Shared plumbing of the graph benchmarks: starting, timing and stopping node graphs.
 
 `project_graph` runs the project's nodes as processes, as `millctl run --mode graph` does
-(`mill_bringup.graph.plan` and `start_processes`), except that the plant runs through
+(`mill_graph.graph.plan` and `start_processes`), except that the plant runs through
 `project_run.py plant`, which puts a stopwatch on its samples; `project_composed` runs
 `project_run.py composed` (`run_composed` of the same plan); `bare` runs `bare_graph.py`.
 """
@@ -16,9 +16,9 @@ from pathlib import Path
 
 import yaml
 
-from mill_bringup import graph, rtsched
-from mill_bringup.graph import GraphError, plan, ros_env, start_processes, stop_processes
-from mill_bringup.scenario import load_scenario
+from mill_graph import graph, rtsched
+from mill_graph.graph import GraphError, plan, ros_env, start_processes, stop_processes
+from mill_sim.scenario import load_scenario
 
 __all__ = ["GraphError", "log", "project_graph", "project_composed", "project_manager", "bare",
            "busy_process", "short_scenario"]
@@ -152,7 +152,7 @@ def project_manager(scn_arg: str, work: Path, domain: int, timeout_s: float,
     manager's own figures (summary.json's `plant`: ticks, wall_s from tick 0 to the last
     acknowledgement, cpu_s_per_tick, deadline_misses, latency)."""
     t0 = time.monotonic()
-    cmd = [sys.executable, "-m", "mill_bringup.cli", "run", scn_arg, "--mode", "manager",
+    cmd = [sys.executable, "-m", "mill_cli.cli", "run", scn_arg, "--mode", "manager",
            "--out", str(work / "bag"), "--no-plots", "--json", "--domain-id", str(domain),
            *(["--realtime"] if realtime else [])]
     p = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s, cwd=work)

@@ -3,7 +3,7 @@
 The project's graph (trajectory, plant_sim, three axis controllers, contour_error, recorder)
 runs a scenario in lockstep in `graph` mode (one process per node, each resolved through the
 ament index as `millctl run --mode graph` starts them) and in `composed` mode (all nodes in one
-process on one EventsExecutor, `mill_bringup.graph.run_composed`). Beside each, in the same
+process on one EventsExecutor, `mill_graph.graph.run_composed`). Beside each, in the same
 run, `benchmarks/bare_graph.py` runs the same topology in bare rclpy (same node count and
 process layout, EventsExecutor, TICK_QOS / KEEP_ALL RECORDER_QOS, the same message types,
 trivial laws, a counting subscriber for the recorder, the same lockstep rule), twice: with
@@ -15,7 +15,7 @@ Both sides are timed the same way, at the plant, excluding start-up: from the fi
 same number of ticks. The project's plant gets that stopwatch from `project_run.py` (a wrapper
 of its `_sample`, one monotonic clock read per tick). Each figure is the best of --repeat
 runs; project and baseline alternate. The project runs in ROS domain --domain-ids[0], the
-baseline in [1], with localhost-only discovery (`mill_bringup.graph.ros_env`).
+baseline in [1], with localhost-only discovery (`mill_graph.graph.ros_env`).
 
     .venv/bin/python benchmarks/graph_ticks.py [--scenario thesis_hinf] [--ticks N]
         [--repeat 2] [--modes graph,composed,manager] [--domain-ids 231,232]
@@ -44,7 +44,7 @@ from benchlib import (
     short_scenario,
 )
 
-from mill_bringup.scenario import load_scenario
+from mill_sim.scenario import load_scenario
 
 
 def main() -> int:

@@ -1,6 +1,6 @@
 """Wall time of whole commands as a user starts them: offline run and report of thesis_hinf.
 
-Each command is a fresh interpreter (`python -m mill_bringup.cli ...`, what the `millctl`
+Each command is a fresh interpreter (`python -m mill_cli.cli ...`, what the `millctl`
 script runs), timed from start to exit, median of --repeat:
 - `millctl run thesis_hinf --mode offline --no-plots` with the gate verdict cached (the
   second run of a scenario) and with an empty cache (the first run);
@@ -27,7 +27,8 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ("mill_bringup", "mill_common", "mill_control", "mill_plant", "mill_trajectory")
+PACKAGES = ("mill_bag", "mill_sim", "mill_graph", "mill_cli", "mill_bringup", "mill_common",
+            "mill_control", "mill_plant", "mill_trajectory")
 
 
 def timed(cmd: list[str], cwd: Path, env: dict[str, str]) -> float:
@@ -57,7 +58,7 @@ def measure(label: str, extra: dict[str, str], args: argparse.Namespace, work: P
     cwd.mkdir()
     cache = work / f"cache-{cwd.name}"
     env = {**os.environ, **extra, "MILL_CACHE_DIR": str(cache)}
-    cli = [py, "-m", "mill_bringup.cli"]
+    cli = [py, "-m", "mill_cli.cli"]
     runs = 0
 
     def run(cache_dir: Path) -> float:

@@ -19,10 +19,10 @@ import tempfile
 import time
 from pathlib import Path
 
-from mill_bringup.offline import simulate, write_bag
-from mill_bringup.scenario import load_scenario
 from mill_common.contract import AXES
 from mill_plant.sim import AxisPlant
+from mill_sim.offline import simulate, write_bag
+from mill_sim.scenario import load_scenario
 
 
 def bare_loop(scn, n: int) -> float:

@@ -22,7 +22,7 @@ import tracemalloc
 
 import numpy as np
 
-from mill_bringup.scenario import load_scenario
+from mill_sim.scenario import load_scenario
 from mill_trajectory.gcode import parse_program
 from mill_trajectory.pieces import MotionLimits
 from mill_trajectory.sampler import TrajectoryTable, sample_path

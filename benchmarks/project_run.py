@@ -9,7 +9,7 @@ of the call after the last command (when the plant is done), and writes
     .venv/bin/python benchmarks/project_run.py plant TIMING --ros-args ...
         the plant_sim executable (as `lib/mill_plant/plant_sim` runs it), timed
     .venv/bin/python benchmarks/project_run.py composed TIMING SCENARIO BAGDIR DOMAIN [realtime]
-        `mill_bringup.graph.run_composed` of the scenario's plan (all nodes in this process)
+        `mill_graph.graph.run_composed` of the scenario's plan (all nodes in this process)
 """
 
 from __future__ import annotations
@@ -54,7 +54,7 @@ def install_plant_timer(path: str, recorder: bool = False) -> None:
     setattr(PlantIO, "_sample", timed_sample)  # noqa: B010 (instrumenting a method)
     if not recorder:
         return
-    from mill_bringup.recorder_node import RecorderNode
+    from mill_bag.recorder_node import RecorderNode
 
     on_raw = RecorderNode.on_raw
 
@@ -78,8 +78,8 @@ def main(argv: list[str]) -> int:
 
         sys.argv = [argv[0], *argv[3:]]
         return plant_main()
-    from mill_bringup.graph import plan, run_composed
-    from mill_bringup.scenario import load_scenario
+    from mill_graph.graph import plan, run_composed
+    from mill_sim.scenario import load_scenario
 
     scenario, bag, domain = argv[3], Path(argv[4]), int(argv[5])
     realtime = argv[6:7] == ["realtime"]

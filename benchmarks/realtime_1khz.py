@@ -15,7 +15,7 @@ Python loop that sleeps to each 1 ms slot on a monotonic deadline and counts the
 not wake up in (a late wake-up serves the slot it lands in and skips the ones it overslept).
 This VM freezes for 5-90 ms several times a second, so even that misses several percent:
 only the difference counts. `millctl run --realtime` runs the graph's processes (the manager:
-its loop thread) SCHED_FIFO at priority 50 when the OS permits it (`mill_bringup.rtsched`),
+its loop thread) SCHED_FIFO at priority 50 when the OS permits it (`mill_graph.rtsched`),
 so the baseline runs twice each time, as is and with the same privileges (the same
 `rtsched` call); the difference is taken against the baseline with the project's privileges.
 
@@ -40,9 +40,9 @@ from benchlib import (
     short_scenario,
 )
 
-from mill_bringup import rtsched
-from mill_bringup.scenario import load_scenario
 from mill_common.contract import AXES
+from mill_graph import rtsched
+from mill_sim.scenario import load_scenario
 
 
 def sleep_loop(n: int, rate_hz: float) -> dict:

@@ -2,7 +2,7 @@
 
 The project figure is the whole command as a user runs it (`millctl robust SCENARIO
 --samples N --spread F --seed S --json`, interpreter start included) and its service
-in-process (`mill_bringup.robust.run_robust`); the baseline is the same service with every
+in-process (`mill_sim.robust.run_robust`); the baseline is the same service with every
 sample simulated by the offline loop (`batch=False`: the route before the batch loop had
 the feedforward and internal-model laws). Both must give the same document (checked).
 Under load the figures move; compare the ratio.
@@ -21,7 +21,7 @@ import sys
 import time
 from pathlib import Path
 
-from mill_bringup.robust import run_robust
+from mill_sim.robust import run_robust
 
 MILLCTL = Path(sys.executable).with_name("millctl")
 

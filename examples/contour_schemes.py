@@ -14,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from mill_bringup.offline import simulate
-from mill_bringup.scenario import load_scenario
+from mill_sim.offline import simulate
+from mill_sim.scenario import load_scenario
 
 SCHEMES = [("thesis_hinf", "H-inf (published)"), ("thesis_hinf_ff", "H-inf + feedforward"),
            ("thesis_ccpid_tuned", "CC-PID tuned by rule"),

@@ -27,10 +27,10 @@ from scipy.interpolate import CubicSpline
 from scipy.optimize import lsq_linear
 from scipy.signal import lfilter, ss2tf
 
-from mill_bringup.robust import perturb_machine
-from mill_bringup.scenario import Scenario, load_scenario
 from mill_common.machine import AxisModel, MachineModel
 from mill_plant.disturbance import Sinusoid
+from mill_sim.robust import perturb_machine
+from mill_sim.scenario import Scenario, load_scenario
 
 SCENARIO = "contour_best_disturbed"
 PERIOD_STEPS = 84  # held input steps per disturbance period (83.8 ms: about 1 ms each)

@@ -19,10 +19,10 @@ from pathlib import Path
 
 import numpy as np
 
-from mill_bringup.offline import simulate
-from mill_bringup.scenario import parse_scenario, scenario_path
 from mill_common.machine import Friction, MachineModel, load_machine_model, write_machine_model
 from mill_plant.identification import identify
+from mill_sim.offline import simulate
+from mill_sim.scenario import parse_scenario, scenario_path
 
 TRUE = {"fast pole": -0.2173, "slow pole": -0.0095, "zero": -0.0244}  # rad/s (thesis)
 VARIANTS = {

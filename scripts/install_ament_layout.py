@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import Any
 
 PACKAGES = ("mill_common", "mill_ros", "mill_plant", "mill_control", "mill_trajectory",
-            "mill_bringup")
+            "mill_bag", "mill_sim", "mill_graph", "mill_cli", "mill_bringup")
 USER_COMMANDS = ("millctl",)
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -9,7 +9,8 @@ root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 cd "$root"
 venv="$root/.venv"
 python=${MILL_PYTHON:-python3.11}
-packages=(mill_common mill_ros mill_plant mill_control mill_trajectory mill_bringup)
+packages=(mill_common mill_ros mill_plant mill_control mill_trajectory mill_bag mill_sim mill_graph mill_cli
+  mill_bringup)
 
 if [ ! -x "$venv/bin/python" ]; then
   echo "setup: creating $venv" >&2

@@ -56,8 +56,8 @@ def ros_context(domain_id, monkeypatch):
 def gated():
     """`gated(name)`: the stability gate of a shipped scenario (`ScenarioGate`), computed once
     per session and shared by the tests that read its figures (read only)."""
-    from mill_bringup.scenario import load_scenario
-    from mill_bringup.scenario_gate import gate_scenario
+    from mill_sim.scenario import load_scenario
+    from mill_sim.scenario_gate import gate_scenario
 
     cache: dict[str, object] = {}
 

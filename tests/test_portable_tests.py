@@ -1,5 +1,5 @@
 """The suite runs against a venv and a colcon install alike: tests find executables through
-the ament index (`mill_bringup.rosenv.executable_path`, as `ros2 run` does), never at a path
+the ament index (`mill_graph.rosenv.executable_path`, as `ros2 run` does), never at a path
 of this interpreter's prefix."""
 
 from __future__ import annotations

@@ -3,26 +3,13 @@
 <package format="3">
   <name>mill_bringup</name>
   <version>0.1.0</version>
-  <description>millctl: scenarios, offline simulator, graph runner, recorder, bag analysis and reports.</description>
+  <description>Bring-up: the shipped scenarios and part programs, and the millctl executable.</description>
   <maintainer email="maintainers@mill-motion.org">mill motion maintainers</maintainer>
   <license>Apache-2.0</license>
 
-  <exec_depend>mill_common</exec_depend>
-  <exec_depend>mill_control</exec_depend>
-  <exec_depend>mill_plant</exec_depend>
-  <exec_depend>mill_ros</exec_depend>
-  <exec_depend>mill_trajectory</exec_depend>
-  <exec_depend>ament_index_python</exec_depend>
-  <exec_depend>geometry_msgs</exec_depend>
-  <exec_depend>nav_msgs</exec_depend>
-  <exec_depend>rclpy</exec_depend>
-  <exec_depend>python3-matplotlib</exec_depend>
-  <exec_depend>python3-mcap</exec_depend>
-  <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>python3-rosbags</exec_depend>
-  <exec_depend>python3-ruamel.yaml</exec_depend>
-  <exec_depend>python3-scipy</exec_depend>
-  <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>mill_bag</exec_depend>
+  <exec_depend>mill_cli</exec_depend>
+  <exec_depend>mill_graph</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

@@ -22,14 +22,14 @@ setup(
     zip_safe=True,
     maintainer='mill motion maintainers',
     maintainer_email='maintainers@mill-motion.org',
-    description='millctl: scenarios, offline simulator, graph runner, recorder, bag analysis and reports.',
+    description='Bring-up: the shipped scenarios and part programs, and the millctl executable.',
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'millctl = mill_bringup.cli:main',
-            'recorder = mill_bringup.recorder_node:main',
-            'manager = mill_bringup.manager_node:main',
-            'path_viewer = mill_bringup.path_viewer_node:main',
+            'millctl = mill_bringup.executables:millctl',
+            'recorder = mill_bringup.executables:recorder',
+            'manager = mill_bringup.executables:manager',
+            'path_viewer = mill_bringup.executables:path_viewer',
         ],
     },
 )

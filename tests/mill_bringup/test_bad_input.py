@@ -20,9 +20,9 @@ from pathlib import Path
 
 import pytest
 
-from mill_bringup import cli
-from mill_bringup.output import destination_lock
-from mill_bringup.rosenv import executable_path
+from mill_bag.output import destination_lock
+from mill_cli import cli
+from mill_graph.rosenv import executable_path
 
 from .conftest import short_scenario
 from .small_fs import tmpfs
@@ -213,7 +213,7 @@ ROWS = [
 @pytest.fixture(scope="module")
 def finished_bag(tmp_path_factory) -> Path:
     """A short offline run's bag (not an excitation experiment)."""
-    from mill_bringup.runs import run_scenario
+    from mill_cli.runs import run_scenario
 
     d = tmp_path_factory.mktemp("finished")
     p = d / "circle.yaml"

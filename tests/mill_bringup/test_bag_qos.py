@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import yaml
 
-from mill_bringup.bagqos import INFINITE_NS
-from mill_bringup.recording import BagRecorder
+from mill_bag.bagqos import INFINITE_NS
+from mill_bag.recording import BagRecorder
 from mill_common import contract as c
 
 INF = {"sec": INFINITE_NS // 10**9, "nsec": INFINITE_NS % 10**9}

@@ -7,10 +7,10 @@ import yaml
 from mcap.reader import make_reader
 from rosbags.highlevel import AnyReader
 
-from mill_bringup.bagio import compare_bags, raw_messages, read_run
-from mill_bringup.offline import simulate, write_bag
-from mill_bringup.scenario import parse_scenario
+from mill_bag.bagio import compare_bags, raw_messages, read_run
 from mill_common import contract as c
+from mill_sim.offline import simulate, write_bag
+from mill_sim.scenario import parse_scenario
 
 from .conftest import CCPID, HINF, short_scenario
 

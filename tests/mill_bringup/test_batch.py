@@ -1,4 +1,4 @@
-"""The batch loop equals the offline loop, sample by sample (mill_bringup.batch)."""
+"""The batch loop equals the offline loop, sample by sample (mill_sim.batch)."""
 
 from __future__ import annotations
 
@@ -7,11 +7,11 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from mill_bringup.batch import SIGNALS, BatchLoop, perturbed_machine
-from mill_bringup.metrics import run_metrics
-from mill_bringup.offline import simulate
-from mill_bringup.scenario import load_scenario, parse_scenario, scenario_path
 from mill_common.machine import Friction
+from mill_sim.batch import SIGNALS, BatchLoop, perturbed_machine
+from mill_sim.metrics import run_metrics
+from mill_sim.offline import simulate
+from mill_sim.scenario import load_scenario, parse_scenario, scenario_path
 
 RTOL = 1e-12
 

@@ -2,7 +2,7 @@
 model-inverse feedforward, the plug-in internal models (resonators and integral action,
 with their anti-windup under the clamp; the adaptive variant's frequency trackers) and the
 internal-model cross-coupling, over varied plants, with the disturbance and the encoder
-quantisation (mill_bringup.batch)."""
+quantisation (mill_sim.batch)."""
 
 from __future__ import annotations
 
@@ -11,11 +11,11 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from mill_bringup.batch import SIGNALS, BatchLoop
-from mill_bringup.batch_banks import pow_half
-from mill_bringup.offline import simulate
-from mill_bringup.robust import perturb_machine
-from mill_bringup.scenario import Scenario, parse_scenario, scenario_path
+from mill_sim.batch import SIGNALS, BatchLoop
+from mill_sim.batch_banks import pow_half
+from mill_sim.offline import simulate
+from mill_sim.robust import perturb_machine
+from mill_sim.scenario import Scenario, parse_scenario, scenario_path
 
 from .test_batch import check_sample, offline_signals
 

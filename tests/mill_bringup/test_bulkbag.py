@@ -17,15 +17,15 @@ from mcap.reader import make_reader
 from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
 
-from mill_bringup import bagio, bagqos
-from mill_bringup.bagio import Encoder, RunData, _assemble, _read_rosbags, raw_messages, read_run
-from mill_bringup.bagread import cdr_strings, index_mcap
-from mill_bringup.offline import simulate
-from mill_bringup.recording import BagRecorder
-from mill_bringup.runbag import write_run_bag
-from mill_bringup.scenario import parse_scenario
+from mill_bag import bagio, bagqos
+from mill_bag.bagio import Encoder, RunData, _assemble, _read_rosbags, raw_messages, read_run
+from mill_bag.bagread import cdr_strings, index_mcap
+from mill_bag.recording import BagRecorder
+from mill_bag.runbag import write_run_bag
 from mill_common import contract as c
 from mill_common.wire import LayoutMismatch, fault_message, layout, layouts, string_message
+from mill_sim.offline import simulate
+from mill_sim.scenario import parse_scenario
 
 from .conftest import CCPID, short_scenario
 
@@ -350,7 +350,7 @@ def test_plain_metadata_is_what_a_full_load_says(text, plain) -> None:
     that load, never accept more)."""
     import yaml
 
-    from mill_bringup.bagmeta import KEY, plain_metadata
+    from mill_bag.bagmeta import KEY, plain_metadata
 
     assert plain_metadata(text) is plain
     if plain:
@@ -390,7 +390,7 @@ def test_block_yaml_is_ruamels_for_any_plain_scalar() -> None:
     same line breaks after long keys; the others go to ruamel."""
     import random
 
-    from mill_bringup import bagmeta
+    from mill_bag import bagmeta
 
     rng = random.Random(1)
     docs: list[object] = []

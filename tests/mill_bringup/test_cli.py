@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from mill_bringup.graph import executable_path
+from mill_graph.graph import executable_path
 
 from .conftest import HINF
 
@@ -87,7 +87,7 @@ def test_unknown_scenario_and_help(tmp_path):
         h = millctl(sub, "--help", cwd=tmp_path)
         assert h.returncode == 0 and "usage: millctl" in h.stdout
     # without --mode, run runs the node graph (the README's way to run)
-    from mill_bringup.cli import build_parser
+    from mill_cli.cli import build_parser
 
     assert build_parser().parse_args(["run", "thesis_hinf"]).mode == "graph"
 

@@ -20,7 +20,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 PACKAGES = ("mill_msgs", "mill_common", "mill_ros", "mill_plant", "mill_control", "mill_trajectory",
-            "mill_bringup")
+            "mill_bag", "mill_sim", "mill_graph", "mill_cli", "mill_bringup")
 
 pytestmark = pytest.mark.colcon
 
@@ -74,7 +74,7 @@ def test_install_holds_every_package_and_shipped_file(colcon_install):
                     rel = f.relative_to(ROOT / "src" / pkg)
                     assert (ws / "install" / pkg / "share" / pkg / rel).read_bytes() == \
                         f.read_bytes(), rel
-    probe = ("import mill_control.hinf as h, mill_bringup.graph as g; "
+    probe = ("import mill_control.hinf as h, mill_graph.graph as g; "
              "print(h.__file__); print(h.shipped_controller_path('published_hinf')); "
              "print(g.executable_path('mill_bringup', 'millctl'))")
     out = subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True,

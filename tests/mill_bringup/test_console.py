@@ -8,10 +8,11 @@ from pathlib import Path
 
 import numpy as np
 
-from mill_bringup import cli, console
-from mill_bringup.verbs import verb_modules
+from mill_cli import cli
+from mill_cli.verbs import verb_modules
+from mill_common import console
 
-SRC = Path(__file__).resolve().parents[2] / "src" / "mill_bringup" / "mill_bringup"
+SRC = Path(__file__).resolve().parents[2] / "src"
 
 
 def _progress_lines(capsys, tty: bool, n: int = 1000) -> list[str]:
@@ -53,27 +54,30 @@ def test_verbs_register_in_help_order():
     assert list(sub.choices) == names
 
 
-def _imports(path: Path) -> set[str]:
-    """mill_bringup modules imported anywhere in `path` (module level or in functions)."""
+def _imports(path: Path, modules: set[str]) -> set[str]:
+    """The project's modules imported anywhere in `path` (module level or in functions)."""
     out = set()
     for node in ast.walk(ast.parse(path.read_text())):
-        if isinstance(node, ast.ImportFrom) and node.module:
-            if node.module == "mill_bringup":
-                out |= {f"mill_bringup.{a.name}" for a in node.names}
-            elif node.module.startswith("mill_bringup."):
-                out.add(node.module)
+        if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("mill_"):
+            subs = {f"{node.module}.{a.name}" for a in node.names}
+            out |= (subs & modules) or {node.module}
         elif isinstance(node, ast.Import):
-            out |= {a.name for a in node.names if a.name.startswith("mill_bringup.")}
+            out |= {a.name for a in node.names if a.name.startswith("mill_")}
     return out
 
 
-def test_console_is_a_leaf_and_mill_bringup_has_no_import_cycle():
-    graph = {}
-    for f in SRC.rglob("*.py"):
-        rel = f.relative_to(SRC.parent).with_suffix("")
-        name = ".".join(rel.parts[:-1] if rel.name == "__init__" else rel.parts)
-        graph[name] = _imports(f) - {name}
-    assert graph["mill_bringup.console"] == set()
+# The packages above the ROS layer: no cycle even through imports inside functions.
+UPPER = ("mill_bag", "mill_sim", "mill_graph", "mill_cli", "mill_bringup")
+
+
+def test_console_is_a_leaf_and_the_upper_packages_have_no_import_cycle():
+    files = {}
+    for f in [*SRC.glob("mill_common/mill_common/console.py"),
+              *(g for pkg in UPPER for g in SRC.glob(f"{pkg}/{pkg}/**/*.py"))]:
+        rel = f.relative_to(f.parents[len(f.relative_to(SRC).parts) - 2]).with_suffix("")
+        files[".".join(rel.parts[:-1] if rel.name == "__init__" else rel.parts)] = f
+    graph = {name: _imports(f, set(files)) - {name} for name, f in files.items()}
+    assert graph["mill_common.console"] == set()
     state: dict[str, int] = {}
 
     def visit(m: str, stack: list[str]) -> None:

@@ -14,11 +14,11 @@ from rcl_interfaces.msg import Log
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-from mill_bringup import graph
-from mill_bringup.bagio import raw_messages, read_run, typestore
-from mill_bringup.rosenv import executable_path, ros_env
-from mill_bringup.scenario import load_scenario
+from mill_bag.bagio import raw_messages, read_run, typestore
 from mill_common import contract as c
+from mill_graph import graph
+from mill_graph.rosenv import executable_path, ros_env
+from mill_sim.scenario import load_scenario
 
 HINF = str(executable_path("mill_control", "hinf_axis"))
 

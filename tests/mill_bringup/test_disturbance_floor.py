@@ -16,8 +16,8 @@ from types import ModuleType
 import numpy as np
 import pytest
 
-from mill_bringup.scenario import load_scenario
 from mill_plant.sim import AxisPlant
+from mill_sim.scenario import load_scenario
 
 from .conftest import README
 from .test_golden_beyond import GOLDEN

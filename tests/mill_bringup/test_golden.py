@@ -17,11 +17,11 @@ import math
 import numpy as np
 import pytest
 
-from mill_bringup.metrics import run_metrics
-from mill_bringup.offline import simulate
-from mill_bringup.report import format_table
-from mill_bringup.scenario import load_scenario
 from mill_control.hinf import load_controller_file, shipped_controller_path
+from mill_sim.metrics import run_metrics
+from mill_sim.offline import simulate
+from mill_sim.report import format_table
+from mill_sim.scenario import load_scenario
 
 from .conftest import README, benchmark_rows
 

@@ -15,12 +15,12 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from mill_bringup.metrics import run_metrics
-from mill_bringup.offline import simulate
-from mill_bringup.scenario import load_scenario
 from mill_common.machine import load_machine_model
 from mill_control.hinf import load_controller_file, shipped_controller_path
 from mill_control.pid import PidGains
+from mill_sim.metrics import run_metrics
+from mill_sim.offline import simulate
+from mill_sim.scenario import load_scenario
 
 from .conftest import README
 from .test_golden import GOLDEN as GOLDEN_THESIS

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import pytest
 
-from mill_bringup.robust import run_robust
+from mill_sim.robust import run_robust
 
 from .conftest import README
 

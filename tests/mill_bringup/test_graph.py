@@ -15,10 +15,10 @@ import pytest
 import yaml
 from ament_index_python.packages import get_package_prefix
 
-from mill_bringup import graph
-from mill_bringup.bagio import compare_bags, read_run
-from mill_bringup.scenario import load_scenario
+from mill_bag.bagio import compare_bags, read_run
 from mill_common import contract as c
+from mill_graph import graph
+from mill_sim.scenario import load_scenario
 
 from .conftest import CCPID, HINF
 
@@ -27,7 +27,9 @@ EXECUTABLES = {
     "mill_trajectory": ["trajectory"],
     "mill_plant": ["plant_sim", "axis_driver"],
     "mill_control": ["hinf_axis", "pid_axis", "contour_error"],
-    "mill_bringup": ["recorder", "millctl"],
+    "mill_bag": ["recorder"],
+    "mill_graph": ["manager", "path_viewer"],
+    "mill_bringup": ["recorder", "manager", "path_viewer", "millctl"],
 }
 
 
@@ -147,7 +149,7 @@ def test_recorder_loses_nothing_at_1khz_in_real_time(tmp_path, scenario_file, do
     assert stats["ticks"] >= scn.n_ticks
     assert len(run.stamps_ns) == scn.n_ticks
     assert (run.stamps_ns[1:] - run.stamps_ns[:-1] == 1_000_000).all()
-    from mill_bringup.bagio import raw_messages
+    from mill_bag.bagio import raw_messages
 
     msgs = raw_messages(bag)
     for topic in (c.JOINT_STATES, c.DISTURBANCE, c.TRUE_POSITION):

@@ -15,11 +15,11 @@ from pathlib import Path
 
 import pytest
 
-from mill_bringup import graph
-from mill_bringup.bagio import compare_bags
-from mill_bringup.offline import simulate, write_bag
-from mill_bringup.scenario import load_scenario, scenario_path
+from mill_bag.bagio import compare_bags
 from mill_common import contract as c
+from mill_graph import graph
+from mill_sim.offline import simulate, write_bag
+from mill_sim.scenario import load_scenario, scenario_path
 
 MILLCTL = str(graph.executable_path("mill_bringup", "millctl"))
 CASES = [("contour_best_disturbed", "graph", 250), ("thesis_hinf_ff", "composed", 100),

@@ -7,9 +7,9 @@ import dataclasses
 import pytest
 import yaml
 
-from mill_bringup import graph
-from mill_bringup.scenario import load_scenario
 from mill_common import contract as c
+from mill_graph import graph
+from mill_sim.scenario import load_scenario
 
 
 def test_a_timed_out_run_prints_each_nodes_last_line(tmp_path, scenario_file, domain_id,

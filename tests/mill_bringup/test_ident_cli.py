@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mill_bringup.graph import executable_path
 from mill_common.machine import load_machine_model
+from mill_graph.graph import executable_path
 
 MILLCTL = str(executable_path("mill_bringup", "millctl"))  # ament index, as ros2 run
 KEYS = {"fit_id_percent", "fit_val_percent", "fit_id_freq_percent", "fit_val_freq_percent",

@@ -25,10 +25,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mill_bringup.bagio import read_run
-from mill_bringup.rosenv import executable_path
-from mill_bringup.scenario import parse_scenario
+from mill_bag.bagio import read_run
 from mill_common import contract as c
+from mill_graph.rosenv import executable_path
+from mill_sim.scenario import parse_scenario
 
 from .conftest import short_scenario
 
@@ -272,8 +272,8 @@ def test_disk_full_mid_run_is_one_line_naming_it(tmp_path, domain_id, monkeypatc
     """The output's file system fills during a (composed, lockstep) run: the recorder stops
     with one line and the runner reports it: "No space left on device", no traceback. (A run
     whose bag would not fit is refused before it starts: the bad-input table.)"""
-    from mill_bringup import graph
-    from mill_bringup.console import GraphError
+    from mill_common.console import GraphError
+    from mill_graph import graph
 
     from .small_fs import tmpfs
 

@@ -12,7 +12,7 @@ import sys
 import time
 from pathlib import Path
 
-from mill_bringup.rosenv import executable_path
+from mill_graph.rosenv import executable_path
 from mill_ros.fastdds_shm import SHM_DIR, clean_segments, scan_segments
 
 MILLCTL = str(executable_path("mill_bringup", "millctl"))
@@ -141,7 +141,7 @@ def test_killed_nodes_segments_are_removed_a_live_nodes_kept(domain_id):
 
 
 def test_millctl_shm_counts_and_refuses_a_missing_directory(tmp_path, capsys):
-    from mill_bringup.cli import main
+    from mill_cli.cli import main
 
     (tmp_path / "fastrtps_00000000000000ab").write_bytes(b"\1" * 4096)
     assert main(["shm", "--dir", str(tmp_path)]) == 0

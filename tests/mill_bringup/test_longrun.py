@@ -8,10 +8,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mill_bringup import longrun, offline
-from mill_bringup.metrics import run_metrics
-from mill_bringup.runbag import write_run_bag
-from mill_bringup.scenario import parse_scenario
+from mill_bag.runbag import write_run_bag
+from mill_sim import longrun, offline
+from mill_sim.metrics import run_metrics
+from mill_sim.scenario import parse_scenario
 
 from .conftest import short_scenario
 

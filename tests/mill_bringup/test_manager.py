@@ -10,9 +10,9 @@ from pathlib import Path
 import pytest
 import yaml
 
-from mill_bringup import graph
-from mill_bringup.bagio import compare_bags, raw_messages, read_run
+from mill_bag.bagio import compare_bags, raw_messages, read_run
 from mill_common import contract as c
+from mill_graph import graph
 
 from .conftest import CCPID, HINF, short_scenario
 from .test_killed import Run
@@ -61,8 +61,8 @@ def test_manager_refuses_another_plant(tmp_path, scenario_file):
 def test_closed_loop_estop_stops_the_machine_and_the_setpoints(scenario_file):
     """The manager's e-stop input (ClosedLoop.estop, applied between ticks): one ESTOP fault
     stamped the last tick, 0 V and amplifiers off from then on, setpoints held at rest."""
-    from mill_bringup.closed_loop import ClosedLoop
-    from mill_bringup.scenario import load_scenario
+    from mill_sim.closed_loop import ClosedLoop
+    from mill_sim.scenario import load_scenario
 
     loop = ClosedLoop(load_scenario(str(scenario_file())))
     for _ in range(300):
@@ -126,7 +126,7 @@ def test_manager_estop_in_real_time_is_applied_and_recorded(tmp_path, ros_domain
     a node in the manager's process), in real time: one ESTOP fault a few ticks after the
     press, the machine braked from then on, and both inputs in the bag the manager writes
     itself."""
-    from mill_bringup.bagio import read_run as read
+    from mill_bag.bagio import read_run as read
 
     from .safety_nodes import EstopAt
     from .test_safety import faults_of, period, scenario

@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from mill_bringup.bagio import RunData
-from mill_bringup.metrics import run_metrics
+from mill_bag.bagio import RunData
+from mill_sim.metrics import run_metrics
 from mill_trajectory.paths import InclinedCircle
 
 N = 400  # ticks: a whole number of periods of every test signal below

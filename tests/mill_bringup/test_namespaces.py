@@ -6,9 +6,9 @@ from __future__ import annotations
 import subprocess
 from pathlib import Path
 
-from mill_bringup import graph
-from mill_bringup.bagio import compare_bags
+from mill_bag.bagio import compare_bags
 from mill_common import contract as c
+from mill_graph import graph
 
 MILLCTL = str(graph.executable_path("mill_bringup", "millctl"))
 TOPICS = [t.name for t in c.tick_topics(False)] + [c.SCENARIO.name]

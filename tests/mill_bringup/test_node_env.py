@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from mill_bringup import graph
+from mill_graph import graph
 
 MILLCTL = str(graph.executable_path("mill_bringup", "millctl"))
 

@@ -9,9 +9,9 @@ from pathlib import Path
 import pytest
 from rclpy.parameter import Parameter
 
-from mill_bringup import graph
-from mill_bringup.scenario import load_scenario
+from mill_graph import graph
 from mill_ros.params import descriptor
+from mill_sim.scenario import load_scenario
 
 ROS_OWN = {"use_sim_time", "start_type_description_service"}  # what rclpy declares itself
 

@@ -11,8 +11,8 @@ import sys
 import time
 from pathlib import Path
 
-from mill_bringup import graph
-from mill_bringup.rosenv import executable_path, ros_env
+from mill_graph import graph
+from mill_graph.rosenv import executable_path, ros_env
 
 HINF = str(executable_path("mill_control", "hinf_axis"))
 

@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mill_bringup.metrics import run_metrics
-from mill_bringup.offline import simulate
-from mill_bringup.scenario import parse_scenario
-from mill_bringup.scenario_gate import gate_scenario
 from mill_common.config import ConfigError
 from mill_control.gate import GateError
+from mill_sim.metrics import run_metrics
+from mill_sim.offline import simulate
+from mill_sim.scenario import parse_scenario
+from mill_sim.scenario_gate import gate_scenario
 
 from .conftest import CCPID, HINF, short_scenario
 

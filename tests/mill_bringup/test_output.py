@@ -12,15 +12,15 @@ from pathlib import Path
 
 import pytest
 
-from mill_bringup.output import (
+from mill_bag.output import (
     OutputBusy,
     default_output,
     destination_lock,
     staged_output,
     stale_staged_runs,
 )
-from mill_bringup.recovery import RecoverError, recover_destination
-from mill_bringup.rosenv import executable_path
+from mill_bag.recovery import RecoverError, recover_destination
+from mill_graph.rosenv import executable_path
 
 from .conftest import short_scenario
 
@@ -126,7 +126,7 @@ def test_stale_stages_are_listed_reported_and_recovered(tmp_path):
     """A staging directory whose run is gone (as a SIGKILL leaves it) is listed by
     `recover --list`, reported by the next run of that name, and `recover` moves it into
     place, saying where; one whose run still holds the lock is not stale."""
-    from mill_bringup.runs import run_scenario
+    from mill_cli.runs import run_scenario
 
     scn = tmp_path / "s.yaml"
     scn.write_text(short_scenario(extra="duration_s: 0.05\n"))

@@ -1,4 +1,4 @@
-"""Part metrics (mill_bringup.part_metrics) on synthetic bags with known diameter and sides:
+"""Part metrics (mill_sim.part_metrics) on synthetic bags with known diameter and sides:
 real bags written by the offline writer, read back as `millctl report --json` reads them."""
 
 from __future__ import annotations
@@ -10,11 +10,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mill_bringup.console import finite_or_none
-from mill_bringup.offline import TickLog, write_bag
-from mill_bringup.part_metrics import PART_KEYS, fit_circle, fit_line, oscillation
-from mill_bringup.report import metrics_of_bag
-from mill_bringup.scenario import parse_scenario
+from mill_common.console import finite_or_none
+from mill_sim.offline import TickLog, write_bag
+from mill_sim.part_metrics import PART_KEYS, fit_circle, fit_line, oscillation
+from mill_sim.report import metrics_of_bag
+from mill_sim.scenario import parse_scenario
 
 OSC_HZ, OSC_M = 30.0, 0.5e-6
 REPO = Path(__file__).resolve().parents[2]

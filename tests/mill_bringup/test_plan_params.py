@@ -12,11 +12,11 @@ from pathlib import Path
 import pytest
 import yaml
 
-from mill_bringup import graph
-from mill_bringup.scenario import SafetyConfig, load_scenario, shipped_scenarios
 from mill_common.paramschema import ParameterError
 from mill_control.node_params import section_spec
+from mill_graph import graph
 from mill_plant.node_params import PLANT
+from mill_sim.scenario import SafetyConfig, load_scenario, shipped_scenarios
 from mill_trajectory.planning import scenario_trajectory
 from mill_trajectory.sampler import TrajectoryTable
 

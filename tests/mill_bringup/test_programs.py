@@ -12,18 +12,19 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mill_bringup import cli, graph
-from mill_bringup.bagio import compare_bags, read_run
-from mill_bringup.offline import simulate
-from mill_bringup.part_metrics import part_metrics
-from mill_bringup.part_table import CUT_SCENARIOS, format_cuts
-from mill_bringup.scenario import (
+from mill_bag.bagio import compare_bags, read_run
+from mill_cli import cli
+from mill_common import contract as c
+from mill_graph import graph
+from mill_sim.offline import simulate
+from mill_sim.part_metrics import part_metrics
+from mill_sim.part_table import CUT_SCENARIOS, format_cuts
+from mill_sim.scenario import (
     load_scenario,
     parse_scenario,
     program_of_scenario_text,
     scenario_path,
 )
-from mill_common import contract as c
 
 MILLCTL = str(graph.executable_path("mill_bringup", "millctl"))
 REPO = Path(__file__).resolve().parents[2]

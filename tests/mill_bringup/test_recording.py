@@ -13,9 +13,9 @@ import pytest
 from mcap.reader import make_reader
 from rosbags.highlevel import AnyReader
 
-from mill_bringup import bagio
-from mill_bringup.recording import BagRecorder, header_stamped, stamp_of_cdr
-from mill_bringup.recovery import BagComplete, RecoverError, recover
+from mill_bag import bagio
+from mill_bag.recording import BagRecorder, header_stamped, stamp_of_cdr
+from mill_bag.recovery import BagComplete, RecoverError, recover
 from mill_common import contract as c
 
 TOPICS = c.tick_topics(cross_coupled=True, simulated=True)  # 9 messages per tick
@@ -197,8 +197,8 @@ CHILD = """
 import os, signal, sys, time
 sys.path[:0] = {paths!r}
 from test_recording import TOPICS, tick_messages
-from mill_bringup import bagio
-from mill_bringup.recording import BagRecorder
+from mill_bag import bagio
+from mill_bag.recording import BagRecorder
 enc = bagio.Encoder()
 ticks = [tick_messages(enc, k) for k in range({n})]  # encode before the clock starts
 rec = BagRecorder({bag!r}, TOPICS, flush_period_s={period})

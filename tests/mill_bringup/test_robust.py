@@ -9,12 +9,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mill_bringup import graph
-from mill_bringup.metrics import run_metrics
-from mill_bringup.offline import simulate
-from mill_bringup.robust import perturb_machine, run_robust
-from mill_bringup.scenario import load_scenario, scenario_path
 from mill_common.machine import load_machine_model
+from mill_graph import graph
+from mill_sim.metrics import run_metrics
+from mill_sim.offline import simulate
+from mill_sim.robust import perturb_machine, run_robust
+from mill_sim.scenario import load_scenario, scenario_path
 
 MILLCTL = str(graph.executable_path("mill_bringup", "millctl"))
 
@@ -57,9 +57,9 @@ def test_json_keys_and_reproducibility_with_a_seed(tmp_path):
 
 def test_zero_spread_gives_the_nominal_run(tmp_path):
     """Spread 0: every sample is the nominal plant, so p50 = max = the offline run's RMS."""
-    from mill_bringup.metrics import run_metrics
-    from mill_bringup.offline import simulate
-    from mill_bringup.scenario import load_scenario
+    from mill_sim.metrics import run_metrics
+    from mill_sim.offline import simulate
+    from mill_sim.scenario import load_scenario
 
     scn = _short(tmp_path)
     r = _robust(str(scn), "--samples", "2", "--spread", "0", "--json", cwd=tmp_path)
@@ -113,10 +113,10 @@ def test_nominal_cross_coupled_pid_is_stable(tmp_path):
 def offline_robust(scenario: str, samples: int, spread: float, seed: int) -> dict:
     """`millctl robust`'s document by its route before the batch loop: per sample the gate,
     then the offline loop and `run_metrics` (an independent route to the same floats)."""
-    from mill_bringup.scenario_gate import axis_controllers, gate_tangents
     from mill_control.gate import closed_loop_radius
     from mill_control.pid import PidGains, pid_system
     from mill_control.specs import build_cross_coupling
+    from mill_sim.scenario_gate import axis_controllers, gate_tangents
 
     scn = load_scenario(scenario)
     ctrls = axis_controllers(scn)

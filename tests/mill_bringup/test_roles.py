@@ -5,11 +5,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from mill_bringup import graph
-from mill_bringup.bagio import compare_bags, read_run
-from mill_bringup.offline import simulate, write_bag
-from mill_bringup.scenario import parse_scenario
+from mill_bag.bagio import compare_bags, read_run
 from mill_common import contract as c
+from mill_graph import graph
+from mill_sim.offline import simulate, write_bag
+from mill_sim.scenario import parse_scenario
 
 from .conftest import short_scenario
 

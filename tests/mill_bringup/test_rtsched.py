@@ -1,4 +1,4 @@
-"""Real-time scheduling (`mill_bringup.rtsched`): SCHED_FIFO where permitted, a clean
+"""Real-time scheduling (`mill_graph.rtsched`): SCHED_FIFO where permitted, a clean
 fallback where not, inherited by the processes a FIFO thread starts, undone afterwards."""
 
 from __future__ import annotations
@@ -8,7 +8,7 @@ import subprocess
 import sys
 import threading
 
-from mill_bringup import rtsched
+from mill_graph import rtsched
 
 POLICY = [sys.executable, "-c", "import os; print(os.sched_getscheduler(0))"]
 

@@ -21,10 +21,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mill_bringup import graph
-from mill_bringup.bagio import RunData, raw_messages, read_run
-from mill_bringup.scenario import Scenario, parse_scenario
+from mill_bag.bagio import RunData, raw_messages, read_run
 from mill_common import contract as c
+from mill_graph import graph
+from mill_sim.scenario import Scenario, parse_scenario
 
 from .conftest import short_scenario
 from .safety_nodes import BadCommandAxis, EstopAt, overrides

@@ -6,9 +6,9 @@ import math
 
 import pytest
 
-from mill_bringup.scenario import load_scenario, parse_scenario, shipped_scenarios
 from mill_common.config import ConfigError
 from mill_control.specs import CcPidSpec, HinfSpec
+from mill_sim.scenario import load_scenario, parse_scenario, shipped_scenarios
 
 from .conftest import CCPID, HINF, short_scenario
 

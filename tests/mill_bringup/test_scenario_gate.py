@@ -6,9 +6,9 @@ import math
 
 import pytest
 
-from mill_bringup.scenario import load_scenario, parse_scenario
-from mill_bringup.scenario_gate import gate_scenario
 from mill_control.gate import GateError
+from mill_sim.scenario import load_scenario, parse_scenario
+from mill_sim.scenario_gate import gate_scenario
 
 from .conftest import CCPID, short_scenario
 

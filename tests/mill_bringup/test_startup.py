@@ -12,8 +12,8 @@ import subprocess
 import sys
 from pathlib import Path
 
-from mill_bringup.gate_cache import cache_dir
 from mill_control.hinf import shipped_controller_path
+from mill_sim.gate_cache import cache_dir
 
 from .conftest import short_scenario
 
@@ -22,7 +22,7 @@ HEAVY = ("control", "slycot", "matplotlib", "scipy.optimize", "scipy.signal", "s
 
 PROBE = f"""
 import json, sys
-from mill_bringup.cli import main
+from mill_cli.cli import main
 status = main(sys.argv[1:])
 print(json.dumps({{"status": status,
                   "modules": [m for m in {HEAVY!r} if m in sys.modules]}}), file=sys.stderr)

@@ -20,9 +20,9 @@ from pathlib import Path
 
 import pytest
 
-from mill_bringup import graph
-from mill_bringup.bagio import compare_bags, read_run
+from mill_bag.bagio import compare_bags, read_run
 from mill_common import contract as c
+from mill_graph import graph
 
 MILLCTL = str(graph.executable_path("mill_bringup", "millctl"))
 MACHINE_SIDE = ("plant_sim", "trajectory")

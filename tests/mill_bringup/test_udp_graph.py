@@ -10,12 +10,12 @@ import time
 
 import pytest
 
-from mill_bringup import graph
-from mill_bringup.bagio import compare_bags, raw_messages, read_run
-from mill_bringup.daq import start_emulator, stop_emulator
-from mill_bringup.scenario import load_scenario
+from mill_bag.bagio import compare_bags, raw_messages, read_run
 from mill_common import contract as c
+from mill_graph import graph
+from mill_graph.daq import start_emulator, stop_emulator
 from mill_plant.udp_backend import query_status
+from mill_sim.scenario import load_scenario
 
 MILLCTL = str(graph.executable_path("mill_bringup", "millctl"))
 TOPICS = [t.name for t in c.tick_topics(False)] + [c.SCENARIO.name]

@@ -6,11 +6,11 @@ from __future__ import annotations
 from nav_msgs.msg import Path as PathMsg
 from rclpy.node import Node
 
-from mill_bringup import graph
-from mill_bringup.path_viewer_node import ACTUAL_PATH, DESIRED_PATH, PathViewerNode
-from mill_bringup.scenario import load_scenario
-from mill_bringup.viewer import Decimator, desired_points
+from mill_graph import graph
+from mill_graph.path_viewer_node import ACTUAL_PATH, DESIRED_PATH, PathViewerNode
+from mill_graph.viewer import Decimator, desired_points
 from mill_ros.qos import NEWEST_LATCHED_QOS
+from mill_sim.scenario import load_scenario
 
 
 class Probe(Node):
@@ -40,7 +40,7 @@ def test_viewer_publishes_the_desired_and_the_decimated_actual_path(tmp_path, sc
     assert [d.poses[-1].pose.position.x, d.poses[-1].pose.position.y,
             d.poses[-1].pose.position.z] == want[-1].tolist()
     # 500 ticks at 1 kHz, one pose every 50 ticks: k = 0, 50, ..., 450
-    from mill_bringup.bagio import read_run
+    from mill_bag.bagio import read_run
 
     run = read_run(tmp_path / "bag")
     assert len(p.actual[-1]) == 10 and len(p.actual) == 10

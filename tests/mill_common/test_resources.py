@@ -12,7 +12,7 @@ from mill_common.resources import shipped_file
 
 ROOT = Path(__file__).resolve().parents[2]
 PACKAGES = ("mill_common", "mill_ros", "mill_plant", "mill_control", "mill_trajectory",
-            "mill_bringup")
+            "mill_bag", "mill_sim", "mill_graph", "mill_cli", "mill_bringup")
 DATA_DIRS = ("config", "scenarios", "parts")
 
 

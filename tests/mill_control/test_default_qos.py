@@ -11,8 +11,8 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from sensor_msgs.msg import JointState
 
-from mill_bringup.rosenv import executable_path, ros_env
 from mill_common import contract as c
+from mill_graph.rosenv import executable_path, ros_env
 from mill_msgs.msg import AxisCommand, Setpoint
 
 HINF = str(executable_path("mill_control", "hinf_axis"))

@@ -7,11 +7,11 @@ import math
 import numpy as np
 import pytest
 
-from mill_bringup.offline import simulate
-from mill_bringup.scenario import load_scenario
 from mill_common.machine import load_machine_model
 from mill_control.feedforward import ModelInverseFeedforward
 from mill_plant.sim import AxisPlant
+from mill_sim.offline import simulate
+from mill_sim.scenario import load_scenario
 from mill_trajectory.sampler import TrajectoryTable
 
 MACHINE = load_machine_model()

@@ -9,10 +9,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mill_bringup.scenario import load_scenario
 from mill_common.machine import load_machine_model
 from mill_control.hinf import load_controller_file, shipped_controller_path
 from mill_control.internal_model import PlugInController, design_bank
+from mill_sim.scenario import load_scenario
 
 RATE = 1000.0
 MACHINE = load_machine_model()
@@ -95,9 +95,9 @@ def test_adaptive_internal_model_finds_a_frequency_it_is_not_told():
     tracks it (adaptive notch on y - G(u)); the same controller held at 75 rad/s does not."""
     from dataclasses import replace
 
-    from mill_bringup.metrics import run_metrics
-    from mill_bringup.offline import simulate
     from mill_control.specs import build_axis_law
+    from mill_sim.metrics import run_metrics
+    from mill_sim.offline import simulate
 
     scn = load_scenario("contour_adaptive_disturbed")
     law = build_axis_law(scn.controller, "x", scn.rate_hz, scn.machine)
@@ -108,7 +108,7 @@ def test_adaptive_internal_model_finds_a_frequency_it_is_not_told():
     held = run_metrics(simulate(fixed).to_run_data(), scn.path)
     assert adaptive["rms_um"]["contour"] < 3.0 < 15.0 < held["rms_um"]["contour"]
     # the estimate itself, on the X loop fed the run's measurements
-    from mill_bringup.offline import simulate as sim
+    from mill_sim.offline import simulate as sim
 
     log = sim(scn)
     track = []

@@ -17,12 +17,12 @@ import control as ct
 import numpy as np
 import pytest
 
-from mill_bringup.scenario import load_scenario
 from mill_common.lti import freqresp_ss
 from mill_control.gate import check_axis
 from mill_control.margins import loop_margins, margin_grid
 from mill_control.pid import pid_system
 from mill_control.specs import build_axis_controller
+from mill_sim.scenario import load_scenario
 
 DT = 1e-3
 

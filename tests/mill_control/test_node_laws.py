@@ -7,13 +7,13 @@ from __future__ import annotations
 import pytest
 from rclpy.parameter import Parameter
 
-from mill_bringup.scenario import load_scenario, section_text
 from mill_control.axis_node import HinfAxisNode, PidAxisNode
 from mill_control.contour_node import ContourErrorNode
 from mill_control.excited import Excited
 from mill_control.loops import ContourLoop
 from mill_control.specs import build_axis_law
 from mill_ros.params import ParameterError
+from mill_sim.scenario import load_scenario, section_text
 
 
 def _node(cls, ctx, **params):

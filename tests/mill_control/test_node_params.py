@@ -17,7 +17,7 @@ from rcl_interfaces.srv import DescribeParameters, GetParameters
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
-from mill_bringup.rosenv import executable_path
+from mill_graph.rosenv import executable_path
 
 HINF = str(executable_path("mill_control", "hinf_axis"))
 

@@ -6,8 +6,8 @@ from dataclasses import replace
 
 import pytest
 
-from mill_bringup.scenario import load_scenario
 from mill_control.tuning import PidRule, pid_loop_margins, tune_pid
+from mill_sim.scenario import load_scenario
 
 RULE = PidRule()
 

@@ -17,7 +17,7 @@ from lifecycle_msgs.srv import ChangeState, GetAvailableTransitions, GetState
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
-from mill_bringup.rosenv import executable_path, ros_env
+from mill_graph.rosenv import executable_path, ros_env
 
 DRIVER = str(executable_path("mill_plant", "axis_driver"))
 

@@ -1,7 +1,7 @@
 """Parameter schemas of the controller nodes (`hinf_axis`, `pid_axis`, `contour_error`).
 
 ROS-free: the nodes declare exactly these (`mill_ros.params.declare`) and the graph runner
-checks the params file it writes against them (`mill_bringup.graph.plan`). A node gets its
+checks the params file it writes against them (`mill_graph.graph.plan`). A node gets its
 law one of two ways: `controller_yaml` (a scenario's `controller:` section) and `model`,
 built by the offline loop's own builders (`specs.build_axis_law`, `build_cross_coupling`),
 which is what `millctl run` passes; or, without a section, the law parameters of the node

@@ -9,7 +9,7 @@ One driver at a time holds the session (its OPEN). The emulator sends a heartbea
 every `heartbeat_period_s` and watches the driver's: when none has arrived for
 `heartbeat_timeout_s` it disables the amplifiers and engages the brake on its own and drops
 the session (the driver must OPEN again), whatever the driver still believes. `millctl run`
-passes the driver's own `heartbeat_period_s` and `heartbeat_timeout_s` (mill_bringup.daq);
+passes the driver's own `heartbeat_period_s` and `heartbeat_timeout_s` (mill_graph.daq);
 the longest gap between the driver's heartbeats is logged when a session ends.
 
     daq_emulator --bind 127.0.0.1:47800 --model machine_default --rate-hz 1000 --seed 0

@@ -2,7 +2,7 @@
 
 ROS-free: the nodes declare exactly these (`mill_ros.params.declare`), the graph runner
 checks the params file it writes against them, and the scenario loader takes the defaults
-of its `safety:` section from them (`mill_bringup.scenario.SafetyConfig`).
+of its `safety:` section from them (`mill_sim.scenario.SafetyConfig`).
 """
 
 from __future__ import annotations

@@ -1,0 +1,24 @@
+from setuptools import find_packages, setup
+
+PACKAGE = 'mill_bag'
+
+setup(
+    name=PACKAGE,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
+        ('share/' + PACKAGE, ['package.xml']),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='mill motion maintainers',
+    maintainer_email='maintainers@mill-motion.org',
+    description='rosbag2 MCAP bags without ROS: writing, reading, repair, message definitions, the output rule and recovery; the recorder node.',
+    license='Apache-2.0',
+    entry_points={
+        'console_scripts': [
+            'recorder = mill_bag.recorder_node:main',
+        ],
+    },
+)

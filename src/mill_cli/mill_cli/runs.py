@@ -1,0 +1,190 @@
+"""Running scenarios into bag directories (the service behind `millctl run` and `thesis`)."""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from mill_common.console import Progress, UserError, finite_or_none, log
+from mill_sim.budget import DEFAULT_MAX_TICKS
+
+if TYPE_CHECKING:
+    from mill_sim.scenario import Scenario
+
+__all__ = ["THESIS_SCENARIOS", "BEYOND_SCENARIOS", "MODES", "run_scenario", "run_thesis",
+           "run_cuts", "simulate_offline"]
+
+THESIS_SCENARIOS = ("thesis_ccpid", "thesis_ccpid_disturbed", "thesis_hinf",
+                    "thesis_hinf_disturbed")
+# The rows beyond the source (issue 11): the same benchmark, nominal and disturbed, with a
+# model-inverse feedforward, a CC-PID tuned by a stated rule (with and without the
+# cross-coupling), the cross-coupled robust controller and the project's best scheme (and
+# its adaptive variant on a disturbance frequency it is not told).
+BEYOND_SCENARIOS = ("thesis_hinf_ff", "thesis_hinf_ff_disturbed",
+                    "thesis_ccpid_tuned_nocc", "thesis_ccpid_tuned_nocc_disturbed",
+                    "thesis_ccpid_tuned", "thesis_ccpid_tuned_disturbed",
+                    "thesis_hinf_cc", "thesis_hinf_cc_disturbed",
+                    "contour_best", "contour_best_disturbed", "contour_adaptive_disturbed")
+MODES = ("graph", "composed", "offline", "manager")
+
+
+def run_scenario(scenario: str, mode: str, out: str | None, plots: bool = True,
+                 realtime: bool = False, plant: str = "plant_sim",
+                 domain_id: int | None = None, discovery: str = "LOCALHOST",
+                 backend: str = "sim", namespace: str = "",
+                 max_ticks: int = DEFAULT_MAX_TICKS,
+                 feed_override_percent: float | None = None) -> dict[str, Any]:
+    """Run one scenario (or a part program PART.ngc, with the `program_default` scenario;
+    `feed_override_percent` scales a program's F words) into its bag directory; return its
+    summary (its `faults` and
+    `node_exits` say whether it ended by a fault: see `faults`; `discovery`: the nodes'
+    ROS_AUTOMATIC_DISCOVERY_RANGE).
+
+    The output (`bags/<stem>/` or `out`: see `output`) and the arguments are checked first,
+    then the scenario (its tick count against `max_ticks`, its bag against the free disk),
+    then the gate; only then is anything allocated or started."""
+    from mill_bag.output import check_output, default_output, staged_output
+    from mill_sim.budget import bag_bytes, check_disk, check_memory, run_memory_bytes
+    from mill_sim.gate_cache import cached_gate_scenario
+    from mill_sim.metrics import run_metrics
+    from mill_sim.report import plot_run
+    from mill_sim.scenario import load_program, load_scenario, scenario_path
+
+    _check_run_args(mode, realtime, plant, backend, namespace, domain_id)
+    explicit = out is not None
+    final = check_output(out if out is not None else default_output(scenario), explicit)
+    if scenario.endswith(".ngc"):
+        scn = load_program(scenario, feed_override_percent, max_ticks=max_ticks)
+    else:
+        scn = load_scenario(scenario, max_ticks=max_ticks,
+                            feed_override_percent=feed_override_percent)
+    for w in scn.warnings:
+        log(f"warning: {w}")
+    check_disk(final, bag_bytes(scn.n_ticks, scn.cross_coupled, len(scn.text)))
+    check_memory(run_memory_bytes(scn.n_ticks, scn.trajectory.n_ticks, mode), scn.name)
+    gate = cached_gate_scenario(scn)
+    for w in gate.warnings:
+        log(f"gate warning: {w}")
+    log(f"{scn.name}: {scn.n_ticks} ticks at {scn.rate_hz:g} Hz, "
+        f"{scn.controller.kind} controller, mode {mode}"
+        + (", real time" if realtime else "") + (f", {plant}" if mode != "offline" else ""))
+    with staged_output(final, explicit, inputs=[scenario_path(scenario)], log=log) as work:
+        if mode == "offline":
+            from mill_sim.longrun import run_offline
+
+            # in chunks: the bag, the figures and a thinned copy for the plot, so a long
+            # run holds bounded memory (the loop's time includes writing the bag)
+            offline = run_offline(scn, work, Progress(scn.name))
+            extra: dict[str, Any] = {
+                "loop_elapsed_s": offline.elapsed_s,
+                "ticks_per_s": scn.n_ticks / offline.elapsed_s if offline.elapsed_s else None}
+            run, summary = offline.plot_run, offline.metrics
+        else:
+            from mill_bag.bagio import read_run
+
+            extra = _run_nodes(scn, work, mode, realtime, plant, domain_id, discovery,
+                               backend, namespace)
+            run = read_run(work)
+            summary = run_metrics(run, scn.path)
+        if scn.program is not None:
+            from mill_sim.part_metrics import part_metrics
+
+            summary["part"] = part_metrics(run, scn.program, scn.rate_hz, scn.tool_diameter_m)
+        summary.update({
+            "scenario": scn.name, "mode": mode, "realtime": realtime, "rate_hz": scn.rate_hz,
+            "duration_s": scn.n_ticks / scn.rate_hz, "controller": scn.controller.kind,
+            **extra, "gate": gate.summary_dict(),
+        })
+        (work / "summary.json").write_text(json.dumps(finite_or_none(summary), indent=2) + "\n")
+        if plots:
+            plot_run(run, summary, work / "plots" / f"{scn.name}.png")
+    summary["bag"] = str(final)
+    log(f"{scn.name}: bag written to {final}")
+    return summary
+
+
+def _check_run_args(mode: str, realtime: bool, plant: str, backend: str, namespace: str,
+                    domain_id: int | None) -> None:
+    """The run options that do not go together (UserError: one line)."""
+    if mode not in MODES:
+        raise UserError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
+    if mode == "offline" and (realtime or plant != "plant_sim"):
+        raise UserError("--realtime and --plant need --mode graph or composed")
+    if mode == "manager" and plant != "plant_sim":
+        raise UserError("--plant needs --mode graph or composed (the manager simulates the "
+                        "machine itself)")
+    if backend != "sim" and plant != "axis_driver":
+        raise UserError(f"--backend {backend} needs --plant axis_driver")
+    if namespace:
+        from mill_graph.rosenv import check_namespace
+
+        check_namespace(namespace)
+    check_domain_id(domain_id)
+
+
+def _run_nodes(scn: Scenario, work: Path, mode: str, realtime: bool, plant: str,
+               domain_id: int | None, discovery: str, backend: str, namespace: str
+               ) -> dict[str, Any]:
+    """Run the scenario's nodes (graph, composed or manager) into the bag `work`; the
+    summary's run entries (plant, node_exits, elapsed_s, ticks_per_s)."""
+    from mill_graph.graph import run_graph
+
+    t0 = time.perf_counter()
+    plant_summary = run_graph(scn, work, mode, realtime, plant, domain_id, discovery=discovery,
+                              backend=backend, namespace=namespace)
+    elapsed = time.perf_counter() - t0
+    return {"plant": plant_summary, "node_exits": plant_summary.pop("node_exits", []),
+            "elapsed_s": elapsed, "ticks_per_s": scn.n_ticks / elapsed}
+
+
+def run_thesis(mode: str, bags: str | None, plots: bool = True,
+               domain_id: int | None = None, beyond: bool = True) -> list[dict[str, Any]]:
+    """The four source scenarios, then (`beyond`) the rows beyond the source, into
+    `bags`/<name> (default bags/<name>, replaced); every output is checked before the first
+    run starts; each result says `beyond_source`."""
+    from mill_bag.output import check_output, default_output
+
+    names = THESIS_SCENARIOS + (BEYOND_SCENARIOS if beyond else ())
+    outs = [str(Path(bags) / name) if bags else None for name in names]
+    for name, out in zip(names, outs):
+        check_output(Path(out) if out else default_output(name), explicit=out is not None)
+    results = []
+    for name, out in zip(names, outs):
+        r = run_scenario(name, mode, out, plots=plots, domain_id=domain_id)
+        r["beyond_source"] = name in BEYOND_SCENARIOS
+        results.append(r)
+    return results
+
+
+def run_cuts(mode: str, bags: str | None, plots: bool = True, domain_id: int | None = None,
+             feed_override_percent: float | None = None) -> list[dict[str, Any]]:
+    """The four chapter 4 cuts into `bags`/<name> (default bags/<name>, replaced); every
+    output is checked before the first run starts; a feed override (percent, LinuxCNC's)
+    shortens them for a quick look."""
+    from mill_bag.output import check_output, default_output
+    from mill_sim.part_table import CUT_SCENARIOS
+
+    outs = [str(Path(bags) / name) if bags else None for name in CUT_SCENARIOS]
+    for name, out in zip(CUT_SCENARIOS, outs):
+        check_output(Path(out) if out else default_output(name), explicit=out is not None)
+    return [run_scenario(name, mode, out, plots=plots, domain_id=domain_id,
+                         feed_override_percent=feed_override_percent)
+            for name, out in zip(CUT_SCENARIOS, outs)]
+
+
+MAX_DOMAIN_ID = 232  # ROS 2 on Linux: 0..232 (port arithmetic of DDS)
+
+
+def check_domain_id(domain_id: int | None) -> None:
+    """Refuse a ROS domain id outside 0..232 before any node starts."""
+    if domain_id is not None and not 0 <= domain_id <= MAX_DOMAIN_ID:
+        raise UserError(f"--domain-id: must be in 0..{MAX_DOMAIN_ID}, got {domain_id}")
+
+
+def simulate_offline(scn: Any) -> Any:
+    """The offline loop of `scn` with a progress line on stderr (a TickLog)."""
+    from mill_sim.offline import simulate
+
+    return simulate(scn, Progress(scn.name))

@@ -1,0 +1,48 @@
+"""`millctl params SCENARIO --out FILE`: the graph's parameters file, for hand-started nodes."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from mill_common.console import UserError, log
+
+ORDER = 45
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    pp = sub.add_parser("params", help="write the node graph's parameters file of a scenario",
+                        description="Write the --params-file that `millctl run` would give the "
+                        "nodes of SCENARIO (a section per node name), so the nodes can be "
+                        "started by hand, e.g. on two hosts: `millctl node PKG EXE --ros-args "
+                        "-r __node:=NAME --params-file FILE`. Prints the node list.")
+    pp.add_argument("scenario", help="shipped scenario name or YAML file")
+    pp.add_argument("--out", required=True, help="parameters file to write (must not exist)")
+    pp.add_argument("--bag", default=None,
+                    help="bag directory the recorder writes (default: bags/<name>)")
+    pp.add_argument("--realtime", action="store_true", help="sample on a wall timer")
+    pp.add_argument("--plant", default="plant_sim", choices=("plant_sim", "axis_driver"))
+    pp.set_defaults(func=cmd_params)
+
+
+def cmd_params(args: argparse.Namespace) -> int:
+    from mill_bag.output import default_output
+    from mill_graph.graph import plan, write_params_file
+    from mill_sim.scenario import load_scenario
+    from mill_sim.scenario_gate import gate_scenario
+
+    out = Path(args.out)
+    if out.exists():
+        raise UserError(f"parameters file exists, refusing to overwrite: {out}")
+    scn = load_scenario(args.scenario)
+    gate_scenario(scn)
+    bag = Path(args.bag).resolve() if args.bag else default_output(args.scenario)
+    stats = bag.parent / f"{bag.name}_plant_stats.json"
+    nodes = plan(scn, bag, args.realtime, args.plant, stats)
+    write_params_file(nodes, out)
+    log(f"{scn.name}: parameters of {len(nodes)} nodes written to {out} (bag: {bag}, "
+        f"plant figures: {stats})")
+    for n in nodes:
+        print(f"{n.package} {n.executable} --ros-args -r __node:={n.name} "
+              f"--params-file {out}")
+    return 0

@@ -1,0 +1,119 @@
+"""`millctl report`: error figures of bags, a table beside the source's, and PNG plots."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+from mill_bag.bagio import RunData, read_run
+from mill_common.console import emit_json, finite_or_none, root_pairs
+from mill_sim.metrics import SOURCE_RMS_UM, run_metrics
+from mill_sim.part_table import format_parts, part_of_run
+from mill_sim.scenario import path_of_scenario_text, scenario_name_of_text
+
+__all__ = ["metrics_of_bag", "format_table", "plot_run", "emit", "finite_or_none", "root_pairs"]
+
+
+def metrics_of_run(run: RunData) -> dict[str, Any]:
+    name = scenario_name_of_text(run.scenario_text, run.name)
+    path = path_of_scenario_text(run.scenario_text) if run.scenario_text else None
+    m = run_metrics(run, path)
+    m["scenario"] = name
+    part = part_of_run(run, run.scenario_text) if run.scenario_text else None
+    if part is not None:
+        m["part"] = part
+    return m
+
+
+def metrics_of_bag(bagdir: Path) -> tuple[RunData, dict[str, Any]]:
+    run = read_run(bagdir)
+    m = metrics_of_run(run)
+    m["bag"] = str(bagdir)
+    return run, m
+
+
+def _f(v: float, width: int = 8) -> str:
+    return f"{v:{width}.2f}" if math.isfinite(v) else f"{'-':>{width}}"
+
+
+def _fault_mark(result: dict[str, Any]) -> str:
+    """`  FAULT: WATCHDOG y, ...` after the row of a run that ended by a fault."""
+    from mill_sim.faults import fault_codes
+
+    codes = fault_codes(result)
+    return f"  FAULT: {', '.join(codes)}" if codes else ""
+
+
+def _e(v: float, width: int = 8) -> str:
+    """An error figure: two decimals, four below 1 um (the feedforward rows reach nm)."""
+    return f"{v:{width}.4f}" if math.isfinite(v) and 0 < abs(v) < 0.995 else _f(v, width)
+
+
+def format_table(results: list[dict[str, Any]]) -> str:
+    """RMS errors (um) per run, with the source's figures beside the thesis scenarios."""
+    head = (f"{'scenario':<33} {'':<7} {'Ex':>8} {'Ey':>8} {'Ez':>8} {'Ec':>8} "
+            f"{'meas Ec':>8} {'true Ec':>8} {'sat x%':>7} {'sat y%':>7} {'sat z%':>7}")
+    lines = ["RMS errors in um (Ec: tangent-line contour error; meas Ec: distance of the measured "
+             "position to the path; true Ec: of the true position)", head, "-" * len(head)]
+    for r in results:
+        rms, sat = r["rms_um"], r["saturation_percent"]
+        label = "beyond" if r.get("beyond_source") else "ours"
+        lines.append(
+            f"{r['scenario']:<33} {label:<7} {_e(rms['x'])} {_e(rms['y'])} {_e(rms['z'])} "
+            f"{_e(rms['contour'])} {_e(rms.get('measured_contour', math.nan))} "
+            f"{_e(rms['true_contour'])} {_f(sat['x'], 7)} {_f(sat['y'], 7)} {_f(sat['z'], 7)}"
+            + _fault_mark(r))
+        src = SOURCE_RMS_UM.get(r["scenario"])
+        if src:
+            lines.append(f"{'':<33} {'source':<7} " + " ".join(_f(v) for v in src))
+    parts = format_parts(results)
+    return "\n".join(lines) + ("\n" + parts if parts else "")
+
+
+def plot_run(run: RunData, metrics: dict[str, Any], out_png: Path) -> Path:
+    """One PNG like the source's figures: XY and YZ paths, errors per axis vs time."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    mm, um = 1e3, 1e6
+    t = (run.stamps_ns - run.stamps_ns[0]) * 1e-9
+    actual = run.true_position if run.true_position is not None else run.measured
+    fig, ax = plt.subplots(2, 2, figsize=(12, 9))
+    for a, (i, j, li, lj) in zip(ax[0], ((0, 1, "X", "Y"), (1, 2, "Y", "Z"))):
+        a.plot(run.setpoint[:, i] * mm, run.setpoint[:, j] * mm, "k--", lw=1, label="desired")
+        a.plot(actual[:, i] * mm, actual[:, j] * mm, "C3", lw=1, label="actual")
+        a.set_xlabel(f"{li} [mm]")
+        a.set_ylabel(f"{lj} [mm]")
+        a.set_aspect("equal", adjustable="datalim")
+        a.set_title(f"{li}{lj} plane")
+        a.legend(loc="best", fontsize=8)
+    for i, name in enumerate("xyz"):
+        ax[1, 0].plot(t, run.tracking[:, i] * um, lw=0.8, label=f"E{name}")
+    ax[1, 0].set_xlabel("time [s]")
+    ax[1, 0].set_ylabel("tracking error [um]")
+    ax[1, 0].legend(fontsize=8)
+    ax[1, 0].set_title("axis tracking errors")
+    ax[1, 1].plot(t, run.contour_magnitude * um, lw=0.8, label="Ec (tangent line)")
+    ax[1, 1].set_xlabel("time [s]")
+    ax[1, 1].set_ylabel("contour error [um]")
+    ax[1, 1].set_title("contour error")
+    ax[1, 1].legend(fontsize=8)
+    rms = metrics["rms_um"]
+    fig.suptitle(f"{metrics['scenario']}: RMS Ex {rms['x']:.2f}, Ey {rms['y']:.2f}, "
+                 f"Ez {rms['z']:.2f}, Ec {rms['contour']:.2f} um")
+    fig.tight_layout()
+    out_png.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out_png, dpi=90)
+    plt.close(fig)
+    return out_png
+
+
+def emit(results: dict[str, Any] | list[dict[str, Any]], as_json: bool) -> None:
+    """Run results on stdout: the JSON document alone, or the table beside the source's."""
+    if as_json:
+        emit_json(results)
+    else:
+        print(format_table(results if isinstance(results, list) else [results]))

@@ -1,0 +1,314 @@
+"""Scenario files: what to run (path, limits, controller, disturbance, timing).
+
+A scenario is a shipped name (`thesis_hinf`, ...) or a YAML path, read only through the
+strict loader: unknown or misspelt keys, wrong types, NaN, negative limits and paths that
+leave the machine's soft travel limits are refused with one line naming the key.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from mill_common.config import ConfigError, Section, load_yaml, parse_yaml
+from mill_common.config import _Loader as YamlLoader
+from mill_common.contract import AXES, period_ns
+from mill_common.machine import MachineModel, load_machine_model
+from mill_common.resources import shipped_file
+from mill_common.timing import scenario_timing
+from mill_control.gate import GateThresholds
+from mill_control.specs import ControllerSpec, ExcitationSpec, parse_controller
+from mill_plant.cutting import Cutting, InputLoad, input_load
+from mill_plant.disturbance import DisturbanceTable, Term, check_rate, parse_disturbances
+from mill_plant.node_params import PLANT
+from mill_sim.budget import (
+    DEFAULT_MAX_TICKS,
+    check_memory,
+    check_ticks,
+    run_memory_bytes,
+)
+from mill_trajectory.gcode import Program
+from mill_trajectory.paths import Curve
+from mill_trajectory.planning import (
+    PathLimits,
+    Trajectory,
+    plan,
+    program_block,
+    program_spindle_rpm,
+    read_path,
+    scenario_limits,
+    setpoint_arrays,
+)
+from mill_trajectory.sampler import check_travel, sample_path
+from mill_trajectory.scurve import ScurveLimits, plan_scurve
+
+__all__ = ["Scenario", "load_scenario", "parse_scenario", "scenario_path", "shipped_scenarios",
+           "path_of_scenario_text", "program_of_scenario_text", "scenario_name_of_text",
+           "stored_text", "load_program", "section_text"]
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    text: str  # the scenario YAML, stored in the bag
+    rate_hz: float
+    t0_ns: int
+    seed: int
+    delay_ticks: int
+    n_ticks: int
+    machine: MachineModel
+    path: Curve
+    path_spec: dict[str, Any]  # SI path spec (for rebuilding the path from a bag)
+    limits: ScurveLimits
+    controller: ControllerSpec
+    disturbances: list[Term]
+    trajectory: Trajectory
+    gate: GateThresholds
+    settle_ticks: int  # ticks at rest appended to the motion
+    safety: SafetyConfig
+    path_limits: PathLimits | None = None  # limits incl. the rapid feed (G-code programs)
+    program: Program | None = None  # the part program of a `path: {type: gcode}` scenario
+    warnings: tuple[str, ...] = ()  # the planner's (feeds clipped to the limit)
+    tool_diameter_m: float | None = None  # for the groove edges of the part metrics
+
+    @property
+    def cross_coupled(self) -> bool:
+        return self.controller.cross_coupled
+
+    def disturbance_table(self) -> DisturbanceTable:
+        return DisturbanceTable(self.disturbances, self.rate_hz, self.n_ticks, self.seed)
+
+    def input_load(self) -> InputLoad | None:
+        """The cutting load [V] at the plant input per tick (None without `type: cutting`)."""
+        if not any(isinstance(t, Cutting) for t in self.disturbances):
+            return None
+        pos, vel = setpoint_arrays(self.trajectory, self.n_ticks)
+        return input_load(self.disturbances, self.rate_hz, pos, vel,
+                          program_spindle_rpm(self.program))
+
+
+def scenario_path(name: str) -> Path:
+    """A shipped scenario name or a YAML file path."""
+    return shipped_file("mill_bringup", "scenarios", name, "scenario")
+
+
+def shipped_scenarios() -> list[str]:
+    d = Path(__file__).resolve().parents[1] / "scenarios"
+    return sorted(p.stem for p in d.glob("*.yaml"))
+
+
+def path_of_scenario_text(text: str) -> Curve:
+    """The geometric path of a scenario's YAML text (as stored in a bag: G-code included)."""
+    return read_path(parse_yaml(text, "scenario"), None).curve
+
+
+def program_of_scenario_text(text: str) -> Program | None:
+    """The part program a stored scenario carries (None if its path is not G-code)."""
+    return read_path(parse_yaml(text, "scenario"), None).program
+
+
+def scenario_name_of_text(text: str, default: str) -> str:
+    """The name recorded in a stored scenario's first line (`# mill scenario: NAME`)."""
+    first = text.split("\n", 1)[0]
+    prefix = "# mill scenario: "
+    return first[len(prefix):].strip() if first.startswith(prefix) else default
+
+
+def stored_text(scn: Scenario) -> str:
+    """The scenario text as stored in bags: its name on a comment line, then the YAML (with
+    the part program under `program:` when the path is G-code: a bag is complete)."""
+    return f"# mill scenario: {scn.name}\n{scn.text}"
+
+
+def section_text(scn: Scenario, key: str, default: Any) -> str:
+    """A top-level section of the scenario as written, as one line of YAML (flow style,
+    exact float reprs; read with the loader's own YAML rules): what a node receives."""
+    raw = (yaml.load(scn.text, Loader=YamlLoader) or {}).get(key, default)
+    return yaml.safe_dump(raw, default_flow_style=True, width=10_000).strip()
+
+
+def load_scenario(name_or_path: str, max_ticks: int = DEFAULT_MAX_TICKS,
+                  feed_override_percent: float | None = None) -> Scenario:
+    """Load, validate and plan a scenario (shipped name or YAML path); a feed override [%]
+    (G-code paths only) goes into the scenario text, so the nodes and the bag see it."""
+    p = scenario_path(name_or_path)
+    _, text = load_yaml(p, "scenario")
+    if feed_override_percent is not None:
+        text = _with_path_keys(text, p.stem, {"feed_override_percent": feed_override_percent})
+    return parse_scenario(text, p.stem, max_ticks, p.resolve().parent)
+
+
+def load_program(program: str, feed_override_percent: float | None = None,
+                 max_ticks: int = DEFAULT_MAX_TICKS) -> Scenario:
+    """A part program run with the shipped `program_default` scenario (named after the
+    program's file); the program file must exist."""
+    prog = Path(program)
+    if not prog.is_file():
+        raise ConfigError(f"program not found: {program}")
+    p = scenario_path("program_default")
+    _, text = load_yaml(p, "scenario")
+    keys: dict[str, Any] = {"file": str(prog.resolve())}
+    if feed_override_percent is not None:
+        keys["feed_override_percent"] = feed_override_percent
+    return parse_scenario(_with_path_keys(text, prog.stem, keys), prog.stem, max_ticks,
+                          p.parent)
+
+
+def _with_path_keys(text: str, name: str, keys: dict[str, Any]) -> str:
+    """The scenario text with keys of its `path:` replaced (re-dumped: comments are lost)."""
+    doc = yaml.load(text, Loader=YamlLoader) or {}  # the strict loader's number syntax
+    path = doc.get("path")
+    if not isinstance(path, dict) or path.get("type") != "gcode":
+        raise ConfigError(f"{name}.path: a feed override needs `type: gcode`")
+    path.update(keys)
+    return yaml.safe_dump(doc, sort_keys=False, width=10_000)
+
+
+def _motion_ticks(path: Curve, limits: ScurveLimits, rate: float, settle_ticks: int) -> int:
+    """The tick count `sample_path` gives, from the S-curve durations alone (no tables)."""
+    try:
+        durations = [plan_scurve(seg.length, limits).duration for seg in path.segments()]
+    except OverflowError:  # limits so small that the motion time overflows a float
+        return math.inf  # type: ignore[return-value]
+    motion_s = float(np.cumsum([0.0, *durations])[-1])
+    n = motion_s * rate + 1 + settle_ticks
+    return math.ceil(motion_s * rate) + 1 + settle_ticks if n < 2**62 else n  # type: ignore[return-value]
+
+
+def _check_geometry(path: Curve, machine: MachineModel, where: str) -> None:
+    """The travel limits on the path's geometry (4097 points per segment), before any table
+    is sampled: a path far outside is refused at once."""
+    lo = np.array([machine.axes[a].travel_min_m for a in AXES])
+    hi = np.array([machine.axes[a].travel_max_m for a in AXES])
+    for seg in path.segments():
+        p, _, _ = seg.evaluate(np.linspace(0.0, seg.length, 4097))
+        pmin, pmax = p.min(axis=0), p.max(axis=0)
+        for i, a in enumerate(AXES):
+            if pmin[i] < lo[i] or pmax[i] > hi[i]:
+                far, bound = (pmin[i], lo[i]) if pmin[i] < lo[i] else (pmax[i], hi[i])
+                raise ConfigError(f"{where}: path leaves the travel limits: {a} reaches "
+                                  f"{far * 1e3:.3f} mm {'<' if far < bound else '>'} "
+                                  f"{bound * 1e3:.3f} mm")
+
+
+def _check_stamps(t0_ns: int, n_ticks: int, period_ns: int, where: str) -> None:
+    """Every stamp must fit a builtin_interfaces/Time (int32 seconds)."""
+    last_s = (t0_ns + (n_ticks - 1) * period_ns) / 1e9
+    if last_s >= 2**31:
+        raise ConfigError(f"{where}.t0_s: the last tick would be stamped {last_s:.3g} s, "
+                          f"beyond the {2**31 - 1} s a ROS time holds")
+
+
+def parse_scenario(text: str, name: str, max_ticks: int = DEFAULT_MAX_TICKS,
+                   base_dir: Path | None = None) -> Scenario:
+    """Validate and plan a scenario text; G-code files are relative to `base_dir`."""
+    top = parse_yaml(text, name)
+    top.string("description", "")
+    rate, t0_ns = scenario_timing(top, name)
+    seed = top.integer("seed", 0, min=0)
+    delay = top.integer("delay_ticks", 0, min=0)
+    if delay > 1:
+        raise ConfigError(f"{name}.delay_ticks: must be 0 or 1, got {delay}")
+    machine = load_machine_model(top.string("machine", "machine_default"))
+
+    planned = read_path(top, base_dir)
+    path, path_spec = planned.curve, planned.spec
+    path_limits = scenario_limits(top, planned)
+    limits = path_limits.scurve()
+    controller = parse_controller(top.section("controller"), rate, machine)
+    disturbances = parse_disturbances(top.sections("disturbance", []))
+    check_rate(disturbances, rate)
+
+    settle = top.quantity("settle", "time", default=0.0)
+    duration = top.optional_quantity("duration", "time", positive=True)
+    if settle < 0:
+        raise ConfigError(f"{name}.settle: must be >= 0")
+    if settle * rate >= max_ticks:
+        check_ticks(settle * rate, max_ticks, f"{name}.settle")
+    settle_ticks = round(settle * rate)
+    lower = [machine.axes[a].travel_min_m for a in AXES]
+    upper = [machine.axes[a].travel_max_m for a in AXES]
+    if planned.program is None:
+        _check_geometry(path, machine, name)
+        motion_ticks = _motion_ticks(path, limits, rate, settle_ticks)
+    else:  # a program plans in proportion to its length and samples lazily
+        try:
+            program_traj = plan(planned, path_limits, rate, settle_ticks, lower, upper)
+        except ValueError as exc:  # its messages name the program's file and line
+            raise ConfigError(str(exc)) from None
+        motion_ticks = program_traj.n_ticks
+    check_ticks(motion_ticks, max_ticks, f"{name}: the path at these limits")
+    if duration is not None and duration * rate > max_ticks:
+        check_ticks(duration * rate, max_ticks, f"{name}.duration")
+    n_ticks = motion_ticks if duration is None else round(duration * rate)
+    if isinstance(controller, ExcitationSpec) and duration is None:
+        n_ticks = max(n_ticks, controller.signal.n_ticks)  # the whole experiment
+    check_ticks(n_ticks, max_ticks, f"{name}.duration" if duration is not None else name)
+    _check_stamps(t0_ns, n_ticks, period_ns(rate), name)
+    if planned.program is None:
+        check_memory(run_memory_bytes(0, motion_ticks, "offline"),
+                     f"{name}: sampling the path at these limits")
+        sampled = sample_path(path, limits, rate, extra_ticks=settle_ticks)
+        try:
+            check_travel(sampled, lower, upper)
+        except ValueError as exc:
+            raise ConfigError(f"{name}: {exc}") from None
+        traj: Trajectory = sampled
+    else:
+        traj = program_traj
+    if duration is None:
+        n_ticks = max(n_ticks, traj.n_ticks)
+    tool = top.optional_quantity("tool_diameter", "length", positive=True)
+    gate = _gate_thresholds(top.section("gate", {}))
+    safety = _safety(top.section("safety", {}))
+    top.finish()
+    if planned.program is not None and not top.has("program"):
+        text = text.rstrip("\n") + "\n" + program_block(planned)  # the bag carries it
+    warnings = tuple(getattr(traj, "warnings", ()))
+    return Scenario(name, text, rate, t0_ns, seed, delay, n_ticks, machine, path, path_spec,
+                    limits, controller, disturbances, traj, gate, settle_ticks, safety,
+                    path_limits, planned.program, warnings, tool)
+
+
+_PLANT = PLANT.by_name  # the defaults of `safety:` are the plant node's
+
+
+@dataclass(frozen=True)
+class SafetyConfig:
+    """Trip limits of the machine side (see mill_plant.safety); the defaults are those of
+    the plant node's parameters (`mill_plant.node_params.PLANT`)."""
+
+    following_error_m: float = _PLANT["following_error_um"].default * 1e-6  # per axis; 0 = off
+    # real time: consecutive missed command ticks that trip
+    watchdog_ticks: int = _PLANT["watchdog_ticks"].default
+    # lockstep: a command missing this long trips [s]
+    lockstep_timeout_s: float = _PLANT["lockstep_timeout_s"].default
+
+
+def _safety(sec: Section) -> SafetyConfig:
+    d = SafetyConfig()
+    fe = sec.quantity("following_error", "length", default=d.following_error_m)
+    if fe < 0:
+        raise ConfigError(f"{sec.where}.following_error: must be >= 0 (0 = off)")
+    cfg = SafetyConfig(fe, sec.integer("watchdog_ticks", d.watchdog_ticks, min=1),
+                       sec.quantity("lockstep_timeout", "time", default=d.lockstep_timeout_s,
+                                    positive=True))
+    sec.finish()
+    return cfg
+
+
+def _gate_thresholds(sec: Section) -> GateThresholds:
+    """Optional `gate:` overrides of the stability gate's thresholds."""
+    d = GateThresholds()
+    th = GateThresholds(
+        max_pole_radius=sec.number("max_pole_radius", d.max_pole_radius, positive=True, max=1.0),
+        min_gain_margin_db=sec.number("min_gain_margin_db", d.min_gain_margin_db, min=0.0),
+        min_phase_margin_deg=sec.number("min_phase_margin_deg", d.min_phase_margin_deg, min=0.0),
+        min_modulus_margin=sec.number("min_modulus_margin", d.min_modulus_margin, min=0.0),
+    )
+    sec.finish()
+    return th

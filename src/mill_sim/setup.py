@@ -1,0 +1,24 @@
+from setuptools import find_packages, setup
+
+PACKAGE = 'mill_sim'
+
+setup(
+    name=PACKAGE,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
+        ('share/' + PACKAGE, ['package.xml']),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='mill motion maintainers',
+    maintainer_email='maintainers@mill-motion.org',
+    description='Simulation without ROS: scenario loading, the offline, batch and long-run loops, robust runs, the stability gate glue, metrics, part figures and reports.',
+    license='Apache-2.0',
+    entry_points={
+        'console_scripts': [
+
+        ],
+    },
+)
