@@ -69,7 +69,11 @@ def test_params_writes_the_graph_file_and_prints_one_command_per_node(tmp_path):
     res = subprocess.run([MILLCTL, "params", "thesis_hinf", "--out", str(out), "--bag",
                           str(tmp_path / "b")], capture_output=True, text=True)
     assert res.returncode == 0, res.stderr
-    names = [line.split()[4] for line in res.stdout.splitlines()]
+    lines = [line.split() for line in res.stdout.splitlines()]
+    # each line runs as printed: this millctl (by its path when PATH does not find it), `node`
+    assert all(cmd[0] in ("millctl", MILLCTL) and cmd[1] == "node" for cmd in lines), lines
+    assert all(cmd[-1] == str(out) for cmd in lines)
+    names = [cmd[6] for cmd in lines]
     assert names == ["__node:=recorder", "__node:=plant_sim", "__node:=trajectory",
                      "__node:=contour_error"] + [f"__node:=hinf_axis_{a}" for a in "xyz"]
     text = out.read_text()

@@ -78,17 +78,18 @@ def hosts():
 
 def _start_per_host(h: Hosts, commands: list[list[str]], domain_id: int,
                     workdir: Path) -> dict[str, subprocess.Popen]:
-    """Each `millctl node PKG EXE --ros-args -r __node:=NAME --params-file P` in its host."""
+    """Each printed `millctl node PKG EXE --ros-args -r __node:=NAME --params-file P`, as
+    printed, in its host."""
     env = {**os.environ, "ROS_DOMAIN_ID": str(domain_id),
            "ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET", "FASTDDS_BUILTIN_TRANSPORTS": "UDPv4",
            "PYTHONUNBUFFERED": "1"}
     env.pop("ROS_STATIC_PEERS", None)
     procs = {}
     for cmd in commands:
-        name = cmd[4].removeprefix("__node:=")
+        name = cmd[6].removeprefix("__node:=")
         ns = h.names[0] if name in MACHINE_SIDE else h.names[1]
         with open(workdir / f"{name}.log", "wb") as log:
-            procs[name] = subprocess.Popen(["ip", "netns", "exec", ns, MILLCTL, "node", *cmd],
+            procs[name] = subprocess.Popen(["ip", "netns", "exec", ns, *cmd],
                                            env=env, stdout=log, stderr=subprocess.STDOUT,
                                            stdin=subprocess.DEVNULL)
     return procs
@@ -104,7 +105,8 @@ def _run_two_hosts(h: Hosts, scenario: Path, workdir: Path, domain_id: int,
                          capture_output=True, text=True)
     assert res.returncode == 0, res.stderr
     commands = [line.split() for line in res.stdout.splitlines()]
-    assert len(commands) == 7 and all(cmd[2:4] == ["--ros-args", "-r"] for cmd in commands)
+    assert len(commands) == 7 and all(cmd[1] == "node" and cmd[4:6] == ["--ros-args", "-r"]
+                                      for cmd in commands)
     t0 = time.monotonic()
     procs = _start_per_host(h, commands, domain_id, workdir)
     try:

@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import shlex
+import shutil
+import sys
 from pathlib import Path
 
 from mill_common.console import UserError, log
@@ -22,7 +25,19 @@ def register(sub: argparse._SubParsersAction) -> None:
                     help="bag directory the recorder writes (default: bags/<name>)")
     pp.add_argument("--realtime", action="store_true", help="sample on a wall timer")
     pp.add_argument("--plant", default="plant_sim", choices=("plant_sim", "axis_driver"))
+    pp.add_argument("--backend", default="sim", choices=("sim", "udp"),
+                    help="the axis_driver's backend (with --plant axis_driver)")
     pp.set_defaults(func=cmd_params)
+
+
+def millctl_command() -> str:
+    """How to call this millctl in a printed command: `millctl` when that name finds this
+    very program on PATH, else its absolute path (so each printed line runs as printed)."""
+    here = Path(sys.argv[0]).resolve() if sys.argv and sys.argv[0] else None
+    if here is None or here.name != "millctl":
+        return "millctl"
+    found = shutil.which("millctl")
+    return "millctl" if found and Path(found).resolve() == here else shlex.quote(str(here))
 
 
 def cmd_params(args: argparse.Namespace) -> int:
@@ -38,11 +53,14 @@ def cmd_params(args: argparse.Namespace) -> int:
     gate_scenario(scn)
     bag = Path(args.bag).resolve() if args.bag else default_output(args.scenario)
     stats = bag.parent / f"{bag.name}_plant_stats.json"
-    nodes = plan(scn, bag, args.realtime, args.plant, stats)
+    if args.backend != "sim" and args.plant != "axis_driver":
+        raise UserError("--backend needs --plant axis_driver")
+    nodes = plan(scn, bag, args.realtime, args.plant, stats, backend=args.backend)
     write_params_file(nodes, out)
     log(f"{scn.name}: parameters of {len(nodes)} nodes written to {out} (bag: {bag}, "
         f"plant figures: {stats})")
+    exe, params_file = millctl_command(), shlex.quote(str(out.resolve()))
     for n in nodes:
-        print(f"{n.package} {n.executable} --ros-args -r __node:={n.name} "
-              f"--params-file {out}")
+        print(f"{exe} node {n.package} {n.executable} --ros-args -r __node:={n.name} "
+              f"--params-file {params_file}")
     return 0
