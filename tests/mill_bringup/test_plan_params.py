@@ -16,7 +16,8 @@ from mill_common.paramschema import ParameterError
 from mill_control.node_params import section_spec
 from mill_graph import graph
 from mill_plant.node_params import PLANT
-from mill_sim.scenario import SafetyConfig, load_scenario, shipped_scenarios
+from mill_plant.safety_config import SafetyConfig
+from mill_sim.scenario import load_scenario, shipped_scenarios
 from mill_trajectory.planning import scenario_trajectory
 from mill_trajectory.sampler import TrajectoryTable
 
@@ -87,7 +88,22 @@ def test_safety_defaults_are_the_plant_nodes():
     d = SafetyConfig()
     assert d.watchdog_ticks == PLANT.by_name["watchdog_ticks"].default
     assert d.lockstep_timeout_s == PLANT.by_name["lockstep_timeout_s"].default
-    assert d.following_error_m * 1e6 == PLANT.by_name["following_error_um"].default
+    assert d.following_error_m == PLANT.by_name["following_error_m"].default
+
+
+def test_the_safety_section_reaches_the_plant_in_si_once(tmp_path):
+    """`safety:` is parsed by mill_plant (metres, seconds) and the plan passes the same
+    numbers to the plant's parameters of the same units."""
+    text = (Path(__file__).resolve().parents[2] / "src/mill_bringup/scenarios/thesis_hinf.yaml"
+            ).read_text() + "safety: {following_error_um: 2.5, lockstep_timeout_s: 3}\n"
+    f = tmp_path / "s.yaml"
+    f.write_text(text)
+    scn = load_scenario(str(f))
+    assert scn.safety.following_error_m == pytest.approx(2.5e-6, rel=1e-15)
+    assert scn.safety.lockstep_timeout_s == 3.0
+    plant = next(n for n in graph.plan(scn, tmp_path / "bag") if n.executable == "plant_sim")
+    assert plant.params["following_error_m"] == scn.safety.following_error_m  # not re-scaled
+    assert plant.params["lockstep_timeout_s"] == 3.0
 
 
 def test_every_shipped_scenario_plans():

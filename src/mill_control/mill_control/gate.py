@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from mill_common.config import Section
 from mill_common.lti import SS, ModalSystem, block_diag_ss, eig_balanced, feedback_a, freqresp_ss
 from mill_control.margins import loop_margins, margin_grid
 
@@ -31,6 +32,7 @@ __all__ = [
     "GateError",
     "GateReport",
     "GateThresholds",
+    "parse_gate_thresholds",
     "check_axis",
     "check_cross_coupled",
     "closed_loop_radius",
@@ -72,6 +74,20 @@ class GateThresholds:
     min_modulus_margin: float = 0.0
     warn_radius: float = 0.999
     warn_damping: float = 0.05
+
+
+def parse_gate_thresholds(sec: Section) -> GateThresholds:
+    """A scenario's `gate:` section: optional overrides of the thresholds; ConfigError if
+    invalid."""
+    d = GateThresholds()
+    th = GateThresholds(
+        max_pole_radius=sec.number("max_pole_radius", d.max_pole_radius, positive=True, max=1.0),
+        min_gain_margin_db=sec.number("min_gain_margin_db", d.min_gain_margin_db, min=0.0),
+        min_phase_margin_deg=sec.number("min_phase_margin_deg", d.min_phase_margin_deg, min=0.0),
+        min_modulus_margin=sec.number("min_modulus_margin", d.min_modulus_margin, min=0.0),
+    )
+    sec.finish()
+    return th
 
 
 @dataclass

@@ -103,9 +103,7 @@ def plan(scn: Scenario, bag_dir: Path, realtime: bool = False, plant: str = "pla
         "seed": scn.seed, "disturbance": section_text(scn, "disturbance", []),
         "delay_ticks": scn.delay_ticks, "realtime": realtime, "cross_coupled": cc,
         "expect_recorder": True, "scenario_text": text, "stats_file": str(stats_file or ""),
-        "following_error_um": scn.safety.following_error_m * 1e6,
-        "watchdog_ticks": scn.safety.watchdog_ticks,
-        "lockstep_timeout_s": scn.safety.lockstep_timeout_s,
+        **scn.safety.plant_params(),
     }
     if plant == "axis_driver":
         plant_params.update(backend=backend, autostart=True)  # the runner activates it

@@ -2,7 +2,7 @@
 
 ROS-free: the nodes declare exactly these (`mill_ros.params.declare`), the graph runner
 checks the params file it writes against them, and the scenario loader takes the defaults
-of its `safety:` section from them (`mill_sim.scenario.SafetyConfig`).
+of its `safety:` section from them (`mill_plant.safety_config`).
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ __all__ = ["PLANT", "DRIVER", "AXIS_DRIVER"]
 
 PLANT = Schema(
     Param("model", str, "machine_default", "machine model file"),
-    Param("following_error_um", float, 0.0, "per-axis following-error limit; 0 = off", "um",
+    Param("following_error_m", float, 0.0, "per-axis following-error limit; 0 = off", "m",
           min=0.0),
     Param("rate_hz", float, 1000.0, "control (sampling) rate", "Hz", positive=True),
     Param("t0_ns", int, DEFAULT_T0_NS, "stamp of tick 0", "ns", min=1),

@@ -128,7 +128,7 @@ def plant_config(v: dict[str, Any]) -> PlantConfig:
         n_ticks=v["n_ticks"], seed=v["seed"], disturbance_text=v["disturbance"],
         delay_ticks=v["delay_ticks"], realtime=v["realtime"], cross_coupled=v["cross_coupled"],
         expect_recorder=v["expect_recorder"], scenario_text=v["scenario_text"],
-        watchdog_ticks=v["watchdog_ticks"], following_error_m=v["following_error_um"] * 1e-6,
+        watchdog_ticks=v["watchdog_ticks"], following_error_m=v["following_error_m"],
         lockstep_timeout_s=v["lockstep_timeout_s"], stats_file=v["stats_file"],
         graph_endpoints=v["graph_endpoints"], ready_nodes=v["ready_nodes"])
 

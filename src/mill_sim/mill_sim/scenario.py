@@ -15,17 +15,17 @@ from typing import Any
 import numpy as np
 import yaml
 
-from mill_common.config import ConfigError, Section, load_yaml, parse_yaml
+from mill_common.config import ConfigError, load_yaml, parse_yaml
 from mill_common.config import _Loader as YamlLoader
 from mill_common.contract import AXES, period_ns
 from mill_common.machine import MachineModel, load_machine_model
 from mill_common.resources import shipped_file
 from mill_common.timing import scenario_timing
-from mill_control.gate import GateThresholds
+from mill_control.gate import GateThresholds, parse_gate_thresholds
 from mill_control.specs import ControllerSpec, ExcitationSpec, parse_controller
 from mill_plant.cutting import Cutting, InputLoad, input_load
 from mill_plant.disturbance import DisturbanceTable, Term, check_rate, parse_disturbances
-from mill_plant.node_params import PLANT
+from mill_plant.safety_config import SafetyConfig, parse_safety
 from mill_sim.budget import (
     DEFAULT_MAX_TICKS,
     check_memory,
@@ -263,8 +263,8 @@ def parse_scenario(text: str, name: str, max_ticks: int = DEFAULT_MAX_TICKS,
     if duration is None:
         n_ticks = max(n_ticks, traj.n_ticks)
     tool = top.optional_quantity("tool_diameter", "length", positive=True)
-    gate = _gate_thresholds(top.section("gate", {}))
-    safety = _safety(top.section("safety", {}))
+    gate = parse_gate_thresholds(top.section("gate", {}))
+    safety = parse_safety(top.section("safety", {}))
     top.finish()
     if planned.program is not None and not top.has("program"):
         text = text.rstrip("\n") + "\n" + program_block(planned)  # the bag carries it
@@ -272,43 +272,3 @@ def parse_scenario(text: str, name: str, max_ticks: int = DEFAULT_MAX_TICKS,
     return Scenario(name, text, rate, t0_ns, seed, delay, n_ticks, machine, path, path_spec,
                     limits, controller, disturbances, traj, gate, settle_ticks, safety,
                     path_limits, planned.program, warnings, tool)
-
-
-_PLANT = PLANT.by_name  # the defaults of `safety:` are the plant node's
-
-
-@dataclass(frozen=True)
-class SafetyConfig:
-    """Trip limits of the machine side (see mill_plant.safety); the defaults are those of
-    the plant node's parameters (`mill_plant.node_params.PLANT`)."""
-
-    following_error_m: float = _PLANT["following_error_um"].default * 1e-6  # per axis; 0 = off
-    # real time: consecutive missed command ticks that trip
-    watchdog_ticks: int = _PLANT["watchdog_ticks"].default
-    # lockstep: a command missing this long trips [s]
-    lockstep_timeout_s: float = _PLANT["lockstep_timeout_s"].default
-
-
-def _safety(sec: Section) -> SafetyConfig:
-    d = SafetyConfig()
-    fe = sec.quantity("following_error", "length", default=d.following_error_m)
-    if fe < 0:
-        raise ConfigError(f"{sec.where}.following_error: must be >= 0 (0 = off)")
-    cfg = SafetyConfig(fe, sec.integer("watchdog_ticks", d.watchdog_ticks, min=1),
-                       sec.quantity("lockstep_timeout", "time", default=d.lockstep_timeout_s,
-                                    positive=True))
-    sec.finish()
-    return cfg
-
-
-def _gate_thresholds(sec: Section) -> GateThresholds:
-    """Optional `gate:` overrides of the stability gate's thresholds."""
-    d = GateThresholds()
-    th = GateThresholds(
-        max_pole_radius=sec.number("max_pole_radius", d.max_pole_radius, positive=True, max=1.0),
-        min_gain_margin_db=sec.number("min_gain_margin_db", d.min_gain_margin_db, min=0.0),
-        min_phase_margin_deg=sec.number("min_phase_margin_deg", d.min_phase_margin_deg, min=0.0),
-        min_modulus_margin=sec.number("min_modulus_margin", d.min_modulus_margin, min=0.0),
-    )
-    sec.finish()
-    return th
