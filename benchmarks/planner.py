@@ -1,10 +1,10 @@
 """Part-program planner: a 10,000-block program (a freeform curve as 10 um chords).
 
 Prints, each the best of --repeat runs on this (shared, noisy) machine:
-- parse and plan times (the issue's bound: plan under 2 s), beside a same-run baseline:
+- parse and plan times (the bound: plan under 2 s), beside a same-run baseline:
   Ruckig computing as many single-segment profiles (1-DoF, same limits, rest to rest);
 - sampling speed of the lazy stream (`setpoint(k)` tick by tick, as the offline loop and the
-  trajectory node call it; the issue's bound: at least 200k ticks/s), beside the eager way
+  trajectory node call it; the bound: at least 200k ticks/s), beside the eager way
   the other path types take (the thesis circle sampled whole by `sample_path`, turned into
   a `TrajectoryTable`, then looked up tick by tick: per tick of all three);
 - peak memory (tracemalloc) of streaming the program at 1 kHz and at 10 kHz (ten times the
@@ -113,10 +113,10 @@ def main() -> int:
     print(f"program: {args.blocks} blocks of {CHORD_MM * 1e3:g} um, {traj.n_pieces} pieces "
           f"(lines and blends), {traj.n_ticks} ticks at 1 kHz (best of {args.repeat})")
     print(f"{'parse':<46} {min(parse_s):8.3f} s")
-    print(f"{'plan (issue: < 2 s)':<46} {min(plan_s):8.3f} s   baseline: Ruckig, "
+    print(f"{'plan (bound: < 2 s)':<46} {min(plan_s):8.3f} s   baseline: Ruckig, "
           f"{traj.n_pieces} single profiles {min(rk_s):.3f} s, ratio "
           f"{min(plan_s) / min(rk_s):.2f}")
-    print(f"{'stream setpoint(k) (issue: >= 200k ticks/s)':<46} {max(stream):8,.0f} ticks/s"
+    print(f"{'stream setpoint(k) (bound: >= 200k ticks/s)':<46} {max(stream):8,.0f} ticks/s"
           f"   baseline: eager sample + table {max(eager):,.0f} ticks/s, ratio "
           f"{max(stream) / max(eager):.2f}")
     n1, m1 = stream_peak_bytes(text, 1000.0)

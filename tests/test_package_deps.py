@@ -1,4 +1,4 @@
-"""Each package's package.xml declares exactly what its Python code imports (issue 9):
+"""Each package's package.xml declares exactly what its Python code imports:
 a colcon build of a package and its declared dependencies runs, and nothing is declared
 that no code uses. Imports anywhere in the package count (module level and in functions).
 """

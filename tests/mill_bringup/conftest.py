@@ -7,14 +7,28 @@ from pathlib import Path
 
 import pytest
 
-README = Path(__file__).resolve().parents[2] / "README.md"
+ROOT = Path(__file__).resolve().parents[2]
+README = ROOT / "README.md"
+
+
+class Docs:
+    """The user documentation read as one text (the README, the user guide and the results),
+    so a figure is found in whichever section it is printed."""
+
+    files = (README, ROOT / "docs" / "user-guide.md", ROOT / "docs" / "results.md")
+
+    def read_text(self) -> str:
+        return "\n\n".join(f.read_text() for f in self.files)
+
+
+DOCS = Docs()
 
 
 def benchmark_rows(label: str, name: str = r"\w+") -> dict[str, list[str]]:
-    """The README's benchmark table (section "Benchmark against the source"): scenario
+    """The results' benchmark table (section "Benchmark against the source"): scenario
     (matching the regex `name`) -> the printed numbers of its row whose second column is
     `label` ("ours", "beyond")."""
-    text = README.read_text()
+    text = DOCS.read_text()
     block = text.split("## Benchmark against the source", 1)[1].split("```")[1]
     rows = {}
     for line in block.splitlines():

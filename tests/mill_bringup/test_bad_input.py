@@ -1,4 +1,4 @@
-"""The bad-input table: every input of issue 7 that once gave a traceback, a silent wrong run
+"""The bad-input table: every hostile input that would give a traceback, a silent wrong run
 or lost data. Each row must end with exit status 2 and exactly one `millctl: error: ...`
 line (saying what is wrong), print no "Traceback", and leave the working directory as it
 was (nothing partial written, nothing of the user's changed).

@@ -1,4 +1,4 @@
-"""The README's floor under the disturbance, from examples/disturbance_floor.py: the
+"""The docs' floor under the disturbance, from examples/disturbance_floor.py: the
 periodic optimum of Z (5.26 um at rest, 6.29 um at the path's largest input), the run's
 Ec floor (5.05 um) and the controller's ratio to it, and over the plant variations of
 `millctl robust` (200 plants: about 6 s CPU) the p95 of the floor and the volts Z needs;
@@ -19,7 +19,7 @@ import pytest
 from mill_plant.sim import AxisPlant
 from mill_sim.scenario import load_scenario
 
-from .conftest import README
+from .conftest import DOCS
 from .test_golden_beyond import GOLDEN
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -38,7 +38,7 @@ def ex() -> ModuleType:
 
 @pytest.fixture(scope="module")
 def prose() -> str:
-    return " ".join(README.read_text().split())
+    return " ".join(DOCS.read_text().split())
 
 
 def test_periodic_pulses_are_the_simulated_plant_in_steady_state(ex: ModuleType) -> None:

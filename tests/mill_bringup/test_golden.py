@@ -1,12 +1,12 @@
 """Golden figures: the four thesis scenarios, run offline, give exactly the README table.
 
 Each RMS and max figure (um) and each saturation share (%) is held here at full precision
-and asserted to `REL` relative; the README prints two decimals, and its table is checked
+and asserted to `REL` relative; the results print two decimals, and its table is checked
 against these values (and against `report.format_table`) to that printed precision. A
 change of a shared core that moves any figure (a scaled metric, a different plant or law)
 fails here, which byte-identity between offline and graph bags cannot catch.
 
-When a figure moves on purpose: rerun `millctl thesis --mode offline`, update README's
+When a figure moves on purpose: rerun `millctl thesis --mode offline`, update the results'
 table and the values below, and say why in the commit message.
 """
 
@@ -23,7 +23,7 @@ from mill_sim.offline import simulate
 from mill_sim.report import format_table
 from mill_sim.scenario import load_scenario
 
-from .conftest import README, benchmark_rows
+from .conftest import DOCS, benchmark_rows
 
 REL = 1e-6  # relative tolerance of the golden figures (repeatable runs agree to the bit)
 KEYS = ("x", "y", "z", "contour", "measured_contour", "true_contour")
@@ -92,7 +92,7 @@ def test_every_figure_equals_its_golden_value(thesis_runs, name):
 def test_readme_table_prints_the_golden_values():
     rows = benchmark_rows("ours", r"thesis_\w+")
     missing = sorted(set(rows) - set(GOLDEN))
-    assert not missing, f"README rows without golden figures (add them to GOLDEN): {missing}"
+    assert not missing, f"results rows without golden figures (add them to GOLDEN): {missing}"
     assert sorted(rows) == sorted(GOLDEN)
     for name, printed in rows.items():
         g = GOLDEN[name]
@@ -102,7 +102,7 @@ def test_readme_table_prints_the_golden_values():
 
 def test_readme_table_is_what_the_report_prints(thesis_runs):
     table = format_table([thesis_runs[n][2] for n in GOLDEN])
-    text = README.read_text()
+    text = DOCS.read_text()
     for line in table.splitlines()[3:]:
         assert line.rstrip() in text, line
 

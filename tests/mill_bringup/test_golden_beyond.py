@@ -1,10 +1,10 @@
-"""Golden figures of the rows beyond the source (issue 11), run offline, and their goals.
+"""Golden figures of the rows beyond the source, run offline, and their goals.
 
 Every RMS and max figure (um) and saturation share (%) of each new scenario is held here at
-full precision and asserted to 1e-6 relative; the README's table prints them (two decimals,
+full precision and asserted to 1e-6 relative; the results' table prints them (two decimals,
 four below 1 um) and is checked to that precision. The sibling test_golden.py holds the
 source's four rows. When a figure moves on purpose: rerun `millctl thesis --mode offline`,
-update README and the values below, and say why in the commit message.
+update docs/results.md and the values below, and say why in the commit message.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from mill_sim.offline import simulate
 from mill_sim.report import format_table
 from mill_sim.scenario import load_scenario
 
-from .conftest import README, benchmark_rows
+from .conftest import DOCS, benchmark_rows
 
 # ruff: noqa: E501
 REL = 1e-6
@@ -132,6 +132,6 @@ def test_readme_prints_every_new_row():
 
 def test_readme_rows_are_what_the_report_prints(beyond_runs):
     table = format_table([beyond_runs[n] for n in BEYOND_SCENARIOS])
-    text = README.read_text()
+    text = DOCS.read_text()
     for line in table.splitlines()[3:]:
         assert line.rstrip() in text, line

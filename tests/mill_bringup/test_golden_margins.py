@@ -1,15 +1,14 @@
-"""The README's margins table (PM deg / GM dB / modulus margin per loop), recomputed by the
+"""The docs' margins table (PM deg / GM dB / modulus margin per loop), recomputed by the
 stability gate on the shipped scenarios and compared cell by cell at its printed precision
 (one decimal for PM and GM, two for the modulus margin)."""
 
 from __future__ import annotations
 
 import re
-from pathlib import Path
 
 import pytest
 
-README = Path(__file__).resolve().parents[2] / "README.md"
+from .conftest import DOCS
 
 # README row label -> (scenarios whose loops the row states, summary_dict group)
 ROWS: dict[str, tuple[tuple[str, ...], str]] = {
@@ -24,7 +23,7 @@ ROWS: dict[str, tuple[tuple[str, ...], str]] = {
 
 def readme_margin_rows() -> dict[str, list[str]]:
     """scheme label -> its printed X, Y, Z cells ("PM / GM / MM")."""
-    text = README.read_text()
+    text = DOCS.read_text()
     block = text.split("- **Margins**", 1)[1].split("- **Robustness**", 1)[0]
     rows = {}
     for line in block.splitlines():
@@ -57,5 +56,5 @@ def test_readme_closed_loop_pole_radius_of_the_published_loops(gated):
     """The slow plant poles the published H-inf designs cancel stay in the closed loop: the
     largest pole radius over the three axis loops, at its printed six decimals."""
     radius = gated("thesis_hinf").summary_dict()["max_pole_radius"]
-    text = " ".join(README.read_text().split())
+    text = " ".join(DOCS.read_text().split())
     assert f"which stay in the closed loop at |z| = {radius:.6f})" in text

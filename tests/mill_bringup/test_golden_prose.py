@@ -1,7 +1,7 @@
 """Figures the README quotes in its prose, each recomputed (or taken from the golden tables,
-which hold the runs' figures) and looked up in the README text at its printed precision.
+which hold the runs' figures) and looked up in the docs' text at its printed precision.
 
-The README's text is compared with its line breaks folded into spaces, so a figure moved in
+The docs' text is compared with its line breaks folded into spaces, so a figure moved in
 the code or in the text fails here. Full-precision values of the four thesis rows and the
 rows beyond the source live in test_golden.py and test_golden_beyond.py.
 """
@@ -22,14 +22,14 @@ from mill_sim.metrics import run_metrics
 from mill_sim.offline import simulate
 from mill_sim.scenario import load_scenario
 
-from .conftest import README
+from .conftest import DOCS
 from .test_golden import GOLDEN as GOLDEN_THESIS
 from .test_golden_beyond import GOLDEN as GOLDEN_BEYOND
 
 
 @pytest.fixture(scope="module")
 def text() -> str:
-    return " ".join(README.read_text().split())
+    return " ".join(DOCS.read_text().split())
 
 
 @pytest.fixture(scope="module")
@@ -38,7 +38,7 @@ def golden() -> dict[str, dict[str, dict[str, float]]]:
 
 
 def _phrase(text: str, phrase: str) -> None:
-    assert phrase in text, f"README does not say: {phrase!r}"
+    assert phrase in text, f"the docs do not say: {phrase!r}"
 
 
 def test_the_prose_of_the_benchmark_quotes_the_golden_figures(text, golden):
@@ -128,7 +128,7 @@ def test_the_source_pid_gains_read_as_volts_per_micrometre(text):
 def test_the_prose_of_the_cuts_quotes_the_cuts_table(text):
     """The cut figures of the prose equal the README's `millctl cuts` table at their printed
     precision (the table's rows are recomputed in test_programs.py)."""
-    block = README.read_text().split("Chapter 4 cuts (size error", 1)[1].split("```", 1)[0]
+    block = DOCS.read_text().split("Chapter 4 cuts (size error", 1)[1].split("```", 1)[0]
     rows: dict[str, tuple[float, float, float, float]] = {}  # size um, error %, osc Hz, osc um
     for line in block.splitlines():
         m = re.match(r"(cut_\w+)\s+(\S+)\s+(\S+)\s.*?\s(\d+\.\d{2})\s+(\d+\.\d{4})\s", line)

@@ -1,8 +1,8 @@
-"""The README's robustness figures (`millctl robust SCENARIO --samples 200 --spread 0.2
+"""The docs' robustness figures (`millctl robust SCENARIO --samples 200 --spread 0.2
 --seed 0`), recomputed by the service behind the command (the batch loop: seconds per
-scenario) and looked up in the README text at its printed precision.
+scenario) and looked up in the docs' text at its printed precision.
 
-The README's text is compared with its line breaks folded into spaces. The floor of a
+The docs' text is compared with its line breaks folded into spaces. The floor of a
 bounded input over those plants (p95 15.7 um, 9.1 to 18.5 V) is not this command's: it is
 examples/disturbance_floor.py's, pinned by test_disturbance_floor.py.
 """
@@ -13,18 +13,18 @@ import pytest
 
 from mill_sim.robust import run_robust
 
-from .conftest import README
+from .conftest import DOCS
 
 COMMAND = "`millctl robust SCENARIO --samples 200 --spread 0.2 --seed 0`"
 
 
 @pytest.fixture(scope="module")
 def text() -> str:
-    return " ".join(README.read_text().split())
+    return " ".join(DOCS.read_text().split())
 
 
 def _phrase(text: str, phrase: str) -> None:
-    assert phrase in text, f"README does not say: {phrase!r}"
+    assert phrase in text, f"the docs do not say: {phrase!r}"
 
 
 def _robust(name: str) -> dict:

@@ -1,4 +1,4 @@
-"""The README's table of examples/ident_effects.py (real-machine effects on the identified X
+"""The docs' table of examples/ident_effects.py (real-machine effects on the identified X
 model), row by row as the example prints it: the ideal, noise, drift and friction variants
 are recomputed (two 120 s experiments and one identification each, about 4-5 s CPU per
 variant); the 10nm row is held by test_ident_cli.py."""
@@ -13,6 +13,8 @@ import pytest
 
 from mill_common.machine import load_machine_model
 
+from .conftest import DOCS
+
 ROOT = Path(__file__).resolve().parents[2]
 
 
@@ -26,7 +28,7 @@ def _example() -> ModuleType:
 
 
 def readme_rows() -> dict[str, str]:
-    text = (ROOT / "README.md").read_text()
+    text = DOCS.read_text()
     block = text.split("shows what each does to the X estimate", 1)[1].split("```")[1]
     return {line.split()[0]: line for line in block.splitlines() if line.strip()}
 

@@ -64,8 +64,8 @@ class Run:
 
     The nodes talk over UDP loopback only (FASTDDS_BUILTIN_TRANSPORTS=UDPv4): a process
     SIGKILLed while it pushes a sample into a peer's shared-memory port can leave that port
-    stalled, so the plant also missed the z command of the kill's tick for 1.5 s (a CI run
-    of session 4: WATCHDOG z beside y, both commands in the recorder's bag). These tests
+    stalled, so the plant also missed the z command of the kill's tick for 1.5 s (WATCHDOG z
+    beside y, both commands in the recorder's bag). These tests
     are about the watchdog, not about Fast DDS's recovery of a port; a killed process then
     also leaves no segment in /dev/shm."""
 

@@ -1,4 +1,4 @@
-"""The README's launch-free test recipe: examples/launch_free_test.py runs as written."""
+"""The docs' launch-free test recipe: examples/launch_free_test.py runs as written."""
 
 from __future__ import annotations
 

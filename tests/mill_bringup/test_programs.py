@@ -26,6 +26,8 @@ from mill_sim.scenario import (
     scenario_path,
 )
 
+from .conftest import DOCS
+
 MILLCTL = str(graph.executable_path("mill_bringup", "millctl"))
 REPO = Path(__file__).resolve().parents[2]
 
@@ -210,15 +212,15 @@ def full_cut() -> PartOf:
 
 
 def _prose() -> str:
-    return " ".join((REPO / "README.md").read_text().split())
+    return " ".join(DOCS.read_text().split())
 
 
 @pytest.mark.parametrize("name", CUT_SCENARIOS)
 def test_readme_cut_table_row(name: str, full_cut: PartOf) -> None:
-    """The README's `millctl cuts` rows, to their printed precision: each a full cut at
+    """The docs' `millctl cuts` rows, to their printed precision: each a full cut at
     4 mm/min (4-9 s CPU offline); for the H-infinity square also the prose's Y and Z sides
     and corner error."""
-    readme = (REPO / "README.md").read_text()
+    readme = DOCS.read_text()
     table = readme[readme.index("Chapter 4 cuts (size error"):].split("```")[0]
     row = next(x for x in table.splitlines() if x.startswith(f"{name} "))
     part = full_cut(name)

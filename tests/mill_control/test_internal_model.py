@@ -124,7 +124,9 @@ def test_adaptive_internal_model_finds_a_frequency_it_is_not_told():
                 for tol in (0.05, 0.01)]
     ec_held = held["rms_um"]["contour"]
     assert ec_held == pytest.approx(23.21919798738435, rel=1e-6)
-    readme = " ".join((Path(__file__).resolve().parents[2] / "README.md").read_text().split())
+    docs = [Path(__file__).resolve().parents[2] / f
+            for f in ("README.md", "docs/user-guide.md", "docs/results.md")]
+    readme = " ".join("\n".join(d.read_text() for d in docs).split())
     assert (f"tracks the frequency ({f[-1]:.1f} rad/s; within 5 % after {settle_s[0]:.2f} s, "
             f"1 % after {settle_s[1]:.1f} s)") in readme
     assert f"The same controller held at 75 rad/s gives {ec_held:.1f} um;" in readme

@@ -77,7 +77,9 @@ def test_z_reproduces_published_kz(res_z):
     assert res_z.achieved_norm == pytest.approx(res_z.gamma, rel=1e-4)
     max_db = _max_db(res_z, KZ)
     assert max_db < 0.1
-    readme = " ".join((Path(__file__).resolve().parents[2] / "README.md").read_text().split())
+    docs = [Path(__file__).resolve().parents[2] / f
+            for f in ("README.md", "docs/user-guide.md", "docs/results.md")]
+    readme = " ".join("\n".join(d.read_text() for d in docs).split())
     assert (f"at {res_z.gamma / res_z.gamma_opt:.4f} x gamma_opt it reproduces the published Kz "
             f"within {max_db:.3f} dB over 1e-2..1e5 rad/s") in readme
     assert res_z.gain == pytest.approx(3.8912e5, rel=5e-3)

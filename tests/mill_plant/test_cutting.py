@@ -110,7 +110,9 @@ def test_input_load_rows() -> None:
 def test_readme_figures_of_the_cutting_load() -> None:
     """The README's tooth-passing frequency, its alias, the feed per tooth at 4 mm/min and
     the mean passes per chip (h_min / f_t), at their printed precision."""
-    readme = " ".join((Path(__file__).resolve().parents[2] / "README.md").read_text().split())
+    docs = [Path(__file__).resolve().parents[2] / f
+            for f in ("README.md", "docs/user-guide.md", "docs/results.md")]
+    readme = " ".join("\n".join(d.read_text() for d in docs).split())
     tooth_hz = 2 * 35000 / 60
     ft_um = 4e3 / 60 / tooth_hz  # um per tooth pass
     assert f"35 krpm with 2 flutes is {tooth_hz:.0f} Hz" in readme

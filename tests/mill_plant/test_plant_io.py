@@ -211,7 +211,7 @@ def test_a_burst_of_reports_before_the_plant_spins_keeps_every_nodes_report(ros_
     the other, while the plant does not spin yet: 24 samples. The plant's reader keeps them
     all, so it hears all four nodes and samples tick 0. A KEEP_LAST 10 reader (one queue
     for every publisher of the keyless topic) kept the newest 10 only, lost the two nodes
-    that settled first, and the graph never started (the CI run at the end of session 3)."""
+    that settled first, and the graph never started."""
     import subprocess
     import sys
 

@@ -188,7 +188,7 @@ def test_path_from_spec_errors(spec: dict, message: str) -> None:
 
 
 def test_names_curve_and_square_class() -> None:
-    """Issue 12's names: the base class is `Curve` (pathlib owns `Path`), `Square` a class."""
+    """The names: the base class is `Curve` (pathlib owns `Path`), `Square` a class."""
     from mill_trajectory import paths
 
     assert not hasattr(paths, "Path")

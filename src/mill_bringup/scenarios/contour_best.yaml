@@ -8,7 +8,7 @@ path:
   inclination_deg: 45
   axis: x
   start_mm: [0, 0, 0]
-limits:                      # along the path; one revolution in about 10 s (see README)
+limits:                      # along the path; one revolution in about 10 s (see docs/user-guide.md)
   feed_mm_s: 1.6
   acceleration_mm_s2: 5
   jerk_mm_s3: 50

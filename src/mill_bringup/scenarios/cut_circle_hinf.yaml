@@ -18,7 +18,7 @@ controller:
   reduce_above_rad_s: null
   anti_windup: false
 disturbance:
-  - type: cutting            # slotting with a 2-flute end mill along X (see README)
+  - type: cutting            # slotting with a 2-flute end mill along X (see docs/user-guide.md)
     flutes: 2
     kt_n_mm2: 1500           # tangential and radial cutting coefficients (aluminium, assumed)
     kr_n_mm2: 600

@@ -13,7 +13,7 @@ limits:                      # the machine's limits along the path (as program_d
   jerk_mm_s3: 50
 controller:
   type: ccpid
-  gain_unit: V/mm            # the source's gains read as volts per mm (see README)
+  gain_unit: V/mm            # the source's gains read as volts per mm (see docs/user-guide.md)
   anti_windup: true
   axes:
     x: {kp: 1.0, ki: 0.01, kd: 0.0005, n: 100}
@@ -23,7 +23,7 @@ controller:
 gate:
   min_phase_margin_deg: 2.0  # the source's Y PID has about 3 deg (see thesis_ccpid)
 disturbance:
-  - type: cutting            # slotting with a 2-flute end mill along X (see README)
+  - type: cutting            # slotting with a 2-flute end mill along X (see docs/user-guide.md)
     flutes: 2
     kt_n_mm2: 1500           # tangential and radial cutting coefficients (aluminium, assumed)
     kr_n_mm2: 600

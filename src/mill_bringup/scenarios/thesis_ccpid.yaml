@@ -8,13 +8,13 @@ path:
   inclination_deg: 45
   axis: x
   start_mm: [0, 0, 0]
-limits:                      # along the path; one revolution in about 10 s (see README)
+limits:                      # along the path; one revolution in about 10 s (see docs/user-guide.md)
   feed_mm_s: 1.6
   acceleration_mm_s2: 5
   jerk_mm_s3: 50
 controller:
   type: ccpid
-  gain_unit: V/mm            # the source's gains read as volts per mm (see README)
+  gain_unit: V/mm            # the source's gains read as volts per mm (see docs/user-guide.md)
   anti_windup: true
   axes:
     x: {kp: 1.0, ki: 0.01, kd: 0.0005, n: 100}

@@ -1,6 +1,6 @@
 description: "Chapter 2 verification experiment of axis Z: closed-loop multisine"
 # One axis excited at a time while the others hold, in closed loop with a low-gain holding
-# law (the near-integrating axes drift open loop): see the README, "From identification to
+# law (the near-integrating axes drift open loop): see docs/user-guide.md, "From identification to
 # controller". The machine's default encoder model (10 nm) applies.
 rate_hz: 1000
 seed: 0

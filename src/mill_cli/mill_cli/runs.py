@@ -18,7 +18,7 @@ __all__ = ["THESIS_SCENARIOS", "BEYOND_SCENARIOS", "MODES", "run_scenario", "run
 
 THESIS_SCENARIOS = ("thesis_ccpid", "thesis_ccpid_disturbed", "thesis_hinf",
                     "thesis_hinf_disturbed")
-# The rows beyond the source (issue 11): the same benchmark, nominal and disturbed, with a
+# The rows beyond the source: the same benchmark, nominal and disturbed, with a
 # model-inverse feedforward, a CC-PID tuned by a stated rule (with and without the
 # cross-coupling), the cross-coupled robust controller and the project's best scheme (and
 # its adaptive variant on a disturbance frequency it is not told).

@@ -41,7 +41,7 @@ MAX_DATAGRAM = 512
 # The defaults of both ends (the driver's parameters, the emulator's options). A heartbeat
 # every 20 ms; 1 s without one is a lost link either way: on a loaded 2-core machine (load
 # 13-18) the emulator saw gaps of up to 0.71 s between a live driver's heartbeats, and a
-# 0.25 s timeout dropped 2 of 6 sessions of a lockstep run (session 4).
+# 0.25 s timeout dropped 2 of 6 sessions of a lockstep run.
 HEARTBEAT_PERIOD_S = 0.02
 HEARTBEAT_TIMEOUT_S = 1.0
 HANDSHAKE_TIMEOUT_S = 1.0  # per try of a bring-up exchange (OPEN, safe state, ENABLE, RELEASE)
