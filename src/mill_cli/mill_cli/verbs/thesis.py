@@ -16,7 +16,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                        "thesis_hinf_disturbed into bags/ and print their RMS errors beside the "
                        "source's, then the rows beyond the source (feedforward, tuned CC-PID, "
                        "cross-coupled H-infinity, contour_best; nominal and disturbed).")
-    t.add_argument("--mode", required=True, choices=MODES)
+    t.add_argument("--mode", required=True, choices=MODES,
+                   help="graph: every node its own process; composed: all nodes in one "
+                   "process; offline: the cores without ROS; manager: one node stepping the "
+                   "whole loop (all write the same bags)")
     t.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID for the nodes")
     t.add_argument("--bags", help="parent directory for the bags (default ./bags, replaced)")
     t.add_argument("--json", action="store_true")
