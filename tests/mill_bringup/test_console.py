@@ -15,28 +15,59 @@ from mill_common import console
 SRC = Path(__file__).resolve().parents[2] / "src"
 
 
-def _progress_lines(capsys, tty: bool, n: int = 1000) -> list[str]:
-    p = console.Progress("run", tty=tty)
+class _Clock:
+    """A clock the test advances by hand (s)."""
+
+    def __init__(self) -> None:
+        self.t = 0.0
+
+    def __call__(self) -> float:
+        return self.t
+
+
+def _progress_lines(capsys, tty: bool, n: int = 1000, dt: float = 0.01) -> list[str]:
+    """The percentages printed for the offline loop's calls, `dt` seconds apart."""
+    clock = _Clock()
+    p = console.Progress("run", tty=tty, clock=clock)
     step = max(1, n // 20)  # what the offline loop does
     for k in range(0, n, step):
         p(k, n)
+        clock.t += dt
     p(n, n)
     err = capsys.readouterr().err
     return [s.split(":")[1].split("%")[0].strip() for s in err.replace("\r", "\n").split("\n")
             if s]
 
 
-def test_progress_off_a_terminal_prints_each_quarter(capsys):
-    assert _progress_lines(capsys, tty=False) == ["0", "25", "50", "75", "100"]
+def test_progress_off_a_terminal_prints_each_tenth(capsys):
+    assert _progress_lines(capsys, tty=False) == [str(p) for p in range(0, 101, 10)]
 
 
-def test_progress_on_a_terminal_prints_each_tenth(capsys):
-    assert _progress_lines(capsys, tty=True) == [str(p) for p in range(0, 101, 10)]
+def test_progress_on_a_terminal_redraws_at_most_ten_times_a_second(capsys):
+    # 21 calls 0.06 s apart: drawn at 0, 0.12, 0.24, ... s and at the end
+    assert _progress_lines(capsys, tty=True, dt=0.06) == [
+        str(p) for p in (0, 10, 20, 30, 40, 50, 60, 70, 80, 90, 100)]
+    assert _progress_lines(capsys, tty=True, dt=0.2) == [str(p) for p in range(0, 101, 5)]
 
 
-def test_progress_with_uneven_steps_prints_the_first_call_past_each_quarter(capsys):
+def test_progress_with_uneven_steps_prints_the_first_call_past_each_tenth(capsys):
     # 1003 ticks: the loop reports k = 0, 50, 100, ... (4.99 % apart)
-    assert _progress_lines(capsys, tty=False, n=1003) == ["0", "29", "54", "79", "100"]
+    assert _progress_lines(capsys, tty=False, n=1003) == [
+        "0", "14", "24", "34", "44", "54", "64", "74", "84", "94", "100"]
+
+
+def test_a_progress_line_gives_the_count_rate_and_time_left(capsys):
+    clock = _Clock()
+    p = console.Progress("thesis_hinf", tty=False, clock=clock)
+    p(0, 10239)
+    clock.t = 1.0
+    p(2048, 10239)
+    clock.t = 1.5
+    p(10239, 10239)
+    lines = capsys.readouterr().err.splitlines()
+    assert lines == ["thesis_hinf:   0% (0/10239 ticks)",
+                     "thesis_hinf:  20% (2048/10239 ticks, 2.05k ticks/s, 0:04 left)",
+                     "thesis_hinf: 100% (10239/10239 ticks, 6.83k ticks/s)"]
 
 
 def test_json_output_has_no_nan_and_plain_numbers(capsys):

@@ -16,6 +16,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import re
 import signal
 import subprocess
 import threading
@@ -99,10 +100,9 @@ class Run:
         try:
             for line in self.proc.stderr:
                 self.err.append(line)
-                if line.startswith(f"{self.name}: ") and "/" in line and "ticks" in line:
-                    done = int(line.split(": ", 1)[1].split("/")[0])
-                    if done >= ticks:
-                        return
+                m = re.match(rf"{re.escape(self.name)}: +\d+% \((\d+)/\d+ ticks", line)
+                if m and int(m.group(1)) >= ticks:
+                    return
         finally:
             guard.cancel()
         raise AssertionError(f"millctl ended (or was killed after {timeout_s:.0f} s) first: "

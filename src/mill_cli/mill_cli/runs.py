@@ -151,7 +151,8 @@ def run_thesis(mode: str, bags: str | None, plots: bool = True,
     for name, out in zip(names, outs):
         check_output(Path(out) if out else default_output(name), explicit=out is not None)
     results = []
-    for name, out in zip(names, outs):
+    for i, (name, out) in enumerate(zip(names, outs), 1):
+        log(f"thesis: run {i} of {len(names)}: {name}")
         r = run_scenario(name, mode, out, plots=plots, domain_id=domain_id)
         r["beyond_source"] = name in BEYOND_SCENARIOS
         results.append(r)
@@ -169,9 +170,12 @@ def run_cuts(mode: str, bags: str | None, plots: bool = True, domain_id: int | N
     outs = [str(Path(bags) / name) if bags else None for name in CUT_SCENARIOS]
     for name, out in zip(CUT_SCENARIOS, outs):
         check_output(Path(out) if out else default_output(name), explicit=out is not None)
-    return [run_scenario(name, mode, out, plots=plots, domain_id=domain_id,
-                         feed_override_percent=feed_override_percent)
-            for name, out in zip(CUT_SCENARIOS, outs)]
+    results = []
+    for i, (name, out) in enumerate(zip(CUT_SCENARIOS, outs), 1):
+        log(f"cuts: run {i} of {len(CUT_SCENARIOS)}: {name}")
+        results.append(run_scenario(name, mode, out, plots=plots, domain_id=domain_id,
+                                    feed_override_percent=feed_override_percent))
+    return results
 
 
 MAX_DOMAIN_ID = 232  # ROS 2 on Linux: 0..232 (port arithmetic of DDS)

@@ -9,6 +9,8 @@ from __future__ import annotations
 import json
 import math
 import sys
+import time
+from collections.abc import Callable
 from typing import Any
 
 __all__ = ["UserError", "GraphError", "USER_ERRORS", "log", "Progress", "finite_or_none",
@@ -36,29 +38,67 @@ def log(msg: str) -> None:
 
 
 class Progress:
-    """A progress line on stderr: each 10 % on a terminal (redrawn), each 25 % otherwise.
+    """A run's progress on stderr, the same in every mode and verb.
 
-    Called as `progress(k, n)` with k of n ticks done; prints the first call, the first call
-    at or past each step, and k == n.
+    Called as `progress(k, n)` with k of n done (ticks, or `unit`). At a terminal one line,
+    redrawn at most every `redraw_s` and at the end; off a terminal a line at the first call,
+    at each 10 % and at the end. A line reads `LABEL:  40% (4096/10239 ticks, 8.5k ticks/s,
+    0:01 left)`: the rate and the time left from the calls so far.
     """
 
-    def __init__(self, label: str, tty: bool | None = None) -> None:
-        self.label = label
+    def __init__(self, label: str, tty: bool | None = None, unit: str = "ticks",
+                 clock: Callable[[], float] = time.monotonic, redraw_s: float = 0.1) -> None:
+        self.label, self.unit, self.clock, self.redraw_s = label, unit, clock, redraw_s
         self.tty = sys.stderr.isatty() if tty is None else tty
-        self.step = 10 if self.tty else 25  # percent between lines
-        self._shown = -1  # the last step index printed
+        self._shown = -1  # the last tenth printed (off a terminal)
+        self._last_draw = -math.inf
+        self._start: tuple[float, int] | None = None  # (time, k) of the first call
+        self._done = False
 
     def __call__(self, k: int, n: int) -> None:
+        if self._done:
+            return
+        now = self.clock()
+        if self._start is None:
+            self._start = (now, k)
         pct = int(100 * k / max(n, 1))
-        index = pct // self.step
-        if index == self._shown and pct != 100:
+        final = k >= n
+        if self.tty:
+            if not final and now - self._last_draw < self.redraw_s:
+                return
+        elif not final and pct // 10 == self._shown:
             return
-        if pct == 100 and self._shown == 100:
-            return
-        self._shown = 100 if pct == 100 else index
-        end = "\r" if self.tty and pct < 100 else "\n"
-        print(f"{self.label}: {pct:3d}% ({k}/{n} ticks)", end=end, file=sys.stderr,
-              flush=True)
+        self._shown, self._last_draw, self._done = pct // 10, now, final
+        print(self.line(k, n, now), end="\n" if final or not self.tty else "\r",
+              file=sys.stderr, flush=True)
+
+    def line(self, k: int, n: int, now: float) -> str:
+        """The progress text of k of n done at time `now`."""
+        pct = int(100 * k / max(n, 1))
+        text = f"{self.label}: {pct:3d}% ({k}/{n} {self.unit}"
+        t0, k0 = self._start if self._start is not None else (now, k)
+        if now > t0 and k > k0:
+            rate = (k - k0) / (now - t0)
+            text += f", {_short(rate)} {self.unit}/s"
+            if k < n:
+                text += f", {_clock(max(n - k, 0) / rate)} left"
+        return text + ")"
+
+
+def _short(x: float) -> str:
+    """A rate in three significant digits with k/M: 8.52k, 1.46M, 312."""
+    for scale, suffix in ((1e6, "M"), (1e3, "k")):
+        if x >= scale:
+            return f"{x / scale:.3g}{suffix}"
+    return f"{x:.3g}"
+
+
+def _clock(s: float) -> str:
+    """Seconds as m:ss (h:mm:ss from an hour)."""
+    s = round(s)
+    h, rem = divmod(s, 3600)
+    m, sec = divmod(rem, 60)
+    return f"{h}:{m:02d}:{sec:02d}" if h else f"{m}:{sec:02d}"
 
 
 def finite_or_none(obj: Any) -> Any:

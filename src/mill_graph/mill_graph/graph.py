@@ -28,7 +28,7 @@ from mill_bag.node_params import RECORDER
 from mill_bag.output import KeepStaged
 from mill_bag.recording import FAULT_LINE
 from mill_common import contract as c
-from mill_common.console import GraphError
+from mill_common.console import GraphError, Progress
 from mill_common.contract import AXES
 from mill_common.paramschema import Schema
 from mill_control.node_params import CONTOUR_ERROR, hinf_axis_schema, pid_axis_schema
@@ -298,6 +298,7 @@ class _Watch:
     label: str
     offset: int = 0
     faults: list[str] = field(default_factory=list)
+    progress: Progress | None = None
 
     def read(self, log: Path) -> None:
         try:
@@ -311,10 +312,20 @@ class _Watch:
             # rclpy's console format: "[INFO] [1765.12] [recorder]: progress 10/90 ticks"
             line = line.split("]: ", 1)[1] if line.startswith("[") and "]: " in line else line
             if line.startswith("progress "):
-                print(f"{self.label}: {line[len('progress '):]}", file=sys.stderr, flush=True)
+                self._progress(line[len("progress "):])
             elif line.startswith(FAULT_LINE):
                 self.faults.append(line[len(FAULT_LINE):])
         self.offset += end
+
+    def _progress(self, text: str) -> None:
+        """A node's `progress K/N ticks` line, shown as every mode shows progress."""
+        try:
+            k, n = (int(x) for x in text.split()[0].split("/"))
+        except ValueError:
+            return
+        if self.progress is None:
+            self.progress = Progress(self.label)
+        self.progress(k, n)
 
 
 def _recorder_failed(status: int | None, log: Path, name: str = "recorder") -> GraphError:

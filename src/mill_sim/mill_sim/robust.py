@@ -178,7 +178,7 @@ def run_robust(scenario: str, samples: int, spread: float, seed: int = 0,
     plants = [perturb_machine(scn.machine, spread, rng) for _ in range(samples)]
     rms: dict[str, list[float]] = {k: [] for k in _KEYS}
     stable = 0
-    progress = Progress(f"robust {scn.name}")
+    progress = Progress(f"robust {scn.name}", unit="samples")
     group = max(1, min(_GROUP_MAX, _GROUP_BYTES // (_BYTES_PER_TICK * max(scn.n_ticks, 1))))
     for start in range(0, samples, group):
         chunk = plants[start:start + group]

@@ -19,7 +19,7 @@ from mill_common.config import ConfigError, load_yaml, parse_yaml
 from mill_common.config import _Loader as YamlLoader
 from mill_common.contract import AXES, period_ns
 from mill_common.machine import MachineModel, load_machine_model
-from mill_common.resources import shipped_file
+from mill_common.resources import share_roots, shipped_file
 from mill_common.timing import scenario_timing
 from mill_control.gate import GateThresholds, parse_gate_thresholds
 from mill_control.specs import ControllerSpec, ExcitationSpec, parse_controller
@@ -92,13 +92,17 @@ class Scenario:
 
 
 def scenario_path(name: str) -> Path:
-    """A shipped scenario name or a YAML file path."""
+    """A shipped scenario name or a YAML file path. The shipped scenarios are mill_bringup's
+    data, found through the ament index where mill_bringup is installed (mill_sim declares no
+    dependency on it: mill_bringup depends on this package)."""
     return shipped_file("mill_bringup", "scenarios", name, "scenario")
 
 
 def shipped_scenarios() -> list[str]:
-    d = Path(__file__).resolve().parents[1] / "scenarios"
-    return sorted(p.stem for p in d.glob("*.yaml"))
+    """The names of the scenarios mill_bringup ships (its share directory, found as
+    `scenario_path` finds them)."""
+    return sorted({p.stem for root in share_roots("mill_bringup", "scenarios") if root.is_dir()
+                   for p in root.glob("*.yaml")})
 
 
 def path_of_scenario_text(text: str) -> Curve:
