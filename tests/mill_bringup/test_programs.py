@@ -74,8 +74,12 @@ def test_run_a_program_file_with_the_program_default_scenario(tmp_path: Path) ->
     ("G21 F10\nG1 X1\nG1 X30\n", 3, "motion leaves the travel limits: x reaches 30.000 mm > "
                                     "25.000 mm"),
     ("G21 F10\nG2 X0 Y0 I0 J13\n", 2, "motion leaves the travel limits: y reaches 26.000 mm"),
-    ("G21\nG81 X1\n", 2, "unsupported word 'G81'"),
+    ("G21\nG81 X1\n", 2, "canned cycle (G81) is not supported"),
     ("G21\nG1 X#1 F1\n", 2, "parameters and expressions"),
+    ("G21\nG41 D1 X2\n", 2, "cutter radius compensation (G41) is not supported"),
+    ("G21\nG0 X" + "9" * 400 + "\n", 2, "number out of range in 'X9999"),
+    ("G21\nF60 G1 X0.1\nG4 P" + "9" * 400 + "\n", 3, "number out of range in 'P9999"),
+    ("G21\nF60 G1 X0.1\nG4 P500\n", 3, "G4 P500 is a dwell of 500 s (P is in seconds"),
 ])
 def test_bad_programs_give_one_line_and_exit_2_and_write_nothing(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture,

@@ -1,11 +1,19 @@
-"""A strict reader of the RS274/NGC subset a LinuxCNC user writes for this machine.
+"""A strict reader of the RS274/NGC subset a LinuxCNC user or a CAM post-processor writes
+for this machine.
 
 Supported (as LinuxCNC reads them): G0 G1 G2 G3 (centre offsets I J K or R, full circles,
-helices and P turns in the active plane), G4 P (dwell, seconds), G17 G18 G19, G20 G21,
-G90 G91, G90.1 G91.1, G61, G64 [P], F (units per minute), S, M3 M4 M5, M2 M30, N, `( )` and
-`;` comments, case-insensitive words, spaces anywhere outside comments, `%` delimiter lines.
-Anything else (parameters `#`, expressions `[ ]`, O-words, canned cycles, tool offsets, other
-G/M codes, other letters) is refused with a `GcodeError` that names the word and the line.
+helices and P turns in the active plane), G4 P (dwell, seconds; above `MAX_DWELL_S` only with
+`GcodeOptions.allow_long_dwell`), G17 G18 G19, G20 G21, G90 G91, G90.1 G91.1, G61, G64 [P],
+F (units per minute), S, M3 M4 M5, M2 M30, N, `( )` and `;` comments, case-insensitive
+words, spaces and tabs anywhere outside comments, `%` delimiter lines. Accepted as no-ops,
+each noted once in `Program.notes` (they restate the reader's only state): G40, G49, G80,
+G94, G54, M7 M8 M9; M0 and M1 stop the machine (a dwell of 0 s) and go on, or are refused
+with `GcodeOptions.refuse_pauses`. What would change the motion is refused naming the
+feature (cutter compensation G41/G42 and D, tool length offsets G43/G44 and H, canned cycles,
+work offsets other than G54, ...: `gcode_words`); anything else (parameters `#`, expressions
+`[ ]`, O-words, other G/M codes, other letters) as an unsupported word; each refusal is a
+`GcodeError` naming the line. Numbers are ASCII digits with an optional sign and point, at
+most `MAX_NUMBER` in magnitude; lines end at LF (or CR LF).
 
 The result is a list of `Move`s in machine coordinates (metres): the program's coordinates
 converted to metres plus the work origin. The machine starts at machine zero (where the
@@ -20,8 +28,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["GcodeError", "Move", "Program", "parse_program", "ARC_TOLERANCE_ABS_M",
-           "ARC_TOLERANCE_REL", "ARC_TOLERANCE_MAX_M"]
+from .gcode_words import G_GROUPS, M_GROUPS, NO_OP_NOTES, PAUSES, refusal, word_key
+
+__all__ = ["GcodeError", "GcodeOptions", "Move", "Program", "parse_program",
+           "ARC_TOLERANCE_ABS_M", "ARC_TOLERANCE_REL", "ARC_TOLERANCE_MAX_M", "MAX_DWELL_S",
+           "MAX_NUMBER"]
 
 MM = 1e-3
 INCH = 25.4e-3
@@ -33,16 +44,11 @@ ARC_TOLERANCE_ABS_M = 0.005e-3
 ARC_TOLERANCE_REL = 1e-3
 # Two points closer than this [m] are the same point (zero-length moves, full circles).
 SAME_POINT_M = 1e-12
+MAX_DWELL_S = 60.0  # a longer G4 P is refused unless allowed (a Fanuc P in ms reads as s)
+MAX_NUMBER = 1e9  # a number of larger magnitude (or one that overflows) is refused
 
-_NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)")
-_LETTERS = set("GMNFSXYZIJKRP")
-_G_GROUPS = {  # modal group of each supported G code (LinuxCNC's numbering)
-    0.0: "motion", 1.0: "motion", 2.0: "motion", 3.0: "motion", 4.0: "non-modal",
-    17.0: "plane", 18.0: "plane", 19.0: "plane", 20.0: "units", 21.0: "units",
-    90.0: "distance", 91.0: "distance", 90.1: "arc distance", 91.1: "arc distance",
-    61.0: "path control", 64.0: "path control",
-}
-_M_GROUPS = {2.0: "stopping", 30.0: "stopping", 3.0: "spindle", 4.0: "spindle", 5.0: "spindle"}
+_NUMBER = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)")
+_LINE_END_BLANKS = " \t\r\f\v"  # stripped at the end of a line (\r\n, form feeds)
 # plane -> (first axis, second axis, normal axis) indices; offsets letters in the plane
 _PLANES = {17: (0, 1, 2), 18: (2, 0, 1), 19: (1, 2, 0)}
 _OFFSET_LETTERS = {17: ("I", "J"), 18: ("K", "I"), 19: ("J", "K")}
@@ -60,11 +66,21 @@ class GcodeError(ValueError):
 
 
 @dataclass(frozen=True)
+class GcodeOptions:
+    """What the reader allows beyond the default: a G4 P above `MAX_DWELL_S`
+    (``allow_long_dwell``); M0/M1 refused instead of a stop (``refuse_pauses``)."""
+
+    allow_long_dwell: bool = False
+    refuse_pauses: bool = False
+
+
+@dataclass(frozen=True)
 class Move:
     """One motion of a program, machine coordinates in metres.
 
     kind: 'rapid' (G0), 'line' (G1), 'arc' (G2/G3, helix if the end leaves the plane),
-    'dwell' (G4). feed_m_s: the programmed feed [m/s] (rapid: NaN, the planner's rapid feed).
+    'dwell' (G4; M0/M1: 0 s). feed_m_s: the programmed feed [m/s] (rapid: NaN, the planner's
+    rapid feed).
     Arcs: ``center`` in the plane of ``start``, ``normal`` the plane's unit normal,
     ``sweep_rad`` signed by the right-hand rule about ``normal`` (G3 > 0, G2 < 0).
     exact_stop: G61 in force (stop at the end of the move); tolerance_m: the G64 P tolerance
@@ -88,11 +104,13 @@ class Move:
 
 @dataclass(frozen=True)
 class Program:
-    """A parsed program: its name (for messages), text, and moves."""
+    """A parsed program: its name (for messages), text, moves, and the notes of the words
+    accepted as no-ops (`NAME:LINE: ...`, one per word, at its first line; for the log)."""
 
     name: str
     text: str
     moves: list[Move] = field(default_factory=list)
+    notes: tuple[str, ...] = ()
 
 
 def _strip_comments(raw: str, name: str, lineno: int) -> str:
@@ -118,9 +136,32 @@ def _strip_comments(raw: str, name: str, lineno: int) -> str:
     return "".join(out)
 
 
+def _bad_character(ch: str) -> str:
+    """The message refusing a character outside comments that is not part of a word."""
+    if ch == "\r":
+        return ("unexpected character U+000D (a carriage return inside a line: lines end "
+                "with \\n or \\r\\n)")
+    if " " <= ch <= "~":
+        return f"unexpected character '{ch}'"
+    if ch.isdigit():
+        return (f"non-ASCII digit U+{ord(ch):04X} '{ch}': numbers are written with the ASCII "
+                "digits 0-9, a sign and a point")
+    if ch.isprintable():
+        return f"unexpected character U+{ord(ch):04X} '{ch}'"
+    return f"unexpected character U+{ord(ch):04X} (a control or separator character)"
+
+
+def _short(word: str) -> str:
+    return word if len(word) <= 24 else f"{word[:20]}... ({len(word)} characters)"
+
+
 def _words(code: str, name: str, lineno: int) -> list[tuple[str, float, str]]:
-    """(letter, value, as written) of each word of a comment-free line."""
-    text = "".join(code.split()).upper()
+    """(letter, value, as written) of each word of a comment-free line; G and M values are
+    their code numbers (`59.1`). Refuses what `gcode_words.refusal` refuses, as met."""
+    for ch in code:
+        if not (" " <= ch <= "~" or ch == "\t"):
+            raise GcodeError(name, lineno, _bad_character(ch))
+    text = code.replace(" ", "").replace("\t", "").upper()
     words = []
     i = 0
     while i < len(text):
@@ -128,28 +169,44 @@ def _words(code: str, name: str, lineno: int) -> list[tuple[str, float, str]]:
         if letter in "#[]":
             raise GcodeError(name, lineno, f"unsupported: parameters and expressions "
                                            f"('{letter}') are not part of the subset")
-        if not letter.isalpha():
-            raise GcodeError(name, lineno, f"unexpected character '{letter}'")
+        if not "A" <= letter <= "Z":
+            raise GcodeError(name, lineno, _bad_character(letter))
         m = _NUMBER.match(text, i + 1)
         if m is None:
             nxt = text[i + 1:i + 2]
             if nxt in ("#", "["):
                 raise GcodeError(name, lineno, f"unsupported: '{letter}{nxt}...': parameters "
                                                "and expressions are not part of the subset")
+            if letter == "O":  # a named O-word: o<name> sub
+                raise GcodeError(name, lineno, f"unsupported word 'O{nxt}...' (O-word: "
+                                               "subroutines and control flow)")
             raise GcodeError(name, lineno, f"word '{letter}' has no number")
         word = text[i:m.end()]
-        if letter not in _LETTERS:
-            raise GcodeError(name, lineno, f"unsupported word '{word}'")
-        words.append((letter, float(m.group()), word))
+        value = float(m.group())
+        if not math.isfinite(value) or abs(value) > MAX_NUMBER:
+            raise GcodeError(name, lineno, f"number out of range in '{_short(word)}': at most "
+                                           f"{MAX_NUMBER:g} in magnitude")
+        if letter in "GM":
+            code_number = round(value, 1)
+            if abs(value * 10.0 - round(value * 10.0)) > 1e-6:  # G1.04 is not G1
+                code_number = value
+            value = code_number
+        message = refusal(letter, value, word)
+        if message is not None:
+            raise GcodeError(name, lineno, message)
+        words.append((letter, value, word))
         i = m.end()
     return words
 
 
 @dataclass
 class _State:
-    """The interpreter's modal state (LinuxCNC's start-up defaults)."""
+    """The interpreter's modal state (LinuxCNC's start-up defaults), the options and the
+    notes so far (word -> note)."""
 
     position: np.ndarray
+    options: GcodeOptions
+    notes: dict[str, str]
     motion: float | None = None  # no motion mode until one is programmed
     plane: int = 17
     scale: float = MM  # G21
@@ -163,22 +220,26 @@ class _State:
 
 
 def parse_program(text: str, name: str = "program",
-                  origin_m: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> Program:
-    """Parse ``text``; ``origin_m``: machine coordinates [m] of the program's zero."""
+                  origin_m: tuple[float, float, float] = (0.0, 0.0, 0.0),
+                  options: GcodeOptions | None = None) -> Program:
+    """Parse ``text``; ``origin_m``: machine coordinates [m] of the program's zero. Lines
+    are counted at LF only (a CR before it, form feeds and blanks at a line's end are dropped;
+    a byte-order mark at the start is skipped)."""
     if "\0" in text:
         raise GcodeError(name, 1, "not a text file (NUL bytes)")
     origin = np.asarray(origin_m, dtype=float)
-    st = _State(position=-origin)  # the machine starts at machine zero
+    st = _State(position=-origin, options=options or GcodeOptions(), notes={})
     moves: list[Move] = []
-    for lineno, raw in enumerate(text.splitlines(), start=1):
-        code = _strip_comments(raw, name, lineno).strip()
+    body = text[1:] if text.startswith("\ufeff") else text
+    for lineno, raw in enumerate(body.split("\n"), start=1):
+        code = _strip_comments(raw.rstrip(_LINE_END_BLANKS), name, lineno).strip(" \t")
         if not code or code == "%":
             continue
         if code.startswith("/"):
             raise GcodeError(name, lineno, "unsupported: block delete '/'")
         if _block(code, name, lineno, st, origin, moves):
             break  # M2 / M30: the rest of the file is not read (as in LinuxCNC)
-    return Program(name, text, moves)
+    return Program(name, text, moves, tuple(st.notes.values()))
 
 
 def _block(code: str, name: str, lineno: int, st: _State, origin: np.ndarray,
@@ -194,25 +255,29 @@ def _block(code: str, name: str, lineno: int, st: _State, origin: np.ndarray,
 
     for letter, value, word in words:
         if letter in "GM":
-            table, seen = (_G_GROUPS, gcodes) if letter == "G" else (_M_GROUPS, mcodes)
-            number = round(value, 1)
-            if number not in table:
-                raise err(f"unsupported word '{word}'")
-            group = table[number]
+            table, seen = (G_GROUPS, gcodes) if letter == "G" else (M_GROUPS, mcodes)
+            group = table[value]
             if group in seen:
                 what = "two motion words" if group == "motion" else f"two {group} words"
                 raise err(f"{what} in one block ({letter}{_fmt(seen[group])} and {word})")
-            seen[group] = number
+            seen[group] = value
+            key = word_key(letter, value)
+            if key in NO_OP_NOTES:
+                st.notes.setdefault(key, f"{name}:{lineno}: {NO_OP_NOTES[key]}")
         else:
             if letter in vals:
                 raise err(f"word '{letter}' twice in one block")
             vals[letter] = value
     if "motion" in gcodes and "non-modal" in gcodes:
         raise err("G4 and a motion word in one block")
+    stop = mcodes.get("stopping")
+    if stop in PAUSES and st.options.refuse_pauses:
+        raise err(f"program pause (M{_fmt(stop)}) refused: pauses are refused for this run "
+                  "(no operator resumes it)")
     vals.pop("N", None)
 
-    # Order of execution as in LinuxCNC: feed, spindle speed, spindle, dwell, plane, units,
-    # distance modes, path control, motion, stop.
+    # Order of execution as in LinuxCNC: feed, spindle speed, spindle, coolant (none),
+    # dwell, plane, units, distance modes, path control, motion, stop.
     if "F" in vals:
         if vals["F"] <= 0:
             raise err(f"feed must be > 0, got F{_fmt(vals['F'])}")
@@ -244,15 +309,12 @@ def _block(code: str, name: str, lineno: int, st: _State, origin: np.ndarray,
         elif gcodes["path control"] == 64.0:
             st.tolerance_m = 0.0
     if "non-modal" in gcodes:  # G4
-        if "P" not in vals:
-            raise err("G4 needs P (dwell in seconds)")
-        if vals["P"] < 0:
-            raise err(f"dwell must be >= 0 s, got P{_fmt(vals['P'])}")
-        if any(k in vals for k in (*_AXIS_LETTERS, "I", "J", "K", "R")):
-            raise err("G4 takes no axis, offset or R words")
+        _dwell(vals, st, err)
         moves.append(Move("dwell", lineno, st.position + origin, st.position + origin, math.nan,
                           True, st.tolerance_m, spindle_rpm, dwell_s=vals["P"]))
         p_used = True
+    if "canned cycle" in gcodes and "motion" not in gcodes:
+        st.motion = None  # G80 alone ends the motion mode (LinuxCNC)
     if "motion" in gcodes:
         st.motion = gcodes["motion"]
     axis_given = [a for a in _AXIS_LETTERS if a in vals]
@@ -265,7 +327,26 @@ def _block(code: str, name: str, lineno: int, st: _State, origin: np.ndarray,
         raise err(f"{arc_words[0]} without an arc (G2/G3) and its end point")
     if "P" in vals and not p_used:
         raise err("P without G4, G64 or an arc")
-    return "stopping" in mcodes
+    if stop in PAUSES:  # M0/M1: the machine stops at the end of the block, then goes on
+        moves.append(Move("dwell", lineno, st.position + origin, st.position + origin, math.nan,
+                          True, st.tolerance_m, spindle_rpm, dwell_s=0.0))
+    return stop in (2.0, 30.0)
+
+
+def _dwell(vals: dict[str, float], st: _State, err) -> None:
+    """Check a G4 block's P (seconds, as in LinuxCNC)."""
+    if "P" not in vals:
+        raise err("G4 needs P (dwell in seconds)")
+    p = vals["P"]
+    if p < 0:
+        raise err(f"dwell must be >= 0 s, got P{_fmt(p)}")
+    if p > MAX_DWELL_S and not st.options.allow_long_dwell:
+        raise err(f"G4 P{_fmt(p)} is a dwell of {_fmt(p)} s (P is in seconds, as in LinuxCNC; "
+                  f"a Fanuc P is in milliseconds): above {MAX_DWELL_S:g} s it is refused "
+                  "unless long dwells are allowed (millctl run --allow-long-dwell, or "
+                  "`allow_long_dwell: true` in the scenario's path)")
+    if any(k in vals for k in (*_AXIS_LETTERS, "I", "J", "K", "R")):
+        raise err("G4 takes no axis, offset or R words")
 
 
 def _fmt(v: float) -> str:
