@@ -171,6 +171,13 @@ ROWS = [
         "duplicate key 'seed' (lines 3 and 4)"),
     Row("domain-id-high", run_scn("--domain-id", "233"), "--domain-id: must be in 0..232"),
     Row("domain-id-negative", run_scn("--domain-id", "-1"), "--domain-id: must be in 0..232"),
+    # -- part programs (G-code): the line of the bad word
+    Row("gcode-400-digits", lambda cwd, bag: ["run", str(in_dir(
+        cwd, "p.ngc", "G21\nG0 X" + "9" * 400 + "\n")), "--mode", "offline"],
+        "p.ngc:2: number out of range in 'X9999"),
+    Row("gcode-arabic-indic-digit", lambda cwd, bag: ["run", str(in_dir(
+        cwd, "p.ngc", "G21\x0c\nG0 X\u0661\n")), "--mode", "offline"],
+        "p.ngc:2: non-ASCII digit U+0661"),
     # -- report, recover, ident, synth on bad files
     Row("report-truncated", bag_with(truncate, ["report", "--no-plots"]), "cannot read"),
     Row("report-empty-mcap", bag_with(empty, ["report", "--no-plots"]), "cannot read"),

@@ -24,6 +24,7 @@ from mill_bringup.scenario import (
     scenario_path,
 )
 from mill_common import contract as c
+from mill_common.config import ConfigError
 
 MILLCTL = str(graph.executable_path("mill_bringup", "millctl"))
 REPO = Path(__file__).resolve().parents[2]
@@ -93,6 +94,51 @@ def test_bad_programs_give_one_line_and_exit_2_and_write_nothing(
     assert len(lines) == 1 and lines[0].startswith(f"millctl: error: bad.ngc:{line}: ")
     assert message in lines[0] and out.out == ""
     assert not (tmp_path / "bags").exists()
+
+
+CAM_HEADER = "G90 G94 G17 G21 G40 G49 G80 G54\n"
+
+
+def test_the_cam_header_runs_and_each_note_is_printed_once(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture) -> None:
+    part = tmp_path / "cam.ngc"
+    part.write_text(CAM_HEADER + "S20000 M3 M8\nG1 X0.2 F60\nG94 G54 M8\nG1 X0.4\nM9 M5\n"
+                    "M2\n")
+    monkeypatch.chdir(tmp_path)
+    assert cli.main(["run", str(part), "--mode", "offline", "--no-plots", "--json"]) == 0
+    out = capsys.readouterr()
+    notes = [ln for ln in out.err.splitlines() if ln.startswith("note: ")]
+    assert [n.split(":")[1:3] for n in notes] == [
+        [" cam.ngc", "1"]] * 5 + [[" cam.ngc", "2"], [" cam.ngc", "6"]]
+    words = [n.split(": ", 2)[2].split()[0] for n in notes]
+    assert words == ["G94", "G40", "G49", "G80", "G54", "M8", "M9"]  # each once
+    assert json.loads(out.out)["scenario"] == "cam"
+
+
+def test_a_long_dwell_runs_only_when_allowed_and_the_bag_keeps_the_permission(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture) -> None:
+    part = tmp_path / "dwell.ngc"
+    part.write_text("G21\nG1 X0.1 F60\nG4 P61\nM2\n")
+    monkeypatch.chdir(tmp_path)
+    assert cli.main(["run", str(part), "--mode", "offline", "--no-plots"]) == 2
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert line.startswith("millctl: error: dwell.ngc:3: G4 P61 is a dwell of 61 s (P is in "
+                           "seconds, as in LinuxCNC; a Fanuc P is in milliseconds)")
+    assert not (tmp_path / "bags").exists()
+    assert cli.main(["run", str(part), "--mode", "offline", "--no-plots",
+                     "--allow-long-dwell"]) == 0
+    run = read_run(tmp_path / "bags" / "dwell")
+    program = program_of_scenario_text(run.scenario_text)  # what the nodes read
+    assert program is not None and program.moves[-1].dwell_s == 61.0
+    # a scenario says it in its path; without it the same program is refused at its line
+    text = (REPO / "src/mill_bringup/scenarios/program_default.yaml").read_text().replace(
+        "file: ../parts/circle_5mm.ngc", f"file: {part}")
+    (tmp_path / "s.yaml").write_text(text)
+    with pytest.raises(ConfigError, match=r"^dwell.ngc:3: G4 P61 is a dwell of 61 s"):
+        load_scenario(str(tmp_path / "s.yaml"))
+    (tmp_path / "s.yaml").write_text(text.replace("origin_mm: [0, 0, 0]",
+                                                  "origin_mm: [0, 0, 0]\n  allow_long_dwell: true"))
+    assert load_scenario(str(tmp_path / "s.yaml")).n_ticks > 61_000
 
 
 def test_binary_file_and_missing_program_are_refused(tmp_path: Path) -> None:

@@ -331,3 +331,30 @@ def test_crlf_line_ends_and_a_byte_order_mark() -> None:
     assert [(m.kind, m.line) for m in prog.moves] == [("rapid", 3), ("line", 5)]
     assert prog.moves[1].end == pytest.approx([1 * MM, 1 * MM, 0])
 
+
+def test_the_path_section_carries_the_reader_options() -> None:
+    """`allow_long_dwell` and `refuse_pauses` of a `type: gcode` path, as the trajectory
+    node's `path` parameter gives them (the scenario loader's route is tested in
+    tests/mill_bringup/test_programs.py)."""
+    from mill_common.config import parse_yaml
+    from mill_trajectory.planning import PathLimits, plan_from_spec, spec_from_section
+
+    limits = PathLimits(2e-3, 5e-3, 5e-2, 2e-3)
+    lo, hi = [-math.inf] * 3, [math.inf] * 3
+
+    def spec(program: str, keys: str = ""):
+        return spec_from_section(parse_yaml(
+            f'{{type: gcode, program: "{program}"{keys}}}', "path"))
+
+    with pytest.raises(GcodeError, match=r"^program:2: G4 P61 is a dwell of 61 s"):
+        plan_from_spec(spec("G21\\nG4 P61\\nG0 X0.1\\n"), limits, 1000.0, 0, lo, hi)
+    allowed = spec("G21\\nG4 P61\\nG0 X0.1\\n", ", allow_long_dwell: true")
+    assert allowed["allow_long_dwell"] is True
+    traj = plan_from_spec(allowed, limits, 1000.0, 0, lo, hi)
+    assert 61.0 < traj.duration < 62.0
+    paused = spec("G21\\nM0\\nG0 X0.1\\n")
+    assert "refuse_pauses" not in paused  # defaults stay out of the spec
+    assert plan_from_spec(paused, limits, 1000.0, 0, lo, hi).duration > 0.0
+    with pytest.raises(GcodeError, match=r"^program:2: program pause \(M0\) refused"):
+        plan_from_spec(spec("G21\\nM0\\nG0 X0.1\\n", ", refuse_pauses: true"), limits, 1000.0,
+                       0, lo, hi)

@@ -35,9 +35,11 @@ def run_scenario(scenario: str, mode: str, out: str | None, plots: bool = True,
                  domain_id: int | None = None, discovery: str = "LOCALHOST",
                  backend: str = "sim", namespace: str = "",
                  max_ticks: int = DEFAULT_MAX_TICKS,
-                 feed_override_percent: float | None = None) -> dict[str, Any]:
+                 feed_override_percent: float | None = None,
+                 allow_long_dwell: bool = False) -> dict[str, Any]:
     """Run one scenario (or a part program PART.ngc, with the `program_default` scenario;
-    `feed_override_percent` scales a program's F words) into its bag directory; return its
+    `feed_override_percent` scales a program's F words, `allow_long_dwell` lets its G4 P
+    exceed 60 s; its reader's notes are logged) into its bag directory; return its
     summary (its `faults` and
     `node_exits` say whether it ended by a fault: see `faults`; `discovery`: the nodes'
     ROS_AUTOMATIC_DISCOVERY_RANGE).
@@ -56,10 +58,14 @@ def run_scenario(scenario: str, mode: str, out: str | None, plots: bool = True,
     explicit = out is not None
     final = check_output(out if out is not None else default_output(scenario), explicit)
     if scenario.endswith(".ngc"):
-        scn = load_program(scenario, feed_override_percent, max_ticks=max_ticks)
+        scn = load_program(scenario, feed_override_percent, max_ticks=max_ticks,
+                           allow_long_dwell=allow_long_dwell)
     else:
         scn = load_scenario(scenario, max_ticks=max_ticks,
-                            feed_override_percent=feed_override_percent)
+                            feed_override_percent=feed_override_percent,
+                            allow_long_dwell=allow_long_dwell)
+    for n in scn.program.notes if scn.program is not None else ():
+        log(f"note: {n}")
     for w in scn.warnings:
         log(f"warning: {w}")
     check_disk(final, bag_bytes(scn.n_ticks, scn.cross_coupled, len(scn.text)))

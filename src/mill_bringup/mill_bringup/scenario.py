@@ -132,18 +132,22 @@ def section_text(scn: Scenario, key: str, default: Any) -> str:
 
 
 def load_scenario(name_or_path: str, max_ticks: int = DEFAULT_MAX_TICKS,
-                  feed_override_percent: float | None = None) -> Scenario:
+                  feed_override_percent: float | None = None,
+                  allow_long_dwell: bool = False) -> Scenario:
     """Load, validate and plan a scenario (shipped name or YAML path); a feed override [%]
-    (G-code paths only) goes into the scenario text, so the nodes and the bag see it."""
+    and `allow_long_dwell` (G-code paths only) go into the scenario text, so the nodes and
+    the bag see them."""
     p = scenario_path(name_or_path)
     _, text = load_yaml(p, "scenario")
-    if feed_override_percent is not None:
-        text = _with_path_keys(text, p.stem, {"feed_override_percent": feed_override_percent})
+    keys = _program_keys(feed_override_percent, allow_long_dwell)
+    if keys:
+        text = _with_path_keys(text, p.stem, keys)
     return parse_scenario(text, p.stem, max_ticks, p.resolve().parent)
 
 
 def load_program(program: str, feed_override_percent: float | None = None,
-                 max_ticks: int = DEFAULT_MAX_TICKS) -> Scenario:
+                 max_ticks: int = DEFAULT_MAX_TICKS, allow_long_dwell: bool = False
+                 ) -> Scenario:
     """A part program run with the shipped `program_default` scenario (named after the
     program's file); the program file must exist."""
     prog = Path(program)
@@ -151,11 +155,21 @@ def load_program(program: str, feed_override_percent: float | None = None,
         raise ConfigError(f"program not found: {program}")
     p = scenario_path("program_default")
     _, text = load_yaml(p, "scenario")
-    keys: dict[str, Any] = {"file": str(prog.resolve())}
-    if feed_override_percent is not None:
-        keys["feed_override_percent"] = feed_override_percent
+    keys = {"file": str(prog.resolve()), **_program_keys(feed_override_percent,
+                                                          allow_long_dwell)}
     return parse_scenario(_with_path_keys(text, prog.stem, keys), prog.stem, max_ticks,
                           p.parent)
+
+
+def _program_keys(feed_override_percent: float | None, allow_long_dwell: bool
+                  ) -> dict[str, Any]:
+    """The `path:` keys of the run options (only those given)."""
+    keys: dict[str, Any] = {}
+    if feed_override_percent is not None:
+        keys["feed_override_percent"] = feed_override_percent
+    if allow_long_dwell:
+        keys["allow_long_dwell"] = True
+    return keys
 
 
 def _with_path_keys(text: str, name: str, keys: dict[str, Any]) -> str:
@@ -163,7 +177,9 @@ def _with_path_keys(text: str, name: str, keys: dict[str, Any]) -> str:
     doc = yaml.load(text, Loader=YamlLoader) or {}  # the strict loader's number syntax
     path = doc.get("path")
     if not isinstance(path, dict) or path.get("type") != "gcode":
-        raise ConfigError(f"{name}.path: a feed override needs `type: gcode`")
+        what = ("a feed override" if "feed_override_percent" in keys
+                else "allowing long dwells")
+        raise ConfigError(f"{name}.path: {what} needs `type: gcode`")
     path.update(keys)
     return yaml.safe_dump(doc, sort_keys=False, width=10_000)
 

@@ -3,7 +3,8 @@ scenario loader, the trajectory node (`scenario_trajectory` of the stored scenar
 and the plant node (cutting load) share.
 
 `path: {type: gcode, file: PART.ngc, origin_mm: [x, y, z]}` names a part program (file
-relative to the scenario file); its text travels with the scenario as the top-level key
+relative to the scenario file; optional `allow_long_dwell`, `refuse_pauses`: the reader's
+`GcodeOptions`); its text travels with the scenario as the top-level key
 `program: {file: NAME, text: ...}` (what bags store), so a stored scenario is complete.
 Other path types are the primitives of `paths`, sampled by `sampler`.
 """
@@ -22,7 +23,7 @@ from mill_common.config import ConfigError, Section, parse_yaml
 from mill_common.contract import AXES
 from mill_common.machine import load_machine_model
 
-from .gcode import GcodeError, Program, parse_program
+from .gcode import GcodeError, GcodeOptions, Program, parse_program
 from .paths import Curve, Hold, path_from_spec
 from .pieces import MotionLimits
 from .program_path import ProgramPath
@@ -108,6 +109,7 @@ def read_path(top: Section, base_dir: FsPath | None) -> PlannedPath:
     file = sec.string("file")
     origin = sec.quantities("origin", "length", default=[0.0, 0.0, 0.0], length=3)
     override = sec.number("feed_override_percent", 100.0, positive=True)
+    options = _gcode_options(sec)
     sec.finish()
     name = FsPath(file).name
     if top.has("program"):  # a stored scenario carries its program
@@ -121,15 +123,26 @@ def read_path(top: Section, base_dir: FsPath | None) -> PlannedPath:
             path = (base_dir or FsPath.cwd()) / path
         text = _read_text(path, name)
     try:
-        program = parse_program(text, name, (origin[0], origin[1], origin[2]))
+        program = parse_program(text, name, (origin[0], origin[1], origin[2]), options)
         curve = ProgramPath(program)
     except GcodeError as exc:
         raise ConfigError(str(exc)) from None
     except ValueError as exc:
         raise ConfigError(str(exc)) from None
     spec = {"type": "gcode", "file": name, "origin": list(origin), "program": text,
-            "feed_override_percent": override}
+            "feed_override_percent": override, **_options_spec(options)}
     return PlannedPath(spec, curve, program)
+
+
+def _gcode_options(sec: Section) -> GcodeOptions:
+    """The reader's options from a `type: gcode` path section (both default false)."""
+    return GcodeOptions(allow_long_dwell=sec.boolean("allow_long_dwell", False),
+                        refuse_pauses=sec.boolean("refuse_pauses", False))
+
+
+def _options_spec(options: GcodeOptions) -> dict[str, bool]:
+    """The options set, for the SI spec (only those not at their default)."""
+    return {k: True for k in ("allow_long_dwell", "refuse_pauses") if getattr(options, k)}
 
 
 def program_block(planned: PlannedPath) -> str:
@@ -171,6 +184,7 @@ def spec_from_section(sec: Section) -> dict[str, Any]:
             "origin": sec.quantities("origin", "length", default=[0.0, 0.0, 0.0], length=3),
             "program": sec.string("program"),
             "feed_override_percent": sec.number("feed_override_percent", 100.0, positive=True)}
+    spec.update(_options_spec(_gcode_options(sec)))
     sec.finish()
     return spec
 
@@ -180,8 +194,10 @@ def plan_from_spec(spec: dict[str, Any], limits: PathLimits, rate_hz: float,
     """`plan` from an SI spec of the `path` parameter (G-code: text inline)."""
     if spec.get("type") == "gcode":
         origin = spec.get("origin", [0.0, 0.0, 0.0])
+        options = GcodeOptions(allow_long_dwell=bool(spec.get("allow_long_dwell", False)),
+                               refuse_pauses=bool(spec.get("refuse_pauses", False)))
         program = parse_program(spec["program"], spec.get("file", "program"),
-                                (origin[0], origin[1], origin[2]))
+                                (origin[0], origin[1], origin[2]), options)
         return plan(PlannedPath(spec, ProgramPath(program), program), limits, rate_hz,
                     extra_ticks, lower, upper)
     return plan(PlannedPath(spec, path_from_spec(spec)), limits, rate_hz, extra_ticks,

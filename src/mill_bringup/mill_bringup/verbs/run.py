@@ -42,6 +42,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="refuse a run of more ticks than this (default %(default)s)")
     r.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
     r.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
+    r.add_argument("--allow-long-dwell", action="store_true",
+                   help="accept a part program's G4 P above 60 s (P is seconds, as in "
+                   "LinuxCNC; a Fanuc P is milliseconds)")
     r.set_defaults(func=cmd_run)
 
 
@@ -54,6 +57,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     summary = run_scenario(args.scenario, args.mode, args.out, plots=not args.no_plots,
                            realtime=args.realtime, plant=args.plant, domain_id=args.domain_id,
                            discovery=args.discovery, backend=args.backend,
-                           namespace=args.namespace, max_ticks=args.max_ticks)
+                           namespace=args.namespace, max_ticks=args.max_ticks,
+                           allow_long_dwell=args.allow_long_dwell)
     emit(summary, args.json)
     return report_faults([summary], log)
