@@ -1,8 +1,9 @@
-"""Programs in the forms CAM post-processors and LinuxCNC users write (gcode_corpus/, see its
-README): each either runs (parses, plans with the `program_default` scenario's limits and
-the machine's travel) or is refused naming its feature at its line; none is misread (the
-figures of several are checked). Real third-party programs are checked the same way from a
-local copy when MILL_GCODE_CORPUS names one (`REAL_PROGRAMS`)."""
+"""Programs in the forms CAM post-processors and LinuxCNC users write (gcode_corpus/, see
+its README): each either runs (parses, plans with the `program_default` scenario's limits
+inside the default machine's travel, as `millctl run PART.ngc` does) or is refused naming
+its feature at its line; none is misread (the figures of several are checked). Real
+third-party programs are checked the same way from a local copy when MILL_GCODE_CORPUS
+names one (`REAL_PROGRAMS`)."""
 
 from __future__ import annotations
 
@@ -13,8 +14,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mill_bringup.scenario import load_program
-from mill_common.config import ConfigError
+from mill_common.contract import AXES
+from mill_common.machine import load_machine_model
 from mill_trajectory.gcode import GcodeError, Program, parse_program
 from mill_trajectory.pieces import MotionLimits
 from mill_trajectory.streaming import plan_program
@@ -79,6 +80,9 @@ REAL_PROGRAMS: dict[tuple[str, str, str], tuple[str, int, str]] = {
 
 # the program_default scenario's limits (mm/min 120, 5 mm/s^2, 50 mm/s^3), in SI
 LIMITS = MotionLimits(2e-3, 2e-3, 5e-3, 5e-2)
+_MACHINE = load_machine_model("machine_default")
+TRAVEL_M = ([_MACHINE.axes[a].travel_min_m for a in AXES],
+            [_MACHINE.axes[a].travel_max_m for a in AXES])
 
 
 def _read(path: Path) -> str:
@@ -95,15 +99,14 @@ def _check(path: Path, outcome: str, line: int, fragment: str) -> Program | None
         assert str(exc).startswith(f"{name}:{line}: ") and fragment in str(exc), str(exc)
         return None
     assert outcome in (RUNS, TRAVEL), f"{name} parsed, expected refused: {fragment}"
-    # the planner takes it (unbounded travel), whatever the machine's travel says
+    # the planner takes it, then the machine's travel is checked on the planned path
     traj = plan_program(program, LIMITS, 1000.0, 0)
     assert math.isfinite(traj.duration) and traj.duration > 0.0
     if outcome == RUNS:
-        scn = load_program(str(path))
-        assert scn.program is not None and len(scn.program.moves) == len(program.moves)
+        traj.check_travel(*TRAVEL_M)
     else:
-        with pytest.raises(ConfigError) as exc:
-            load_program(str(path))
+        with pytest.raises(ValueError) as exc:
+            traj.check_travel(*TRAVEL_M)
         msg = str(exc.value)
         assert msg.startswith(f"{name}:{line}: motion leaves the travel limits: "), msg
         assert fragment in msg, msg
