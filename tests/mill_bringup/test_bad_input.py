@@ -1,4 +1,4 @@
-"""The bad-input table: every input of issue 7 that once gave a traceback, a silent wrong run
+"""The bad-input table: every hostile input that would give a traceback, a silent wrong run
 or lost data. Each row must end with exit status 2 and exactly one `millctl: error: ...`
 line (saying what is wrong), print no "Traceback", and leave the working directory as it
 was (nothing partial written, nothing of the user's changed).
@@ -20,9 +20,9 @@ from pathlib import Path
 
 import pytest
 
-from mill_bringup import cli
-from mill_bringup.output import destination_lock
-from mill_bringup.rosenv import executable_path
+from mill_bag.output import destination_lock
+from mill_cli import cli
+from mill_graph.rosenv import executable_path
 
 from .conftest import short_scenario
 from .small_fs import tmpfs
@@ -220,7 +220,7 @@ ROWS = [
 @pytest.fixture(scope="module")
 def finished_bag(tmp_path_factory) -> Path:
     """A short offline run's bag (not an excitation experiment)."""
-    from mill_bringup.runs import run_scenario
+    from mill_cli.runs import run_scenario
 
     d = tmp_path_factory.mktemp("finished")
     p = d / "circle.yaml"

@@ -25,10 +25,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mill_bringup.bagio import read_run
-from mill_bringup.rosenv import executable_path
-from mill_bringup.scenario import parse_scenario
+from mill_bag.bagio import read_run
 from mill_common import contract as c
+from mill_graph.rosenv import executable_path
+from mill_sim.scenario import parse_scenario
 
 from .conftest import short_scenario
 
@@ -64,8 +64,8 @@ class Run:
 
     The nodes talk over UDP loopback only (FASTDDS_BUILTIN_TRANSPORTS=UDPv4): a process
     SIGKILLed while it pushes a sample into a peer's shared-memory port can leave that port
-    stalled, so the plant also missed the z command of the kill's tick for 1.5 s (a CI run
-    of session 4: WATCHDOG z beside y, both commands in the recorder's bag). These tests
+    stalled, so the plant also missed the z command of the kill's tick for 1.5 s (WATCHDOG z
+    beside y, both commands in the recorder's bag). These tests
     are about the watchdog, not about Fast DDS's recovery of a port; a killed process then
     also leaves no segment in /dev/shm."""
 
@@ -272,8 +272,8 @@ def test_disk_full_mid_run_is_one_line_naming_it(tmp_path, domain_id, monkeypatc
     """The output's file system fills during a (composed, lockstep) run: the recorder stops
     with one line and the runner reports it: "No space left on device", no traceback. (A run
     whose bag would not fit is refused before it starts: the bad-input table.)"""
-    from mill_bringup import graph
-    from mill_bringup.console import GraphError
+    from mill_common.console import GraphError
+    from mill_graph import graph
 
     from .small_fs import tmpfs
 

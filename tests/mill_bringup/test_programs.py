@@ -12,19 +12,22 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mill_bringup import cli, graph
-from mill_bringup.bagio import compare_bags, read_run
-from mill_bringup.offline import simulate
-from mill_bringup.part_metrics import part_metrics
-from mill_bringup.part_table import CUT_SCENARIOS, format_cuts
-from mill_bringup.scenario import (
+from mill_bag.bagio import compare_bags, read_run
+from mill_cli import cli
+from mill_common import contract as c
+from mill_common.config import ConfigError
+from mill_graph import graph
+from mill_sim.offline import simulate
+from mill_sim.part_metrics import part_metrics
+from mill_sim.part_table import CUT_SCENARIOS, format_cuts
+from mill_sim.scenario import (
     load_scenario,
     parse_scenario,
     program_of_scenario_text,
     scenario_path,
 )
-from mill_common import contract as c
-from mill_common.config import ConfigError
+
+from .conftest import DOCS
 
 MILLCTL = str(graph.executable_path("mill_bringup", "millctl"))
 REPO = Path(__file__).resolve().parents[2]
@@ -259,15 +262,15 @@ def full_cut() -> PartOf:
 
 
 def _prose() -> str:
-    return " ".join((REPO / "README.md").read_text().split())
+    return " ".join(DOCS.read_text().split())
 
 
 @pytest.mark.parametrize("name", CUT_SCENARIOS)
 def test_readme_cut_table_row(name: str, full_cut: PartOf) -> None:
-    """The README's `millctl cuts` rows, to their printed precision: each a full cut at
+    """The docs' `millctl cuts` rows, to their printed precision: each a full cut at
     4 mm/min (4-9 s CPU offline); for the H-infinity square also the prose's Y and Z sides
     and corner error."""
-    readme = (REPO / "README.md").read_text()
+    readme = DOCS.read_text()
     table = readme[readme.index("Chapter 4 cuts (size error"):].split("```")[0]
     row = next(x for x in table.splitlines() if x.startswith(f"{name} "))
     part = full_cut(name)

@@ -9,10 +9,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mill_bringup.scenario import load_scenario
 from mill_common.machine import load_machine_model
 from mill_control.hinf import load_controller_file, shipped_controller_path
 from mill_control.internal_model import PlugInController, design_bank
+from mill_sim.scenario import load_scenario
 
 RATE = 1000.0
 MACHINE = load_machine_model()
@@ -95,9 +95,9 @@ def test_adaptive_internal_model_finds_a_frequency_it_is_not_told():
     tracks it (adaptive notch on y - G(u)); the same controller held at 75 rad/s does not."""
     from dataclasses import replace
 
-    from mill_bringup.metrics import run_metrics
-    from mill_bringup.offline import simulate
     from mill_control.specs import build_axis_law
+    from mill_sim.metrics import run_metrics
+    from mill_sim.offline import simulate
 
     scn = load_scenario("contour_adaptive_disturbed")
     law = build_axis_law(scn.controller, "x", scn.rate_hz, scn.machine)
@@ -108,7 +108,7 @@ def test_adaptive_internal_model_finds_a_frequency_it_is_not_told():
     held = run_metrics(simulate(fixed).to_run_data(), scn.path)
     assert adaptive["rms_um"]["contour"] < 3.0 < 15.0 < held["rms_um"]["contour"]
     # the estimate itself, on the X loop fed the run's measurements
-    from mill_bringup.offline import simulate as sim
+    from mill_sim.offline import simulate as sim
 
     log = sim(scn)
     track = []
@@ -124,7 +124,9 @@ def test_adaptive_internal_model_finds_a_frequency_it_is_not_told():
                 for tol in (0.05, 0.01)]
     ec_held = held["rms_um"]["contour"]
     assert ec_held == pytest.approx(23.21919798738435, rel=1e-6)
-    readme = " ".join((Path(__file__).resolve().parents[2] / "README.md").read_text().split())
+    docs = [Path(__file__).resolve().parents[2] / f
+            for f in ("README.md", "docs/user-guide.md", "docs/results.md")]
+    readme = " ".join("\n".join(d.read_text() for d in docs).split())
     assert (f"tracks the frequency ({f[-1]:.1f} rad/s; within 5 % after {settle_s[0]:.2f} s, "
             f"1 % after {settle_s[1]:.1f} s)") in readme
     assert f"The same controller held at 75 rad/s gives {ec_held:.1f} um;" in readme
