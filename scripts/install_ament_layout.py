@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import Any
 
 PACKAGES = ("mill_common", "mill_ros", "mill_plant", "mill_control", "mill_trajectory",
-            "mill_bringup")
+            "mill_live", "mill_bringup")
 USER_COMMANDS = ("millctl",)
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -17,7 +17,8 @@ SRC = Path(__file__).resolve().parents[1] / "src"
 PYTHON_KEYS = {"numpy": "python3-numpy", "scipy": "python3-scipy", "yaml": "python3-yaml",
                "matplotlib": "python3-matplotlib", "mcap": "python3-mcap",
                "rosbags": "python3-rosbags", "slycot": "python3-slycot",
-               "control": "python3-control", "ruamel": "python3-ruamel.yaml"}
+               "control": "python3-control", "ruamel": "python3-ruamel.yaml",
+               "foxglove": "python3-foxglove-sdk-pip"}
 # Needed at run time without an import: files read from another package's share directory.
 RUNTIME = {"mill_common": {"mill_msgs"}}  # contract.msg_dir reads mill_msgs' .msg files
 PACKAGES = sorted(p.parent.name for p in SRC.glob("*/package.xml")
@@ -44,7 +45,7 @@ def declared(pkg: str) -> set[str]:
 
 def test_every_python_package_is_checked():
     assert {"mill_common", "mill_ros", "mill_plant", "mill_control", "mill_trajectory",
-            "mill_bringup"} <= set(PACKAGES)
+            "mill_live", "mill_bringup"} <= set(PACKAGES)
 
 
 @pytest.mark.parametrize("pkg", PACKAGES)

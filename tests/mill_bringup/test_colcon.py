@@ -20,7 +20,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 PACKAGES = ("mill_msgs", "mill_common", "mill_ros", "mill_plant", "mill_control", "mill_trajectory",
-            "mill_bringup")
+            "mill_live", "mill_bringup")
 
 pytestmark = pytest.mark.colcon
 
@@ -67,7 +67,7 @@ def test_install_holds_every_package_and_shipped_file(colcon_install):
     ws, env = colcon_install
     for pkg in PACKAGES:
         assert (ws / "install" / pkg / "share" / pkg / "package.xml").is_file()
-        for sub in ("config", "scenarios", "parts"):
+        for sub in ("config", "scenarios", "parts", "layouts"):
             src = ROOT / "src" / pkg / sub
             for f in src.rglob("*") if src.is_dir() else ():
                 if f.is_file():
