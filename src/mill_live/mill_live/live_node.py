@@ -3,12 +3,13 @@
 Subscribes raw (`raw=True`, the CDR bytes as received) to every topic the recorder records
 (the per-tick topics with the cross-coupling and simulation ones, the scenario, faults,
 e-stop and /diagnostics) and forwards each message to a `LiveServer` with its header stamp
-as log time (the scenario at its t0, unstamped ones at the newest stamp seen), so Foxglove
-shows what a bag would hold, while the run goes. A topic is declared to the clients with
-its first message. The per-tick subscriptions are those of any input (reliable, volatile,
-depth 1000); the scenario and faults are taken latched, so a live node started mid-run
-still gets them. It is not part of the plan: the plant's readiness check counts at least
-the planned subscriptions, so it starts beside any graph, e.g.
+as log time (the scenario at its t0, the unstamped ones at the newest stamp seen, or the
+t0 before any), so Foxglove shows what a bag would hold, while the run goes. A topic is
+declared to the clients with its first message. The per-tick subscriptions are those of
+any input (reliable, volatile, depth 1000); the scenario and faults are taken latched, so a
+live node started mid-run still gets them. It is not part of the plan: the plant's
+readiness check counts at least the planned subscriptions, so it starts beside any graph
+(a run of 2000 ticks in lockstep recorded every tick with it beside), e.g.
 
     ros2 run mill_live live --ros-args -p port:=8765
 
@@ -59,7 +60,10 @@ class LiveNode(Node):
             self.live = LiveServer(v["host"], v["port"], planned_path=v["planned_path"])
         except LiveServerError as exc:
             raise ParameterError(f"parameters host/port: {exc}") from None
-        self._newest = 0  # newest header stamp forwarded [ns]: the unstamped ones' log time
+        # newest header stamp forwarded [ns]: the unstamped ones' log time (before any, the
+        # scenario's t0, or the default t0 until the scenario came)
+        self._newest = c.DEFAULT_T0_NS
+        self._stamped = False
         self._declared: set[str] = set()
         self._subs = [self.create_subscription(rm.msg_type(t), t.node_name, self._callback(t),
                                                _profile(t), raw=True) for t in TOPICS]
@@ -78,12 +82,16 @@ class LiveNode(Node):
     def on_raw(self, topic: str, msgtype: str, data: bytes, unstamped: bool) -> None:
         """Forward one message (declaring its topic with the first)."""
         try:
-            if unstamped:
-                t = self._scenario_t0(data) if topic == c.SCENARIO.name else self._newest
-            else:
+            if not unstamped:
                 t = stamp_of(data)
-                if t > self._newest:
+                if t > self._newest or not self._stamped:
+                    self._newest, self._stamped = t, True
+            elif topic == c.SCENARIO.name:
+                t = self._scenario_t0(data)
+                if not self._stamped:
                     self._newest = t
+            else:
+                t = self._newest
         except (LayoutMismatch, ValueError):  # not a stamped little-endian message
             self.get_logger().warning(f"{topic}: a message without a readable stamp, "
                                       "not forwarded", throttle_duration_sec=5.0)

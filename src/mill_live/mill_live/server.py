@@ -17,9 +17,13 @@ The tee from a recorder, which holds exactly these three things per topic (a
     live.close()                                  # after the bag closed
 
 so `BagRecorder` gets `live: LiveServer | None = None` and, behind `if live is not None`,
-one call in `add_topic` and one in `write`: with live off a message costs one test. With
-live on and no client connected, `publish` is a dict look-up and the SDK's log call (about
-1 us); a client gets the messages of the channels it subscribed to, from then on.
+one call in `add_topic` and one in `write` (the graph's recorder node and the manager's
+`loop_recorder` write message by message): with live off a message costs that one test
+(0.06 us measured). With live on and no client connected, `publish` is a dict look-up and
+the SDK's log call (about 1 us); a client gets the messages of the channels it subscribed
+to, from then on. `write_ticks` (the offline writer's bulk path) would publish row by row,
+`publish(topic, stamps_ns[k], rows[k].tobytes())`; an offline run outpaces any viewer,
+whose oldest messages then drop (`backlog`).
 
 Beyond the tee:
 - Latched channels (by default the contract topics that are not per tick: the scenario,
