@@ -9,6 +9,13 @@ tuned by rule, the cross-coupled H-infinity loops and contour_best.
 
 from __future__ import annotations
 
+import os
+
+# One BLAS thread unless the environment sets a count (before numpy loads OpenBLAS): the
+# printed figures then do not depend on the machine's core count (docs/DEVELOPING.md).
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
 import argparse
 from pathlib import Path
 

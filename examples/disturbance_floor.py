@@ -19,6 +19,13 @@ same seed, the same draws), the p95 of the floor and the range of the volts Z ne
 
 from __future__ import annotations
 
+import os
+
+# One BLAS thread unless the environment sets a count (before numpy loads OpenBLAS): the
+# printed figures then do not depend on the machine's core count (docs/DEVELOPING.md).
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
 import argparse
 from dataclasses import dataclass
 

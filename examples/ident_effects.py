@@ -11,6 +11,13 @@ stick-slip friction. Prints the pole/zero errors against the true model and the 
 
 from __future__ import annotations
 
+import os
+
+# One BLAS thread unless the environment sets a count (before numpy loads OpenBLAS): the
+# printed figures then do not depend on the machine's core count (docs/DEVELOPING.md).
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
 import argparse
 import sys
 import tempfile

@@ -1,4 +1,5 @@
-"""Test-wide fixtures: each test that starts nodes gets its own ROS domain."""
+"""Test-wide settings and fixtures: one BLAS thread everywhere; each test that starts nodes
+gets its own ROS domain."""
 
 from __future__ import annotations
 
@@ -8,6 +9,12 @@ import sys
 
 import pytest
 
+# One BLAS thread for the whole suite and every process it starts (they inherit the
+# environment), set before anything imports numpy: OpenBLAS reads the count once, at load.
+# A fit's last digits can depend on the threads' summation order (see test_ident_effects.py);
+# the machine's OPENBLAS_CORETYPE and OPENBLAS_L2_SIZE are left as they are.
+os.environ["OPENBLAS_NUM_THREADS"] = "1"
+os.environ["OMP_NUM_THREADS"] = "1"
 # What `. .venv/bin/activate` sets: the venv is the ament prefix of the project's packages.
 os.environ.setdefault("AMENT_PREFIX_PATH", sys.prefix)
 
