@@ -62,6 +62,10 @@ class RecorderNode(Node):
             raise ParameterError(f"parameter output: cannot write {out}: "
                                     f"{exc.strerror or exc}") from None
         self.finished = False
+        self.get_logger().info(f"recording into {out}: "
+                               + (f"{self.expected} ticks" if self.expected else "until stopped")
+                               + (", cross-coupled" if cross else "")
+                               + (", simulation topics" if simulated else ""))
         self._subs = []
         for topic in topics:
             stamped = topic.name not in (c.SCENARIO.name, c.ESTOP.name)

@@ -55,9 +55,12 @@ class AxisControllerNode(Node):
         if v["controller_yaml"]:
             machine, spec = section_spec(v)
             self.law = build_axis_law(spec, self.axis, rate, machine)
+            file = getattr(spec, "file", None)
+            law = f"{spec.kind} law" + (f" of {file}" if file else "") + " (controller_yaml)"
         else:
             self.law = AxisLaw(build_axis_controller(self.make_spec(v), self.axis, rate,
                                                      v["command_limit_v"]))
+            law = self.describe_law(v)
         names = ["y", "r"] + (["c"] if self.cross_coupled else [])
         self.join = TickJoin(names)
         self._out = rm.CommandOut()
@@ -74,6 +77,8 @@ class AxisControllerNode(Node):
         self._inputs, self.inputs = raw_inputs(self, inputs)
         self._tally = PeriodTally()  # ticks and saturated ticks, for /diagnostics
         self.diagnostics = DiagnosticsOut(self, self._diagnostics)
+        self.get_logger().info(f"axis {self.axis}, {law}, {rate:g} Hz"
+                               + (", cross-coupled" if self.cross_coupled else ""))
 
     def _on_joint_states(self, data: bytes) -> None:
         v = self._js(data)
@@ -102,6 +107,9 @@ class AxisControllerNode(Node):
     def make_spec(self, v: dict[str, Any]) -> ControllerSpec:  # pragma: no cover
         raise NotImplementedError
 
+    def describe_law(self, v: dict[str, Any]) -> str:  # pragma: no cover
+        raise NotImplementedError
+
     def _input(self, t: int, name: str, value) -> None:
         got = self.join.add(t, name, value)
         if got is None:
@@ -120,6 +128,10 @@ class HinfAxisNode(AxisControllerNode):
     kind = "hinf"
     schema = staticmethod(hinf_axis_schema)
 
+    def describe_law(self, v: dict[str, Any]) -> str:
+        return (f"H-infinity controller file {v['controller_file']} ({v['discretization']}"
+                + (", anti-windup" if v["anti_windup"] else "") + ")")
+
     def make_spec(self, v: dict[str, Any]) -> HinfSpec:
         return HinfSpec(file=v["controller_file"], discretization=v["discretization"],
                         reduce_above_rad_s=v["reduce_above_rad_s"] or None,
@@ -129,6 +141,11 @@ class HinfAxisNode(AxisControllerNode):
 class PidAxisNode(AxisControllerNode):
     kind = "pid"
     schema = staticmethod(pid_axis_schema)
+
+    def describe_law(self, v: dict[str, Any]) -> str:
+        unit = v["gain_unit"]
+        return (f"PID kp {v['kp']:g} ki {v['ki']:g} kd {v['kd']:g} {unit} (n {v['n']:g})"
+                + (", anti-windup" if v["anti_windup"] else ""))
 
     def make_spec(self, v: dict[str, Any]) -> PidSpec:
         gains = PidGains.from_unit(v["kp"], v["ki"], v["kd"], v["n"], v["gain_unit"])

@@ -49,6 +49,11 @@ class ContourErrorNode(Node):
             self.cc = CrossCoupling(gains, rate, v["command_limit_v"])
         self.loop = ContourLoop(self.cc)
         self.join = TickJoin(("y", "r"))
+        how = ("no cross-coupling" if not self.cross_coupled else
+               "cross-coupling from controller_yaml" if v["controller_yaml"] else
+               f"cross-coupling PID kp {v['kp']:g} ki {v['ki']:g} kd {v['kd']:g} "
+               f"{v['gain_unit']}")
+        self.get_logger().info(f"contour error, {how}, {rate:g} Hz")
         self._out, self._cc_out = rm.ContourOut(), rm.Vector3StampedOut()
         self.pub = self.create_publisher(rm.msg_type(c.CONTOUR_ERROR),
                                          c.CONTOUR_ERROR.node_name, qos.TICK_QOS)

@@ -44,6 +44,7 @@ from mill_bag.loop_recorder import LoopRecorder
 from mill_bag.recording import fault_line
 from mill_common import contract as c
 from mill_common.config import ConfigError
+from mill_common.console import finite_or_none
 from mill_common.wire import fault_message, layouts, string_message
 from mill_graph.node_params import MANAGER
 from mill_graph.rtsched import fifo
@@ -263,10 +264,11 @@ class ManagerNode(Node):
             "wall_s": time.monotonic() - wall0, "loop_s": loop_s, "ack_wait_s": self._ack_wait_s,
             "scheduler": scheduler,
         }
+        self.figures = finite_or_none(self.figures)  # JSON: no NaN (no latencies)
         if self.stats_file:
             with open(self.stats_file, "w", encoding="utf-8") as fh:
-                json.dump(self.figures, fh)
-        self.get_logger().info(f"ran {loop.k} ticks: {json.dumps(self.figures)}")
+                json.dump(self.figures, fh, allow_nan=False)
+        self.get_logger().info(f"ran {loop.k} ticks: {json.dumps(self.figures, allow_nan=False)}")
         self.finished = True
 
     def on_shutdown(self) -> None:

@@ -37,6 +37,7 @@ from rclpy.timer import Timer
 
 from mill_common import contract as c
 from mill_common.config import ConfigError, parse_yaml
+from mill_common.console import finite_or_none
 from mill_common.diagnostics import PeriodTally, Status, machine_status
 from mill_common.machine import MachineModel, load_machine_model
 from mill_common.readiness import parse_report, qualified_names, unready
@@ -86,6 +87,16 @@ class PlantConfig:
     stats_file: str  # where to write the run figures (JSON) at shutdown; "" = nowhere
     graph_endpoints: str = ""  # {topic: [pubs, subs]} to wait for; "" = the standard graph
     ready_nodes: str = ""  # the nodes whose readiness report tick 0 waits for; "" = counted
+
+    def describe(self) -> str:
+        """The configuration in one log line."""
+        fe = (f"following error {self.following_error_m * 1e6:g} um"
+              if self.following_error_m else "no following-error limit")
+        timing = ("real time, watchdog " f"{self.watchdog_ticks} ticks" if self.realtime else
+                  f"lockstep, timeout {self.lockstep_timeout_s:g} s")
+        ticks = f"{self.n_ticks} ticks" if self.n_ticks else "until stopped"
+        return (f"model {self.model.source}, {self.rate_hz:g} Hz, {ticks}, {timing}, {fe}, "
+                f"disturbance {self.disturbance_text}")
 
     def make_sim(self) -> MachineSim:
         try:
@@ -471,8 +482,8 @@ class PlantIO:
 
     def write_summary(self) -> None:
         """Log the run figures and write them to `stats_file` when one is configured."""
-        summary = self.summary()
-        self.node.get_logger().info("run figures: " + json.dumps(summary))
+        summary = finite_or_none(self.summary())  # JSON: no NaN (a run without latencies)
+        self.node.get_logger().info("run figures: " + json.dumps(summary, allow_nan=False))
         if self.cfg.stats_file:
             try:
                 with open(self.cfg.stats_file, "w", encoding="utf-8") as fh:

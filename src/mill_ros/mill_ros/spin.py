@@ -14,8 +14,8 @@ from rclpy.node import Node
 
 from mill_ros.params import ParameterError
 
-__all__ = ["make_executor", "run_nodes", "main_for", "exit_now", "RUNNER_PID_ENV",
-           "STACK_SIGNAL", "TEARDOWN_LIMIT_S", "TEARDOWN_SIGNAL"]
+__all__ = ["make_executor", "run_nodes", "main_for", "exit_now", "stray_arguments",
+           "RUNNER_PID_ENV", "STACK_SIGNAL", "TEARDOWN_LIMIT_S", "TEARDOWN_SIGNAL"]
 
 RUNNER_PID_ENV = "MILL_RUNNER_PID"  # the graph runner's pid, in its nodes' environment
 STACK_SIGNAL = signal.SIGUSR1  # a node prints its threads' stacks to stderr on this signal
@@ -40,8 +40,15 @@ def run_nodes(factories: Sequence[Callable[[], Node]], until: Callable[[], bool]
     each node's `on_shutdown()`, then tear down DDS (`teardown_limit_s`: at most that long,
     then the process ends by TEARDOWN_SIGNAL; a node executable's bound, not millctl's).
 
-    Returns the exit status: 0, or 2 after a one-line parameter/configuration error.
+    Returns the exit status: 0, or 2 after a one-line parameter/configuration error (an
+    argument outside `--ros-args` among them: `-p axis:=y` without `--ros-args` would
+    otherwise be ignored and the node run with its defaults).
     """
+    stray = stray_arguments(args)
+    if stray:
+        print(f"{_exe_name()}: error: unexpected argument {stray[0]!r}: node arguments go "
+              "after --ros-args (e.g. --ros-args -p axis:=y)", file=sys.stderr, flush=True)
+        return 2
     rclpy.init(args=list(args) if args is not None else None,
                signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
     nodes: list[Node] = []
@@ -102,6 +109,20 @@ def run_nodes(factories: Sequence[Callable[[], Node]], until: Callable[[], bool]
         for s, h in old.items():
             signal.signal(s, h)
     return 0
+
+
+def stray_arguments(args: Sequence[str] | None) -> list[str]:
+    """The arguments of a node's command line (argv, the program first) that are not ROS
+    arguments (outside `--ros-args ... [--]`)."""
+    stray, in_ros = [], False
+    for a in list(args or [])[1:]:
+        if a == "--ros-args":
+            in_ros = True
+        elif a == "--" and in_ros:
+            in_ros = False
+        elif not in_ros:
+            stray.append(a)
+    return stray
 
 
 def _arm_teardown_guard(limit_s: float) -> None:

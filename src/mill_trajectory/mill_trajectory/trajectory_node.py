@@ -49,7 +49,20 @@ class TrajectoryNode(Node):
         self._inputs, self.inputs = raw_inputs(self, [(c.JOINT_STATES, self.on_measurement)])
         self.create_subscription(rm.msg_type(c.FAULT), c.FAULT.node_name, self.on_fault,
                                  qos.EVENT_INPUT_QOS)
-        self.get_logger().info(f"{traj.n_ticks} ticks, {traj.duration:.3f} s of motion")
+        self.get_logger().info(f"{self._source(v)}, {self.rate_hz:g} Hz, {traj.n_ticks} ticks, "
+                               f"{traj.duration:.3f} s of motion")
+
+    @staticmethod
+    def _source(v: dict[str, Any]) -> str:
+        """Where the setpoints come from, for the configuration line."""
+        if v["scenario_text"]:
+            first = v["scenario_text"].split("\n", 1)[0]
+            prefix = "# mill scenario: "
+            return ("scenario " + first[len(prefix):].strip() if first.startswith(prefix)
+                    else "the scenario_text parameter")
+        default = " (the default path: no scenario_text or path given)" if (
+            v["path"] == TRAJECTORY.by_name["path"].default) else ""
+        return f"path {v['path']}{default}"
 
     def _trajectory(self, v: dict[str, Any]) -> Trajectory:
         """The scenario's setpoints (`scenario_text`), or those of the path parameters."""
