@@ -156,8 +156,9 @@ def test_realtime_run_over_the_veth_pair_reports_misses_and_latency(hosts, scena
     # every axis miss every tick (seen once beside two busy loops, load average 17)
     if any(m < 500 for m in fig["deadline_misses"].values()):
         assert math.isfinite(p50) and 0 < p50 <= p99 < 1.0
-    else:
-        assert math.isnan(p50) and math.isnan(p99)
+    else:  # the figures file is JSON: no latency is null
+        assert p50 is None and p99 is None
     print(f"two hosts, real time at 1 kHz: deadline misses {fig['deadline_misses']}, "
-          f"latency p50 {p50 * 1e3:.2f} ms p99 {p99 * 1e3:.2f} ms, faults {fig['faults']}, "
+          f"latency p50 {(p50 or math.nan) * 1e3:.2f} ms p99 {(p99 or math.nan) * 1e3:.2f} ms, "
+          f"faults {fig['faults']}, "
           f"{elapsed:.1f} s with start-up")
