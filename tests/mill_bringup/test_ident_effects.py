@@ -20,8 +20,8 @@ from typing import Any
 
 import pytest
 
-from mill_bringup.scenario import load_scenario
 from mill_common.machine import load_machine_model
+from mill_sim.scenario import load_scenario
 
 from .conftest import DOCS
 from .ident_figures import example, figures, loaded_openblas_threads

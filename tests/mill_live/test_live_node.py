@@ -16,9 +16,9 @@ import pytest
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
-from mill_bringup.rosenv import executable_path, ros_env
 from mill_common import contract as c
 from mill_common.wire import stamp_of
+from mill_graph.rosenv import executable_path, ros_env
 from mill_live.planned import PLANNED_PATH, planned_points
 from mill_ros import messages as rm
 from mill_ros import qos

@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 from rosbags.rosbag2 import Reader
 
-from mill_bringup.runs import run_scenario
+from mill_cli.runs import run_scenario
 from mill_common import contract as c
 from mill_common import wire
 from mill_live.msgdefs import definition, typestore
