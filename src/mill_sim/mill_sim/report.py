@@ -1,4 +1,5 @@
-"""`millctl report`: error figures of bags, a table beside the source's, and PNG plots."""
+"""`millctl report`: error figures of bags, a table beside the source's, and the report
+pages (PNG and SVG; drawn by `mill_sim.plots`, imported only when a page is drawn)."""
 
 from __future__ import annotations
 
@@ -12,7 +13,8 @@ from mill_sim.metrics import SOURCE_RMS_UM, run_metrics
 from mill_sim.part_table import format_parts, part_of_run
 from mill_sim.scenario import path_of_scenario_text, scenario_name_of_text
 
-__all__ = ["metrics_of_bag", "format_table", "plot_run", "emit", "finite_or_none", "root_pairs"]
+__all__ = ["metrics_of_bag", "format_table", "plot_run", "plot_compare", "emit",
+           "finite_or_none", "root_pairs"]
 
 
 def metrics_of_run(run: RunData) -> dict[str, Any]:
@@ -72,43 +74,18 @@ def format_table(results: list[dict[str, Any]]) -> str:
 
 
 def plot_run(run: RunData, metrics: dict[str, Any], out_png: Path) -> Path:
-    """One PNG like the source's figures: XY and YZ paths, errors per axis vs time."""
-    import matplotlib
+    """The run's report page (`mill_sim.plots.page`) as out_png and, beside it, the same
+    page as SVG; returns out_png."""
+    from mill_sim.plots.page import write_page
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    return write_page(run, metrics, out_png)[0]
 
-    mm, um = 1e3, 1e6
-    t = (run.stamps_ns - run.stamps_ns[0]) * 1e-9
-    actual = run.true_position if run.true_position is not None else run.measured
-    fig, ax = plt.subplots(2, 2, figsize=(12, 9))
-    for a, (i, j, li, lj) in zip(ax[0], ((0, 1, "X", "Y"), (1, 2, "Y", "Z"))):
-        a.plot(run.setpoint[:, i] * mm, run.setpoint[:, j] * mm, "k--", lw=1, label="desired")
-        a.plot(actual[:, i] * mm, actual[:, j] * mm, "C3", lw=1, label="actual")
-        a.set_xlabel(f"{li} [mm]")
-        a.set_ylabel(f"{lj} [mm]")
-        a.set_aspect("equal", adjustable="datalim")
-        a.set_title(f"{li}{lj} plane")
-        a.legend(loc="best", fontsize=8)
-    for i, name in enumerate("xyz"):
-        ax[1, 0].plot(t, run.tracking[:, i] * um, lw=0.8, label=f"E{name}")
-    ax[1, 0].set_xlabel("time [s]")
-    ax[1, 0].set_ylabel("tracking error [um]")
-    ax[1, 0].legend(fontsize=8)
-    ax[1, 0].set_title("axis tracking errors")
-    ax[1, 1].plot(t, run.contour_magnitude * um, lw=0.8, label="Ec (tangent line)")
-    ax[1, 1].set_xlabel("time [s]")
-    ax[1, 1].set_ylabel("contour error [um]")
-    ax[1, 1].set_title("contour error")
-    ax[1, 1].legend(fontsize=8)
-    rms = metrics["rms_um"]
-    fig.suptitle(f"{metrics['scenario']}: RMS Ex {rms['x']:.2f}, Ey {rms['y']:.2f}, "
-                 f"Ez {rms['z']:.2f}, Ec {rms['contour']:.2f} um")
-    fig.tight_layout()
-    out_png.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out_png, dpi=90)
-    plt.close(fig)
-    return out_png
+
+def plot_compare(runs: list[tuple[RunData, dict[str, Any]]], out_png: Path) -> list[Path]:
+    """The comparison page of several runs (`mill_sim.plots.compare`) as out_png and SVG."""
+    from mill_sim.plots.compare import write_compare
+
+    return write_compare(runs, out_png)
 
 
 def emit(results: dict[str, Any] | list[dict[str, Any]], as_json: bool) -> None:
