@@ -65,15 +65,16 @@ def _write(tmp: Path, name: str, doc: dict[str, Any]) -> Path:
 
 @pytest.fixture(scope="module")
 def bags(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    """Three bags of short offline runs: the thesis H-inf and the beyond scheme under its
-    75 rad/s disturbance on a 1 mm inclined circle (about 1 s), the chapter 4 circle cut's
-    scenario on a 0.6 mm program (about 2 s)."""
+    """Three bags of short offline runs on a 1 mm inclined circle: the thesis H-inf (about
+    1 s) and the beyond scheme under its 75 rad/s disturbance (6.3 s: enough cycles to bin
+    its bands by the period); the chapter 4 circle cut's scenario on a 0.6 mm program (about
+    2 s)."""
     from mill_cli.runs import run_scenario
 
     tmp = tmp_path_factory.mktemp("report_plots")
     thesis = {**_shipped("thesis_hinf"), "path": SHORT_CIRCLE, "limits": SHORT_LIMITS}
     beyond = {**_shipped("contour_best_disturbed"), "path": SHORT_CIRCLE,
-              "limits": SHORT_LIMITS}
+              "limits": {**SHORT_LIMITS, "feed_mm_s": 0.5}}  # 6.3 s: 75 cycles of 75 rad/s
     part = tmp / "small.ngc"
     part.write_text(SMALL_PART)
     cut = _shipped("cut_circle_hinf")
@@ -116,7 +117,7 @@ def test_every_panel_exists_and_is_labelled(pages: dict, name: str) -> None:
     for key in ("error_x", "error_y", "error_z", "command_x", "command_y", "command_z",
                 "contour_measured", "contour_true"):
         ax = axes[key]
-        assert ax.get_xlabel() == "time [s]"
+        assert ax.get_xlabel().startswith("time [s]")
         assert re.search(r"\[(um|V)\]$", ax.get_ylabel()), (key, ax.get_ylabel())
         assert ax.get_title() and _legend(ax)
     for a in "xyz":
@@ -207,6 +208,23 @@ def test_saturation_share_on_the_page_is_the_bags(bags: dict, pages: dict, name:
         assert len(limits) == 1 and limits[0].get_ydata()[0] == pytest.approx(10.0)
     if name == "beyond_short":  # Z cannot cancel 100 um at 75 rad/s within 10 V
         assert sat["z"] > 5.0
+
+
+def test_bands_of_an_oscillation_are_binned_by_its_period(pages: dict) -> None:
+    """The thesis errors are smooth: one bin per pixel column; the beyond run's true contour
+    error oscillates at the 75 rad/s disturbance (the distance: twice that, 24 Hz), 150
+    periods in about 700 columns, which per column would draw as a serrated band: one bin
+    per period."""
+    axes = _axes(pages["thesis_short"][0])
+    assert axes["error_x"].get_xlabel() == "time [s]"
+    assert [c.get_gid() for c in axes["error_x"].collections] in ([], ["envelope 1 px"])
+    ax = _axes(pages["beyond_short"][0])["contour_true"]
+    (gid,) = [c.get_gid() for c in ax.collections]
+    ms = float(gid.split()[1])
+    period = 1e3 * math.pi / 75  # half the disturbance's period [ms]
+    assert period <= ms <= 1.25 * period
+    assert ax.get_xlabel() == f"time [s]   (bands: min/max per {gid.split()[1]} ms, a period " \
+        "of the oscillation)"
 
 
 def test_beyond_spectrum_marks_the_disturbance_tone_at_its_peak(pages: dict) -> None:

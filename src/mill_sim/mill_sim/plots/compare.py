@@ -9,7 +9,7 @@ from typing import Any
 
 from mill_common.contract import AXES
 from mill_sim.plots.data import UM, PageData, page_data
-from mill_sim.plots.draw import band, envelope_note, figure, save, spectrum_line, tone_marks
+from mill_sim.plots.draw import band, figure, save, spectrum_line, time_axis_label, tone_marks
 from mill_sim.plots.info import Tone
 
 __all__ = ["compare_figure", "write_compare", "TABLE_COLUMNS", "compare_labels"]
@@ -57,14 +57,14 @@ def _table(ax: Any, pages: list[PageData], labels: list[str]) -> None:
 def _overlay(ax: Any, pages: list[PageData], labels: list[str], series: Any, title: str,
              ylabel: str, name: str) -> None:
     ax.set_label(name)
+    span = max((float(d.t[-1] - d.t[0]) for d in pages if len(d.t) > 1), default=0.0)
     for k, (d, label) in enumerate(zip(pages, labels)):
         y = series(d)
         if y is not None:
-            band(ax, d.t, y, f"C{k % 10}", label, alpha=0.3)
+            band(ax, d.t, y, f"C{k % 10}", label, alpha=0.3, span_s=span)
     ax.set_title(title, fontsize=10)
-    ax.set_xlabel("time [s]")
     ax.set_ylabel(ylabel)
-    envelope_note(ax)
+    time_axis_label(ax)
     ax.legend(loc="upper right", fontsize=8)
 
 

@@ -10,7 +10,7 @@ import numpy as np
 from mill_sim.plots.info import Tone
 from mill_sim.plots.signal import alias_hz, envelope, envelope_bins, peak_decimate
 
-__all__ = ["figure", "bins_of", "band", "envelope_note", "spectrum_line", "tone_marks", "save"]
+__all__ = ["figure", "bins_of", "band", "time_axis_label", "spectrum_line", "tone_marks", "save"]
 
 DPI = 100
 
@@ -32,10 +32,13 @@ def bins_of(ax: Any) -> int:
 
 
 def band(ax: Any, t: np.ndarray, y: np.ndarray, color: str, label: str,
-         alpha: float = 0.35, ls: str = "-") -> Any:
+         alpha: float = 0.35, ls: str = "-", span_s: float | None = None) -> Any:
     """y(t) as its min/max envelope per pixel column (a line of style `ls` when there are
-    few samples); the artist carries `label` for the legend."""
+    few samples); the artist carries `label` for the legend. `span_s`: the time the axes
+    will span [s] when it is longer than this series (several runs overlaid)."""
     bins = bins_of(ax)
+    if span_s and len(t) > 1 and span_s > t[-1] - t[0] > 0:
+        bins = max(50, int(bins * (t[-1] - t[0]) / span_s))
     ok = np.isfinite(y)
     if np.count_nonzero(ok) <= 2 * bins:
         (line,) = ax.plot(t[ok], y[ok], color=color, lw=0.9, ls=ls, label=label)
@@ -58,16 +61,15 @@ def band(ax: Any, t: np.ndarray, y: np.ndarray, color: str, label: str,
     return art
 
 
-def envelope_note(ax: Any) -> None:
-    """A note in the corner of an axes whose bands were binned wider than a pixel column
-    (one period of an oscillation: see signal.envelope_bins)."""
+def time_axis_label(ax: Any) -> None:
+    """The time axis' label, with the bin width where the axes' bands were binned wider than
+    a pixel column (one period of an oscillation: see signal.envelope_bins)."""
     widths = sorted({c.get_gid().split()[1] for c in ax.collections
                      if (c.get_gid() or "").startswith("envelope ") and "px" not in c.get_gid()},
                     key=float)
-    if widths:
-        ax.text(0.005, 0.01, f"bands: min/max per {', '.join(widths)} ms (one period of the "
-                "oscillation)", transform=ax.transAxes, fontsize=7, color="0.3",
-                ha="left", va="bottom")
+    note = f"   (bands: min/max per {', '.join(widths)} ms, a period of the oscillation)" \
+        if widths else ""
+    ax.set_xlabel("time [s]" + note)
 
 
 def spectrum_line(ax: Any, f: np.ndarray, a: np.ndarray, **kw: Any) -> Any:

@@ -104,11 +104,12 @@ class PathSamples:
 
 
 def path_samples(curve: object) -> PathSamples:
-    """Samples of a `mill_trajectory` curve every SPACING_M (at most MAX_SAMPLES)."""
+    """Samples of a `mill_trajectory` curve every SPACING_M (at most MAX_SAMPLES); a path of
+    no length (a hold) has no tangent: its normal error is the whole offset."""
     length = float(getattr(curve, "length", 0.0))
     n = int(min(MAX_SAMPLES, max(2, math.ceil(length / SPACING_M) + 1)))
     p, dp, _ = curve.evaluate(np.linspace(0.0, length, n))  # type: ignore[attr-defined]
-    return PathSamples(p, dp)
+    return PathSamples(p, dp if length > 0 else np.zeros_like(p))
 
 
 def polyline_samples(points: np.ndarray) -> PathSamples:
@@ -146,15 +147,19 @@ class NormalErrors:
         return plane.uv(self.foot + factor * self.in_plane(plane))
 
     def path_frame(self, plane: Plane) -> np.ndarray:
-        """(N, 2) [m]: the error across the path within the plane (positive to the left of
-        the motion seen from +n) and out of the plane (along n); 0 across where the path
-        runs along n (a plunge)."""
+        """(N, 3) [m]: the error across the path within the plane (positive to the left of
+        the motion seen from +n), out of the plane (along n), and 0; where the path has no
+        direction across n (a hold, a plunge along n) the in-plane error as its e1 and e2
+        components in the first and third columns."""
         side = np.cross(plane.n, self.tangent)
         norm = np.linalg.norm(side, axis=1)
         ok = norm > 1e-6
         side[ok] /= norm[ok, None]
-        side[~ok] = 0.0
-        return np.column_stack([np.einsum("ij,ij->i", self.error, side), self.error @ plane.n])
+        out = np.column_stack([np.einsum("ij,ij->i", self.error, side), self.error @ plane.n,
+                               np.zeros(len(self.error))])
+        out[~ok, 0] = self.error[~ok] @ plane.e1
+        out[~ok, 2] = self.error[~ok] @ plane.e2
+        return out
 
 
 def normal_errors(positions: np.ndarray, path: PathSamples) -> NormalErrors:

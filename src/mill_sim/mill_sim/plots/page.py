@@ -15,10 +15,10 @@ from mill_sim.plots.data import UM, PageData, Position, page_data
 from mill_sim.plots.draw import (
     band,
     bins_of,
-    envelope_note,
     figure,
     save,
     spectrum_line,
+    time_axis_label,
     tone_marks,
 )
 from mill_sim.plots.signal import envelope, minmax_indices
@@ -168,10 +168,9 @@ def _error_panel(ax: Any, d: PageData, i: int) -> None:
     band(ax, d.t, d.run.tracking[:, i] * UM, _AXIS_COLOR[a], f"E{a} (encoder)")
     rms = d.metrics["rms_um"].get(a, math.nan)
     ax.set_title(f"tracking error E{a} = setpoint - encoder: RMS {_f(rms)} um", fontsize=10)
-    ax.set_xlabel("time [s]")
     ax.set_ylabel(f"E{a} [um]")
     ax.axhline(0.0, color="0.6", lw=0.5)
-    envelope_note(ax)
+    time_axis_label(ax)
     _legend(ax, "upper right")
 
 
@@ -199,16 +198,14 @@ def _command_panel(ax: Any, d: PageData, i: int) -> None:
         ax.set_ylim(-1.3 * peak, 1.3 * peak)
     ax.set_title(f"command u{a} [V]: peak {peak:.2f} V, saturated {sat:.1f} % of ticks",
                  fontsize=10)
-    ax.set_xlabel("time [s]")
     ax.set_ylabel(f"u{a} [V]")
-    envelope_note(ax)
+    time_axis_label(ax)
     _legend(ax, "upper right")
 
 
 def _contour_panel(ax: Any, d: PageData, key: str) -> None:
     ax.set_label(f"contour_{key}")
     pos = d.position(key)
-    ax.set_xlabel("time [s]")
     ax.set_ylabel("contour error [um]")
     if key == "measured":
         band(ax, d.t, d.run.contour_magnitude * UM, "C0", "Ec tangent line (encoder)")
@@ -227,7 +224,7 @@ def _contour_panel(ax: Any, d: PageData, key: str) -> None:
         title = "contour error, true: not in this bag"
     ax.set_title(title, fontsize=10)
     ax.set_ylim(bottom=0.0)
-    envelope_note(ax)
+    time_axis_label(ax)
     _legend(ax, "upper right")
 
 

@@ -47,7 +47,10 @@ def envelope_bins(t: np.ndarray, y: np.ndarray, pixels: int) -> int:
     if not np.any(band):
         return pixels
     lo, hi = np.percentile(yy, [1.0, 99.0])  # a start transient does not set the scale
-    strong = band & (a >= 0.1 * float(a[band].max())) & (a >= 0.05 * 0.5 * float(hi - lo))
+    top = float(a[band].max())
+    if not (hi > lo and top > 0):  # constant (or nearly): nothing oscillates
+        return pixels
+    strong = band & (a >= 0.1 * top) & (a >= 0.05 * 0.5 * float(hi - lo))
     if not np.any(strong):
         return pixels
     period = 1.0 / float(f[strong][0])
