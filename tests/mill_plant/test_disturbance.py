@@ -9,6 +9,7 @@ from mill_common.config import ConfigError, parse_yaml
 from mill_plant.disturbance import (
     DisturbanceTable,
     Noise,
+    Ramp,
     Sinusoid,
     Step,
     parse_disturbances,
@@ -175,3 +176,25 @@ def test_parse_empty():
 def test_noise_above_nyquist_refused():
     with pytest.raises(ValueError):
         DisturbanceTable([Noise(1e-6, 800.0, ("x",))], 1000.0, 100, seed=0)
+
+
+def test_any_chunking_and_no_end_give_the_tables_values():
+    """A disturbance without end (the DAQ emulator's), evaluated a few ticks at a time, gives
+    bit for bit the values of a run's table (a plant of N ticks: one whole chunk), and goes
+    on beyond any N; the same for every chunk length tried."""
+    terms = [Noise(1e-6, 40.0, XYZ), Sinusoid(2e-6, 31.4, 0.3, ("x", "z")),
+             Ramp(3e-6, 0.1, ("y",)), Step(1e-6, 0.05, XYZ)]
+    n = 3000
+    table = DisturbanceTable(terms, 1000.0, n, seed=7)
+    run = [table.at(k) for k in range(n)]
+    for chunk in (1, 7, 16, 333):
+        endless = DisturbanceTable(terms, 1000.0, None, seed=7, chunk_ticks=chunk)
+        assert [endless.at(k) for k in range(n)] == run, chunk
+    endless = DisturbanceTable(terms, 1000.0, None, seed=7, chunk_ticks=16)
+    assert table.at(n) == (0.0, 0.0, 0.0)  # a run's table ends with the run
+    far = endless.at(10 * (1 << 15) + 5)
+    assert all(v != 0.0 for v in far)
+    assert far == tuple(DisturbanceTable(terms, 1000.0, 10 * (1 << 15) + 6, 7).values(
+        10 * (1 << 15) + 5, 10 * (1 << 15) + 6)[0])
+    with pytest.raises(ValueError, match="no whole-run table"):
+        endless.array  # noqa: B018

@@ -29,8 +29,8 @@ def start_emulator(*extra: str, hb_timeout_s: float | None = None
     """The emulator on a free port (heartbeat timeout: its default unless given)."""
     hb = ["--heartbeat-timeout-s", str(hb_timeout_s)] if hb_timeout_s is not None else []
     proc = subprocess.Popen(
-        [EMULATOR, "--bind", "127.0.0.1:0", "--seed", "7", "--n-ticks", "400",
-         "--disturbance", DIST, *hb, *extra], stderr=subprocess.PIPE, text=True)
+        [EMULATOR, "--bind", "127.0.0.1:0", "--seed", "7", "--disturbance", DIST, *hb, *extra],
+        stderr=subprocess.PIPE, text=True)
     assert proc.stderr is not None
     line = proc.stderr.readline()  # "daq_emulator: listening on 127.0.0.1:PORT"
     assert "listening on" in line, line + proc.stderr.read()
@@ -72,7 +72,7 @@ def run(b, n: int) -> list[tuple]:
 
 
 def reference(n: int) -> list[tuple]:
-    sim = machine_sim("machine_default", 1000.0, DIST, 400, 7)
+    sim = machine_sim("machine_default", 1000.0, DIST, 7)
     return run(SimBackend(sim), n)
 
 
@@ -84,6 +84,45 @@ def test_emulator_run_equals_the_in_process_simulator_bit_for_bit(emulator):
     b.close()
     assert got == reference(300)
     assert not b.amplifiers_enabled and b.brake_engaged
+
+
+def test_the_emulator_runs_past_any_table_length_and_across_sessions(emulator):
+    """No run length: tick 70 000 (beyond two whole-run chunks of the disturbance) reads the
+    disturbance of that tick, as a plant of any length evaluates it. A second session counts
+    its ticks from 0 again while the machine's time and state go on: its tick 0 is the
+    machine's tick after the first session's last."""
+    _, addr = emulator(hb_timeout_s=30.0)
+    from mill_plant.disturbance import DisturbanceTable, parse_disturbance_text
+
+    table = DisturbanceTable(parse_disturbance_text(DIST), 1000.0, 80_000, 7)
+    b = UdpBackend(addr, timeout_s=20.0, heartbeat_timeout_s=30.0)  # 70 000 ticks to step
+    b.open()
+    b.enable_amplifiers()
+    b.release_brake()
+    b.read_encoders(0)
+    b.write_commands(0, (0.5, 0.0, -0.5))
+    far = 70_000
+    b.read_encoders(far)  # the DAQ holds the last command and steps its plant up to the tick
+    true, dist = b.ground_truth(far)
+    assert dist == table.at(far) and dist[0] != 0.0 and dist[2] != 0.0
+    assert true[0] != 0.0  # the held command moved the axis
+    b.write_commands(far, (0.0, 0.0, 0.0))
+    b.close()
+    second = UdpBackend(addr, timeout_s=5.0)
+    second.open()
+    assert second.read_encoders(0) is not None
+    true2, dist2 = second.ground_truth(0)
+    assert dist2 == table.at(far + 1)  # the machine's tick far + 1
+    assert true2[0] != 0.0  # where the first session left the axis (braked since)
+    second.close()
+
+
+def test_the_emulator_refuses_a_cutting_load_in_one_line():
+    res = subprocess.run([EMULATOR, "--bind", "127.0.0.1:0", "--disturbance",
+                          "[{type: cutting}]"], capture_output=True, text=True)
+    assert res.returncode == 2, res.stderr
+    assert res.stderr.strip().splitlines() == [res.stderr.strip()]
+    assert "daq_emulator: error: " in res.stderr and "cutting load" in res.stderr
 
 
 def test_repeated_requests_are_answered_from_the_cache_not_executed_twice(emulator):

@@ -1,7 +1,8 @@
 """The DAQ emulator process of a run whose driver uses the `udp` backend.
 
 `millctl run ... --plant axis_driver --backend udp` starts `daq_emulator` (mill_plant) with
-the plant's simulation parameters (model, rate, seed, disturbance, ticks, delay) and the
+the plant's simulation parameters (model, rate, seed, disturbance, delay: no run length) and
+the
 driver's heartbeat period and timeout on a free UDP port of the loopback, hands its address
 to `axis_driver`, and stops it after the run (a failed run prints its last log lines).
 """
@@ -29,7 +30,7 @@ def emulator_args(plant_params: dict[str, Any], bind: str = "127.0.0.1:0") -> li
     p = {**AXIS_DRIVER.defaults(), **plant_params}
     return ["--bind", bind, "--model", str(p["model"]), "--rate-hz", repr(float(p["rate_hz"])),
             "--seed", str(int(p["seed"])), "--disturbance", str(p["disturbance"]),
-            "--n-ticks", str(int(p["n_ticks"])), "--delay-ticks", str(int(p["delay_ticks"])),
+            "--delay-ticks", str(int(p["delay_ticks"])),
             "--heartbeat-period-s", repr(float(p["heartbeat_period_s"])),
             "--heartbeat-timeout-s", repr(float(p["heartbeat_timeout_s"]))]
 

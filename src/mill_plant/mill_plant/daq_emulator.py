@@ -1,11 +1,20 @@
 """A DAQ emulator: the simulated machine behind a UDP socket, as a separate process.
 
 The source's machine sat behind NI DAQ cards driven from LabVIEW; this process plays that
-part for the `udp` backend of `axis_driver`: it owns the plant simulation (the same
-`SimBackend` the `sim` backend uses in-process, so the numbers are the same), its
-encoders and its amplifier enables and brake, and speaks `mill_plant.daq_protocol`.
+part for the `udp` backend of `axis_driver` (and of the manager): it owns the plant
+simulation (the same `SimBackend` the `sim` backend uses in-process, so the numbers are the
+same), its encoders and its amplifier enables and brake, and speaks `mill_plant.daq_protocol`.
 
-One driver at a time holds the session (its OPEN). The emulator sends a heartbeat to it
+It is a machine that runs for as long as it is driven: any machine model file (friction
+included), any disturbance list of scenario syntax (noise seeded by `--seed`), each tick's
+disturbance evaluated as the tick comes (`DisturbanceTable` without end, in chunks of
+`REALTIME_CHUNK_TICKS`), so it needs no run length and gives, tick for tick, the values a
+plant of any length gives. A cutting load is refused: it is computed from the run's path,
+which a machine does not know.
+
+One driver at a time holds the session (its OPEN). The driver's ticks count from 0 in each
+session; the machine's own state and time go on across sessions (a second run starts where
+the first left the axes, braked). The emulator sends a heartbeat to the driver
 every `heartbeat_period_s` and watches the driver's: when none has arrived for
 `heartbeat_timeout_s` it disables the amplifiers and engages the brake on its own and drops
 the session (the driver must OPEN again), whatever the driver still believes. `millctl run`
@@ -32,7 +41,8 @@ from mill_common.config import ConfigError
 from mill_common.machine import load_machine_model
 from mill_plant import daq_protocol as p
 from mill_plant.backends import SimBackend
-from mill_plant.disturbance import DisturbanceTable, parse_disturbance_text
+from mill_plant.cutting import Cutting
+from mill_plant.disturbance import REALTIME_CHUNK_TICKS, DisturbanceTable, parse_disturbance_text
 from mill_plant.sim import MachineSim
 
 __all__ = ["DaqEmulator", "machine_sim", "parse_address", "main"]
@@ -59,12 +69,17 @@ def parse_address(text: str, default_port: int = DEFAULT_PORT) -> tuple[str, int
     return host, n
 
 
-def machine_sim(model: str, rate_hz: float, disturbance_text: str = "[]", n_ticks: int = 0,
-                seed: int = 0, delay_ticks: int = 0) -> MachineSim:
+def machine_sim(model: str, rate_hz: float, disturbance_text: str = "[]", seed: int = 0,
+                delay_ticks: int = 0) -> MachineSim:
     """The simulated machine from the plant parameters (`disturbance` in scenario syntax),
-    its disturbance table's first chunk computed now: lazily, at the first READ, it took 43 ms
-    (about 1 s on a loaded machine), longer than the driver waits for a per-tick reply."""
-    table = DisturbanceTable(parse_disturbance_text(disturbance_text), rate_hz, n_ticks or 1, seed)
+    its disturbance without end; ConfigError for a cutting load (it needs the run's path).
+    The first chunk is evaluated now (numpy's first call, off the first READ)."""
+    terms = parse_disturbance_text(disturbance_text)
+    if any(isinstance(t, Cutting) for t in terms):
+        raise ConfigError("disturbance: a cutting load is computed from the run's path, which "
+                          "the DAQ emulator does not know (run it with plant_sim or the sim "
+                          "backend)")
+    table = DisturbanceTable(terms, rate_hz, None, seed, REALTIME_CHUNK_TICKS)
     table.at(0)
     return MachineSim(load_machine_model(model), rate_hz, table, delay_ticks)
 
@@ -84,6 +99,7 @@ class DaqEmulator:
         self.peer_heartbeat = 0.0  # monotonic time of the driver's last heartbeat
         self.longest_gap = 0.0  # between the driver's heartbeats in this session (s)
         self._cache: tuple[int, bytes] | None = None  # (seq, reply) of the last exchange
+        self.base = 0  # the machine's tick of the session's tick 0
         self._next_hb = 0.0
         self._loss = random.Random(1) if loss_rate > 0 else None
         self._loss_rate = loss_rate
@@ -119,15 +135,17 @@ class DaqEmulator:
             return
         if now >= self._next_hb:
             self._next_hb = now + self.period
-            self._send_raw(p.encode(p.Message(p.Kind.HEARTBEAT, 0, self.backend.next_tick, 0,
-                                              p.pack_state(self.state()))), self.peer)
+            st = self.state()
+            self._send_raw(p.encode(p.Message(p.Kind.HEARTBEAT, 0, st.next_tick, 0,
+                                              p.pack_state(st))), self.peer)
 
     def _gap_text(self) -> str:
         return f"longest driver heartbeat gap {self.longest_gap:.3f} s"
 
     def state(self) -> p.State:
+        """Amplifiers, brake, and the next tick of the session (its ticks count from 0)."""
         b = self.backend
-        return p.State(b.amplifiers_enabled, b.brake_engaged, b.next_tick)
+        return p.State(b.amplifiers_enabled, b.brake_engaged, b.next_tick - self.base)
 
     # -- one datagram ------------------------------------------------------------------------
     def handle(self, data: bytes, addr: Any, now: float) -> None:
@@ -155,6 +173,7 @@ class DaqEmulator:
                 self.longest_gap = 0.0
                 if not self.backend.is_open:
                     self.backend.open()
+                self.base = self.backend.next_tick  # the session's tick 0
                 self.backend.disable_amplifiers()
                 self.backend.engage_brake()
                 self.log(f"session opened by {addr[0]}:{addr[1]}")
@@ -176,12 +195,13 @@ class DaqEmulator:
     def _execute(self, m: p.Message) -> bytes:
         b, k = self.backend, p.Kind
         if m.kind == k.READ:
-            meas = b.read_encoders(m.tick)
-            true, dist = b.ground_truth(m.tick) or ((0.0,) * 3, (0.0,) * 3)
+            tick = self.base + m.tick
+            meas = b.read_encoders(tick)
+            true, dist = b.ground_truth(tick) or ((0.0,) * 3, (0.0,) * 3)
             return p.pack_floats((*meas, *true, *dist))
         if m.kind == k.WRITE:
             u = p.unpack_floats(m.payload, 3)
-            b.write_commands(m.tick, (u[0], u[1], u[2]))
+            b.write_commands(self.base + m.tick, (u[0], u[1], u[2]))
         elif m.kind == k.ENABLE:
             b.enable_amplifiers()
         elif m.kind == k.DISABLE:
@@ -222,8 +242,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--model", default="machine_default", help="machine model file or name")
     ap.add_argument("--rate-hz", type=float, default=1000.0, help="sampling rate (Hz)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the noise disturbances")
-    ap.add_argument("--disturbance", default="[]", help="disturbance terms (scenario YAML)")
-    ap.add_argument("--n-ticks", type=int, default=0, help="ticks of the disturbance table")
+    ap.add_argument("--disturbance", default="[]",
+                    help="disturbance terms (scenario YAML), evaluated tick by tick without end")
     ap.add_argument("--delay-ticks", type=int, default=0, choices=(0, 1))
     ap.add_argument("--heartbeat-period-s", type=float, default=p.HEARTBEAT_PERIOD_S,
                     help="heartbeat period (s)")
@@ -245,8 +265,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                 and 0 <= args.loss_rate < 1):
             raise ValueError("need rate, heartbeat period > 0, timeout > period, "
                              "0 <= loss rate < 1")
-        sim = machine_sim(args.model, args.rate_hz, args.disturbance, args.n_ticks,
-                          args.seed, args.delay_ticks)
+        sim = machine_sim(args.model, args.rate_hz, args.disturbance, args.seed,
+                          args.delay_ticks)
         info = socket.getaddrinfo(host, port, type=socket.SOCK_DGRAM)[0]
         sock = socket.socket(info[0], socket.SOCK_DGRAM)
         sock.bind(info[4])

@@ -4,11 +4,14 @@ A disturbance is a sum of terms (sinusoid, step, ramp (drift), seeded band-limit
 measurement noise), each on a set
 of axes. Its value at tick k is a pure function of (seed, axis, k): noise is a sum of
 sinusoids whose frequencies and phases come from a generator seeded with (seed, axis, term),
-so any process that builds the same table gets the same bits.
+so any process that evaluates it gets the same bits, whatever the run's length and however
+the ticks are grouped into chunks (a plant of N ticks and a DAQ emulator that runs for as
+long as a driver holds it agree on every tick they share).
 """
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -19,10 +22,14 @@ from mill_common.contract import AXES
 from mill_plant.cutting import Cutting, parse_cutting
 
 __all__ = ["Sinusoid", "Step", "Ramp", "Noise", "DisturbanceTable", "parse_disturbances",
-           "parse_disturbance_text",
-           "check_rate"]
+           "parse_disturbance_text", "check_rate", "CHUNK_TICKS", "REALTIME_CHUNK_TICKS"]
 
 _NOISE_COMPONENTS = 64
+CHUNK_TICKS = 1 << 15  # ticks per chunk evaluated at once: the quickest per tick (offline)
+# Ticks per chunk of a loop that runs in real time (the DAQ emulator's, the manager's): about
+# 0.1 ms of work per 16 ticks with noise, where a whole-run chunk of 32768 ticks (the offline
+# loop's, quickest per tick) takes 0.4 s at once.
+REALTIME_CHUNK_TICKS = 16
 
 
 @dataclass(frozen=True)
@@ -67,26 +74,39 @@ class Noise:
     axes: tuple[str, ...]
 
     def values(self, t: np.ndarray, seed: int, axis: int, term: int) -> np.ndarray:
-        rng = np.random.default_rng([seed, axis, term])
-        f = rng.uniform(0.0, self.bandwidth_hz, _NOISE_COMPONENTS)
-        ph = rng.uniform(0.0, 2 * math.pi, _NOISE_COMPONENTS)
+        f, ph = _noise_components(self.bandwidth_hz, seed, axis, term)
         amp = self.rms_m * math.sqrt(2.0 / _NOISE_COMPONENTS)
         return amp * np.sin(2 * math.pi * f[None, :] * t[:, None] + ph[None, :]).sum(axis=1)
+
+
+@functools.lru_cache(maxsize=256)
+def _noise_components(bandwidth_hz: float, seed: int, axis: int, term: int
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """The noise's frequencies (Hz) and phases (rad), drawn once per (seed, axis, term):
+    a chunk of a few ticks then costs its sines, not a new generator."""
+    rng = np.random.default_rng([seed, axis, term])
+    f = rng.uniform(0.0, bandwidth_hz, _NOISE_COMPONENTS)
+    ph = rng.uniform(0.0, 2 * math.pi, _NOISE_COMPONENTS)
+    f.flags.writeable = ph.flags.writeable = False
+    return f, ph
 
 
 Term = Sinusoid | Step | Ramp | Noise | Cutting  # Cutting: at the plant input (cutting.py)
 
 
 class DisturbanceTable:
-    """Per-tick disturbance values for ticks 0..n-1 (metres), zero beyond.
+    """Per-tick disturbance values for ticks 0..n-1 (metres), zero beyond; `n_ticks` None:
+    every tick k >= 0, without end (a machine that runs as long as it is driven).
 
-    Computed lazily in chunks of `chunk_ticks` (the noise's 64 components per tick would
+    Evaluated lazily in chunks of `chunk_ticks` (the noise's 64 components per tick would
     otherwise take 1.5 kB per tick of a run): `at(k)` holds one chunk at a time, so memory is
     bounded whatever the run's length; every value is the same float as a whole-run table's
-    (each tick's sum is formed the same way)."""
+    and as any other chunking's (each tick's sum is formed the same way, element by element;
+    tests/mill_plant/test_disturbance.py checks it). A small chunk spreads the work over the
+    ticks (the DAQ emulator's: no stall of a real-time exchange at a chunk boundary)."""
 
-    def __init__(self, terms: list[Term], rate_hz: float, n_ticks: int, seed: int,
-                 chunk_ticks: int = 1 << 15) -> None:
+    def __init__(self, terms: list[Term], rate_hz: float, n_ticks: int | None, seed: int,
+                 chunk_ticks: int = CHUNK_TICKS) -> None:
         self.terms = list(terms)
         check_rate(self.terms, rate_hz)
         self.rate_hz, self.n_ticks, self.seed = rate_hz, n_ticks, seed
@@ -96,7 +116,8 @@ class DisturbanceTable:
         self._zero = (0.0, 0.0, 0.0)
 
     def values(self, k0: int, k1: int) -> np.ndarray:
-        """The disturbance (m) of ticks k0..k1-1 (within 0..n-1) as a (k1 - k0, 3) array."""
+        """The disturbance (m) of ticks k0..k1-1 (0 <= k0 <= k1; the terms' values, also
+        beyond n_ticks) as a (k1 - k0, 3) array."""
         t = np.arange(k0, k1, dtype=float) / self.rate_hz
         table = np.zeros((len(t), 3))
         for j, term in enumerate(self.terms):
@@ -110,6 +131,8 @@ class DisturbanceTable:
     @property
     def array(self) -> np.ndarray:
         """The whole run's table, (n, 3) m (allocates it: for analysis of short runs)."""
+        if self.n_ticks is None:
+            raise ValueError("a disturbance without end has no whole-run table")
         return self.values(0, self.n_ticks)
 
     def at(self, k: int) -> tuple[float, float, float]:
@@ -117,10 +140,13 @@ class DisturbanceTable:
         i = k - self._start
         if 0 <= i < len(self._rows):
             return self._rows[i]
-        if not 0 <= k < self.n_ticks:
+        n = self.n_ticks
+        if k < 0 or (n is not None and k >= n):
             return self._zero
         self._start = k - k % self.chunk_ticks
-        end = min(self._start + self.chunk_ticks, self.n_ticks)
+        end = self._start + self.chunk_ticks
+        if n is not None:
+            end = min(end, n)
         self._rows = [(float(x), float(y), float(z))
                       for x, y, z in self.values(self._start, end).tolist()]
         return self._rows[k - self._start]
