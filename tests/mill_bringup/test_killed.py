@@ -312,13 +312,15 @@ def test_a_faulted_run_prints_the_fault_and_exits_3(tmp_path, domain_id, mode):
     assert read_run(tmp_path / "bags" / "trip").faults[0][2] == "TRAVEL_LIMIT"
 
 
-def test_a_lost_daq_ends_the_run_by_a_backend_fault_and_exits_3(tmp_path, domain_id):
+@pytest.mark.parametrize("mode", [["--mode", "graph"], ["--mode", "manager", "--realtime"]],
+                         ids=["graph", "manager"])
+def test_a_lost_daq_ends_the_run_by_a_backend_fault_and_exits_3(tmp_path, domain_id, mode):
     """`--plant axis_driver --backend udp`, the DAQ emulator killed mid-run: the driver's
-    BACKEND fault ends the run (no node died), millctl prints it and exits 3, the bag kept
-    with the fault in it and the machine left safe."""
+    (or the manager's) BACKEND fault ends the run (no node died), millctl prints it and
+    exits 3, the bag kept with the fault in it and the machine left safe."""
     name = "daq_lost"
     run = Run(tmp_path, name, short_scenario(extra="duration_s: 5\n"), domain_id,
-              "--plant", "axis_driver", "--backend", "udp")
+              "--plant", "axis_driver", "--backend", "udp", *mode)
     run.wait_for_progress(90)
     daq = [p for p, cmd in _children(run.proc.pid).items() if "daq_emulator" in cmd]
     assert len(daq) == 1, _children(run.proc.pid)

@@ -51,10 +51,14 @@ def test_manager_bag_equals_offline_bag(tmp_path, scenario_file, domain_id, cont
     assert summary["plant"]["deadline_misses"] == {"x": 0, "y": 0, "z": 0}
 
 
-def test_manager_refuses_another_plant(tmp_path, scenario_file):
-    r = millctl("run", str(scenario_file()), "--mode", "manager", "--plant", "axis_driver",
+def test_offline_refuses_another_plant(tmp_path, scenario_file):
+    """The manager takes `--plant axis_driver` (test_manager_driver); the offline loop has
+    no machine-side node to choose."""
+    r = millctl("run", str(scenario_file()), "--mode", "offline", "--plant", "axis_driver",
                 "--out", str(tmp_path / "x"), cwd=tmp_path)
-    assert r.returncode == 2 and r.stderr.strip().splitlines()[-1].startswith("millctl: error:")
+    assert r.returncode == 2
+    assert r.stderr.strip() == ("millctl: error: --realtime and --plant need --mode graph, "
+                                "composed or manager")
     assert not (tmp_path / "x").exists()
 
 

@@ -35,12 +35,14 @@ def run_scenario(scenario: str, mode: str, out: str | None, plots: bool = True,
                  domain_id: int | None = None, discovery: str = "LOCALHOST",
                  backend: str = "sim", namespace: str = "",
                  max_ticks: int = DEFAULT_MAX_TICKS,
-                 feed_override_percent: float | None = None) -> dict[str, Any]:
+                 feed_override_percent: float | None = None,
+                 address: str | None = None) -> dict[str, Any]:
     """Run one scenario (or a part program PART.ngc, with the `program_default` scenario;
     `feed_override_percent` scales a program's F words) into its bag directory; return its
     summary (its `faults` and
     `node_exits` say whether it ended by a fault: see `faults`; `discovery`: the nodes'
-    ROS_AUTOMATIC_DISCOVERY_RANGE).
+    ROS_AUTOMATIC_DISCOVERY_RANGE; `address`: with backend `udp`, the DAQ already running
+    there, instead of an emulator started for the run).
 
     The output (`bags/<stem>/` or `out`: see `output`) and the arguments are checked first,
     then the scenario (its tick count against `max_ticks`, its bag against the free disk),
@@ -52,7 +54,7 @@ def run_scenario(scenario: str, mode: str, out: str | None, plots: bool = True,
     from mill_sim.report import plot_run
     from mill_sim.scenario import load_program, load_scenario, scenario_path
 
-    _check_run_args(mode, realtime, plant, backend, namespace, domain_id)
+    _check_run_args(mode, realtime, plant, backend, namespace, domain_id, address)
     explicit = out is not None
     final = check_output(out if out is not None else default_output(scenario), explicit)
     if scenario.endswith(".ngc"):
@@ -62,6 +64,9 @@ def run_scenario(scenario: str, mode: str, out: str | None, plots: bool = True,
                             feed_override_percent=feed_override_percent)
     for w in scn.warnings:
         log(f"warning: {w}")
+    if backend == "udp" and address is None and _cuts(scn):
+        raise UserError("a cutting load is computed from the run's path, which the DAQ "
+                        "emulator does not know: run it with --backend sim or plant_sim")
     check_disk(final, bag_bytes(scn.n_ticks, scn.cross_coupled, len(scn.text)))
     check_memory(run_memory_bytes(scn.n_ticks, scn.trajectory.n_ticks, mode), scn.name)
     gate = cached_gate_scenario(scn)
@@ -85,7 +90,7 @@ def run_scenario(scenario: str, mode: str, out: str | None, plots: bool = True,
             from mill_bag.bagio import read_run
 
             extra = _run_nodes(scn, work, mode, realtime, plant, domain_id, discovery,
-                               backend, namespace)
+                               backend, namespace, address)
             run = read_run(work)
             summary = run_metrics(run, scn.path)
         if scn.program is not None:
@@ -105,35 +110,46 @@ def run_scenario(scenario: str, mode: str, out: str | None, plots: bool = True,
     return summary
 
 
+def _cuts(scn: Scenario) -> bool:
+    """The scenario has a cutting load (a disturbance term at the plant input)."""
+    from mill_plant.cutting import Cutting
+
+    return any(isinstance(t, Cutting) for t in scn.disturbances)
+
+
 def _check_run_args(mode: str, realtime: bool, plant: str, backend: str, namespace: str,
-                    domain_id: int | None) -> None:
-    """The run options that do not go together (UserError: one line)."""
+                    domain_id: int | None, address: str | None = None) -> None:
+    """The run options that do not go together (UserError: one line), and a DAQ given by
+    `address` that does not answer or is held by another driver."""
     if mode not in MODES:
         raise UserError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
     if mode == "offline" and (realtime or plant != "plant_sim"):
-        raise UserError("--realtime and --plant need --mode graph or composed")
-    if mode == "manager" and plant != "plant_sim":
-        raise UserError("--plant needs --mode graph or composed (the manager simulates the "
-                        "machine itself)")
+        raise UserError("--realtime and --plant need --mode graph, composed or manager")
     if backend != "sim" and plant != "axis_driver":
         raise UserError(f"--backend {backend} needs --plant axis_driver")
+    if address is not None and backend != "udp":
+        raise UserError("--address needs --plant axis_driver --backend udp")
     if namespace:
         from mill_graph.rosenv import check_namespace
 
         check_namespace(namespace)
     check_domain_id(domain_id)
+    if address is not None:
+        from mill_graph.daq import check_address
+
+        check_address(address)
 
 
 def _run_nodes(scn: Scenario, work: Path, mode: str, realtime: bool, plant: str,
-               domain_id: int | None, discovery: str, backend: str, namespace: str
-               ) -> dict[str, Any]:
+               domain_id: int | None, discovery: str, backend: str, namespace: str,
+               address: str | None = None) -> dict[str, Any]:
     """Run the scenario's nodes (graph, composed or manager) into the bag `work`; the
     summary's run entries (plant, node_exits, elapsed_s, ticks_per_s)."""
     from mill_graph.graph import run_graph
 
     t0 = time.perf_counter()
     plant_summary = run_graph(scn, work, mode, realtime, plant, domain_id, discovery=discovery,
-                              backend=backend, namespace=namespace)
+                              backend=backend, namespace=namespace, address=address)
     elapsed = time.perf_counter() - t0
     return {"plant": plant_summary, "node_exits": plant_summary.pop("node_exits", []),
             "elapsed_s": elapsed, "ticks_per_s": scn.n_ticks / elapsed}

@@ -84,6 +84,31 @@ def _recorder(scn: Scenario, bag_dir: Path, realtime: bool) -> NodeSpec:
         "expected_ticks": scn.n_ticks, "t0_ns": scn.t0_ns, "drain_s": 1.0 if realtime else 0.0})
 
 
+def _check_plant(plant: str, backend: str) -> None:
+    if plant not in PLANTS:
+        raise ValueError(f"plant must be one of {', '.join(PLANTS)}, got {plant!r}")
+    if backend not in BACKENDS or (backend != "sim" and plant != "axis_driver"):
+        raise ValueError(f"backend must be one of {', '.join(BACKENDS)} (udp needs the "
+                         f"axis_driver plant), got {backend!r} with {plant}")
+
+
+def machine_params(scn: Scenario, realtime: bool = False,
+                   stats_file: Path | None = None) -> dict[str, Any]:
+    """The machine side's parameters of a scenario run (plant_sim's; axis_driver adds its
+    backend's): also what the DAQ emulator of a `udp` run is started with."""
+    return {
+        "model": scn.machine.source, "rate_hz": scn.rate_hz, "t0_ns": scn.t0_ns,
+        "n_ticks": scn.n_ticks, "seed": scn.seed,
+        "disturbance": section_text(scn, "disturbance", []),
+        "delay_ticks": scn.delay_ticks, "realtime": realtime, "cross_coupled": scn.cross_coupled,
+        "expect_recorder": True, "scenario_text": stored_text(scn),
+        "stats_file": str(stats_file or ""),
+        "following_error_um": scn.safety.following_error_m * 1e6,
+        "watchdog_ticks": scn.safety.watchdog_ticks,
+        "lockstep_timeout_s": scn.safety.lockstep_timeout_s,
+    }
+
+
 def plan(scn: Scenario, bag_dir: Path, realtime: bool = False, plant: str = "plant_sim",
          stats_file: Path | None = None, backend: str = "sim",
          daq_address: str = "127.0.0.1:47800") -> list[NodeSpec]:
@@ -92,21 +117,10 @@ def plan(scn: Scenario, bag_dir: Path, realtime: bool = False, plant: str = "pla
     node's schema. The nodes get the scenario itself, not a translation of it: the
     trajectory its stored text, the controllers its `controller:` section; each builds its
     part with the offline loop's own builders."""
-    if plant not in PLANTS:
-        raise ValueError(f"plant must be one of {', '.join(PLANTS)}, got {plant!r}")
-    if backend not in BACKENDS or (backend != "sim" and plant != "axis_driver"):
-        raise ValueError(f"backend must be one of {', '.join(BACKENDS)} (udp needs the "
-                         f"axis_driver plant), got {backend!r} with {plant}")
-    rate, t0, cc, text = scn.rate_hz, scn.t0_ns, scn.cross_coupled, stored_text(scn)
-    plant_params = {
-        "model": scn.machine.source, "rate_hz": rate, "t0_ns": t0, "n_ticks": scn.n_ticks,
-        "seed": scn.seed, "disturbance": section_text(scn, "disturbance", []),
-        "delay_ticks": scn.delay_ticks, "realtime": realtime, "cross_coupled": cc,
-        "expect_recorder": True, "scenario_text": text, "stats_file": str(stats_file or ""),
-        "following_error_um": scn.safety.following_error_m * 1e6,
-        "watchdog_ticks": scn.safety.watchdog_ticks,
-        "lockstep_timeout_s": scn.safety.lockstep_timeout_s,
-    }
+    _check_plant(plant, backend)
+    rate, t0, cc = scn.rate_hz, scn.t0_ns, scn.cross_coupled
+    plant_params = machine_params(scn, realtime, stats_file)
+    text = plant_params["scenario_text"]
     if plant == "axis_driver":
         plant_params.update(backend=backend, autostart=True)  # the runner activates it
         if backend == "udp":
@@ -130,15 +144,22 @@ def plan(scn: Scenario, bag_dir: Path, realtime: bool = False, plant: str = "pla
 
 
 def plan_manager(scn: Scenario, bag_dir: Path, realtime: bool = False,
-                 stats_file: Path | None = None) -> list[NodeSpec]:
+                 stats_file: Path | None = None, plant: str = "plant_sim",
+                 backend: str = "sim", daq_address: str = "127.0.0.1:47800"
+                 ) -> list[NodeSpec]:
     """The controller-manager run: one `manager` node that steps the whole loop, writes the
     bag in its own process and publishes every contract topic for viewers
-    (`mill_graph.manager_node`); in real time its loop thread asks for SCHED_FIFO 50."""
-    return [node_spec("mill_graph", "manager", "manager", {
-                "scenario_text": stored_text(scn), "realtime": realtime,
-                "stats_file": str(stats_file or ""), "output": str(bag_dir),
-                "expect_recorder": False,
-                "rt_priority": rtsched.DEFAULT_PRIORITY if realtime else 0})]
+    (`mill_graph.manager_node`); in real time its loop thread asks for SCHED_FIFO 50. Its
+    machine side is the simulator in-process (`plant_sim`, or `axis_driver` on the `sim`
+    backend), or the DAQ at `daq_address` (`axis_driver` on `udp`)."""
+    _check_plant(plant, backend)
+    params: dict[str, Any] = {
+        "scenario_text": stored_text(scn), "realtime": realtime,
+        "stats_file": str(stats_file or ""), "output": str(bag_dir), "expect_recorder": False,
+        "rt_priority": rtsched.DEFAULT_PRIORITY if realtime else 0, "backend": backend}
+    if backend == "udp":
+        params["address"] = daq_address
+    return [node_spec("mill_graph", "manager", "manager", params)]
 
 
 # executable -> its role in mill_common.contract.node_topics (axis controllers: axis_topics)
@@ -474,29 +495,36 @@ def run_composed(nodes: list[NodeSpec], timeout_s: float, domain_id: int | None 
 def run_graph(scn: Scenario, bag_dir: Path, mode: str, realtime: bool = False,
               plant: str = "plant_sim", domain_id: int | None = None,
               timeout_s: float | None = None, discovery: str = "LOCALHOST",
-              backend: str = "sim", namespace: str = "") -> dict[str, Any]:
+              backend: str = "sim", namespace: str = "",
+              address: str | None = None) -> dict[str, Any]:
     """Run the scenario through the graph into `bag_dir`; return the plant's run figures
-    (`discovery`: the nodes' ROS_AUTOMATIC_DISCOVERY_RANGE; `backend` `udp`: the driver
-    reaches a DAQ emulator process started for the run; `namespace`: of every node)."""
+    (`discovery`: the nodes' ROS_AUTOMATIC_DISCOVERY_RANGE; `backend` `udp`: the driver,
+    or the manager, reaches the DAQ at `address`, or without one a DAQ emulator process
+    started for the run; `namespace`: of every node)."""
     from mill_graph.daq import start_emulator, stop_emulator
 
     workdir = bag_dir.parent
     stats = workdir / "plant_stats.json"
-    if mode == "manager":
-        nodes = plan_manager(scn, bag_dir, realtime, stats)
-    else:
-        nodes = plan(scn, bag_dir, realtime, plant, stats, backend)
     if mode not in ("graph", "composed", "manager"):
         raise ValueError(f"unknown mode {mode!r}")
+
+    def nodes_for(daq_address: str = "127.0.0.1:47800") -> list[NodeSpec]:
+        if mode == "manager":
+            return plan_manager(scn, bag_dir, realtime, stats, plant, backend, daq_address)
+        return plan(scn, bag_dir, realtime, plant, stats, backend, daq_address)
+
+    nodes = nodes_for(address or "127.0.0.1:47800")  # checked before anything starts
     if timeout_s is None:
         # generous: a shared 2-core machine runs the lockstep graph at 100-1500 ticks/s
         timeout_s = 60.0 + scn.n_ticks / (scn.rate_hz if realtime else 20.0)
     emulator = None
     exits: list[NodeExit] = []
-    if backend == "udp":
-        machine = next(n for n in nodes if n.package == "mill_plant")
-        emulator, address = start_emulator(machine.params, workdir)
-        nodes = plan(scn, bag_dir, realtime, plant, stats, backend, address)
+    if backend == "udp" and address is None:
+        # the emulator stands in for the DAQ's hardware: in real time it runs SCHED_FIFO too
+        emulator, address = start_emulator(
+            machine_params(scn, realtime), workdir,
+            priority=rtsched.DEFAULT_PRIORITY if realtime else 0)
+        nodes = nodes_for(address)
     # real time: the nodes' processes (started by this thread, or composed in it) run
     # SCHED_FIFO when permitted; the manager asks for it for its loop thread only
     priority = rtsched.DEFAULT_PRIORITY if realtime and mode != "manager" else 0
@@ -524,6 +552,9 @@ def run_graph(scn: Scenario, bag_dir: Path, mode: str, realtime: bool = False,
     if not (bag_dir / "metadata.yaml").is_file():
         raise RecorderDied("the recorder left no complete bag")
     figures = json.loads(stats.read_text()) if stats.is_file() else {}
+    if backend == "udp":
+        figures["daq"] = ("DAQ emulator started for the run" if emulator is not None
+                          else f"DAQ at {address}")
     if priority:
         figures["scheduler"] = scheduler
     if exits:

@@ -14,15 +14,25 @@ arithmetic plus ten publishes; the messages are serialized by the fixed layouts
   still go out on DDS for viewers and other recorders. Without `output` a recorder node
   records it (`expect_recorder`: wait for its ready flag, then for its acknowledgements
   every `ack_every` ticks, since the publishers keep the last 1000 samples).
-- Lockstep (default): ticks run back to back; the bag equals the offline bag (tested).
+- The machine side: the scenario's simulator in-process (`backend: sim`), or any
+  `mill_plant.backends.Backend` (`backend: udp`: the DAQ at `address`, a real machine's or
+  the DAQ emulator process), opened when the node is made (configure: a backend that does
+  not open is a parameter error, one line) and enabled as the driver's activate enables it;
+  the same safety supervisor (`MachineSide`) as plant_sim and axis_driver, and a lost link
+  is a BACKEND fault: published, recorded, the run ends. At the end the machine is put in its
+  safe state (amplifiers disabled, brake engaged) and the backend closed.
+- Lockstep (default): ticks run back to back; the bag equals the offline bag (tested), and
+  so does one through the DAQ emulator.
 - Real time (`realtime: true`): tick k runs at the start of its slot t_start + k/rate on a
-  monotonic deadline; a tick that does not start within its slot is a deadline miss (the
-  slots it overslept are skipped and counted too). The loop thread runs SCHED_FIFO at
-  `rt_priority` when the OS permits it (else at normal priority; the stats say which), with
-  the garbage collector's existing objects frozen (`gc.freeze`), and publishes the commands
-  first. `stats_file` gets the figures (`deadline_misses` per axis,
-  `latency_p50_s`/`latency_p99_s`: slot start to published commands, the CPU time per tick,
-  `scheduler`).
+  monotonic deadline; a tick that does not start within its slot is a deadline miss. The
+  loop thread (and the backend's own threads, which receive the DAQ's replies) runs
+  SCHED_FIFO at `rt_priority` when the OS permits it (else at normal priority; the stats
+  say which), with the garbage collector's existing objects frozen (`gc.freeze`), and
+  publishes the commands first. `stats_file` gets the figures (`deadline_misses` per axis,
+  `latency_p50_s`/`latency_p99_s`: slot start to published commands, `worst_gap_s`: the
+  longest time between two ticks' commands written to the machine (1/rate when every tick
+  is on time), the CPU time per tick, `scheduler`, `faults`, `safe_state`, and the
+  backend's `link` figures: the DAQ's exchange round trip p50/p99/max).
 
 The loop runs in its own thread; the executor serves discovery and the recorder's ready flag.
 """
@@ -44,14 +54,19 @@ from mill_bag.loop_recorder import LoopRecorder
 from mill_bag.recording import fault_line
 from mill_common import contract as c
 from mill_common.config import ConfigError
+from mill_common.latency import Histogram
 from mill_common.wire import fault_message, layouts, string_message
 from mill_graph.node_params import MANAGER
-from mill_graph.rtsched import fifo
+from mill_graph.rtsched import fifo, fifo_thread
+from mill_plant.backends import Backend, BackendError, make_backend
+from mill_plant.disturbance import REALTIME_CHUNK_TICKS
+from mill_plant.node_params import backend_kwargs
+from mill_plant.safety import safe_state
 from mill_ros import messages as rm
 from mill_ros import qos
 from mill_ros.params import ParameterError, declare
 from mill_ros.spin import exit_now, run_nodes
-from mill_sim.closed_loop import ClosedLoop, Tick
+from mill_sim.closed_loop import ClosedLoop, MachineLost, Tick
 from mill_sim.scenario import parse_scenario, scenario_name_of_text
 
 __all__ = ["ManagerNode", "main"]
@@ -76,7 +91,9 @@ class ManagerNode(Node):
         if out and Path(out).exists():
             raise ParameterError(f"parameter output: {out} exists, refusing to overwrite")
         self.text = text
-        self.loop = ClosedLoop(self.scn)
+        self.backend_name = v["backend"]
+        self.loop = self._make_loop(v)
+        self._released = False  # the machine put safe and the backend closed
         self.finished = False
         self.error = ""  # why the recording failed (a write error), "" = it did not
         self.ready = not self.expect_recorder
@@ -114,6 +131,29 @@ class ManagerNode(Node):
         self._halt = threading.Event()
         self._loop_started = threading.Event()
         self.create_timer(0.02, self._start_when_ready)
+
+    def _make_loop(self, v: dict) -> ClosedLoop:
+        """The loop over the simulator, or over the `udp` backend opened and enabled (as the
+        driver's configure and activate); ParameterError if the backend fails them."""
+        chunk = REALTIME_CHUNK_TICKS if self.realtime else None
+        if self.backend_name == "sim":  # the scenario's simulator, in this process
+            return ClosedLoop(self.scn, chunk_ticks=chunk)
+        try:
+            backend = make_backend(self.backend_name, **backend_kwargs(v))
+            backend.open()
+        except (BackendError, OSError, ValueError, RuntimeError) as exc:
+            raise ParameterError(f"backend '{self.backend_name}' did not open: {exc}") from None
+        try:
+            return ClosedLoop(self.scn, backend=backend)
+        except BackendError as exc:
+            safe_state(backend)
+            backend.close()
+            raise ParameterError(f"backend '{self.backend_name}' did not activate: "
+                                 f"{exc}") from None
+
+    @property
+    def backend(self) -> Backend:
+        return self.loop.machine.backend
 
     def _on_ready(self, msg) -> None:
         if msg.data:
@@ -216,13 +256,25 @@ class ManagerNode(Node):
             pass
         self.finished = True
 
+    def _schedule(self) -> str:
+        """Real time: the loop thread SCHED_FIFO when permitted, the backend's threads too."""
+        if not self.realtime:
+            return "SCHED_OTHER"
+        scheduler = fifo(self.rt_priority)
+        if scheduler.startswith("SCHED_FIFO"):
+            for t in self.backend.threads():
+                fifo_thread(t, self.rt_priority)
+        return scheduler
+
     def _loop(self) -> None:
         loop, n = self.loop, self.scn.n_ticks
-        scheduler = fifo(self.rt_priority) if self.realtime else "SCHED_OTHER"
+        scheduler = self._schedule()
         cpu0 = time.process_time()
         wall0 = time.monotonic()
         misses = 0
-        latencies: list[float] = []
+        latencies = Histogram()
+        worst_gap = 0.0
+        written = 0.0  # monotonic time the last tick's commands were written (real time)
         period = 1.0 / self.scn.rate_hz
         slot0 = time.monotonic() + 0.01
         mono, sleep = time.monotonic, time.sleep
@@ -234,34 +286,47 @@ class ManagerNode(Node):
                 if now < slot:
                     sleep(slot - now)
                     now = mono()
-                late = int((now - slot) / period)
-                if late:  # overslept: this tick and the skipped slots missed their deadline
+                if now - slot >= period:  # this tick starts after its slot: a miss
                     misses += 1
             if self._estop_inputs or self._estop_wanted != self._estop_applied:
                 self._take_estop()
-            self._publish(loop.step())
+            try:
+                tick = loop.step()
+            except MachineLost as lost:  # the backend lost the hardware: no more ticks
+                self._faults(lost.faults)
+                break
             if self.realtime:
-                latencies.append(self._commands_out - slot)
+                now = mono()  # the commands are written: the machine holds them from here
+                if written and now - written > worst_gap:
+                    worst_gap = now - written
+                written = now
+            self._publish(tick)
+            if self.realtime:
+                latencies.add(self._commands_out - slot)
             elif loop.k % self.ack_every == 0:
                 self._wait_acked()
             if loop.k % max(1, n // 10) == 0:
                 print(f"progress {loop.k}/{n} ticks", file=sys.stderr, flush=True)
         loop_s = time.monotonic() - wall0  # to the last tick, before the final wait
+        state = self._release()
         self._wait_acked()
         if self.bag is not None:
             self.bag.close()
         cpu = time.process_time() - cpu0
-        lat = sorted(latencies)
 
         def pct(q: float) -> float | None:
-            return lat[min(len(lat) - 1, int(q * len(lat)))] if lat else None
+            return latencies.percentile(q) if latencies.count else None
 
+        link = self.backend.link_figures()
         self.figures = {
             "ticks": loop.k, "deadline_misses": {a: misses for a in c.AXES},
             "latency_p50_s": pct(0.5), "latency_p99_s": pct(0.99),
+            "worst_gap_s": worst_gap if self.realtime and loop.k > 1 else None,
             "cpu_s_per_tick": cpu / max(loop.k, 1),
             "wall_s": time.monotonic() - wall0, "loop_s": loop_s, "ack_wait_s": self._ack_wait_s,
-            "scheduler": scheduler,
+            "scheduler": scheduler, "backend": self.backend_name,
+            "faults": [f.code for f in loop.machine.safety.faults], "safe_state": state,
+            **({"link": link} if link else {}),
         }
         if self.stats_file:
             with open(self.stats_file, "w", encoding="utf-8") as fh:
@@ -269,10 +334,24 @@ class ManagerNode(Node):
         self.get_logger().info(f"ran {loop.k} ticks: {json.dumps(self.figures)}")
         self.finished = True
 
+    def _release(self) -> dict:
+        """The machine in its safe state and the backend closed (once); the safe-state
+        figures (amplifiers, brake, the volts last written)."""
+        m = self.loop.machine
+        if not self._released:
+            self._released = True
+            safe_state(m.backend)
+            state = m.safe_state_figures()
+            m.backend.close()
+            return state
+        return m.safe_state_figures()
+
     def on_shutdown(self) -> None:
         self._halt.set()
         if self._loop_thread.is_alive():
             self._loop_thread.join(timeout=5.0)
+        if not self._loop_thread.is_alive():
+            self._release()
         if self.bag is not None and not self.finished:  # stopped mid-run: a complete bag
             try:
                 self.bag.close()

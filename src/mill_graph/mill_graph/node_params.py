@@ -8,6 +8,7 @@ params file they write against them, as for the nodes of the other packages
 from __future__ import annotations
 
 from mill_common.paramschema import Param, Schema
+from mill_plant.node_params import BACKEND
 
 __all__ = ["MANAGER", "PATH_VIEWER"]
 
@@ -22,7 +23,7 @@ MANAGER = Schema(
           "not exist; '' = a recorder node records)"),
     Param("rt_priority", int, 0, "real time: SCHED_FIFO priority of the loop thread when the "
           "OS permits it (0 = normal scheduling)", min=0, max=99),
-)
+) + BACKEND  # the machine side's backend: `sim` (the scenario's simulator), `udp` (a DAQ)
 
 PATH_VIEWER = Schema(
     Param("rate_hz", float, 20.0, "rate of the actual path's poses (of the run's time)", "Hz",

@@ -16,9 +16,10 @@ from __future__ import annotations
 import contextlib
 import gc
 import os
+import threading
 from collections.abc import Iterator
 
-__all__ = ["DEFAULT_PRIORITY", "fifo", "priority_of_this_thread"]
+__all__ = ["DEFAULT_PRIORITY", "fifo", "fifo_thread", "priority_of_this_thread"]
 
 DEFAULT_PRIORITY = 50  # what `--realtime` asks for (as ros2_control's thread_priority)
 
@@ -37,6 +38,19 @@ def fifo(priority: int) -> str:
         why = getattr(exc, "strerror", None) or str(exc)
         return f"SCHED_OTHER (SCHED_FIFO {priority} refused: {why})"
     return f"SCHED_FIFO {priority}"
+
+
+def fifo_thread(thread: threading.Thread, priority: int) -> bool:
+    """SCHED_FIFO at `priority` for another (running) thread of this process, e.g. one a
+    real-time loop waits on; False where the OS refuses or the thread has ended."""
+    tid = thread.native_id
+    if not priority or tid is None or not thread.is_alive():
+        return False
+    try:
+        os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
+    except (OSError, AttributeError):
+        return False
+    return True
 
 
 @contextlib.contextmanager

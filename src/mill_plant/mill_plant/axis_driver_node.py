@@ -26,7 +26,7 @@ from __future__ import annotations
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 
 from mill_plant.backends import BackendError, make_backend
-from mill_plant.node_params import DRIVER
+from mill_plant.node_params import DRIVER, backend_kwargs
 from mill_plant.plant_io import PlantIO, declare_plant_params
 from mill_plant.safety import safe_state
 from mill_ros.lifecycle import refuse_invalid_transitions
@@ -39,11 +39,7 @@ class AxisDriverNode(LifecycleNode):
         super().__init__(name, **kw)
         v = declare(self, DRIVER)
         self.backend_name, self.autostart = v["backend"], v["autostart"]
-        self.udp = {"address": v["address"], "timeout_s": v["udp_timeout_s"],
-                    "attempts": v["udp_attempts"], "heartbeat_period_s": v["heartbeat_period_s"],
-                    "heartbeat_timeout_s": v["heartbeat_timeout_s"],
-                    "loss_rate": v["udp_loss_rate"],
-                    "handshake_timeout_s": v["udp_handshake_timeout_s"]}
+        self.udp = backend_kwargs(v)
         self.cfg = declare_plant_params(self)
         self.io: PlantIO | None = None
         self._why = ""  # why the last configure or activate failed

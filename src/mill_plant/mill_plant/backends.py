@@ -50,6 +50,7 @@ link is lost.
 from __future__ import annotations
 
 import abc
+import threading
 from collections.abc import Callable, Mapping
 from typing import Any
 
@@ -116,6 +117,16 @@ class Backend(abc.ABC):
     def ground_truth(self, k: int) -> tuple[Vec3, Vec3] | None:
         """(true position m, disturbance m) of tick k, simulation only; None on hardware."""
         return None
+
+    def link_figures(self) -> dict[str, Any]:
+        """Figures of the link to the hardware for the run's summary (e.g. the exchange
+        latency of a DAQ over a network); {} for a backend without one."""
+        return {}
+
+    def threads(self) -> tuple[threading.Thread, ...]:
+        """The threads the backend runs beside its caller's (a real-time loop gives them its
+        own scheduling: the replies they receive are what it waits for)."""
+        return ()
 
 
 class KnownOutputs:

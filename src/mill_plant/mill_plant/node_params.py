@@ -12,7 +12,7 @@ from mill_common.paramschema import Param, Schema
 from mill_plant.backends import BACKENDS
 from mill_plant.daq_protocol import HANDSHAKE_TIMEOUT_S, HEARTBEAT_PERIOD_S, HEARTBEAT_TIMEOUT_S
 
-__all__ = ["PLANT", "DRIVER", "AXIS_DRIVER"]
+__all__ = ["PLANT", "BACKEND", "DRIVER", "AXIS_DRIVER", "backend_kwargs"]
 
 PLANT = Schema(
     Param("model", str, "machine_default", "machine model file"),
@@ -42,10 +42,9 @@ PLANT = Schema(
           "reports as graph_endpoints has mill/ready publishers, from any node"),
 )
 
-DRIVER = Schema(
+# The backend of a machine side (axis_driver's, the manager's)
+BACKEND = Schema(
     Param("backend", str, "sim", "hardware backend", choices=tuple(sorted(BACKENDS))),
-    Param("autostart", bool, False, "configure and activate at start (else wait for a "
-          "lifecycle manager)"),
     Param("address", str, "127.0.0.1:47800", "udp backend: the DAQ's address, host:port"),
     Param("udp_timeout_s", float, 0.2, "udp backend: reply timeout of one per-tick exchange "
           "(READ, WRITE)", "s", positive=True),
@@ -62,4 +61,19 @@ DRIVER = Schema(
           "datagrams sent", min=0.0, max=0.99),
 )
 
+DRIVER = BACKEND + Schema(
+    Param("autostart", bool, False, "configure and activate at start (else wait for a "
+          "lifecycle manager)"),
+)
+
 AXIS_DRIVER = DRIVER + PLANT
+
+
+def backend_kwargs(values: dict) -> dict:
+    """The `udp` backend's constructor arguments from declared `BACKEND` parameters."""
+    return {"address": values["address"], "timeout_s": values["udp_timeout_s"],
+            "attempts": values["udp_attempts"],
+            "heartbeat_period_s": values["heartbeat_period_s"],
+            "heartbeat_timeout_s": values["heartbeat_timeout_s"],
+            "loss_rate": values["udp_loss_rate"],
+            "handshake_timeout_s": values["udp_handshake_timeout_s"]}

@@ -44,7 +44,12 @@ from mill_common.timing import check_node_timing
 from mill_common.wire import layouts
 from mill_plant.backends import Backend
 from mill_plant.cutting import Cutting, InputLoad, input_load
-from mill_plant.disturbance import DisturbanceTable, parse_disturbance_text
+from mill_plant.disturbance import (
+    CHUNK_TICKS,
+    REALTIME_CHUNK_TICKS,
+    DisturbanceTable,
+    parse_disturbance_text,
+)
 from mill_plant.machine_side import MachineSide, machine_limits
 from mill_plant.node_params import PLANT
 from mill_plant.safety import Fault, safe_state
@@ -92,7 +97,10 @@ class PlantConfig:
             terms = parse_disturbance_text(self.disturbance_text)
         except ConfigError as exc:
             raise ParameterError(f"parameter disturbance: {exc}") from None
-        table = DisturbanceTable(terms, self.rate_hz, self.n_ticks or 1, self.seed)
+        # a plant run until stopped (n_ticks 0) has a disturbance without end; in real time
+        # it is evaluated a few ticks at a time (no stall of the sampling at a chunk boundary)
+        table = DisturbanceTable(terms, self.rate_hz, self.n_ticks or None, self.seed,
+                                 REALTIME_CHUNK_TICKS if self.realtime else CHUNK_TICKS)
         return MachineSim(self.model, self.rate_hz, table, self.delay_ticks,
                           self._cutting_load(terms))
 
@@ -467,7 +475,8 @@ class PlantIO:
                 "deadline_misses": dict(self.machine.misses.per_axis),
                 "latency_p50_s": pct(0.5), "latency_p99_s": pct(0.99),
                 "faults": [f.code for f in self.safety.faults],
-                "safe_state": self._final_state or self.machine.safe_state_figures()}
+                "safe_state": self._final_state or self.machine.safe_state_figures(),
+                **({"link": link} if (link := self.backend.link_figures()) else {})}
 
     def write_summary(self) -> None:
         """Log the run figures and write them to `stats_file` when one is configured."""

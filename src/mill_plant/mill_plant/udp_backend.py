@@ -20,6 +20,7 @@ link (the machine is made safe by the DAQ's watchdog; the local state reads safe
 
 from __future__ import annotations
 
+import math
 import random
 import socket
 import threading
@@ -27,6 +28,7 @@ import time
 from collections.abc import Mapping
 from typing import Any
 
+from mill_common.latency import Histogram
 from mill_plant import daq_protocol as p
 from mill_plant.backends import Backend, BackendError, KnownOutputs, Vec3
 from mill_plant.daq_emulator import parse_address
@@ -73,6 +75,7 @@ class UdpBackend(KnownOutputs, Backend):
         self._truth: tuple[int, Vec3, Vec3] | None = None
         self.exchanges = 0
         self.retries = 0
+        self.exchange_s = Histogram()  # round trip of each per-tick exchange (READ, WRITE)
 
     # -- link --------------------------------------------------------------------------------
     @property
@@ -140,12 +143,14 @@ class UdpBackend(KnownOutputs, Backend):
             with self._cond:
                 self._awaited, self._reply = self._seq, None
             self.exchanges += 1
-            self._ticking = self._ticking or kind in (p.Kind.READ, p.Kind.WRITE)
+            per_tick = kind in (p.Kind.READ, p.Kind.WRITE)
+            self._ticking = self._ticking or per_tick
+            sent = time.monotonic()
             for attempt in range(self.attempts):
                 if attempt:
                     self.retries += 1
                 try:
-                    self._send(data, per_tick=kind in (p.Kind.READ, p.Kind.WRITE))
+                    self._send(data, per_tick=per_tick)
                 except OSError as exc:
                     self._fail(f"{_NAMES[kind]} of tick {tick} to {self._where()}: {exc}")
                     raise BackendError(f"DAQ link lost: {self._failed}") from None
@@ -153,6 +158,8 @@ class UdpBackend(KnownOutputs, Backend):
                     self._cond.wait_for(lambda: self._reply is not None, timeout_s)
                     reply = self._reply
                 if reply is not None:
+                    if per_tick:
+                        self.exchange_s.add(time.monotonic() - sent)
                     break
             else:
                 self._fail(f"no reply to {_NAMES[kind]} of tick {tick} from {self._where()} "
@@ -227,6 +234,20 @@ class UdpBackend(KnownOutputs, Backend):
         self._sock.close()
         self._sock, self._thread = None, None
         self._outputs_safe()
+
+    def link_figures(self) -> dict[str, Any]:
+        """`exchanges` and `retries` (every request), the round trip of the per-tick ones
+        (READ, WRITE: request sent to reply received, retries included) `exchange_p50_s`,
+        `exchange_p99_s` (to 1 us) and `exchange_max_s`, and the DAQ's `address`."""
+        h = self.exchange_s
+        return {"address": self._where(), "exchanges": self.exchanges,
+                "retries": self.retries, "exchange_p50_s": h.percentile(0.5),
+                "exchange_p99_s": h.percentile(0.99),
+                "exchange_max_s": h.max_s if h.count else math.nan}
+
+    def threads(self) -> tuple[threading.Thread, ...]:
+        """The receiver (replies, heartbeats) and heartbeat thread, while open."""
+        return (self._thread,) if self._thread is not None else ()
 
     def ground_truth(self, k: int) -> tuple[Vec3, Vec3] | None:
         """(true, disturbance) of tick k (m) as the emulator reported it with the reading."""

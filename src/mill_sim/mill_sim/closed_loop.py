@@ -6,6 +6,8 @@ the three axis commands u_k -> the safety supervisor's checks -> the plant holds
 returns everything tick k publishes, its faults included.
 The offline simulator and the controller manager (`manager_node`: one node that steps the
 loop itself and publishes every contract topic) both step it, so their bags are equal.
+The machine side is the scenario's simulator, or any `mill_plant.backends.Backend` given
+(the manager's `udp` backend: a DAQ, or the DAQ emulator process).
 """
 
 from __future__ import annotations
@@ -16,17 +18,18 @@ from mill_common import contract as c
 from mill_common.machine import MachineModel
 from mill_control.loops import ContourLoop
 from mill_control.specs import build_axis_law
-from mill_plant.backends import SimBackend
+from mill_plant.backends import Backend, SimBackend
 from mill_plant.machine_side import MachineSide, machine_limits
 from mill_plant.sim import MachineSim
 from mill_sim.scenario import Scenario
 from mill_trajectory.sampler import TrajectoryTable
 from mill_trajectory.source import SetpointSource
 
-__all__ = ["ClosedLoop", "Tick", "machine_side"]
+__all__ = ["ClosedLoop", "MachineLost", "Tick", "machine_side"]
 
 Vec3 = tuple[float, float, float]
 ZERO3: Vec3 = (0.0, 0.0, 0.0)
+Fault4 = tuple[int, str, str, str]  # (stamp ns, axis, code, detail) of a published fault
 
 
 class Tick(NamedTuple):
@@ -34,7 +37,7 @@ class Tick(NamedTuple):
 
     k: int
     t_ns: int
-    true: Vec3
+    true: Vec3 | None  # the ground truth, None from hardware (no true position to publish)
     disturbance: Vec3
     measured: Vec3
     setpoint: tuple[Vec3, Vec3, Vec3, Vec3]  # position, velocity, acceleration, tangent
@@ -43,17 +46,33 @@ class Tick(NamedTuple):
     magnitude: float
     cc: Vec3 | None  # the cross-coupling correction, cross-coupled runs only
     commands: tuple[tuple[float, bool], tuple[float, bool], tuple[float, bool]]
-    faults: list[tuple[int, str, str, str]]
+    faults: list[Fault4]
 
 
-def machine_side(scn: Scenario, plant: MachineModel | None = None) -> MachineSide:
-    """The machine side of a loop without nodes: the simulator (of `plant`, default the
-    scenario's machine) behind its backend, enabled as the plant node enables it, under the
-    scenario's safety limits (no tick watchdog: lockstep)."""
-    backend = SimBackend(MachineSim(plant or scn.machine, scn.rate_hz, scn.disturbance_table(),
-                                    scn.delay_ticks, scn.input_load()))
-    backend.open()
-    backend.enable_amplifiers()
+class MachineLost(RuntimeError):
+    """The machine side lost its backend at the read of a tick (a BACKEND fault): the tick
+    has no sample; `faults` are the stamped faults to publish, and the loop is `done`."""
+
+    def __init__(self, faults: list[Fault4]) -> None:
+        super().__init__("; ".join(f"{code}: {detail}" for _, _, code, detail in faults))
+        self.faults = faults
+
+
+def machine_side(scn: Scenario, plant: MachineModel | None = None,
+                 backend: Backend | None = None,
+                 chunk_ticks: int | None = None) -> MachineSide:
+    """The machine side of a loop without nodes, under the scenario's safety limits (no tick
+    watchdog: the loop computes every command in time). `backend`: an opened backend,
+    enabled here as the driver's activate enables it (BackendError if it refuses); default
+    the simulator (of `plant`, default the scenario's machine; its disturbance evaluated
+    `chunk_ticks` at a time, default whole chunks), enabled as the plant node enables it."""
+    if backend is None:
+        table = (scn.disturbance_table() if chunk_ticks is None
+                 else scn.disturbance_table(chunk_ticks))
+        backend = SimBackend(MachineSim(plant or scn.machine, scn.rate_hz, table,
+                                        scn.delay_ticks, scn.input_load()))
+        backend.open()
+    backend.enable_amplifiers()  # first: the axis is held when the brake lets go
     backend.release_brake()
     limits = machine_limits(scn.machine, scn.safety.following_error_m)
     return MachineSide(backend, limits, scn.rate_hz, scn.t0_ns, scn.n_ticks,
@@ -63,12 +82,14 @@ def machine_side(scn: Scenario, plant: MachineModel | None = None) -> MachineSid
 class ClosedLoop:
     """The nodes' role objects of a scenario (`MachineSide`, `SetpointSource`,
     `ContourLoop`, three `AxisLaw`s), built and stepped in the graph's tick order.
-    `plant`: the machine simulated, when it differs from `scn.machine` (robustness)."""
+    `plant`: the machine simulated, when it differs from `scn.machine` (robustness);
+    `backend`, `chunk_ticks`: see `machine_side`."""
 
-    def __init__(self, scn: Scenario, plant: MachineModel | None = None) -> None:
+    def __init__(self, scn: Scenario, plant: MachineModel | None = None,
+                 backend: Backend | None = None, chunk_ticks: int | None = None) -> None:
         rate = scn.rate_hz
         self.scenario = scn
-        self.machine = machine_side(scn, plant)
+        self.machine = machine_side(scn, plant, backend, chunk_ticks)
         self.source = SetpointSource(TrajectoryTable(scn.trajectory))
         limits = [scn.machine.axes[a].command_limit_v for a in c.AXES]
         self.axes = tuple(build_axis_law(scn.controller, a, rate, scn.machine) for a in c.AXES)
@@ -85,14 +106,19 @@ class ClosedLoop:
 
     @property
     def done(self) -> bool:
-        return self.machine.k >= self.scenario.n_ticks
+        """Every tick stepped, or the machine side stopped (its backend lost the hardware)."""
+        return self.machine.k >= self.scenario.n_ticks or self.machine.done
 
     def step(self) -> Tick:
-        """Tick self.k, then advance to the next; a fault of this tick stops the setpoint."""
+        """Tick self.k, then advance to the next; a fault of this tick stops the setpoint.
+        MachineLost if the backend is lost at the read (a loss at the write is a fault of
+        the tick, which is returned; the loop is `done` either way)."""
         m = self.machine
         k = m.k
         sample = m.sample()
-        assert sample is not None and sample.truth is not None
+        if sample is None:
+            self.source.stop(max(k - 1, 0))
+            raise MachineLost([(m.t_ns(k), f.axis, f.code, f.detail) for f in m.new_faults()])
         y = sample.measured
         sp = self.source.setpoint(k)
         pos, vel, acc, tan = sp
@@ -112,11 +138,11 @@ class ClosedLoop:
         if faults:
             self.source.stop(k)
             stamped = [(sample.t_ns, f.axis, f.code, f.detail) for f in faults]
-        true, dist = sample.truth
+        true, dist = sample.truth if sample.truth is not None else (None, ZERO3)  # hardware
         return Tick(k, sample.t_ns, true, dist, y, sp, ce.tracking,  # type: ignore[arg-type]
                     ce.contour, ce.magnitude, corr, cmds, stamped)
 
-    def estop(self, active: bool) -> list[tuple[int, str, str, str]]:
+    def estop(self, active: bool) -> list[Fault4]:
         """The e-stop input between ticks (as the plant node's /mill/estop callback): its
         faults, stamped the last tick sampled, stop the setpoints as any fault does."""
         t_ns, faults = self.machine.estop(active)

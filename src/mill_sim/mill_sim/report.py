@@ -50,6 +50,34 @@ def _e(v: float, width: int = 8) -> str:
     return f"{v:{width}.4f}" if math.isfinite(v) and 0 < abs(v) < 0.995 else _f(v, width)
 
 
+def _ms(v: Any) -> str:
+    return f"{v * 1e3:.3f} ms" if isinstance(v, (int, float)) and math.isfinite(v) else "-"
+
+
+def realtime_line(result: dict[str, Any]) -> str | None:
+    """The timing of a real-time run under its row (None for lockstep): deadline misses
+    (the worst axis) of the ticks, command latency p50/p99, the worst gap between two
+    ticks' commands, the DAQ exchange's round trip p50/p99/max, the scheduling."""
+    plant = result.get("plant") or {}
+    ticks = plant.get("ticks")
+    if not result.get("realtime") or not ticks:
+        return None
+    misses = max((plant.get("deadline_misses") or {}).values(), default=0)
+    parts = [f"deadline misses {misses} of {ticks} ticks ({100.0 * misses / ticks:.2f}%)",
+             f"latency p50 {_ms(plant.get('latency_p50_s'))}, "
+             f"p99 {_ms(plant.get('latency_p99_s'))}"]
+    if plant.get("worst_gap_s") is not None:
+        parts.append(f"worst gap {_ms(plant['worst_gap_s'])}")
+    link = plant.get("link") or {}
+    if link:
+        parts.append(f"DAQ exchange p50 {_ms(link.get('exchange_p50_s'))}, "
+                     f"p99 {_ms(link.get('exchange_p99_s'))}, "
+                     f"max {_ms(link.get('exchange_max_s'))}")
+    if plant.get("scheduler"):
+        parts.append(str(plant["scheduler"]))
+    return f"{'':<33} {'rt':<7} " + "; ".join(parts)
+
+
 def format_table(results: list[dict[str, Any]]) -> str:
     """RMS errors (um) per run, with the source's figures beside the thesis scenarios."""
     head = (f"{'scenario':<33} {'':<7} {'Ex':>8} {'Ey':>8} {'Ez':>8} {'Ec':>8} "
@@ -64,6 +92,9 @@ def format_table(results: list[dict[str, Any]]) -> str:
             f"{_e(rms['contour'])} {_e(rms.get('measured_contour', math.nan))} "
             f"{_e(rms['true_contour'])} {_f(sat['x'], 7)} {_f(sat['y'], 7)} {_f(sat['z'], 7)}"
             + _fault_mark(r))
+        timing = realtime_line(r)
+        if timing:
+            lines.append(timing)
         src = SOURCE_RMS_UM.get(r["scenario"])
         if src:
             lines.append(f"{'':<33} {'source':<7} " + " ".join(_f(v) for v in src))

@@ -24,7 +24,13 @@ from mill_common.timing import scenario_timing
 from mill_control.gate import GateThresholds
 from mill_control.specs import ControllerSpec, ExcitationSpec, parse_controller
 from mill_plant.cutting import Cutting, InputLoad, input_load
-from mill_plant.disturbance import DisturbanceTable, Term, check_rate, parse_disturbances
+from mill_plant.disturbance import (
+    CHUNK_TICKS,
+    DisturbanceTable,
+    Term,
+    check_rate,
+    parse_disturbances,
+)
 from mill_plant.node_params import PLANT
 from mill_sim.budget import (
     DEFAULT_MAX_TICKS,
@@ -79,8 +85,10 @@ class Scenario:
     def cross_coupled(self) -> bool:
         return self.controller.cross_coupled
 
-    def disturbance_table(self) -> DisturbanceTable:
-        return DisturbanceTable(self.disturbances, self.rate_hz, self.n_ticks, self.seed)
+    def disturbance_table(self, chunk_ticks: int = CHUNK_TICKS) -> DisturbanceTable:
+        """The output disturbance of the run's ticks (m; evaluated `chunk_ticks` at a time)."""
+        return DisturbanceTable(self.disturbances, self.rate_hz, self.n_ticks, self.seed,
+                                chunk_ticks)
 
     def input_load(self) -> InputLoad | None:
         """The cutting load [V] at the plant input per tick (None without `type: cutting`)."""

@@ -22,13 +22,18 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "all nodes in one process; offline: the cores in one loop, no ROS; "
                    "manager: one node steps the whole loop and publishes every topic")
     r.add_argument("--realtime", action="store_true",
-                   help="sample on a wall timer at the control rate (graph/composed)")
+                   help="sample on a wall timer at the control rate (graph/composed/manager)")
     r.add_argument("--plant", default="plant_sim", choices=("plant_sim", "axis_driver"),
-                   help="machine-side node: the simulator, or the lifecycle driver on its "
-                   "simulator backend")
+                   help="machine side: the simulator, or the lifecycle driver over its "
+                   "--backend (the manager: its loop steps the same backend)")
     r.add_argument("--backend", default="sim", choices=("sim", "udp"),
                    help="axis_driver's backend: the simulator in-process, or (udp) a DAQ "
-                   "emulator process reached over UDP on the loopback, started for the run")
+                   "reached over UDP: an emulator process on the loopback started for the "
+                   "run, or the one at --address")
+    r.add_argument("--address", default=None, metavar="HOST:PORT",
+                   help="with --backend udp: drive the DAQ already running there (a real "
+                   "machine, or a daq_emulator started by hand with its own model) instead "
+                   "of starting an emulator for the run")
     r.add_argument("--namespace", default="",
                    help="ROS namespace of every node, e.g. /m1 (topics are relative: /m1/"
                    "mill/setpoint ...; the bag keeps the contract's names)")
@@ -54,6 +59,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     summary = run_scenario(args.scenario, args.mode, args.out, plots=not args.no_plots,
                            realtime=args.realtime, plant=args.plant, domain_id=args.domain_id,
                            discovery=args.discovery, backend=args.backend,
-                           namespace=args.namespace, max_ticks=args.max_ticks)
+                           namespace=args.namespace, max_ticks=args.max_ticks,
+                           address=args.address)
     emit(summary, args.json)
     return report_faults([summary], log)
