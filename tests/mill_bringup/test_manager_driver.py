@@ -172,3 +172,15 @@ def test_real_time_manager_through_udp_reports_misses_exchange_latency_and_worst
     assert "DAQ exchange p50 " in rt
     counts = {t: len(m) for t, m in raw_messages(tmp_path / "rt").items()}
     assert all(counts[t.name] == 300 for t in c.tick_topics(False))
+
+
+def test_a_cutting_load_through_the_emulator_is_refused_in_one_line(tmp_path, scenario_file):
+    """A cutting load is computed from the run's path, which the DAQ emulator does not know."""
+    scn = scenario_file("cut", extra="disturbance: [{type: cutting, spindle_rpm: 35000}]\n")
+    r = millctl("run", str(scn), "--mode", "manager", "--plant", "axis_driver", "--backend",
+                "udp", "--out", str(tmp_path / "x"), cwd=tmp_path)
+    assert r.returncode == 2, r.stderr
+    assert r.stderr.strip().splitlines() == [r.stderr.strip()], r.stderr
+    assert r.stderr.startswith("millctl: error: a cutting load is computed from the run's "
+                               "path, which the DAQ emulator does not know"), r.stderr
+    assert not (tmp_path / "x").exists()
