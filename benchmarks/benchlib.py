@@ -147,14 +147,15 @@ def project_composed(scn_arg: str, work: Path, domain: int, timeout_s: float,
 
 
 def project_manager(scn_arg: str, work: Path, domain: int, timeout_s: float,
-                    realtime: bool = False) -> dict:
-    """`millctl run --mode manager` (the manager node, recording in its own process); the
-    manager's own figures (summary.json's `plant`: ticks, wall_s from tick 0 to the last
-    acknowledgement, cpu_s_per_tick, deadline_misses, latency)."""
+                    realtime: bool = False, extra: tuple[str, ...] = ()) -> dict:
+    """`millctl run --mode manager` (the manager node, recording in its own process; `extra`:
+    more options, e.g. `--plant axis_driver --backend udp`); the manager's own figures
+    (summary.json's `plant`: ticks, wall_s from tick 0 to the last acknowledgement,
+    cpu_s_per_tick, deadline_misses, latency, and the backend's)."""
     t0 = time.monotonic()
     cmd = [sys.executable, "-m", "mill_cli.cli", "run", scn_arg, "--mode", "manager",
            "--out", str(work / "bag"), "--no-plots", "--json", "--domain-id", str(domain),
-           *(["--realtime"] if realtime else [])]
+           *(["--realtime"] if realtime else []), *extra]
     p = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s, cwd=work)
     if p.returncode != 0:
         raise GraphError(f"project manager: status {p.returncode}: "

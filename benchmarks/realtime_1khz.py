@@ -46,11 +46,13 @@ from mill_sim.scenario import load_scenario
 
 
 def sleep_loop(n: int, rate_hz: float) -> dict:
-    """Target n slots of 1/rate_hz s; count the slots not woken up in."""
+    """Target n slots of 1/rate_hz s; count the slots not woken up in (and the longest
+    time between two wake-ups, `worst_gap_s`)."""
     period = 1.0 / rate_hz
     mono, sleep = time.monotonic, time.sleep
     t0 = mono() + 0.01
     i = served = 0
+    last = worst = 0.0
     while i < n:
         target = t0 + i * period
         now = mono()
@@ -60,9 +62,13 @@ def sleep_loop(n: int, rate_hz: float) -> dict:
         slot = int((now - t0) / period)  # the slot this wake-up lands in (>= i)
         if slot >= n:
             break
+        if last and now - last > worst:
+            worst = now - last
+        last = now
         served += 1  # the slot it lands in; the ones it overslept (i..slot-1) are missed
         i = max(slot, i) + 1
-    return {"slots": n, "missed": n - served, "missed_pct": 100.0 * (n - served) / n}
+    return {"slots": n, "missed": n - served, "missed_pct": 100.0 * (n - served) / n,
+            "worst_gap_s": worst}
 
 
 def baselines(n: int, rate_hz: float) -> tuple[dict, dict]:
