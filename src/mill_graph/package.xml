@@ -10,6 +10,7 @@
   <exec_depend>mill_bag</exec_depend>
   <exec_depend>mill_common</exec_depend>
   <exec_depend>mill_control</exec_depend>
+  <exec_depend>mill_live</exec_depend>
   <exec_depend>mill_plant</exec_depend>
   <exec_depend>mill_ros</exec_depend>
   <exec_depend>mill_sim</exec_depend>

@@ -37,14 +37,15 @@ def run_scenario(scenario: str, mode: str, out: str | None, plots: bool = True,
                  max_ticks: int = DEFAULT_MAX_TICKS,
                  feed_override_percent: float | None = None,
                  allow_long_dwell: bool = False,
-                 address: str | None = None) -> dict[str, Any]:
+                 address: str | None = None, live_port: int | None = None) -> dict[str, Any]:
     """Run one scenario (or a part program PART.ngc, with the `program_default` scenario;
     `feed_override_percent` scales a program's F words, `allow_long_dwell` lets its G4 P
     exceed 60 s; its reader's notes are logged) into its bag directory; return its
     summary (its `faults` and
     `node_exits` say whether it ended by a fault: see `faults`; `discovery`: the nodes'
     ROS_AUTOMATIC_DISCOVERY_RANGE; `address`: with backend `udp`, the DAQ already running
-    there, instead of an emulator started for the run).
+    there, instead of an emulator started for the run; `live_port`: the live node beside the
+    run serves it to Foxglove on 127.0.0.1 at that port).
 
     The output (`bags/<stem>/` or `out`: see `output`) and the arguments are checked first,
     then the scenario (its tick count against `max_ticks`, its bag against the free disk),
@@ -57,6 +58,12 @@ def run_scenario(scenario: str, mode: str, out: str | None, plots: bool = True,
     from mill_sim.scenario import load_program, load_scenario, scenario_path
 
     _check_run_args(mode, realtime, plant, backend, namespace, domain_id, address)
+    if live_port is not None:
+        if mode == "offline":
+            raise UserError("--live needs a mode with nodes: graph, composed or manager (an "
+                            "offline run has no topics to serve)")
+        if not 0 <= live_port <= 65535:
+            raise UserError(f"--live: the port must be in 0..65535, got {live_port}")
     explicit = out is not None
     final = check_output(out if out is not None else default_output(scenario), explicit)
     if scenario.endswith(".ngc"):
@@ -96,7 +103,7 @@ def run_scenario(scenario: str, mode: str, out: str | None, plots: bool = True,
             from mill_bag.bagio import read_run
 
             extra = _run_nodes(scn, work, mode, realtime, plant, domain_id, discovery,
-                               backend, namespace, address)
+                               backend, namespace, address, live_port)
             run = read_run(work)
             summary = run_metrics(run, scn.path)
         if scn.program is not None:
@@ -148,14 +155,15 @@ def _check_run_args(mode: str, realtime: bool, plant: str, backend: str, namespa
 
 def _run_nodes(scn: Scenario, work: Path, mode: str, realtime: bool, plant: str,
                domain_id: int | None, discovery: str, backend: str, namespace: str,
-               address: str | None = None) -> dict[str, Any]:
+               address: str | None = None, live_port: int | None = None) -> dict[str, Any]:
     """Run the scenario's nodes (graph, composed or manager) into the bag `work`; the
     summary's run entries (plant, node_exits, elapsed_s, ticks_per_s)."""
     from mill_graph.graph import run_graph
 
     t0 = time.perf_counter()
     plant_summary = run_graph(scn, work, mode, realtime, plant, domain_id, discovery=discovery,
-                              backend=backend, namespace=namespace, address=address)
+                              backend=backend, namespace=namespace, address=address,
+                              live_port=live_port)
     elapsed = time.perf_counter() - t0
     return {"plant": plant_summary, "node_exits": plant_summary.pop("node_exits", []),
             "elapsed_s": elapsed, "ticks_per_s": scn.n_ticks / elapsed}

@@ -36,6 +36,7 @@ from mill_control.specs import HinfSpec
 from mill_graph import rtsched
 from mill_graph.node_params import MANAGER
 from mill_graph.rosenv import DISCOVERY_RANGES, check_namespace, executable_path, ros_env
+from mill_live.node_params import LIVE
 from mill_plant.node_params import AXIS_DRIVER, PLANT
 from mill_sim.scenario import Scenario, section_text, stored_text
 from mill_trajectory.node_params import TRAJECTORY
@@ -67,7 +68,7 @@ def node_schema(executable: str, axis: str = "x") -> Schema:
         "recorder": lambda a: RECORDER, "manager": lambda a: MANAGER,
         "plant_sim": lambda a: PLANT, "axis_driver": lambda a: AXIS_DRIVER,
         "trajectory": lambda a: TRAJECTORY, "contour_error": lambda a: CONTOUR_ERROR,
-        "hinf_axis": hinf_axis_schema, "pid_axis": pid_axis_schema}
+        "hinf_axis": hinf_axis_schema, "pid_axis": pid_axis_schema, "live": lambda a: LIVE}
     return schemas[executable](axis)
 
 
@@ -435,6 +436,7 @@ def node_class(package: str, executable: str) -> type:
     from mill_control.axis_node import HinfAxisNode, PidAxisNode
     from mill_control.contour_node import ContourErrorNode
     from mill_graph.manager_node import ManagerNode
+    from mill_live.live_node import LiveNode
     from mill_plant.axis_driver_node import AxisDriverNode
     from mill_plant.plant_sim_node import PlantSimNode
     from mill_trajectory.trajectory_node import TrajectoryNode
@@ -442,7 +444,7 @@ def node_class(package: str, executable: str) -> type:
     return {"recorder": RecorderNode, "manager": ManagerNode, "plant_sim": PlantSimNode,
             "axis_driver": AxisDriverNode, "trajectory": TrajectoryNode,
             "contour_error": ContourErrorNode, "hinf_axis": HinfAxisNode,
-            "pid_axis": PidAxisNode}[executable]
+            "pid_axis": PidAxisNode, "live": LiveNode}[executable]
 
 
 def run_composed(nodes: list[NodeSpec], timeout_s: float, domain_id: int | None = None,
@@ -505,11 +507,12 @@ def run_graph(scn: Scenario, bag_dir: Path, mode: str, realtime: bool = False,
               plant: str = "plant_sim", domain_id: int | None = None,
               timeout_s: float | None = None, discovery: str = "LOCALHOST",
               backend: str = "sim", namespace: str = "",
-              address: str | None = None) -> dict[str, Any]:
+              address: str | None = None, live_port: int | None = None) -> dict[str, Any]:
     """Run the scenario through the graph into `bag_dir`; return the plant's run figures
     (`discovery`: the nodes' ROS_AUTOMATIC_DISCOVERY_RANGE; `backend` `udp`: the driver,
     or the manager, reaches the DAQ at `address`, or without one a DAQ emulator process
-    started for the run; `namespace`: of every node)."""
+    started for the run; `namespace`: of every node; `live_port`: the live node beside the
+    run, serving it to Foxglove on 127.0.0.1 at that port)."""
     from mill_graph.daq import start_emulator, stop_emulator
 
     workdir = bag_dir.parent
@@ -519,8 +522,12 @@ def run_graph(scn: Scenario, bag_dir: Path, mode: str, realtime: bool = False,
 
     def nodes_for(daq_address: str = "127.0.0.1:47800") -> list[NodeSpec]:
         if mode == "manager":
-            return plan_manager(scn, bag_dir, realtime, stats, plant, backend, daq_address)
-        return plan(scn, bag_dir, realtime, plant, stats, backend, daq_address)
+            nodes = plan_manager(scn, bag_dir, realtime, stats, plant, backend, daq_address)
+        else:
+            nodes = plan(scn, bag_dir, realtime, plant, stats, backend, daq_address)
+        if live_port is not None:  # beside the run: it only listens
+            nodes.append(node_spec("mill_live", "live", "live", {"port": live_port}))
+        return nodes
 
     nodes = nodes_for(address or "127.0.0.1:47800")  # checked before anything starts
     if timeout_s is None:
@@ -537,6 +544,10 @@ def run_graph(scn: Scenario, bag_dir: Path, mode: str, realtime: bool = False,
     # real time: the nodes' processes (started by this thread, or composed in it) run
     # SCHED_FIFO when permitted; the manager asks for it for its loop thread only
     priority = rtsched.DEFAULT_PRIORITY if realtime and mode != "manager" else 0
+    if live_port is not None:
+        print(f"{scn.name}: live view on ws://127.0.0.1:{live_port or '<port in live.log>'} "
+              "(Foxglove: open connection, Foxglove WebSocket; layout "
+              "share/mill_live/layouts/mill_live.json)", file=sys.stderr, flush=True)
     try:
         with rtsched.priority_of_this_thread(priority) as scheduler:
             if mode in ("graph", "manager"):

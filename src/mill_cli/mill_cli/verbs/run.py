@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 
+LIVE_PORT = 8765  # Foxglove's usual port (mill_live.server.DEFAULT_PORT)
 ORDER = 10
 
 
@@ -47,6 +48,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="refuse a run of more ticks than this (default %(default)s)")
     r.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
     r.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
+    r.add_argument("--live", nargs="?", type=int, const=LIVE_PORT, default=None,
+                   metavar="PORT",
+                   help="serve the run live to Foxglove over its WebSocket protocol on "
+                   f"127.0.0.1:PORT (default {LIVE_PORT}; 0: a free port, logged): the "
+                   "live node beside the run (graph, composed, manager)")
     r.add_argument("--allow-long-dwell", action="store_true",
                    help="accept a part program's G4 P above 60 s (P is seconds, as in "
                    "LinuxCNC; a Fanuc P is milliseconds)")
@@ -63,6 +69,7 @@ def cmd_run(args: argparse.Namespace) -> int:
                            realtime=args.realtime, plant=args.plant, domain_id=args.domain_id,
                            discovery=args.discovery, backend=args.backend,
                            namespace=args.namespace, max_ticks=args.max_ticks,
-                           allow_long_dwell=args.allow_long_dwell, address=args.address)
+                           allow_long_dwell=args.allow_long_dwell, address=args.address,
+                           live_port=args.live)
     emit(summary, args.json)
     return report_faults([summary], log)
