@@ -108,6 +108,17 @@ def test_driver_starts_unconfigured_and_follows_lifecycle_set(tmp_path, domain_i
     assert state == {"amplifiers_enabled": False, "brake_engaged": True,
                      "outputs_v": [0.0, 0.0, 0.0]}
     assert "Traceback" not in out
+    # every transition in the log, in order; the refused one named though asked by id only
+    said = [ln.split("]: ", 1)[1] for ln in out.splitlines() if "[axis_driver]: " in ln]
+    assert "backend sim, waiting for a lifecycle manager (autostart false)" in said[0]
+    events = [s.split(":")[0] for s in said
+              if s.startswith(("transition", "configured", "activated", "deactivated",
+                               "cleaned up", "shut down"))]
+    assert events == ["transition 'activate' (3) refused",
+                      "configured (unconfigured -> inactive)",
+                      "cleaned up (inactive -> unconfigured)",
+                      "configured (unconfigured -> inactive)", "activated (inactive -> active)",
+                      "shut down", "shut down"], said  # the transition, then SIGINT's
 
 
 def test_failed_configure_goes_through_on_error_to_a_safe_unconfigured_node(

@@ -41,6 +41,10 @@ class AxisDriverNode(LifecycleNode):
         self.backend_name, self.autostart = v["backend"], v["autostart"]
         self.udp = backend_kwargs(v)
         self.cfg = declare_plant_params(self)
+        self.get_logger().info(f"{self.cfg.describe()}, backend {self.backend_name}"
+                               + (f" at {v['address']}" if self.backend_name == "udp" else "")
+                               + (", autostart" if self.autostart else
+                                  ", waiting for a lifecycle manager (autostart false)"))
         self.io: PlantIO | None = None
         self._why = ""  # why the last configure or activate failed
         refuse_invalid_transitions(self)
@@ -60,7 +64,8 @@ class AxisDriverNode(LifecycleNode):
             self.get_logger().error(self._why)
             return TransitionCallbackReturn.ERROR  # on_error follows
         self.io = PlantIO(self, self.cfg, backend)
-        self.get_logger().info(f"configured with backend '{self.backend_name}'")
+        self.get_logger().info(f"configured (unconfigured -> inactive): backend "
+                               f"'{self.backend_name}' open, amplifiers disabled, brake engaged")
         return TransitionCallbackReturn.SUCCESS
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -74,12 +79,16 @@ class AxisDriverNode(LifecycleNode):
             self.get_logger().error(self._why)
             return TransitionCallbackReturn.ERROR
         self.io.start()
+        self.get_logger().info("activated (inactive -> active): amplifiers enabled, brake "
+                               "released, sampling")
         return result
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
         if self.io is not None:
             self.io.stop()
             safe_state(self.io.backend)
+        self.get_logger().info("deactivated (active -> inactive): sampling stopped, amplifiers "
+                               "disabled, brake engaged")
         return super().on_deactivate(state)
 
     def _release(self, summary: bool) -> None:
@@ -92,10 +101,15 @@ class AxisDriverNode(LifecycleNode):
 
     def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
         self._release(summary=False)
+        self.get_logger().info("cleaned up (inactive -> unconfigured): backend closed, topics "
+                               "released")
         return TransitionCallbackReturn.SUCCESS
 
     def on_shutdown(self, state: LifecycleState | None = None) -> TransitionCallbackReturn:
+        had_backend = self.io is not None
         self._release(summary=True)
+        self.get_logger().info("shut down: " + ("safe state, backend closed" if had_backend
+                                                else "no backend open"))
         return TransitionCallbackReturn.SUCCESS
 
     def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
