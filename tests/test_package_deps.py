@@ -15,7 +15,8 @@ import pytest
 SRC = Path(__file__).resolve().parents[1] / "src"
 # Python module -> rosdep key (ROS packages and the project's own are their own keys)
 PYTHON_KEYS = {"numpy": "python3-numpy", "scipy": "python3-scipy", "yaml": "python3-yaml",
-               "matplotlib": "python3-matplotlib", "mcap": "python3-mcap",
+               "matplotlib": "python3-matplotlib", "mpl_toolkits": "python3-matplotlib",
+               "mcap": "python3-mcap",
                "rosbags": "python3-rosbags", "slycot": "python3-slycot",
                "control": "python3-control", "ruamel": "python3-ruamel.yaml",
                "foxglove": "python3-foxglove-sdk-pip"}

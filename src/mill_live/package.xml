@@ -7,13 +7,13 @@
   <maintainer email="maintainers@mill-motion.org">mill motion maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>mill_bag</exec_depend>
   <exec_depend>mill_common</exec_depend>
   <exec_depend>mill_ros</exec_depend>
   <exec_depend>mill_trajectory</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>python3-foxglove-sdk-pip</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>python3-rosbags</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

@@ -9,25 +9,11 @@ here (the Jazzy types and mill_msgs' .msg files).
 
 from __future__ import annotations
 
-from functools import cache, lru_cache
+from functools import cache
 
-from rosbags.typesys import Stores, get_types_from_msg, get_typestore
-from rosbags.typesys.store import Typestore
-
-from mill_common import contract as c
+from mill_bag.bagio import typestore
 
 __all__ = ["definition", "typestore"]
-
-
-@lru_cache(maxsize=1)
-def typestore() -> Typestore:
-    """The Jazzy typestore with mill_msgs registered (built once, about 0.1 s)."""
-    ts = get_typestore(Stores.ROS2_JAZZY)
-    types: dict = {}
-    for name, text in c.msg_definitions().items():
-        types.update(get_types_from_msg(text, name))
-    ts.register(types)
-    return ts
 
 
 @cache
