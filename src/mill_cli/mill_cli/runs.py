@@ -174,18 +174,10 @@ def run_thesis(mode: str, bags: str | None, plots: bool = True,
     """The four source scenarios, then (`beyond`) the rows beyond the source, into
     `bags`/<name> (default bags/<name>, replaced); every output is checked before the first
     run starts; each result says `beyond_source`."""
-    from mill_bag.output import check_output, default_output
-
     names = THESIS_SCENARIOS + (BEYOND_SCENARIOS if beyond else ())
-    outs = [str(Path(bags) / name) if bags else None for name in names]
-    for name, out in zip(names, outs):
-        check_output(Path(out) if out else default_output(name), explicit=out is not None)
-    results = []
-    for i, (name, out) in enumerate(zip(names, outs), 1):
-        log(f"thesis: run {i} of {len(names)}: {name}")
-        r = run_scenario(name, mode, out, plots=plots, domain_id=domain_id)
+    results = _run_each("thesis", names, mode, bags, plots=plots, domain_id=domain_id)
+    for name, r in zip(names, results):
         r["beyond_source"] = name in BEYOND_SCENARIOS
-        results.append(r)
     return results
 
 
@@ -194,17 +186,25 @@ def run_cuts(mode: str, bags: str | None, plots: bool = True, domain_id: int | N
     """The four chapter 4 cuts into `bags`/<name> (default bags/<name>, replaced); every
     output is checked before the first run starts; a feed override (percent, LinuxCNC's)
     shortens them for a quick look."""
-    from mill_bag.output import check_output, default_output
     from mill_sim.part_table import CUT_SCENARIOS
 
-    outs = [str(Path(bags) / name) if bags else None for name in CUT_SCENARIOS]
-    for name, out in zip(CUT_SCENARIOS, outs):
+    return _run_each("cuts", CUT_SCENARIOS, mode, bags, plots=plots, domain_id=domain_id,
+                     feed_override_percent=feed_override_percent)
+
+
+def _run_each(verb: str, names: tuple[str, ...], mode: str, bags: str | None,
+              **kw: Any) -> list[dict[str, Any]]:
+    """Run each scenario into `bags`/<name> (default bags/<name>), every output checked
+    before the first run starts, saying which run of how many."""
+    from mill_bag.output import check_output, default_output
+
+    outs = [str(Path(bags) / name) if bags else None for name in names]
+    for name, out in zip(names, outs):
         check_output(Path(out) if out else default_output(name), explicit=out is not None)
     results = []
-    for i, (name, out) in enumerate(zip(CUT_SCENARIOS, outs), 1):
-        log(f"cuts: run {i} of {len(CUT_SCENARIOS)}: {name}")
-        results.append(run_scenario(name, mode, out, plots=plots, domain_id=domain_id,
-                                    feed_override_percent=feed_override_percent))
+    for i, (name, out) in enumerate(zip(names, outs), 1):
+        log(f"{verb}: run {i} of {len(names)}: {name}")
+        results.append(run_scenario(name, mode, out, **kw))
     return results
 
 
