@@ -9,6 +9,7 @@ subprocess, starts hinf_axis from install/ with default parameters plus axis y, 
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -122,10 +123,10 @@ def test_millctl_run_graph_from_the_install(colcon_install, domain_id, tmp_path)
     try:
         assert proc.stderr is not None
         end = time.monotonic() + 90
-        for line in proc.stderr:  # progress lines: "thesis_hinf: 1023/10239 ticks"
+        for line in proc.stderr:  # progress lines: "thesis_hinf:   9% (1023/10239 ticks)"
             lines.append(line)
-            done = line.split(":")[-1].split("/")[0].strip()
-            if done.isdigit() and int(done) >= 2000 or time.monotonic() > end:
+            m = re.search(r"\((\d+)/\d+ ticks", line)
+            if m and int(m.group(1)) >= 2000 or time.monotonic() > end:
                 break
     finally:
         proc.send_signal(signal.SIGINT)

@@ -22,12 +22,14 @@ import ctypes, sys, time
 from rclpy.node import Node
 from mill_ros.spin import main_for
 
+stuck_in = sys.argv.pop(1)  # the test's own argument: the node gets only ROS arguments
+
 class Stuck(Node):
     def __init__(self, name, **kw):
         super().__init__(name, **kw)
         self.get_logger().info("up")
 
-    if sys.argv[1] == "teardown":
+    if stuck_in == "teardown":
         def destroy_node(self):
             ctypes.PyDLL(None).sleep(60)  # C code holding the GIL: no Python timer runs
             super().destroy_node()

@@ -41,7 +41,22 @@ function emit(event) {
 
 const client = new FoxgloveClient({ ws: new WebSocket(url, SUBPROTOCOLS) });
 client.on("serverInfo", (info) => emit({ event: "serverInfo", ...info }));
-client.on("status", (status) => emit({ event: "status", ...status }));
+// The SDK's server can answer a subscription made right after a channel's advertisement
+// with "Unknown channel ID" (seen under load): subscribe to that channel again, a few times.
+const retries = new Map(); // channel id -> resubscriptions so far
+client.on("status", (status) => {
+  const unknown = /Unknown channel ID: (\d+)/.exec(status.message ?? "");
+  const id = unknown ? Number(unknown[1]) : NaN;
+  if (channels.has(id) && (retries.get(id) ?? 0) < 5) {
+    retries.set(id, (retries.get(id) ?? 0) + 1);
+    setTimeout(() => {
+      subscriptions.set(client.subscribe(id), id);
+      emit({ event: "resubscribe", topic: channels.get(id).topic });
+    }, 100);
+    return;
+  }
+  emit({ event: "status", ...status });
+});
 client.on("error", (error) => emit({ event: "error", message: String(error?.message ?? error) }));
 client.on("time", ({ timestamp }) => emit({ event: "time", timestamp }));
 // ends once both are closed and stdout is written (process.exit could cut a long line)
