@@ -13,8 +13,8 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-__all__ = ["UserError", "GraphError", "USER_ERRORS", "log", "Progress", "finite_or_none",
-           "root_pairs", "emit_json"]
+__all__ = ["UserError", "GraphError", "RunFault", "USER_ERRORS", "log", "Progress",
+           "finite_or_none", "root_pairs", "emit_json", "shown", "one_line", "robust_streams"]
 
 
 class UserError(Exception):
@@ -25,11 +25,46 @@ class GraphError(RuntimeError):
     """A node failed or a graph run did not complete (one line, exit status 2)."""
 
 
+class RunFault(Exception):
+    """A run ended by a fault that left no finished bag (its recorder died): reported as a
+    `millctl: fault: <message>` line and `millctl: run ended by a fault (<codes>)<where>`,
+    exit status 3, never as bad input. `codes`: the fault codes (`NODE_EXIT recorder`);
+    `where`: what is kept and how to get it back."""
+
+    def __init__(self, message: str, codes: tuple[str, ...] = (), where: str = "") -> None:
+        super().__init__(message)
+        self.codes = codes
+        self.where = where
+
+
 # Reported as `millctl: error: <message>` with exit status 2, never as a traceback; the
 # cores' own error types (ConfigError, GateError, ...) are added by name in
 # mill_cli.errors. A bare ValueError is a bug and keeps its traceback.
 USER_ERRORS: tuple[type[BaseException], ...] = (UserError, GraphError, FileExistsError,
                                                FileNotFoundError)
+
+
+def shown(value: object) -> str:
+    """A path or name as a message shows it: as it is when printable, else quoted and
+    escaped (`repr`: a newline, a control character, an undecodable byte), so a message
+    stays one line and says exactly what was given."""
+    text = str(value)
+    return text if text.isprintable() else repr(text)
+
+
+def one_line(msg: str) -> str:
+    """`msg` on one line: line breaks and other control characters escaped."""
+    return msg if msg.isprintable() else "".join(
+        ch if ch.isprintable() else repr(ch)[1:-1] for ch in msg)
+
+
+def robust_streams() -> None:
+    """stdout and stderr never fail on a character their encoding lacks (a C locale's
+    ASCII): it is written escaped (`errors="backslashreplace"`)."""
+    for stream in (sys.stdout, sys.stderr):
+        reconfigure = getattr(stream, "reconfigure", None)
+        if reconfigure is not None:
+            reconfigure(errors="backslashreplace")
 
 
 def log(msg: str) -> None:
