@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import contextlib
 import subprocess
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
@@ -16,15 +16,18 @@ import pytest
 
 @contextlib.contextmanager
 def tmpfs(where: Path, size: str = "64k", read_only: bool = False,
-          fill: bool = False) -> Iterator[Path]:
-    """Mount a tmpfs of `size` at `where` (created); `fill`: write until it is full;
-    `read_only`: remount it read-only. Unmounted on exit."""
+          fill: bool = False, content: Callable[[Path], object] | None = None
+          ) -> Iterator[Path]:
+    """Mount a tmpfs of `size` at `where` (created); `content(where)` puts files in it;
+    `fill`: write until it is full; `read_only`: remount it read-only. Unmounted on exit."""
     where.mkdir(parents=True, exist_ok=True)
     r = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(where)],
                        capture_output=True, text=True)
     if r.returncode != 0:
         pytest.skip(f"cannot mount a tmpfs here: {r.stderr.strip()}")
     try:
+        if content is not None:
+            content(where)
         if fill:
             with contextlib.suppress(OSError), open(where / "filler", "wb") as fh:
                 while True:

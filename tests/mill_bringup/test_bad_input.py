@@ -1,10 +1,13 @@
-"""The bad-input table: every hostile input that would give a traceback, a silent wrong run
-or lost data. Each row must end with exit status 2 and exactly one `millctl: error: ...`
-line (saying what is wrong), print no "Traceback", and leave the working directory as it
-was (nothing partial written, nothing of the user's changed).
+"""The bad-input table: every hostile input that would give a traceback, a silent wrong run,
+a hang or lost data. Each row must end with exit status 2 and exactly one
+`millctl: error: ...` line (saying what is wrong; `alone`: and nothing else on stderr),
+print no "Traceback", leave the working directory as it was (nothing partial written,
+nothing of the user's changed, nothing made through a symbolic link) and end within its
+time bound (`seconds`).
 
-Rows run `cli.main` in this process (fast); the `millctl node` rows run the real command
-(it replaces its process by the node's executable).
+Rows run `cli.main` in this process (fast; a row past its bound is interrupted, so a hang
+fails the row instead of the suite); the `millctl node` rows run the real command (it
+replaces its process by the node's executable).
 """
 
 from __future__ import annotations
@@ -13,7 +16,9 @@ import contextlib
 import io
 import os
 import shutil
+import signal
 import subprocess
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,6 +41,10 @@ class Row:
     setup: Callable[[Path, Path], list[str]]  # (cwd, a finished bag to copy) -> argv
     expect: str  # in the error line
     subprocess: bool = False  # run the real millctl (for verbs that exec)
+    seconds: float = 60.0  # the row's time bound (s)
+    alone: bool = False  # the error line is all of stderr (nothing printed before it)
+    cwd: str = ""  # run in this subdirectory of the row's directory
+    ro_content: Callable[[Path, Path], object] | None = None  # (ro mount, bag): its files
 
 
 def scenario(cwd: Path, old: str = "", new: str = "", extra: str = "",
@@ -217,6 +226,91 @@ ROWS = [
 ]
 
 
+# -- output paths that followed links, blocked or wrote before failing; exits; extra lines
+def planted_lock_link(cwd: Path, bag: Path) -> list[str]:
+    """`bags/.s.lock` a symbolic link to a place outside bags/ (the run must not make it)."""
+    in_dir(cwd, "bags")
+    (cwd / "bags" / ".s.lock").symlink_to(cwd / "outside" / "made.lock")
+    return ["run", scenario(cwd), "--mode", "offline"]
+
+
+def fifo_lock(*argv: str) -> Callable[[Path, Path], list[str]]:
+    """`bags/.s.lock` a FIFO (opening it for writing without a reader blocks forever)."""
+    def setup(cwd: Path, bag: Path) -> list[str]:
+        in_dir(cwd, "bags")
+        os.mkfifo(cwd / "bags" / ".s.lock")
+        return [a if a != "SCN" else scenario(cwd) for a in argv]
+    return setup
+
+
+def dangling_link(cwd: Path, name: str) -> str:
+    (cwd / name).symlink_to(cwd / "target.yaml")
+    return name
+
+
+def two_bags(second: Callable[[Path, Path], Path]) -> Callable[[Path, Path], list[str]]:
+    """`report good SECOND`: the good bag first, with plots: nothing may be written."""
+    return lambda cwd, bag: ["report", str(copy_bag(cwd, bag, "good")), str(second(cwd, bag))]
+
+
+def truncated_copy(cwd: Path, bag: Path) -> Path:
+    b = copy_bag(cwd, bag, "t")
+    truncate(b)
+    return b
+
+
+LONG = "a" * 300
+
+ROWS += [
+    Row("params-out-dangling-link", lambda cwd, bag: [
+        "params", scenario(cwd), "--out", dangling_link(cwd, "link.yaml")],
+        "is a symbolic link: refusing to write through it"),
+    Row("lock-planted-symlink", planted_lock_link, "is not a lock file", alone=True),
+    Row("params-out-under-a-file", lambda cwd, bag: (in_dir(cwd, "afile", "x"), [
+        "params", scenario(cwd), "--out", "afile/p.yaml"])[1], "afile is not a directory"),
+    Row("params-out-name-too-long", lambda cwd, bag: [
+        "params", scenario(cwd), "--out", f"{LONG}.yaml"], "bytes long; at most"),
+    Row("run-out-name-too-long", run_scn("--mode", "offline", "--out", LONG),
+        "bytes long; at most", alone=True),
+    Row("run-out-directory-too-long", run_scn("--mode", "offline", "--out", f"{LONG}/b"),
+        "a directory name longer than", alone=True),
+    Row("recover-makes-no-directory", lambda cwd, bag: ["recover", "nowhere/deep/bag"],
+        "no such bag directory"),
+    Row("report-good-then-no-bag", two_bags(lambda cwd, bag: cwd / "bad"),
+        "not a rosbag2 directory"),
+    Row("report-good-then-truncated", two_bags(truncated_copy), "cannot read"),
+    Row("report-read-only-bag", lambda cwd, bag: ["report", "ro/b"], "Read-only file system",
+        ro_content=lambda ro, bag: copy_bag(ro, bag)),
+    Row("undecodable-argument", lambda cwd, bag: ["run", "lat\udce9.yaml", "--mode",
+                                                  "offline"],
+        "is not text in this locale", alone=True),
+    Row("lock-is-a-fifo-run", fifo_lock("run", "SCN", "--mode", "offline"),
+        "is not a lock file", seconds=30, alone=True),
+    Row("lock-is-a-fifo-recover", fifo_lock("recover", "bags/s"), "is not a lock file",
+        seconds=30, alone=True),
+    Row("recover-list-a-file", lambda cwd, bag: ["recover", "--list",
+                                                 str(in_dir(cwd, "f.txt", "x"))],
+        "recover --list: not a directory", alone=True),
+    Row("recover-list-missing", lambda cwd, bag: ["recover", "--list", "nothere"],
+        "recover --list: no such directory", alone=True),
+    Row("argparse-verb", lambda cwd, bag: ["robust"],
+        "robust: the following arguments are required: SCENARIO", alone=True),
+    Row("argparse-choice", lambda cwd, bag: ["run", "x", "--mode", "nope"],
+        "run: argument --mode: invalid choice: 'nope'", alone=True),
+    Row("argparse-command", lambda cwd, bag: ["nope"], "argument command: invalid choice",
+        alone=True),
+    Row("read-only-cwd-run", lambda cwd, bag: ["run", "s.yaml", "--mode", "offline"],
+        "Read-only file system", cwd="ro", alone=True,
+        ro_content=lambda ro, bag: scenario(ro)),
+    Row("scenario-name-newline", lambda cwd, bag: [
+        "run", scenario(cwd, name="a\nb.yaml"), "--mode", "offline"],
+        "holds a control character", alone=True),
+    Row("scenario-missing-newline", lambda cwd, bag: ["run", "no\nsuch", "--mode",
+                                                      "offline"],
+        "unknown scenario 'no\\nsuch'", alone=True),
+]
+
+
 @pytest.fixture(scope="module")
 def finished_bag(tmp_path_factory) -> Path:
     """A short offline run's bag (not an excitation experiment)."""
@@ -239,11 +333,13 @@ def _tree(root: Path) -> dict[str, bytes | None]:
 
 
 @contextlib.contextmanager
-def _environment(row: Row, cwd: Path):
+def _environment(row: Row, cwd: Path, bag: Path):
     """The mounts and locks some rows need."""
     with contextlib.ExitStack() as stack:
         if "read-only" in row.id:
-            stack.enter_context(tmpfs(cwd / "ro", size="64m", read_only=True))
+            content = (lambda ro: row.ro_content(ro, bag)) if row.ro_content else None
+            stack.enter_context(tmpfs(cwd / "ro", size="64m", read_only=True,
+                                      content=content))
         if "full" in row.id:
             stack.enter_context(tmpfs(cwd / "full", size="64k", fill=True))
         if row.id == "destination-locked":
@@ -251,14 +347,24 @@ def _environment(row: Row, cwd: Path):
         yield
 
 
-def _call(argv: list[str], cwd: Path, sub: bool) -> tuple[int, str]:
+class _OverTime(BaseException):
+    """A row past its time bound (never caught as an OSError or an Exception)."""
+
+
+def _over_time(signum, frame):
+    raise _OverTime("the row did not end within its time bound")
+
+
+def _call(argv: list[str], cwd: Path, sub: bool, seconds: float = 60.0) -> tuple[int, str]:
     if sub:
         r = subprocess.run([MILLCTL, *argv], cwd=cwd, capture_output=True, text=True,
-                           timeout=60)
+                           timeout=seconds)
         return r.returncode, r.stderr
     err = io.StringIO()
     old = Path.cwd()
     os.chdir(cwd)
+    previous = signal.signal(signal.SIGALRM, _over_time)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
     try:
         with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
             try:
@@ -271,6 +377,8 @@ def _call(argv: list[str], cwd: Path, sub: bool) -> tuple[int, str]:
                 err.write(traceback.format_exc())
                 status = 1
     finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
         os.chdir(old)
     return status, err.getvalue()
 
@@ -279,10 +387,12 @@ def _call(argv: list[str], cwd: Path, sub: bool) -> tuple[int, str]:
 def test_bad_input(row: Row, tmp_path: Path, finished_bag: Path):
     cwd = tmp_path / "cwd"
     cwd.mkdir()
-    with _environment(row, cwd):
+    with _environment(row, cwd, finished_bag):
         argv = row.setup(cwd, finished_bag)
         before = _tree(cwd)
-        status, err = _call(argv, cwd, row.subprocess)
+        t0 = time.monotonic()
+        status, err = _call(argv, cwd / row.cwd, row.subprocess, row.seconds)
+        elapsed = time.monotonic() - t0
         after = _tree(cwd)
     assert "Traceback" not in err, err
     assert status == 2, err
@@ -290,4 +400,30 @@ def test_bad_input(row: Row, tmp_path: Path, finished_bag: Path):
     assert len(errors) == 1 and errors[0].startswith("millctl: error: "), err
     assert err.rstrip().splitlines()[-1] == errors[0], err
     assert row.expect in errors[0], err
+    if row.alone:
+        assert err.strip() == errors[0], err
     assert after == before, "the run left something behind or changed the user's files"
+    assert elapsed < row.seconds, elapsed
+
+
+def test_a_unicode_scenario_path_in_a_c_locale(tmp_path):
+    """LANG=C LC_ALL=C: a scenario path with non-ASCII letters runs (the C locale's UTF-8
+    mode); with that mode off, its bytes are no text in the locale's ASCII: one error line,
+    exit 2, nothing written (never a UnicodeEncodeError)."""
+    name = "schéma_ü"
+    (tmp_path / f"{name}.yaml").write_text(short_scenario(extra="duration_s: 0.05\n"))
+    c_locale = {**os.environ, "LANG": "C", "LC_ALL": "C"}
+    cmd = [MILLCTL, "run", f"{name}.yaml", "--mode", "offline", "--no-plots"]
+    r = subprocess.run(cmd, cwd=tmp_path, env=c_locale, capture_output=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "bags" / name / "metadata.yaml").is_file()
+    assert name.encode() in r.stdout and b"Traceback" not in r.stderr
+    shutil.rmtree(tmp_path / "bags")
+    r = subprocess.run(cmd, cwd=tmp_path, env={**c_locale, "PYTHONUTF8": "0"},
+                       capture_output=True, timeout=120)
+    err = r.stderr.decode("ascii")  # the message escapes what ASCII lacks
+    assert r.returncode == 2 and r.stdout == b"", err
+    assert err.strip().splitlines() == [err.strip()] and err.startswith(
+        "millctl: error: the argument 'sch\\udcc3\\udca9ma_\\udcc3\\udcbc.yaml' is not text "
+        "in this locale"), err
+    assert sorted(p.name for p in tmp_path.iterdir()) == [f"{name}.yaml"]

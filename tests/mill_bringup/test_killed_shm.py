@@ -152,3 +152,24 @@ def test_millctl_shm_counts_and_refuses_a_missing_directory(tmp_path, capsys):
     assert main(["shm", "--dir", str(tmp_path / "nope")]) == 2
     out, err = capsys.readouterr()
     assert out == "" and err == f"millctl: error: not a directory: {tmp_path / 'nope'}\n"
+
+
+def test_only_regular_files_are_segments_or_locks(tmp_path):
+    """A FIFO named like a segment's `_el` lock file (opening it for reading would wait for
+    a writer forever) and directories named like a segment or a lock: `millctl shm --clean
+    --dir` ends at once, counts the segment beside the FIFO as in use (its owner cannot be
+    judged), and removes nothing."""
+    seg, d1, d2 = (f"fastrtps_{i:016x}" for i in (1, 2, 3))
+    (tmp_path / seg).write_bytes(b"\1" * 4096)
+    os.mkfifo(tmp_path / f"{seg}_el")
+    (tmp_path / d1).mkdir()  # a directory as a segment (no lock file: it looks ownerless)
+    (tmp_path / f"{d2}_el").mkdir()  # a directory as a lock file whose segment is gone
+    before = sorted(os.listdir(tmp_path))
+    t0 = time.monotonic()
+    r = subprocess.run([MILLCTL, "shm", "--clean", "--dir", str(tmp_path), "--json"],
+                       capture_output=True, text=True, timeout=60)
+    assert time.monotonic() - t0 < 30
+    assert r.returncode == 0 and "Traceback" not in r.stderr, r.stderr
+    doc = json.loads(r.stdout)
+    assert (doc["in_use"], doc["stale"], doc["removed"]) == (1, 0, True)
+    assert sorted(os.listdir(tmp_path)) == before

@@ -5,6 +5,7 @@ real processes)."""
 from __future__ import annotations
 
 import json
+import os
 import signal
 import subprocess
 import time
@@ -157,3 +158,19 @@ def test_stale_stages_are_listed_reported_and_recovered(tmp_path):
         recover_destination(bags / "s")
     with pytest.raises(RecoverError, match="no staged run"):
         recover_destination(bags / "other")
+
+
+def test_recover_list_never_blocks_on_a_fifo_as_a_lock(tmp_path):
+    """`.s.lock` a FIFO (opening it for writing without a reader blocks forever): `recover
+    --list` ends at once and lists the staging directory beside it (no run can hold such a
+    lock)."""
+    bags = tmp_path / "bags"
+    (bags / ".s.tmp-abcd1234").mkdir(parents=True)
+    os.mkfifo(bags / ".s.lock")
+    t0 = time.monotonic()
+    r = subprocess.run([MILLCTL, "recover", "--list"], cwd=tmp_path, capture_output=True,
+                       text=True, timeout=60)
+    assert time.monotonic() - t0 < 30
+    assert r.returncode == 0, r.stderr
+    assert "stale: bags/.s.tmp-abcd1234 (no bag: safe to delete)" in r.stdout
+

@@ -26,11 +26,13 @@ from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_
 from mill_bag.output import (
     OutputError,
     StagedRun,
+    check_names,
     destination_lock,
     staged_runs,
     stale_staged_runs,
 )
 from mill_bag.recording import fsync_path
+from mill_common.console import shown
 
 __all__ = ["BagComplete", "RecoverError", "RecoverResult", "Recovered", "recover",
            "recover_destination"]
@@ -79,14 +81,17 @@ class RecoverResult:
 
 
 def _mcap_file(bagdir: Path) -> Path:
+    if bagdir.is_symlink():
+        raise RecoverError(f"{shown(bagdir)} is a symbolic link: give the bag directory "
+                           "itself")
     if not bagdir.exists():
-        raise RecoverError(f"no such bag directory: {bagdir}")
+        raise RecoverError(f"no such bag directory: {shown(bagdir)}")
     if not bagdir.is_dir():
-        raise RecoverError(f"not a rosbag2 directory: {bagdir} is a file")
+        raise RecoverError(f"not a rosbag2 directory: {shown(bagdir)} is a file")
     files = sorted(bagdir.glob("*.mcap"))
-    if len(files) != 1:
+    if len(files) != 1 or files[0].is_symlink() or not files[0].is_file():
         raise RecoverError(f"not a single-file rosbag2 MCAP directory ({len(files)} *.mcap "
-                           f"files): {bagdir}")
+                           f"files): {shown(bagdir)}")
     return files[0]
 
 
@@ -189,13 +194,13 @@ def recover(bagdir: str | Path) -> RecoverResult:
     bagdir = Path(bagdir).absolute()
     mcap_path = _mcap_file(bagdir)
     if (bagdir / "metadata.yaml").is_file() and _is_complete(mcap_path):
-        raise BagComplete(f"{bagdir}: bag is complete, nothing to recover")
+        raise BagComplete(f"{shown(bagdir)}: bag is complete, nothing to recover")
 
     work = bagdir.parent / f".{bagdir.name}.recover-new"
     old = bagdir.parent / f".{bagdir.name}.recover-old"
     for p in (work, old):
         if p.exists():
-            raise RecoverError(f"{p} exists (an interrupted recovery?); inspect and remove")
+            raise RecoverError(f"{shown(p)} exists (an interrupted recovery?); inspect and remove")
     work.mkdir()
     newbag = work / bagdir.name
     try:
@@ -327,9 +332,14 @@ def _restore_staged(staged: StagedRun) -> Recovered:
 def recover_destination(dest: str | Path) -> Recovered:
     """`millctl recover DEST`: recover the bag at DEST in place, or, when DEST holds no bag
     to recover, the newest staged run of that name (see the module docstring)."""
-    dest = Path(dest).absolute()
+    dest = check_names(dest, "BAGDIR")
+    if dest.is_symlink():
+        raise RecoverError(f"{shown(dest)} is a symbolic link: give the bag directory itself")
     if dest.exists() and not dest.is_dir():
-        raise RecoverError(f"not a rosbag2 directory: {dest} is a file")
+        raise RecoverError(f"not a rosbag2 directory: {shown(dest)} is a file")
+    if not dest.parent.is_dir():  # nothing to recover there, and nothing is made
+        raise RecoverError(f"no such bag directory: {shown(dest)} ({shown(dest.parent)} is "
+                           "no directory)")
     with destination_lock(dest):
         staged = [s for s in staged_runs(dest) if s.bag.is_dir() and any(s.bag.glob("*.mcap"))]
         if dest.is_dir():
@@ -339,8 +349,8 @@ def recover_destination(dest: str | Path) -> Recovered:
                 if not staged:
                     raise
         if not staged:
-            raise RecoverError(f"no such bag directory: {dest} (and no staged run of that "
-                               "name beside it)")
+            raise RecoverError(f"no such bag directory: {shown(dest)} (and no staged run of "
+                               "that name beside it)")
         return _restore_staged(staged[-1])
 
 
@@ -365,16 +375,21 @@ def recovered_document(rec: Recovered) -> dict:
 
 
 def list_stale(parent: Path, as_json: bool) -> int:
-    """`millctl recover --list [DIR]`: the staging directories killed runs left in DIR."""
+    """`millctl recover --list [DIR]`: the staging directories killed runs left in DIR
+    (RecoverError if DIR is no directory)."""
     import json
 
+    if not parent.is_dir():
+        what = "not a directory" if parent.exists() or parent.is_symlink() else \
+            "no such directory"
+        raise RecoverError(f"recover --list: {what}: {shown(parent)}")
     stale = stale_staged_runs(parent)
     if as_json:
         print(json.dumps([{"staging": str(s.stage), "destination": str(s.final),
                            "has_bag": s.bag.is_dir() and any(s.bag.glob("*.mcap"))}
                           for s in stale], indent=2))
     elif not stale:
-        print(f"no stale staging directories in {parent}")
+        print(f"no stale staging directories in {shown(parent)}")
     else:
         for s in stale:
             print(f"stale: {s.describe()}")

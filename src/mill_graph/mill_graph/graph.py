@@ -43,7 +43,8 @@ from mill_trajectory.node_params import TRAJECTORY
 
 __all__ = ["NodeSpec", "NodeExit", "plan", "run_graph", "executable_path", "ros_env",
            "GraphError", "start_processes", "stop_processes", "run_composed", "run_processes",
-           "write_params_file", "DISCOVERY_RANGES", "plan_manager", "node_schema", "node_spec"]
+           "write_params_file", "params_text", "DISCOVERY_RANGES", "plan_manager",
+           "node_schema", "node_spec"]
 
 PLANTS = ("plant_sim", "axis_driver")
 BACKENDS = ("sim", "udp")
@@ -198,11 +199,18 @@ _QuotingDumper.add_representer(
     str, lambda d, s: d.represent_scalar("tag:yaml.org,2002:str", s, style="'"))
 
 
-def write_params_file(nodes: list[NodeSpec], path: Path, namespace: str = "") -> Path:
-    """One --params-file for all nodes (a section per node, under `namespace`)."""
+def params_text(nodes: list[NodeSpec], namespace: str = "") -> str:
+    """The text of one --params-file for all nodes (a section per node, under
+    `namespace`)."""
     doc = {f"{check_namespace(namespace)}/{n.name}" if namespace else n.name:
            {"ros__parameters": n.params} for n in nodes}
-    path.write_text(yaml.dump(doc, Dumper=_QuotingDumper, width=10_000))
+    return yaml.dump(doc, Dumper=_QuotingDumper, width=10_000)
+
+
+def write_params_file(nodes: list[NodeSpec], path: Path, namespace: str = "") -> Path:
+    """One --params-file for all nodes (`params_text`) at `path` (in a run's own staging
+    directory)."""
+    path.write_text(params_text(nodes, namespace))
     return path
 
 

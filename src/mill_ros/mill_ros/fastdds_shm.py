@@ -21,6 +21,10 @@ left alone: their names are reused by every new participant of a domain, which o
 existing lock file (a probe holding it at that moment would fail that participant's port),
 and Fast DDS repairs a zombie port itself when it opens it; their number is bounded by the
 port ids in use (about 50 kB each, segments about 0.5 MB).
+
+Only regular files are segments and lock files: a name of the pattern that is a directory,
+a link or a FIFO is skipped (never removed), and a lock file is opened without blocking or
+following a link (O_NONBLOCK | O_NOFOLLOW, then fstat), so a FIFO there never hangs the scan.
 """
 
 from __future__ import annotations
@@ -29,6 +33,7 @@ import errno
 import fcntl
 import os
 import re
+import stat
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -79,8 +84,16 @@ def _unlink(path: Path) -> None:
         pass  # a live reader's Fast DDS watchdog removed it first
 
 
+def _is_regular(path: Path) -> bool:
+    try:
+        return stat.S_ISREG(os.lstat(path).st_mode)
+    except OSError:
+        return False
+
+
 def _segment_names(directory: Path) -> list[str]:
-    """The data segments, and the lock files whose segment is gone, by segment name."""
+    """The data segments, and the lock files whose segment is gone, by segment name (regular
+    files only: a directory or a FIFO of such a name is no segment)."""
     try:
         names = os.listdir(directory)
     except FileNotFoundError:
@@ -88,18 +101,23 @@ def _segment_names(directory: Path) -> list[str]:
     segs = {n for n in names if _SEGMENT.match(n)}
     segs |= {n[:-len(_LOCK)] for n in names if n.endswith(_LOCK) and
              _SEGMENT.match(n[:-len(_LOCK)])}
-    return sorted(segs)
+    return sorted(n for n in segs if _is_regular(directory / n)
+                  or (not os.path.lexists(directory / n)
+                      and _is_regular(directory / f"{n}{_LOCK}")))
 
 
 def _take_if_dead(lock: Path) -> int | None:
     """An fd holding the exclusive lock of a dead owner's lock file; None while the owner
     lives (or the file is gone; -1: there is no lock file)."""
-    try:
-        fd = os.open(lock, os.O_RDONLY | os.O_CLOEXEC)  # never creates one
+    try:  # never creates one, never blocks (a FIFO), never follows a link
+        fd = os.open(lock, os.O_RDONLY | os.O_CLOEXEC | os.O_NONBLOCK | os.O_NOFOLLOW)
     except FileNotFoundError:
         return -1
     except OSError:
-        return None  # not ours to judge (permissions)
+        return None  # not ours to judge (permissions, a link)
+    if not stat.S_ISREG(os.fstat(fd).st_mode):
+        os.close(fd)
+        return None  # a directory or a FIFO: no Fast DDS lock, never removed
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except OSError as exc:

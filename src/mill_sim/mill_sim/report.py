@@ -13,7 +13,7 @@ from mill_sim.metrics import SOURCE_RMS_UM, run_metrics
 from mill_sim.part_table import format_parts, part_of_run
 from mill_sim.scenario import path_of_scenario_text, scenario_name_of_text
 
-__all__ = ["metrics_of_bag", "format_table", "plot_run", "plot_compare", "emit",
+__all__ = ["metrics_of_bag", "format_table", "plot_run", "plot_compare", "plot_name", "emit",
            "finite_or_none", "root_pairs"]
 
 
@@ -102,6 +102,13 @@ def format_table(results: list[dict[str, Any]]) -> str:
             lines.append(f"{'':<33} {'source':<7} " + " ".join(_f(v) for v in src))
     parts = format_parts(results)
     return "\n".join(lines) + ("\n" + parts if parts else "")
+
+
+def plot_name(scenario: str) -> str:
+    """The PNG's file name of a scenario's plot (a name a bag carries, made a plain file
+    name: no directory separators)."""
+    stem = scenario.replace("/", "_").replace("\0", "_")
+    return f"{stem if stem not in ('', '.', '..') else 'run'}.png"
 
 
 def plot_run(run: RunData, metrics: dict[str, Any], out_png: Path) -> Path:

@@ -17,6 +17,7 @@ import yaml
 
 from mill_common.config import ConfigError, load_yaml, parse_yaml
 from mill_common.config import _Loader as YamlLoader
+from mill_common.console import shown
 from mill_common.contract import AXES, period_ns
 from mill_common.machine import MachineModel, load_machine_model
 from mill_common.resources import share_roots, shipped_file
@@ -150,11 +151,21 @@ def load_scenario(name_or_path: str, max_ticks: int = DEFAULT_MAX_TICKS,
     and `allow_long_dwell` (G-code paths only) go into the scenario text, so the nodes and
     the bag see them."""
     p = scenario_path(name_or_path)
+    name = _run_name(p)
     _, text = load_yaml(p, "scenario")
     keys = _program_keys(feed_override_percent, allow_long_dwell)
     if keys:
-        text = _with_path_keys(text, p.stem, keys)
-    return parse_scenario(text, p.stem, max_ticks, p.resolve().parent)
+        text = _with_path_keys(text, name, keys)
+    return parse_scenario(text, name, max_ticks, p.resolve().parent)
+
+
+def _run_name(p: Path) -> str:
+    """A scenario's name, its file's stem: it names the run, its bag and its log lines, so
+    it must be printable (ConfigError for a newline or another control character)."""
+    if not p.stem.isprintable():
+        raise ConfigError(f"{shown(p)}: the file's name names the run, its bag and its log "
+                          "lines, and holds a control character: rename the file")
+    return p.stem
 
 
 def load_program(program: str, feed_override_percent: float | None = None,
@@ -164,7 +175,8 @@ def load_program(program: str, feed_override_percent: float | None = None,
     program's file); the program file must exist."""
     prog = Path(program)
     if not prog.is_file():
-        raise ConfigError(f"program not found: {program}")
+        raise ConfigError(f"program not found: {shown(program)}")
+    _run_name(prog)
     p = scenario_path("program_default")
     _, text = load_yaml(p, "scenario")
     keys = {"file": str(prog.resolve()), **_program_keys(feed_override_percent,

@@ -8,7 +8,7 @@ import shutil
 import sys
 from pathlib import Path
 
-from mill_common.console import UserError, log
+from mill_common.console import UserError, log, shown
 
 ORDER = 45
 
@@ -41,14 +41,15 @@ def millctl_command() -> str:
 
 
 def cmd_params(args: argparse.Namespace) -> int:
-    from mill_bag.output import default_output
-    from mill_graph.graph import plan, write_params_file
+    from mill_bag.output import check_writable_file, default_output, write_new_text
+    from mill_graph.graph import params_text, plan
     from mill_sim.scenario import load_scenario
     from mill_sim.scenario_gate import gate_scenario
 
-    out = Path(args.out)
+    # a name the file system holds, not a link, under directories, writable; then new
+    out = check_writable_file(Path(args.out))
     if out.exists():
-        raise UserError(f"parameters file exists, refusing to overwrite: {out}")
+        raise UserError(f"parameters file exists, refusing to overwrite: {shown(args.out)}")
     scn = load_scenario(args.scenario)
     gate_scenario(scn)
     bag = Path(args.bag).resolve() if args.bag else default_output(args.scenario)
@@ -56,9 +57,9 @@ def cmd_params(args: argparse.Namespace) -> int:
     if args.backend != "sim" and args.plant != "axis_driver":
         raise UserError("--backend needs --plant axis_driver")
     nodes = plan(scn, bag, args.realtime, args.plant, stats, backend=args.backend)
-    write_params_file(nodes, out)
-    log(f"{scn.name}: parameters of {len(nodes)} nodes written to {out} (bag: {bag}, "
-        f"plant figures: {stats})")
+    write_new_text(out, params_text(nodes))  # O_EXCL: never through a link
+    log(f"{scn.name}: parameters of {len(nodes)} nodes written to {shown(out)} (bag: "
+        f"{shown(bag)}, plant figures: {shown(stats)})")
     exe, params_file = millctl_command(), shlex.quote(str(out.resolve()))
     for n in nodes:
         print(f"{exe} node {n.package} {n.executable} --ros-args -r __node:={n.name} "

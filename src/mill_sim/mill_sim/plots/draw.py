@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
+import os
+import tempfile
 from collections.abc import Sequence
 from typing import Any
 
@@ -104,9 +107,23 @@ def tone_marks(ax: Any, tones: Sequence[Tone], rate_hz: float) -> list[Any]:
 
 
 def save(fig: Any, png: Any) -> list[Any]:
-    """Write the figure as PNG and, beside it, SVG; the two paths."""
+    """Write the figure as PNG and, beside it, SVG; the two paths. Each file is written to
+    a temporary name beside it, then renamed over it: never through a symbolic link, and a
+    failed write leaves no partial file."""
     png.parent.mkdir(parents=True, exist_ok=True)
     svg = png.with_suffix(".svg")
-    fig.savefig(png, dpi=DPI)
-    fig.savefig(svg)
+    _save_as(fig, png, "png", dpi=DPI)
+    _save_as(fig, svg, "svg")
     return [png, svg]
+
+
+def _save_as(fig: Any, path: Any, fmt: str, **kw: Any) -> None:
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fig.savefig(fh, format=fmt, **kw)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
