@@ -123,7 +123,8 @@ def offline_robust(scenario: str, samples: int, spread: float, seed: int) -> dic
     contour = getattr(scn.controller, "contour", None)
     rng = np.random.default_rng(seed)
     rms: dict[str, list[float]] = {k: [] for k in "xyz"} | {"contour": []}
-    for _ in range(samples):
+    faults: list[dict] = []
+    for i in range(samples):
         plant = perturb_machine(scn.machine, spread, rng)
         plants = {a: plant.axes[a].discrete(scn.rate_hz) for a in "xyz"}
         if contour is None:
@@ -139,17 +140,28 @@ def offline_robust(scenario: str, samples: int, spread: float, seed: int) -> dic
             continue
         try:
             with np.errstate(all="ignore"):
-                m = run_metrics(simulate(scn, plant=plant).to_run_data(), scn.path)["rms_um"]
+                log = simulate(scn, plant=plant)
+                m = run_metrics(log.to_run_data(), scn.path)["rms_um"]
         except (ValueError, OverflowError):
             continue
-        if all(np.isfinite(m[k]) for k in rms):
+        if log.faults:  # tripped: not stable, its first fault reported
+            t_ns, axis, code, detail = log.faults[0]
+            faults.append({"sample": i, "code": code, "axis": axis,
+                           "time_s": (t_ns - scn.t0_ns) * 1e-9, "detail": detail})
+        elif all(np.isfinite(m[k]) for k in rms):
             for k in rms:
                 rms[k].append(m[k])
     n = len(rms["x"])
+    counts: dict[str, int] = {}
+    for f in faults:
+        counts[f"{f['code']} {f['axis']}".strip()] = counts.get(
+            f"{f['code']} {f['axis']}".strip(), 0) + 1
     return {"scenario": scn.name, "samples": samples, "spread": spread, "seed": seed,
-            "stable_fraction": n / samples,
-            "rms_um": {k: {"p50": float(np.percentile(v, 50)), "p95": float(np.percentile(v, 95)),
-                           "max": float(np.max(v))} for k, v in rms.items()}}
+            "stable_fraction": n / samples, "tripped": len(faults),
+            "unstable": samples - n - len(faults), "faults": counts, "sample_faults": faults,
+            "rms_um": {k: {"p50": float(np.percentile(v, 50)) if v else None,
+                           "p95": float(np.percentile(v, 95)) if v else None,
+                           "max": float(np.max(v)) if v else None} for k, v in rms.items()}}
 
 
 @pytest.mark.parametrize("name,extra,spread,seed", [
@@ -165,3 +177,31 @@ def test_robust_on_the_batch_loop_gives_the_offline_loops_floats(tmp_path, name,
     assert doc == offline_robust(scn, 6, spread, seed)  # every float, exactly
     if name == "thesis_ccpid":
         assert doc["stable_fraction"] == 5 / 6
+    if name == "thesis_hinf_ff":  # a tripped sample is not a stable one
+        assert (doc["tripped"], doc["stable_fraction"], doc["unstable"]) == (4, 2 / 6, 0)
+        assert sum(doc["faults"].values()) == 4
+        assert {f["code"] for f in doc["sample_faults"]} == {"FOLLOWING_ERROR"}
+
+
+def test_every_sample_tripped_is_a_fault_not_a_stable_study(tmp_path):
+    """A following-error limit every variation trips (0.01 um): no sample is stable, no RMS
+    figure is given, each sample's fault is in the JSON and counted, and millctl exits 3
+    with one `millctl: fault:` line (stdout holds only the JSON)."""
+    scn = _short(tmp_path, "thesis_hinf_ff", ticks=300,
+                 extra="safety: {following_error_um: 0.01}\n")
+    r = _robust(str(scn), "--samples", "3", "--spread", "0.2", "--json", cwd=tmp_path)
+    assert r.returncode == 3, r.stderr
+    assert "Traceback" not in r.stderr
+    doc = json.loads(r.stdout)
+    assert (doc["stable_fraction"], doc["tripped"], doc["unstable"]) == (0.0, 3, 0)
+    assert [f["sample"] for f in doc["sample_faults"]] == [0, 1, 2]
+    assert all(f["code"] == "FOLLOWING_ERROR" and f["axis"] in "xyz" and f["time_s"] >= 0
+               for f in doc["sample_faults"])
+    assert sum(doc["faults"].values()) == 3
+    assert all(v is None for s in doc["rms_um"].values() for v in s.values())
+    last = r.stderr.rstrip().splitlines()[-1]
+    assert last.startswith(f"millctl: fault: robust {doc['scenario']}: every one of the 3 "
+                           "samples tripped (FOLLOWING_ERROR"), r.stderr
+    assert "0 of 3 samples stable, 3 tripped" in r.stderr
+    text = _robust(str(scn), "--samples", "3", "--spread", "0.2", cwd=tmp_path)
+    assert text.returncode == 3 and "tripped 3 (FOLLOWING_ERROR" in text.stdout

@@ -8,15 +8,17 @@ whose model is off. Every sample is gated for stability (closed-loop pole radius
 axis loops and, cross-coupled, the 3-axis loop on tangents along the path) and the stable
 ones are simulated together by the batch loop (`mill_sim.batch`, equal to the offline
 loop sample by sample; the offline loop for a sample the machine side's safety supervisor
-would trip, and for laws or loads the batch does not model). Percentiles of the RMS errors
-are over the stable samples.
+would trip, and for laws or loads the batch does not model). A sample the supervisor trips
+(a following error, the travel, a NaN command) is not a stable one: its offline run stopped
+at its fault, and its first fault is reported (`sample_faults`) and counted (`tripped`,
+`faults`). Percentiles of the RMS errors are over the stable samples that did not trip.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -25,7 +27,8 @@ from mill_common.console import Progress, UserError, log
 from mill_common.contract import AXES
 from mill_common.machine import AxisModel, MachineModel
 
-__all__ = ["perturb_machine", "run_robust", "MAX_SAMPLES", "format_robust"]
+__all__ = ["perturb_machine", "run_robust", "MAX_SAMPLES", "format_robust", "all_tripped",
+           "Outcome"]
 
 MAX_SAMPLES = 10_000
 _KEYS = ("x", "y", "z", "contour")
@@ -105,26 +108,42 @@ def _rms_um(v: np.ndarray) -> float:
     return float(np.sqrt(float(np.sum(v * v)) / v.size)) * UM if v.size else math.nan
 
 
-def _offline_rms(scn: Any, plant: MachineModel) -> dict[str, float] | None:
-    """The RMS errors (um) of one variation by the offline loop (None: it failed)."""
+@dataclass(frozen=True)
+class Outcome:
+    """One plant variation's result: its RMS errors (um) when it is stable and ran without
+    a fault; else None, with `fault` the offline run's first fault when the safety
+    supervisor tripped it (t_ns, axis, code, detail), None for an unstable variation."""
+
+    rms: dict[str, float] | None
+    fault: tuple[int, str, str, str] | None = None
+
+
+_UNSTABLE = Outcome(None)
+
+
+def _offline_outcome(scn: Any, plant: MachineModel) -> Outcome:
+    """One variation by the offline loop: its RMS errors (um), or its first fault (the run
+    stopped there), or unstable (the loop failed)."""
     from mill_sim.metrics import run_metrics
     from mill_sim.offline import simulate
 
     try:
         with np.errstate(all="ignore"):
-            m = run_metrics(simulate(scn, plant=plant).to_run_data(), scn.path)
+            log = simulate(scn, plant=plant)
+            if log.faults:
+                return Outcome(None, tuple(log.faults[0]))  # type: ignore[arg-type]
+            m = run_metrics(log.to_run_data(), scn.path)
     except (ValueError, OverflowError):
-        return None
-    return {k: m["rms_um"][k] for k in _KEYS}
+        return _UNSTABLE
+    rms = {k: m["rms_um"][k] for k in _KEYS}
+    return Outcome(rms) if all(math.isfinite(v) for v in rms.values()) else _UNSTABLE
 
 
 def _group_rms(scn: Any, gate: _Gate, plants: list[MachineModel],
-               progress: Callable[[int], None], batch: bool = True
-               ) -> list[dict[str, float] | None]:
-    """Per variation its RMS errors (um), None when unstable: the gate, then the batch loop
-    (the offline loop for what the batch does not model, and for samples the safety
-    supervisor would trip, whose offline run holds after the fault; `batch=False`: the
-    offline loop for every sample)."""
+               progress: Callable[[int], None], batch: bool = True) -> list[Outcome]:
+    """Per variation its Outcome: the gate, then the batch loop (the offline loop for what
+    the batch does not model, and for samples the safety supervisor would trip, for their
+    fault; `batch=False`: the offline loop for every sample)."""
     from mill_sim.batch import BatchLoop
 
     loop: BatchLoop | None = None
@@ -137,7 +156,7 @@ def _group_rms(scn: Any, gate: _Gate, plants: list[MachineModel],
         out = []
         for i, p in enumerate(plants):
             ok = gate.stable({a: p.axes[a].discrete(scn.rate_hz) for a in AXES})
-            out.append(_offline_rms(scn, p) if ok else None)
+            out.append(_offline_outcome(scn, p) if ok else _UNSTABLE)
             progress(i + 1)
         return out
     stable = [gate.stable(systems) for systems in loop.plant_systems]
@@ -147,13 +166,15 @@ def _group_rms(scn: Any, gate: _Gate, plants: list[MachineModel],
     out = []
     for i, p in enumerate(plants):
         if not stable[i]:
-            out.append(None)
+            out.append(_UNSTABLE)
         elif run.tripped[i]:
-            out.append(_offline_rms(scn, p))
+            out.append(_offline_outcome(scn, p))
         else:
             series = [run.signals["tracking"][i][:, j] for j in range(3)]
-            out.append(dict(zip(_KEYS, (_rms_um(v) for v in [
-                *series, run.signals["contour_magnitude"][i]]))))
+            rms = dict(zip(_KEYS, (_rms_um(v) for v in [
+                *series, run.signals["contour_magnitude"][i]])))
+            out.append(Outcome(rms) if all(math.isfinite(v) for v in rms.values())
+                       else _UNSTABLE)
     return out
 
 
@@ -178,6 +199,7 @@ def run_robust(scenario: str, samples: int, spread: float, seed: int = 0,
     plants = [perturb_machine(scn.machine, spread, rng) for _ in range(samples)]
     rms: dict[str, list[float]] = {k: [] for k in _KEYS}
     stable = 0
+    sample_faults: list[dict[str, Any]] = []
     progress = Progress(f"robust {scn.name}", unit="samples")
     group = max(1, min(_GROUP_MAX, _GROUP_BYTES // (_BYTES_PER_TICK * max(scn.n_ticks, 1))))
     for start in range(0, samples, group):
@@ -186,12 +208,23 @@ def run_robust(scenario: str, samples: int, spread: float, seed: int = 0,
         def done(k: int, start: int = start) -> None:  # samples of this group done
             progress(start + k, samples)
 
-        for m in _group_rms(scn, gate, chunk, done, batch):
-            if m is not None and all(math.isfinite(m[k]) for k in _KEYS):
+        for i, out in enumerate(_group_rms(scn, gate, chunk, done, batch), start):
+            if out.rms is not None:
                 stable += 1
                 for k in _KEYS:
-                    rms[k].append(m[k])
-    log(f"robust {scn.name}: {stable} of {samples} samples stable")
+                    rms[k].append(out.rms[k])
+            elif out.fault is not None:
+                t_ns, axis, code, detail = out.fault
+                sample_faults.append({"sample": i, "code": code, "axis": axis,
+                                      "time_s": (t_ns - scn.t0_ns) * 1e-9, "detail": detail})
+    counts: dict[str, int] = {}
+    for f in sample_faults:
+        key = f"{f['code']} {f['axis']}".strip()
+        counts[key] = counts.get(key, 0) + 1
+    tripped = len(sample_faults)
+    log(f"robust {scn.name}: {stable} of {samples} samples stable"
+        + (f", {tripped} tripped ({_counts_text(counts)})" if tripped else "")
+        + (f", {samples - stable - tripped} unstable" if samples - stable - tripped else ""))
 
     def stats(v: list[float]) -> dict[str, float | None]:
         if not v:
@@ -201,14 +234,27 @@ def run_robust(scenario: str, samples: int, spread: float, seed: int = 0,
                 "max": float(np.max(a))}
 
     return {"scenario": scn.name, "samples": samples, "spread": spread, "seed": seed,
-            "stable_fraction": stable / samples, "rms_um": {k: stats(rms[k]) for k in _KEYS}}
+            "stable_fraction": stable / samples, "tripped": tripped,
+            "unstable": samples - stable - tripped, "faults": counts,
+            "sample_faults": sample_faults, "rms_um": {k: stats(rms[k]) for k in _KEYS}}
+
+
+def _counts_text(counts: dict[str, int]) -> str:
+    return ", ".join(f"{k}: {n}" for k, n in counts.items())
+
+
+def all_tripped(doc: dict[str, Any]) -> bool:
+    """Every sample of the study was tripped by the safety supervisor (exit status 3)."""
+    return doc["tripped"] == doc["samples"]
 
 
 def format_robust(doc: dict[str, Any]) -> str:
     """The robustness figures as a short table (um)."""
     lines = [f"{doc['scenario']}: {doc['samples']} plant variations, spread "
              f"+-{100 * doc['spread']:g} %, seed {doc['seed']}: stable fraction "
-             f"{doc['stable_fraction']:.3f}",
+             f"{doc['stable_fraction']:.3f}"
+             + (f"; tripped {doc['tripped']} ({_counts_text(doc['faults'])})"
+                if doc["tripped"] else ""),
              f"{'RMS um':<10} {'p50':>10} {'p95':>10} {'max':>10}"]
     for k in _KEYS:
         s = doc["rms_um"][k]

@@ -13,7 +13,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                        description="Scale each plant gain and pole by independent uniform "
                        "factors in [1-F, 1+F], gate and simulate every sample offline with the "
                        "nominal controllers; print the stable fraction and the RMS errors' "
-                       "p50, p95 and max (um).")
+                       "p50, p95 and max (um) over the stable samples; a sample the safety "
+                       "supervisor trips is not stable: its fault is reported and counted "
+                       "(exit status 3 when every sample trips).")
     r.add_argument("scenario", metavar="SCENARIO")
     r.add_argument("--samples", type=int, required=True, help="number of plant variations")
     r.add_argument("--spread", type=float, required=True, help="F: factors in [1-F, 1+F]")
@@ -23,12 +25,19 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def cmd_robust(args: argparse.Namespace) -> int:
-    from mill_common.console import emit_json
-    from mill_sim.robust import format_robust, run_robust
+    """Exit status 3 (a fault) when the safety supervisor tripped every sample."""
+    from mill_common.console import emit_json, log
+    from mill_sim.faults import EXIT_FAULT
+    from mill_sim.robust import all_tripped, format_robust, run_robust
 
     doc = run_robust(args.scenario, args.samples, args.spread, args.seed)
     if args.json:
         emit_json(doc)
     else:
         print(format_robust(doc))
-    return 0
+    if not all_tripped(doc):
+        return 0
+    codes = ", ".join(f"{k}: {n}" for k, n in doc["faults"].items())
+    log(f"millctl: fault: robust {doc['scenario']}: every one of the {doc['samples']} samples "
+        f"tripped ({codes}); no RMS figures")
+    return EXIT_FAULT
