@@ -35,3 +35,27 @@ def test_unknown_backend_is_refused(ros_context):
     with pytest.raises(ParameterError, match="parameter backend: 'nidaq' is not one of: sim"):
         AxisDriverNode("axis_driver", context=ros_context,
                        parameter_overrides=[Parameter("backend", value="nidaq")])
+
+
+@pytest.mark.parametrize("params", [
+    ["backend:=udp", "address:=host.invalid", "autostart:=true"],  # configure fails
+    ["backend:=udp", "address:=nonsense:port"],  # the address's form, as given
+    ["address:=nonsense:port"],  # checked whatever the backend
+], ids=["unresolvable", "bad-form-udp", "bad-form-sim"])
+def test_a_bad_address_is_one_error_line(tmp_path, domain_id, params):
+    """The driver's own process: status 2 and exactly one `axis_driver: error:` line, no
+    `[ERROR]` log line before it (a failed autostart says it in that line alone)."""
+    import subprocess
+
+    from mill_graph.rosenv import executable_path, ros_env
+
+    args = [str(executable_path("mill_plant", "axis_driver")), "--ros-args"]
+    for p in params:
+        args += ["-p", p]
+    r = subprocess.run(args, env=ros_env(domain_id), capture_output=True, text=True,
+                       timeout=60, cwd=tmp_path)
+    out = r.stdout + r.stderr
+    assert r.returncode == 2, out
+    errors = [ln for ln in out.splitlines() if "error" in ln.lower()]
+    assert len(errors) == 1 and errors[0].startswith("axis_driver: error: "), out
+    assert "address" in errors[0] and "Traceback" not in out

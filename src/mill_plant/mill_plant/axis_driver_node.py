@@ -8,7 +8,8 @@ Transitions (ros2 lifecycle, managed through the standard lifecycle services, e.
 - activate: enable the amplifiers, then release the brake (the axis is under servo control
   before the brake lets go), start sampling (commands reach the hardware only from here on);
   a backend that fails them fails the transition (on_error, as configure's); with
-  `autostart` a failed configure or activate ends the node (one `error:` line, status 2);
+  `autostart` a failed configure or activate ends the node with one `axis_driver: error:`
+  line (status 2) and no log line of its own;
 - deactivate: stop sampling, disable the amplifiers, engage the brake;
 - cleanup: close the backend and release the topics (a new configure makes new ones);
 - shutdown (and SIGINT), on_error: stop, safe state, close the backend.
@@ -26,6 +27,7 @@ from __future__ import annotations
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 
 from mill_plant.backends import BackendError, make_backend
+from mill_plant.daq_emulator import parse_address
 from mill_plant.node_params import DRIVER, backend_kwargs
 from mill_plant.plant_io import PlantIO, declare_plant_params
 from mill_plant.safety import safe_state
@@ -39,6 +41,10 @@ class AxisDriverNode(LifecycleNode):
         super().__init__(name, **kw)
         v = declare(self, DRIVER)
         self.backend_name, self.autostart = v["backend"], v["autostart"]
+        try:  # the address's form is checked as given (its host is resolved at configure)
+            parse_address(v["address"])
+        except ValueError as exc:
+            raise ParameterError(f"parameter address: {exc}") from None
         self.udp = backend_kwargs(v)
         self.cfg = declare_plant_params(self)
         self.io: PlantIO | None = None
@@ -56,8 +62,9 @@ class AxisDriverNode(LifecycleNode):
             backend = make_backend(self.backend_name, **kwargs)
             backend.open()
         except (BackendError, OSError, ValueError, RuntimeError) as exc:
-            self._why = f"backend '{self.backend_name}' did not open: {exc}"
-            self.get_logger().error(self._why)
+            at = f" (address {self.udp['address']})" if self.backend_name == "udp" else ""
+            self._why = f"backend '{self.backend_name}' did not open{at}: {exc}"
+            self._log_error(self._why)
             return TransitionCallbackReturn.ERROR  # on_error follows
         self.io = PlantIO(self, self.cfg, backend)
         self.get_logger().info(f"configured with backend '{self.backend_name}'")
@@ -71,10 +78,16 @@ class AxisDriverNode(LifecycleNode):
             self.io.backend.release_brake()
         except BackendError as exc:  # on_error follows: safe state, backend closed
             self._why = f"backend '{self.backend_name}' did not activate: {exc}"
-            self.get_logger().error(self._why)
+            self._log_error(self._why)
             return TransitionCallbackReturn.ERROR
         self.io.start()
         return result
+
+    def _log_error(self, text: str) -> None:
+        """A failed transition's log line; with autostart none (the node ends with the one
+        `axis_driver: error:` line saying it)."""
+        if not self.autostart:
+            self.get_logger().error(text)
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
         if self.io is not None:
@@ -100,9 +113,8 @@ class AxisDriverNode(LifecycleNode):
 
     def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
         """A transition failed: the machine safe, everything released, back to unconfigured."""
-        self.get_logger().error(f"transition from '{state.label}' failed: safe state, "
-                                "backend closed")
-        self._release(summary=True)
+        self._log_error(f"transition from '{state.label}' failed: safe state, backend closed")
+        self._release(summary=not self.autostart)
         return TransitionCallbackReturn.SUCCESS
 
 
