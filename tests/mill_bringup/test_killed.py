@@ -6,6 +6,11 @@
   it, and millctl exits 3 naming the fault and the killed node. The bag is kept.
 - millctl killed (SIGKILL): within 2 s no node of its run is left (process group + parent
   death signal), and `millctl recover bags/NAME` restores the staged bag.
+- The recorder killed (SIGKILL): a fault (exit 3, the recorder named), the staged bag kept
+  for `millctl recover`.
+- A controller stopped (SIGSTOP, never continued) in lockstep: WATCHDOG within the lockstep
+  timeout and a second, the run ends at once (exit 3, the stopped node named, the bag kept,
+  no process nor staging directory left); stopped below the timeout and continued: no trip.
 
 Pass/fail counts ticks from the bag's stamps (the bound is counted from the fault's tick,
 not from wall time); wall time only bounds the waiting. These tests never skip.
@@ -108,10 +113,27 @@ class Run:
         raise AssertionError(f"millctl ended (or was killed after {timeout_s:.0f} s) first: "
                              f"{''.join(self.err)}")
 
-    def kill_node(self, node: str) -> None:
+    def kill_node(self, node: str, sig: int = signal.SIGKILL) -> int:
+        """Send `sig` to the node's process; its pid."""
         pids = [p for p, cmd in _children(self.proc.pid).items() if f"__node:={node}" in cmd]
         assert len(pids) == 1, _children(self.proc.pid)
-        os.kill(pids[0], signal.SIGKILL)
+        os.kill(pids[0], sig)
+        return pids[0]
+
+    def wait_for_line(self, text: str, timeout_s: float = 120) -> float:
+        """Until a stderr line holds `text`: the monotonic time it was read (everything is
+        killed after `timeout_s`, as in wait_for_progress)."""
+        guard = threading.Timer(timeout_s, self.kill_all)
+        guard.start()
+        try:
+            for line in self.proc.stderr:
+                self.err.append(line)
+                if text in line:
+                    return time.monotonic()
+        finally:
+            guard.cancel()
+        raise AssertionError(f"no line with {text!r} (millctl ended, or was killed after "
+                             f"{timeout_s:.0f} s): {''.join(self.err)}")
 
     def finish(self, timeout_s: float = 120) -> tuple[int, str, str]:
         out, rest = self.proc.communicate(timeout=timeout_s)
@@ -340,3 +362,94 @@ def test_a_lost_daq_ends_the_run_by_a_backend_fault_and_exits_3(tmp_path, domain
     safe = summary["plant"]["safe_state"]
     assert (safe["amplifiers_enabled"], safe["brake_engaged"]) == (False, True)
     assert [f[2] for f in read_run(bag).faults] == ["BACKEND"]
+
+
+def _stray(pids: list[int]) -> list[int]:
+    return [p for p in pids if _alive(p)]
+
+
+def test_killed_recorder_is_a_fault_and_its_staged_bag_is_kept(tmp_path, domain_id):
+    """The recorder SIGKILLed mid-run: a node died, so exit 3 (not 2, bad input), the
+    recorder named in a `millctl: fault:` line, the staged bag kept (the last line says how
+    to restore it), no node left; `millctl recover bags/NAME` restores it."""
+    name = "recorder_killed"
+    run = Run(tmp_path, name, short_scenario(extra="duration_s: 3\n"), domain_id)
+    run.wait_for_progress(300)
+    nodes = list(_children(run.proc.pid))
+    run.kill_node("recorder")
+    status, _, err = run.finish()
+    assert status == 3, err
+    assert "Traceback" not in err and "millctl: error:" not in err, err
+    assert f"millctl: fault: {name}: node recorder exited with status -9 (SIGKILL)" in err, err
+    assert err.rstrip().splitlines()[-1] == (
+        "millctl: run ended by a fault (NODE_EXIT recorder); what it recorded is kept: "
+        f"`millctl recover {tmp_path / 'bags' / name}` restores it"), err
+    assert not _stray(nodes)
+    assert len(list((tmp_path / "bags").glob(f".{name}.tmp-*"))) == 1
+    rec = subprocess.run([MILLCTL, "recover", f"bags/{name}"], cwd=tmp_path,
+                         capture_output=True, text=True, timeout=60)
+    assert rec.returncode == 0, rec.stderr
+    assert len(read_run(tmp_path / "bags" / name).stamps_ns) > 0  # the chunks it flushed
+    assert not list((tmp_path / "bags").glob(".*"))
+
+
+STOP_TIMEOUT_S = 1.5  # the lockstep timeout of the SIGSTOP runs
+
+
+def test_stopped_controller_ends_the_run_in_watchdog_at_once(tmp_path, domain_id):
+    """y's controller SIGSTOPped mid lockstep run and never continued: the plant trips
+    WATCHDOG on y within the lockstep timeout (counted from when the tick's commands were
+    due) and a second, the runner ends the run at once (not at its own timeout), exit 3
+    naming WATCHDOG y and the stopped node, the bag kept with the fault, no node process,
+    lock or staging directory left."""
+    name = "stopped_lockstep"
+    text = short_scenario(
+        extra=f"duration_s: 3\nsafety: {{lockstep_timeout_s: {STOP_TIMEOUT_S}}}\n")
+    run = Run(tmp_path, name, text, domain_id)
+    run.wait_for_progress(90)
+    nodes = list(_children(run.proc.pid))
+    run.kill_node("hinf_axis_y", signal.SIGSTOP)
+    stopped_at = time.monotonic()
+    tripped_at = run.wait_for_line(f"{name}: the plant recorded WATCHDOG y: ending the run")
+    status, _, err = run.finish()
+    ended_at = time.monotonic()
+    print(f"WATCHDOG seen {tripped_at - stopped_at:.2f} s after SIGSTOP, millctl done after "
+          f"{ended_at - stopped_at:.2f} s")
+    assert tripped_at - stopped_at < STOP_TIMEOUT_S + 1.0, err
+    assert status == 3, err
+    assert "Traceback" not in err and "millctl: error:" not in err, err
+    assert f"millctl: fault: {name}: WATCHDOG y: y: no command for tick " in err, err
+    assert (f"millctl: fault: {name}: node hinf_axis_y was stopped (SIGSTOP: process state "
+            "T, not running)") in err, err
+    assert err.rstrip().splitlines()[-1].startswith(
+        "millctl: run ended by a fault (WATCHDOG y, NODE_STOPPED hinf_axis_y); the bag is "
+        "kept: "), err
+    bag = tmp_path / "bags" / name
+    summary = json.loads((bag / "summary.json").read_text())
+    assert [(f["code"], f["axis"]) for f in summary["faults"]] == [("WATCHDOG", "y")]
+    assert [(e["node"], e["code"]) for e in summary["node_exits"]] == [
+        ("hinf_axis_y", "NODE_STOPPED")]
+    assert [f[2] for f in read_run(bag).faults] == ["WATCHDOG"]
+    assert not _stray(nodes), "a node of the run is left"
+    assert not list((tmp_path / "bags").glob(".*")), "staging or lock left behind"
+
+
+def test_a_stop_shorter_than_the_lockstep_timeout_does_not_trip(tmp_path, domain_id):
+    """y's controller stopped for half the lockstep timeout, then continued: the samples it
+    missed while stopped come again at Fast DDS's next heartbeat (0.1 s in a graph run's
+    profile, 3 s by default: a 3 s stop tripped a 5 s timeout in 2 of 4 runs), so the run
+    completes without a fault."""
+    name = "paused_lockstep"
+    timeout_s = 3.0
+    text = short_scenario(extra=f"duration_s: 2\nsafety: {{lockstep_timeout_s: {timeout_s}}}\n")
+    run = Run(tmp_path, name, text, domain_id)
+    run.wait_for_progress(90)
+    pid = run.kill_node("hinf_axis_y", signal.SIGSTOP)
+    time.sleep(timeout_s / 2)
+    os.kill(pid, signal.SIGCONT)
+    status, _, err = run.finish()
+    assert status == 0, err
+    assert "fault" not in err and "Traceback" not in err, err
+    summary = json.loads((tmp_path / "bags" / name / "summary.json").read_text())
+    assert not summary.get("faults") and not summary.get("node_exits")
+

@@ -79,13 +79,30 @@ def test_lockstep_clock_starts_at_the_sample_of_tick_0():
     assert "no command for tick 0 within 0.5 s" in faults[0].detail
 
 
-def test_lockstep_clock_restarts_with_each_applied_tick():
+def test_lockstep_clock_restarts_with_each_sampled_tick():
     m = side(timeout_s=0.5)
     m.sample(now_s=0.0)
-    m.apply((0.0, 0.0, 0.0), now_s=10.0)
+    m.apply((0.0, 0.0, 0.0))
     m.sample(now_s=10.0)
     assert m.overdue(10.4, []) == []
     assert len(m.overdue(10.6, [])) == 3
+
+
+def test_lockstep_clock_counts_from_when_the_inputs_were_due():
+    """The previous tick's commands came at 10.0 s, but the sample of this tick went out
+    only at 11.0 s (a slow read, a fault's acknowledged publication): the commands are
+    overdue from 11.0 s on, not from 10.0 s."""
+    m = side(timeout_s=0.5)
+    m.sample(now_s=9.9)
+    m.apply((0.0, 0.0, 0.0))
+    m.sample(now_s=10.0)
+    m.inputs_due(11.0)
+    assert m.overdue(11.4, []) == []
+    faults = m.overdue(11.6, ["x", "z"])
+    assert [(f.axis, f.code) for f in faults] == [("y", "WATCHDOG")]
+    assert "no command for tick 1 within 0.5 s" in faults[0].detail
+    m.inputs_due(20.0)  # latched: no second trip, however late
+    assert m.overdue(30.0, []) == []
 
 
 def test_realtime_holds_a_late_command_and_counts_the_miss():

@@ -7,7 +7,7 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from mill_common.console import Progress, UserError, finite_or_none, log
+from mill_common.console import Progress, RunFault, UserError, finite_or_none, log, shown
 from mill_sim.budget import DEFAULT_MAX_TICKS
 
 if TYPE_CHECKING:
@@ -50,11 +50,9 @@ def run_scenario(scenario: str, mode: str, out: str | None, plots: bool = True,
     The output (`bags/<stem>/` or `out`: see `output`) and the arguments are checked first,
     then the scenario (its tick count against `max_ticks`, its bag against the free disk),
     then the gate; only then is anything allocated or started."""
-    from mill_bag.output import check_output, default_output, staged_output
+    from mill_bag.output import check_output, default_output
     from mill_sim.budget import bag_bytes, check_disk, check_memory, run_memory_bytes
     from mill_sim.gate_cache import cached_gate_scenario
-    from mill_sim.metrics import run_metrics
-    from mill_sim.report import plot_run
     from mill_sim.scenario import load_program, load_scenario, scenario_path
 
     _check_run_args(mode, realtime, plant, backend, namespace, domain_id, address)
@@ -88,7 +86,30 @@ def run_scenario(scenario: str, mode: str, out: str | None, plots: bool = True,
     log(f"{scn.name}: {scn.n_ticks} ticks at {scn.rate_hz:g} Hz, "
         f"{scn.controller.kind} controller, mode {mode}"
         + (", real time" if realtime else "") + (f", {plant}" if mode != "offline" else ""))
-    with staged_output(final, explicit, inputs=[scenario_path(scenario)], log=log) as work:
+    nodes = {"realtime": realtime, "plant": plant, "domain_id": domain_id,
+             "discovery": discovery, "backend": backend, "namespace": namespace,
+             "address": address, "live_port": live_port}
+    try:
+        summary = _run_staged(scn, final, explicit, scenario_path(scenario), mode, plots, gate,
+                              nodes)
+    except RunFault as exc:  # the recorder died: its staged bag is kept for `recover`
+        raise RunFault(f"{scn.name}: {exc}", exc.codes,
+                       f"; what it recorded is kept: `millctl recover {shown(final)}` "
+                       "restores it") from None
+    summary["bag"] = str(final)
+    log(f"{scn.name}: bag written to {shown(final)}")
+    return summary
+
+
+def _run_staged(scn: Scenario, final: Path, explicit: bool, scenario_file: Path,
+                mode: str, plots: bool, gate: Any, nodes: dict[str, Any]) -> dict[str, Any]:
+    """The run itself, into a staging directory moved to `final` when complete (see
+    `output.staged_output`); its summary. `nodes`: `_run_nodes`'s options."""
+    from mill_bag.output import staged_output
+    from mill_sim.metrics import run_metrics
+    from mill_sim.report import plot_run
+
+    with staged_output(final, explicit, inputs=[scenario_file], log=log) as work:
         if mode == "offline":
             from mill_sim.longrun import run_offline
 
@@ -102,8 +123,7 @@ def run_scenario(scenario: str, mode: str, out: str | None, plots: bool = True,
         else:
             from mill_bag.bagio import read_run
 
-            extra = _run_nodes(scn, work, mode, realtime, plant, domain_id, discovery,
-                               backend, namespace, address, live_port)
+            extra = _run_nodes(scn, work, mode, **nodes)
             run = read_run(work)
             summary = run_metrics(run, scn.path)
         if scn.program is not None:
@@ -111,15 +131,14 @@ def run_scenario(scenario: str, mode: str, out: str | None, plots: bool = True,
 
             summary["part"] = part_metrics(run, scn.program, scn.rate_hz, scn.tool_diameter_m)
         summary.update({
-            "scenario": scn.name, "mode": mode, "realtime": realtime, "rate_hz": scn.rate_hz,
+            "scenario": scn.name, "mode": mode, "realtime": nodes["realtime"],
+            "rate_hz": scn.rate_hz,
             "duration_s": scn.n_ticks / scn.rate_hz, "controller": scn.controller.kind,
             **extra, "gate": gate.summary_dict(),
         })
         (work / "summary.json").write_text(json.dumps(finite_or_none(summary), indent=2) + "\n")
         if plots:
             plot_run(run, summary, work / "plots" / f"{scn.name}.png")
-    summary["bag"] = str(final)
-    log(f"{scn.name}: bag written to {final}")
     return summary
 
 

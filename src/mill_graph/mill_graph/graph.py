@@ -28,14 +28,20 @@ from mill_bag.node_params import RECORDER
 from mill_bag.output import KeepStaged
 from mill_bag.recording import FAULT_LINE
 from mill_common import contract as c
-from mill_common.console import GraphError, Progress
+from mill_common.console import GraphError, Progress, RunFault
 from mill_common.contract import AXES
 from mill_common.paramschema import Schema
 from mill_control.node_params import CONTOUR_ERROR, hinf_axis_schema, pid_axis_schema
 from mill_control.specs import HinfSpec
 from mill_graph import rtsched
 from mill_graph.node_params import MANAGER
-from mill_graph.rosenv import DISCOVERY_RANGES, check_namespace, executable_path, ros_env
+from mill_graph.rosenv import (
+    DISCOVERY_RANGES,
+    check_namespace,
+    executable_path,
+    fastdds_profile_env,
+    ros_env,
+)
 from mill_live.node_params import LIVE
 from mill_plant.node_params import AXIS_DRIVER, PLANT
 from mill_sim.scenario import Scenario, section_text, stored_text
@@ -50,9 +56,14 @@ PLANTS = ("plant_sim", "axis_driver")
 BACKENDS = ("sim", "udp")
 
 
-class RecorderDied(GraphError, KeepStaged):
-    """The recorder ended without closing its bag: what it wrote is kept in the staging
-    directory for `millctl recover`."""
+class RecorderDied(GraphError, RunFault, KeepStaged):
+    """The recorder (or a manager recording itself) ended without closing its bag: a node
+    died, so a fault (exit status 3, `NODE_EXIT <name>`), and what it wrote is kept in the
+    staging directory for `millctl recover`."""
+
+    def __init__(self, message: str, name: str = "recorder") -> None:
+        GraphError.__init__(self, message)
+        self.codes, self.where = (f"NODE_EXIT {name}",), ""
 
 
 @dataclass(frozen=True)
@@ -222,11 +233,14 @@ STOPPED = (0, -signal.SIGINT, 130, TEARDOWN_CUT)
 
 def stop_processes(procs: list[subprocess.Popen], timeout_s: float = 10.0,
                    stacks_s: float = 1.0) -> None:
-    """SIGINT every process still running; what has not stopped after timeout_s is asked for
-    its stacks (SIGUSR1: a node writes them to its log), given stacks_s, then SIGKILLed."""
+    """SIGINT every process still running (and SIGCONT: a stopped one handles it); what has
+    not stopped after timeout_s is asked for its stacks (SIGUSR1: a node writes them to its
+    log), given stacks_s, then SIGKILLed."""
     for p in procs:
         if p.poll() is None:
             p.send_signal(signal.SIGINT)
+            with contextlib.suppress(ProcessLookupError):
+                p.send_signal(signal.SIGCONT)  # a stopped node (SIGSTOP) handles it too
     end = time.monotonic() + timeout_s
     for p in procs:
         with contextlib.suppress(subprocess.TimeoutExpired):
@@ -278,8 +292,10 @@ def start_processes(nodes: list[NodeSpec], workdir: Path, domain_id: int | None 
     their runner, even after a SIGKILL."""
     params = write_params_file(nodes, workdir / "params.yaml", namespace)
     ns = ["-r", f"__ns:={namespace}"] if namespace else []
-    # the runner's pid (mill_ros.spin.RUNNER_PID_ENV): a node whose runner died exits at once
-    env = {**ros_env(domain_id, discovery), "MILL_RUNNER_PID": str(os.getpid())}
+    # the runner's pid (mill_ros.spin.RUNNER_PID_ENV): a node whose runner died exits at once;
+    # Fast DDS's heartbeats every 0.1 s (a sample a stopped node missed comes again quickly)
+    env = {**ros_env(domain_id, discovery), **fastdds_profile_env(workdir),
+           "MILL_RUNNER_PID": str(os.getpid())}
     procs: dict[str, subprocess.Popen] = {}
     logs: dict[str, Path] = {}
     setup = _pdeathsig_setup(os.getpid())
@@ -310,15 +326,41 @@ def _signal_name(status: int | None) -> str:
 
 @dataclass
 class NodeExit:
-    """A node that ended before the run did (not by the runner's stop)."""
+    """A node that ended before the run did (not by the runner's stop), or (`stopped`) one
+    found stopped (SIGSTOP: alive, never answering) when the plant's watchdog tripped or
+    for longer than the runner waits for a fault."""
 
     name: str
     status: int | None
     detail: str  # the last lines of its log
+    stopped: bool = False
+
+    @property
+    def code(self) -> str:
+        """Its fault code in a run's summary: NODE_EXIT, or NODE_STOPPED."""
+        return "NODE_STOPPED" if self.stopped else "NODE_EXIT"
 
     def describe(self) -> str:
+        if self.stopped:
+            return f"node {self.name} was stopped (SIGSTOP: process state T, not running)"
         return f"node {self.name} exited with {_signal_name(self.status)}" + (
             f": {self.detail}" if self.detail else "")
+
+
+def _is_stopped(pid: int) -> bool:
+    """The process is stopped (state T, by SIGSTOP, or t, by a tracer)."""
+    try:
+        with open(f"/proc/{pid}/stat", "rb") as fh:
+            return fh.read().rsplit(b")", 1)[1].split()[0] in (b"T", b"t")
+    except (OSError, IndexError):
+        return False
+
+
+# Recorded faults after which no tick comes unless a node answers again: the lockstep loop
+# waits for a command that a watchdog found missing, or the machine's backend is gone. They
+# end the run (the bag holds the fault and the safe state); other trips (following error,
+# travel, NaN command, e-stop) hold the machine while the run completes.
+STALLING_FAULTS = ("WATCHDOG ", "BACKEND ")
 
 
 @dataclass
@@ -364,8 +406,8 @@ def _recorder_failed(status: int | None, log: Path, name: str = "recorder") -> G
     lines = [ln for ln in _tail(log, 50).split(" | ") if ": error: " in ln]
     if status in (1, 2) and lines:
         return GraphError(lines[-1].replace(": error: ", ": ", 1))
-    return RecorderDied(f"{name} exited with {_signal_name(status)}: {_tail(log, 3)}; "
-                        "what it recorded is kept for `millctl recover`")
+    return RecorderDied(f"node {name} exited with {_signal_name(status)}: {_tail(log, 3)}",
+                        name)
 
 
 def run_processes(nodes: list[NodeSpec], workdir: Path, timeout_s: float,
@@ -378,13 +420,17 @@ def run_processes(nodes: list[NodeSpec], workdir: Path, timeout_s: float,
     mid-run (a killed controller) ends the run once the plant's watchdog fault has been
     recorded (`after_fault_s` later, so the bag holds the safe state too), or `fault_wait_s`
     after the death if no fault comes; the recorder then closes the bag (SIGINT), which is
-    kept, and the dead nodes are returned. The recorder itself dying is a GraphError."""
+    kept, and the dead nodes are returned. A recorded WATCHDOG or BACKEND fault ends the run
+    alike with every node alive (a node stopped by SIGSTOP, returned as `stopped`; a
+    machine that lost its hardware). The recorder itself dying is a RecorderDied (a fault
+    with the bag so far kept)."""
     procs, logs = start_processes(nodes, workdir, domain_id, discovery, namespace)
     # the process that records and ends the run: the recorder, or a manager recording itself
     finisher = "recorder" if "recorder" in procs else "manager"
     watch = _Watch(label)
     died: dict[str, NodeExit] = {}
     died_at = fault_at = 0.0
+    stopped_since: dict[str, float] = {}  # node -> when it was first seen stopped
     try:
         recorder = procs[finisher]
         deadline = time.monotonic() + timeout_s
@@ -399,11 +445,32 @@ def run_processes(nodes: list[NodeSpec], workdir: Path, timeout_s: float,
                 died[name] = NodeExit(name, p.returncode, _tail(logs[name], 2))
                 print(f"{label}: {died[name].describe()}", file=sys.stderr, flush=True)
                 died_at = died_at or now
-            if not died and any(f.startswith("BACKEND ") for f in watch.faults):
-                # the machine lost its hardware: no more ticks will come
-                fault_at = fault_at or now
+            stalled = [f for f in watch.faults if f.startswith(STALLING_FAULTS)]
+            if not died and stalled:
+                # a node stopped answering, or the machine lost its hardware: the loop waits
+                if not fault_at:
+                    fault_at = now
+                    what = " ".join(stalled[0].split()[:2]).removesuffix(" -")
+                    print(f"{label}: the plant recorded {what}: ending the run",
+                          file=sys.stderr, flush=True)
                 if now - fault_at >= after_fault_s:
+                    for name, p in procs.items():
+                        if name != finisher and _is_stopped(p.pid):
+                            died[name] = NodeExit(name, None, "", stopped=True)
+                            print(f"{label}: {died[name].describe()}", file=sys.stderr,
+                                  flush=True)
                     break
+            # a node stopped so long that no watchdog of the loop can say it (the plant or
+            # the recorder stopped): the run ends, the node named
+            for name, p in procs.items():
+                if not _is_stopped(p.pid):
+                    stopped_since.pop(name, None)
+                elif now - stopped_since.setdefault(name, now) > fault_wait_s:
+                    died[name] = NodeExit(name, None, "", stopped=True)
+                    print(f"{label}: node {name} stopped (SIGSTOP) for more than "
+                          f"{fault_wait_s:.0f} s: ending the run", file=sys.stderr, flush=True)
+            if any(e.stopped for e in died.values()):
+                break
             if died:
                 if watch.faults and not fault_at:
                     fault_at = now
@@ -587,5 +654,5 @@ def run_graph(scn: Scenario, bag_dir: Path, mode: str, realtime: bool = False,
         figures["scheduler"] = scheduler
     if exits:
         figures["node_exits"] = [{"node": e.name, "status": e.status, "detail": e.detail,
-                                  "message": e.describe()} for e in exits]
+                                  "code": e.code, "message": e.describe()} for e in exits]
     return figures

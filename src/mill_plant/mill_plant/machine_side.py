@@ -12,7 +12,10 @@ what the offline loop steps directly, so both trip and record the same faults:
 Real time adds `realtime_commands` (a command that missed its tick is counted and the newest
 one held, as a DAC would; the supervisor's watchdog counts ticks without any command), and
 lockstep adds `overdue` (a command missing for `lockstep_timeout_s` trips WATCHDOG). The
-lockstep clock starts when tick 0 is sampled, not when the object is made.
+lockstep clock of a tick starts when its commands became due: when its sample was read,
+or later when the node says its measurement went out (`inputs_due`); never from the previous
+tick's commands (a slow read or a fault's acknowledged publication in between would count
+against the controllers), and not when the object is made.
 Times are seconds of a monotonic clock, passed in (`now_s`): the class reads no clock.
 """
 
@@ -80,7 +83,8 @@ class MachineSide:
         self.done = False
         self.outputs: Vec3 = ZERO3  # V last written to the backend
         self.misses = Misses()
-        self.progress_s: float | None = None  # lockstep clock: None until tick 0 is sampled
+        self.progress_s: float | None = None  # lockstep clock: when the sampled tick's
+        # commands became due (None until tick 0 is sampled)
         self._measured: Vec3 | None = None
         self._setpoints: dict[int, Vec3] = {}
         self._held: Vec3 = ZERO3
@@ -104,16 +108,21 @@ class MachineSide:
             return None
         self._measured = y
         self.sampled = True
-        if k == 0:
-            self.progress_s = now_s  # the lockstep clock starts with the first sample
+        self.progress_s = now_s  # this tick's commands are due from its sample on
         return Sample(k, self.t_ns(k), y, self.backend.ground_truth(k))
+
+    def inputs_due(self, now_s: float) -> None:
+        """The sampled tick's measurement went out at `now_s` (s): its commands are due from
+        then (the lockstep watchdog counts from here)."""
+        if self.sampled:
+            self.progress_s = now_s
 
     def note_setpoint(self, k: int, position: Vec3) -> None:
         """The setpoint of tick k (m), for the following-error check of that tick."""
         if k >= self.k:
             self._setpoints[k] = position
 
-    def apply(self, commands: Vec3, now_s: float = 0.0) -> list[Fault]:
+    def apply(self, commands: Vec3) -> list[Fault]:
         """Check and write the commands of the sampled tick (V); return its new faults."""
         k = self.k
         sup = self.safety
@@ -130,7 +139,6 @@ class MachineSide:
                 del self._setpoints[old]
         self.k = k + 1
         self.sampled = False
-        self.progress_s = now_s
         return faults
 
     def _lost(self, k: int, what: str, exc: BackendError) -> None:
@@ -158,7 +166,8 @@ class MachineSide:
     # -- lockstep -----------------------------------------------------------------------------
     def overdue(self, now_s: float, arrived: Iterable[str]) -> list[Fault]:
         """Lockstep watchdog: WATCHDOG for each axis of `c.AXES` not in `arrived` when the
-        sampled tick has waited more than lockstep_timeout_s for its commands."""
+        sampled tick's commands are more than lockstep_timeout_s overdue (counted from when
+        they became due: `sample`, `inputs_due`)."""
         if (self.done or not self.sampled or self.progress_s is None
                 or self.safety.tripped is not None
                 or not now_s - self.progress_s > self.lockstep_timeout_s):

@@ -11,7 +11,8 @@ a tick does is `mill_plant.machine_side.MachineSide`, the object the offline loo
   plan, discovered and matched, and every other node's readiness report on mill/ready
   saying its own endpoints are matched as often: `mill_common.readiness`; the plan names
   those nodes, `ready_nodes`, or the plant counts the reports); a command
-  missing for `lockstep_timeout_s` (counted from the sample of tick 0 on) trips WATCHDOG;
+  missing for `lockstep_timeout_s`, counted from the publication of its tick's measurement
+  (when the controllers' inputs were due), trips WATCHDOG;
 - real time: a wall timer samples at the control rate; a command that missed its tick is
   counted and the last one held (one tick of delay); `watchdog_ticks` (>= 1) consecutive
   ticks without a command trip.
@@ -373,6 +374,7 @@ class PlantIO:
             self.pub_true.publish(self._true_out(t, true))
         self._sent_at = time.monotonic()
         self.pub_js.publish(self._js_out(t, s.measured))
+        m.inputs_due(self._sent_at)
         self.stats.ticks += 1
         self._tally.add(self._sent_at)
 
@@ -388,7 +390,7 @@ class PlantIO:
     def _apply(self, commands: tuple[float, float, float]) -> None:
         m = self.machine
         t = m.t_ns(m.k)
-        self._publish_faults(t, m.apply(commands, time.monotonic()))
+        self._publish_faults(t, m.apply(commands))
 
     # -- inputs ------------------------------------------------------------------------------
     def on_command(self, axis: str, data: bytes) -> None:

@@ -2,7 +2,8 @@
 
 A run ends by a fault when its bag holds a /mill/fault (a safety trip: ESTOP, NAN_COMMAND,
 FOLLOWING_ERROR, TRAVEL_LIMIT, WATCHDOG) or when a node died mid-run (a killed controller:
-the plant's watchdog then trips, see `graph.run_processes`). Its bag is kept, summary.json
+the plant's watchdog then trips, see `graph.run_processes`; `NODE_EXIT <node>`) or was found
+stopped when the watchdog tripped (SIGSTOP: `NODE_STOPPED <node>`). Its bag is kept, summary.json
 lists the faults (`faults`) and the dead nodes (`node_exits`); millctl prints one
 `millctl: fault: ...` line per fault and per dead node, then `millctl: run ended by a fault`,
 and exits with status 3, after the table or JSON on stdout.
@@ -22,7 +23,8 @@ def fault_codes(summary: dict[str, Any]) -> list[str]:
     """The run's fault codes in order (`WATCHDOG y`, ...), then `NODE_EXIT <node>` for each
     node that died mid-run; empty for a clean run."""
     codes = [f"{f['code']} {f['axis']}".strip() for f in summary.get("faults") or []]
-    codes += [f"NODE_EXIT {e['node']}" for e in summary.get("node_exits") or []]
+    codes += [f"{e.get('code', 'NODE_EXIT')} {e['node']}" for e in summary.get("node_exits")
+              or []]
     return codes
 
 
