@@ -99,17 +99,19 @@ def test_manager_real_time_says_how_it_was_scheduled(tmp_path, scenario_file, do
 
 
 def test_manager_killed_mid_run_keeps_what_it_recorded(tmp_path, domain_id):
-    """SIGKILL of the manager (it writes the bag in its own process): millctl names it and
-    keeps the staged bag; `millctl recover` restores every tick up to the last flush (at
+    """SIGKILL of the manager (it writes the bag in its own process): a fault (exit 3),
+    millctl names it and keeps the staged bag; `millctl recover` restores every tick up to the last flush (at
     most 0.5 s of real time before the kill)."""
     run = Run(tmp_path, "mgr_killed", short_scenario(extra="duration_s: 4\n"), domain_id,
               "--mode", "manager", "--realtime")
     run.wait_for_progress(1600)
     run.kill_node("manager")
     status, _, err = run.finish()
-    assert status != 0 and "Traceback" not in err
-    assert "manager exited with status -9 (SIGKILL)" in err, err
-    assert "kept for `millctl recover`" in err
+    assert status == 3 and "Traceback" not in err, err  # a node died: a fault
+    assert "node manager exited with status -9 (SIGKILL)" in err, err
+    assert err.rstrip().splitlines()[-1].startswith(
+        "millctl: run ended by a fault (NODE_EXIT manager); what it recorded is kept: "
+        "`millctl recover "), err
     rec = millctl("recover", "bags/mgr_killed", cwd=tmp_path)
     assert rec.returncode == 0, rec.stderr
     bag = read_run(tmp_path / "bags" / "mgr_killed")
