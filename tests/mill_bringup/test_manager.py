@@ -100,8 +100,8 @@ def test_manager_real_time_says_how_it_was_scheduled(tmp_path, scenario_file, do
 
 def test_manager_killed_mid_run_keeps_what_it_recorded(tmp_path, domain_id):
     """SIGKILL of the manager (it writes the bag in its own process): a fault (exit 3),
-    millctl names it and keeps the staged bag; `millctl recover` restores every tick up to the last flush (at
-    most 0.5 s of real time before the kill)."""
+    millctl names it and keeps the staged bag; `millctl recover` restores every tick up to
+    the last flush (at most 0.5 s of real time before the kill)."""
     run = Run(tmp_path, "mgr_killed", short_scenario(extra="duration_s: 4\n"), domain_id,
               "--mode", "manager", "--realtime")
     run.wait_for_progress(1600)
