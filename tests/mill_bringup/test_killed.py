@@ -374,7 +374,9 @@ def test_killed_recorder_is_a_fault_and_its_staged_bag_is_kept(tmp_path, domain_
     to restore it), no node left; `millctl recover bags/NAME` restores it."""
     name = "recorder_killed"
     run = Run(tmp_path, name, short_scenario(extra="duration_s: 3\n"), domain_id)
-    run.wait_for_progress(300)
+    # half the run: the recorder has flushed (every 0.5 s; the graph runs at most about
+    # 1000 ticks/s here), so the bag holds ticks to recover
+    run.wait_for_progress(1500)
     nodes = list(_children(run.proc.pid))
     run.kill_node("recorder")
     status, _, err = run.finish()

@@ -47,10 +47,6 @@ class AxisDriverNode(LifecycleNode):
             raise ParameterError(f"parameter address: {exc}") from None
         self.udp = backend_kwargs(v)
         self.cfg = declare_plant_params(self)
-        self.get_logger().info(f"{self.cfg.describe()}, backend {self.backend_name}"
-                               + (f" at {v['address']}" if self.backend_name == "udp" else "")
-                               + (", autostart" if self.autostart else
-                                  ", waiting for a lifecycle manager (autostart false)"))
         self.io: PlantIO | None = None
         self._why = ""  # why the last configure or activate failed
         refuse_invalid_transitions(self)
@@ -59,6 +55,11 @@ class AxisDriverNode(LifecycleNode):
                 raise ParameterError(f"configure failed: {self._why}")
             if self.trigger_activate() != TransitionCallbackReturn.SUCCESS:
                 raise ParameterError(f"activate failed: {self._why}")  # exit 2, one line
+        # last: a node that fails to start says only its one error line
+        self.get_logger().info(f"{self.cfg.describe()}, backend {self.backend_name}"
+                               + (f" at {v['address']}" if self.backend_name == "udp" else "")
+                               + (", autostart" if self.autostart else
+                                  ", waiting for a lifecycle manager (autostart false)"))
 
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         kwargs = {"sim": self.cfg.make_sim()} if self.backend_name == "sim" else self.udp

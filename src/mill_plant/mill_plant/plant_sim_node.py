@@ -17,13 +17,13 @@ class PlantSimNode(Node):
     def __init__(self, name: str = "plant_sim", **kw) -> None:
         super().__init__(name, **kw)
         cfg = declare_plant_params(self)
-        self.get_logger().info(f"{cfg.describe()}, backend sim")
         backend = SimBackend(cfg.make_sim())
         backend.open()
         backend.enable_amplifiers()  # enable first: the axis is held while the brake lets go
         backend.release_brake()
         self.io = PlantIO(self, cfg, backend)
         self.io.start()
+        self.get_logger().info(f"{cfg.describe()}, backend sim")
 
     def on_shutdown(self) -> None:
         self.io.shutdown()
