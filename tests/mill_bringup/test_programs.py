@@ -96,7 +96,8 @@ def test_binary_file_and_missing_program_are_refused(tmp_path: Path) -> None:
     part.write_bytes(b"G21\n\x00\x01\xff\xfe")
     r = millctl("run", str(part), "--mode", "offline", cwd=tmp_path)
     assert r.returncode == 2
-    assert r.stderr.strip() == "millctl: error: bin.ngc:2: not a text file (not UTF-8)"
+    assert r.stderr.strip() == (
+        "millctl: error: bin.ngc:2: not a text file (not UTF-8: byte 0xff at offset 6)")
     r = millctl("run", str(tmp_path / "none.ngc"), "--mode", "offline", cwd=tmp_path)
     assert r.returncode == 2 and "program not found" in r.stderr
     assert not (tmp_path / "bags").exists()

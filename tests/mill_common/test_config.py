@@ -1,11 +1,23 @@
 """Tests for the strict YAML loader (mill_common.config)."""
 
 import math
+import time
 
 import pytest
 import yaml
 
-from mill_common.config import UNITS, ConfigError, Section, load_yaml, parse_yaml
+from mill_common.config import (
+    MAX_ALIAS_NODES,
+    MAX_DEPTH,
+    UNITS,
+    ConfigError,
+    GuardedLoader,
+    Section,
+    YamlLimitError,
+    check_number,
+    load_yaml,
+    parse_yaml,
+)
 
 
 def sec(text: str, where: str = "t.yaml") -> Section:
@@ -252,3 +264,116 @@ def test_the_two_frequency_kinds_return_their_named_units():
     assert s.quantity("b", "frequency_hz") == pytest.approx(3 / (2 * math.pi), rel=1e-15)
     assert s.key_path("a_hz") == "t.yaml.a_hz"
     s.finish()
+
+
+# -- hostile documents: refused at once, with the line --------------------------------
+
+def test_nesting_deeper_than_the_limit_is_refused_fast():
+    text = "a: 1\ndeep: " + "[" * 5000 + "]" * 5000 + "\n"
+    t0 = time.monotonic()
+    with pytest.raises(ConfigError, match=r"^d\.yaml:2: nested deeper than 64 levels"):
+        parse_yaml(text, "d.yaml")
+    assert time.monotonic() - t0 < 5.0
+    def nested(lists: int) -> str:  # the top mapping, `lists` lists, the scalar: lists + 2
+        return "a: " + "[" * lists + "1" + "]" * lists
+
+    assert sec(nested(MAX_DEPTH - 2)).data["a"] is not None
+    with pytest.raises(ConfigError, match="nested deeper than 64 levels"):
+        sec(nested(MAX_DEPTH - 1))
+
+
+def billion_laughs(levels: int = 9) -> str:
+    lines = ["a0: &a0 [0.0, 0.0, 0.0]"]
+    lines += [f"a{i}: &a{i} [{', '.join([f'*a{i - 1}'] * 9)}]" for i in range(1, levels)]
+    lines.append(f"points_mm: [{', '.join([f'*a{levels - 1}'] * 9)}]")
+    return "\n".join(lines) + "\n"
+
+
+def test_aliases_beyond_the_budget_are_refused_fast():
+    text = billion_laughs()  # 10^9 nodes once expanded, from about 600 bytes
+    assert len(text) < 700
+    t0 = time.monotonic()
+    with pytest.raises(ConfigError, match=r"^s\.yaml:5: aliases repeat more than 10000 nodes"):
+        parse_yaml(text, "s.yaml")
+    assert time.monotonic() - t0 < 1.0
+    few = sec("a: &p [1, 2, 3]\nb: *p\nc: [*p, *p]\n")  # aliases within the budget still work
+    assert few.data["c"] == [[1, 2, 3], [1, 2, 3]] and MAX_ALIAS_NODES == 10_000
+
+
+def test_aliases_that_nest_beyond_the_depth_or_into_themselves_are_refused():
+    chain = "a0: &a0 " + "[" * 40 + "1" + "]" * 40 + "\na1: &a1 " + "[" * 30 + "*a0" + "]" * 30
+    with pytest.raises(ConfigError, match=r"^t\.yaml:2: alias \*a0 nests deeper than 64"):
+        sec(chain)
+    with pytest.raises(ConfigError, match=r"alias \*x inside the node it names"):
+        sec("a: &x [1, *x]\n")
+    with pytest.raises(ConfigError, match=r"alias \*x inside the node it names"):
+        sec("a: &x {b: {c: *x}}\n")
+
+
+@pytest.mark.parametrize(("text", "msg"), [
+    ("a: " + "1" * 5000, r"^t\.yaml:1: cannot read the value '1111.*: Exceeds the limit \(4300 "
+                         r"digits\) for integer string conversion: value has 5000 digits$"),
+    ("a: !!timestamp 2001-13-45", r"^t\.yaml:1: cannot read the value '2001-13-45': month "
+                                  r"must be in 1\.\.12$"),
+    ("b: 2\na: !!float abc", r"^t\.yaml:2: cannot read the value 'abc': could not convert"),
+])
+def test_values_no_constructor_can_make_are_errors_at_their_line(text, msg):
+    with pytest.raises(ConfigError, match=msg):
+        sec(text)
+
+
+def test_guarded_loader_keeps_yaml_11_rules_and_the_limits():
+    assert yaml.load("a: 1e-8\nb: yes\n", Loader=GuardedLoader) == {"a": "1e-8", "b": True}
+    with pytest.raises(YamlLimitError, match="nested deeper than 64 levels"):
+        yaml.load("[" * 100 + "]" * 100, Loader=GuardedLoader)
+
+
+def test_unknown_keys_of_different_types_are_named_without_sorting_errors():
+    s = sec("rate_hz: 1\n1: 2\nfoo: 3\nnull: 4\n")
+    s.number("rate_hz")
+    with pytest.raises(ConfigError, match=r"^t\.yaml\.1: unknown key \(expected one of: "
+                                          r"rate_hz\)$"):
+        s.finish()
+
+
+# -- the one check of numbers ---------------------------------------------------------
+
+@pytest.mark.parametrize(("text", "msg"), [
+    ("v: 1e-320", r"^t\.yaml\.v: 1e-320 is too small \(below 2\.23e-308, the smallest normal "
+                  r"double\)$"),
+    ("v: -1e-310", r"v: -1e-310 is too small"),
+    ("v: " + "9" * 400, r"^t\.yaml\.v: must be finite, got 99999999999999999999\.\.\.\(400 "
+                        r"characters\) \(beyond a double\)$"),
+])
+def test_numbers_that_are_no_normal_double_are_refused(text, msg):
+    with pytest.raises(ConfigError, match=msg):
+        sec(text).number("v")
+    assert sec("v: 0\n").number("v") == 0.0  # zero is a number
+
+
+def test_a_quantity_that_underflows_or_overflows_in_si_is_refused():
+    with pytest.raises(ConfigError, match=r"^t\.yaml\.feed_um_s: 1e-305 is too small \(below "
+                                          r"2\.23e-308, the smallest normal double, in SI "
+                                          r"units\)$"):
+        sec("feed_um_s: 1e-305\n").quantity("feed", "velocity", positive=True)
+    with pytest.raises(ConfigError, match=r"^t\.yaml\.k_v_per_um: 1e\+305 is beyond a double "
+                                          r"in SI units$"):
+        sec("k_v_per_um: 1e305\n").quantity("k", "gain")
+    with pytest.raises(ConfigError, match=r"start_um\[1\]: 1e-305 is too small"):
+        sec("start_um: [0, 1e-305, 0]\n").quantities("start", "length")
+    s = sec("a_mm: 2\n")
+    assert s.quantity("a", "length", min=1e-3, max=2e-3) == 2e-3
+    with pytest.raises(ConfigError, match=r"a_mm: must be <= 0\.001 in SI units, got 2$"):
+        s.quantity("a", "length", max=1e-3)
+    assert check_number("x", 3, factor=1e-3) == 3e-3
+
+
+def test_integers_stay_within_the_64_bit_range_of_ros_parameters():
+    big = 2**63
+    with pytest.raises(ConfigError, match=r"^t\.yaml\.seed: must be within the 64-bit integer "
+                                          r"range \(-9223372036854775808\.\.9223372036854775807"
+                                          r"\), got 9223372036854775808$"):
+        sec(f"seed: {big}\n").integer("seed", min=0)
+    assert sec(f"seed: {big - 1}\n").integer("seed", min=0) == big - 1
+    with pytest.raises(ConfigError, match=r"must be <= 9, got 10"):
+        sec("n: 10\n").integer("n", max=9)

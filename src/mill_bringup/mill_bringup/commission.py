@@ -27,8 +27,10 @@ ORDERS = {"x": (2, 1), "y": (3, 1), "z": (3, 1)}  # (poles, zeros) as the source
 def _scenario_with_controller(name: str, controller_file: Path, out: Path) -> Path:
     """A copy of scenario `name` that runs the H-inf controllers of `controller_file`."""
     from mill_bringup.scenario import scenario_path
+    from mill_common.config import _Loader, load_yaml
 
-    doc = yaml.safe_load(scenario_path(name).read_text())
+    _, text = load_yaml(scenario_path(name), "scenario")  # the one reader of user files
+    doc = yaml.load(text, Loader=_Loader)
     doc["description"] = f"{doc.get('description', name)}; commissioned controllers"
     doc["controller"] = {"type": "hinf", "file": str(controller_file),
                          "discretization": "tustin", "anti_windup": False}

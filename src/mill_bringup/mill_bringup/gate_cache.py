@@ -75,10 +75,12 @@ def gate_key(scn: Scenario) -> str | None:
     spec = scn.controller
     h = hashlib.sha256(_code_digest())
     if isinstance(spec, HinfSpec):
+        from mill_common.userfile import MAX_YAML_BYTES, read_user_bytes
         from mill_control.hinf import shipped_controller_path
 
         h.update(repr(spec).encode())
-        h.update(shipped_controller_path(spec.file).read_bytes())
+        h.update(read_user_bytes(shipped_controller_path(spec.file), "controller file",
+                                 MAX_YAML_BYTES))
         if spec.cross_coupled:
             h.update(np.ascontiguousarray(scn.trajectory.tangent, dtype=float).tobytes())
     elif isinstance(spec, CcPidSpec):

@@ -23,15 +23,18 @@ def _yaml_error(exc: yaml.YAMLError) -> str:
 
 
 def _check_params_file(path: str) -> None:
+    from mill_common.config import ConfigError, GuardedLoader
+    from mill_common.userfile import read_user_text
+
     p = Path(path)
-    if not p.is_file():
+    if not p.exists():
         raise UserError(f"--params-file: no such params file: {p}")
-    try:
-        doc = yaml.safe_load(p.read_text(encoding="utf-8"))
+    try:  # the one reader of user files (a regular UTF-8 file of bounded size)
+        doc = yaml.load(read_user_text(p, "params file"), Loader=GuardedLoader)
     except yaml.YAMLError as exc:
         raise UserError(f"--params-file {p}: {_yaml_error(exc)}") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise UserError(f"--params-file {p}: cannot read it: {exc}") from None
+    except ConfigError as exc:
+        raise UserError(f"--params-file: {exc}") from None
     if not isinstance(doc, dict) or not all(
             isinstance(v, dict) and isinstance(v.get("ros__parameters", {}), dict)
             for v in doc.values()):
@@ -43,8 +46,10 @@ def _check_param(rule: str) -> None:
     name, sep, value = rule.partition(":=")
     if not sep or not name.strip():
         raise UserError(f"-p {rule}: expected name:=value")
+    from mill_common.config import GuardedLoader
+
     try:
-        yaml.safe_load(value)
+        yaml.load(value, Loader=GuardedLoader)
     except yaml.YAMLError as exc:
         raise UserError(f"-p {rule}: the value is {_yaml_error(exc)}") from None
 

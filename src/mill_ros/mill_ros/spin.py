@@ -6,6 +6,7 @@ import faulthandler
 import os
 import signal
 import sys
+import tempfile
 from collections.abc import Callable, Sequence
 from typing import NoReturn
 
@@ -42,8 +43,10 @@ def run_nodes(factories: Sequence[Callable[[], Node]], until: Callable[[], bool]
 
     Returns the exit status: 0, or 2 after a one-line parameter/configuration error.
     """
-    rclpy.init(args=list(args) if args is not None else None,
-               signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    refused = _init(args)
+    if refused:
+        print(f"{_exe_name()}: error: --ros-args: {refused}", file=sys.stderr, flush=True)
+        return 2
     nodes: list[Node] = []
     stop = {"flag": False}
     runner = os.environ.get(RUNNER_PID_ENV, "")  # set by the graph runner for its nodes
@@ -102,6 +105,31 @@ def run_nodes(factories: Sequence[Callable[[], Node]], until: Callable[[], bool]
         for s, h in old.items():
             signal.signal(s, h)
     return 0
+
+
+def _init(args: Sequence[str] | None) -> str:
+    """rclpy.init; "" or, if rcl refuses the command line (a `-p` value it cannot parse),
+    why, in one line: rcl's own log lines of the refusal (written to fd 2 from C) are
+    dropped, so the user sees one error line, not three and a traceback."""
+    from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+
+    sys.stderr.flush()
+    saved = os.dup(2)
+    why = ""
+    with tempfile.TemporaryFile() as held:
+        os.dup2(held.fileno(), 2)
+        try:
+            rclpy.init(args=list(args) if args is not None else None,
+                       signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+        except _rclpy.RCLError as exc:
+            why = str(exc).split(", at ")[0]  # without rcl's source locations
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+        if not why:  # anything else rcl said goes out as it would have
+            held.seek(0)
+            os.write(2, held.read())
+    return why
 
 
 def _arm_teardown_guard(limit_s: float) -> None:
