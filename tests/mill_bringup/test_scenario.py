@@ -47,7 +47,7 @@ def test_units_are_converted_at_load():
         ("feed_mm_s: 4", "fed_mm_s: 4", "unknown key"),
         ("feed_mm_s: 4", "feed_mm_s: .nan", "must be finite"),
         ("feed_mm_s: 4", "feed: 4", "state the unit in the key"),
-        ("rate_hz: 1000", "rate_hz: -1000", "must be > 0"),
+        ("rate_hz: 1000", "rate_hz: -1000", "rate_hz: must be >= 1, got -1000"),
         ("rate_hz: 1000", "rate: 1000", "did you mean 'rate_hz'"),
         ("rate_hz: 1000", "", "rate_hz: required key is missing"),
         ("diameter_mm: 1", "diamter_mm: 1", "unknown key"),

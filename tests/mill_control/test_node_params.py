@@ -129,7 +129,8 @@ def test_axis_from_the_command_line_names_and_params_files(tmp_path, ros_env, cl
 
 @pytest.mark.parametrize(("args", "message"), [
     (["-p", "axis:=w"], "hinf_axis: error: parameter axis: 'w' is not one of: x, y, z"),
-    (["-p", "rate_hz:=-5"], "hinf_axis: error: parameter rate_hz: must be > 0, got -5.0"),
+    (["-p", "rate_hz:=-5"], "hinf_axis: error: parameter rate_hz: must be >= 1 and <= 1e+06, "
+                            "got -5.0"),
     (["-p", "rate_hz:=fast"], "hinf_axis: error: parameter rate_hz: expected a number, got "
                               "'fast'"),
 ])

@@ -26,6 +26,7 @@ __all__ = ["Multisine", "design_multisine", "shape_for_position", "verification_
            "schroeder_phases"]
 
 # A period (s) is a whole number P of ticks when period * rate is within this of P (relative).
+MAX_PERIOD_TICKS = 2**24  # one period of a multisine (4.7 h at 1 kHz) [ticks]
 _WHOLE_TICKS_RTOL = 1e-6
 # Slack (in harmonics) when rounding f_min / f0 up and f_max / f0 down: a band edge on a
 # harmonic (f_min = 0.05 Hz of a 20 s period) keeps that line despite rounding.
@@ -174,6 +175,9 @@ def design_multisine(
     if n_lines < 1:
         raise ValueError("n_lines must be >= 1")
     period_s = 1.0 / f_min_hz if period_s is None else float(period_s)
+    if not period_s * rate_hz <= MAX_PERIOD_TICKS:  # before any table of a period is made
+        raise ValueError(f"the period {period_s:g} s is {period_s * rate_hz:.3g} ticks at "
+                         f"{rate_hz:g} Hz, above the limit of {MAX_PERIOD_TICKS} ticks")
     p = int(round(period_s * rate_hz))
     if p < 2 or abs(p - period_s * rate_hz) > _WHOLE_TICKS_RTOL * p:
         raise ValueError(f"the period {period_s} s is not a whole number of ticks at "

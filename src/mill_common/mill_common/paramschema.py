@@ -16,9 +16,10 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any, cast
 
-__all__ = ["Param", "Schema", "ParameterError", "INT64_MAX"]
+__all__ = ["Param", "Schema", "ParameterError", "INT64_MAX", "INT64_MIN"]
 
-INT64_MAX = 2**63 - 1
+INT64_MAX = 2**63 - 1  # a ROS integer parameter is an int64
+INT64_MIN = -INT64_MAX - 1
 _TYPES = (bool, int, float, str)
 
 
@@ -53,6 +54,15 @@ class Param:
             return max(0.0, self.min) if self.min is not None else 0.0
         return self.min
 
+    def int_range(self) -> tuple[int, int]:
+        """(lowest, highest) value of an integer parameter, inclusive: its bounds within the
+        int64 range of a ROS integer parameter."""
+        if self.type is not int:
+            raise TypeError(f"parameter {self.name} is not an integer")
+        lo = INT64_MIN if self.lower is None else max(math.ceil(self.lower), INT64_MIN)
+        hi = INT64_MAX if self.max is None else min(math.floor(self.max), INT64_MAX)
+        return (max(lo, 1) if self.positive else lo), hi
+
     def text(self) -> str:
         """The description with unit, range and choices, as `ros2 param describe` shows."""
         out = self.description + (f" [{self.unit}]" if self.unit else "")
@@ -72,6 +82,9 @@ class Param:
             value = float(value)
         if t is int and isinstance(value, bool) or not isinstance(value, t):
             raise ParameterError(f"parameter {self.name}: expected {_kind(t)}, got {value!r}")
+        if t is int and not INT64_MIN <= cast(int, value) <= INT64_MAX:
+            raise ParameterError(f"parameter {self.name}: must be within the 64-bit integer "
+                                 f"range ({INT64_MIN}..{INT64_MAX}), got {value!r}")
         if t in (int, float):
             num = float(cast(float, value))  # an int or float by the check above
             if t is float and not math.isfinite(num):

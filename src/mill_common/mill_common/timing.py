@@ -6,15 +6,16 @@ from __future__ import annotations
 from mill_common.config import ConfigError, Section
 from mill_common.contract import DEFAULT_T0_NS
 
-__all__ = ["MAX_RATE_HZ", "scenario_timing", "check_node_timing"]
+__all__ = ["MAX_RATE_HZ", "MIN_RATE_HZ", "scenario_timing", "check_node_timing"]
 
 MAX_RATE_HZ = 1e6  # a 1 us period; stamps are integer ns
+MIN_RATE_HZ = 1.0  # a 1 s period: slower is no control loop (and 1e-300 Hz has no period)
 
 
 def scenario_timing(top: Section, name: str) -> tuple[float, int]:
     """(rate_hz, t0_ns) of a scenario's top section: `rate_hz` (Hz, required) and `t0`
     (a time, default 1 s: a zero stamp reads as no time yet); ConfigError if invalid."""
-    rate = top.number("rate_hz", positive=True, max=MAX_RATE_HZ)
+    rate = top.number("rate_hz", min=MIN_RATE_HZ, max=MAX_RATE_HZ)
     t0_s = top.quantity("t0", "time", default=DEFAULT_T0_NS / 1e9)
     if not 0 < t0_s < 2**31:
         raise ConfigError(f"{name}.t0: must be > 0 and below {2**31} s, got {t0_s:g} s")

@@ -15,6 +15,7 @@ from typing import Any
 from mill_common.contract import AXES
 from mill_common.machine import MachineModel
 from mill_common.paramschema import Param, ParameterError, Schema
+from mill_common.timing import MAX_RATE_HZ, MIN_RATE_HZ
 from mill_control.pid import GAIN_UNITS
 from mill_control.specs import THESIS_CC, THESIS_PID, ControllerSpec, parse_controller_text
 
@@ -22,7 +23,8 @@ __all__ = ["AXIS", "SECTION", "hinf_axis_schema", "pid_axis_schema", "CONTOUR_ER
            "HINF_AXIS", "section_spec"]
 
 AXIS = Param("axis", str, "x", "axis this node controls", choices=AXES)
-_RATE = Param("rate_hz", float, 1000.0, "control rate", "Hz", positive=True)
+_RATE = Param("rate_hz", float, 1000.0, "control rate", "Hz", min=MIN_RATE_HZ,
+          max=MAX_RATE_HZ)
 
 # the scenario's law: when controller_yaml is given, the law parameters are not used
 SECTION = Schema(

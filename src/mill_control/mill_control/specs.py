@@ -12,6 +12,7 @@ from mill_common.config import ConfigError, Section, parse_yaml
 from mill_common.contract import AXES
 from mill_common.excitation import Multisine, design_multisine, verification_of
 from mill_common.machine import MachineModel, load_machine_model
+from mill_common.paramschema import INT64_MAX
 from mill_control.axis_law import AxisLaw
 from mill_control.contour import CrossCoupling
 from mill_control.excited import Excited
@@ -181,8 +182,9 @@ def _harmonic_list(sec: Section, key: str, default: list[int]) -> tuple[int, ...
     raw = sec.raw(key, default)
     name = f"{sec.where}.{key}"
     if not isinstance(raw, list) or not all(isinstance(h, int) and not isinstance(h, bool)
-                                            and h >= 0 for h in raw):
-        raise ConfigError(f"{name}: expected a list of integers >= 0 (0 = integral action)")
+                                            and 0 <= h <= INT64_MAX for h in raw):
+        raise ConfigError(f"{name}: expected a list of integers >= 0 (0 = integral action) "
+                          "within the 64-bit range")
     if len(set(raw)) != len(raw):
         raise ConfigError(f"{name}: harmonics must be distinct, got {raw}")
     return tuple(raw)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from mill_common.contract import DEFAULT_T0_NS
 from mill_common.paramschema import Param, Schema
+from mill_common.timing import MAX_RATE_HZ, MIN_RATE_HZ
 from mill_plant.backends import BACKENDS
 from mill_plant.daq_protocol import HANDSHAKE_TIMEOUT_S, HEARTBEAT_PERIOD_S, HEARTBEAT_TIMEOUT_S
 
@@ -18,7 +19,8 @@ PLANT = Schema(
     Param("model", str, "machine_default", "machine model file"),
     Param("following_error_um", float, 0.0, "per-axis following-error limit; 0 = off", "um",
           min=0.0),
-    Param("rate_hz", float, 1000.0, "control (sampling) rate", "Hz", positive=True),
+    Param("rate_hz", float, 1000.0, "control (sampling) rate", "Hz", min=MIN_RATE_HZ,
+          max=MAX_RATE_HZ),
     Param("t0_ns", int, DEFAULT_T0_NS, "stamp of tick 0", "ns", min=1),
     Param("n_ticks", int, 0, "ticks to sample, then stop (0 = until stopped)", min=0),
     Param("seed", int, 0, "seed of the noise disturbances", min=0),

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from mill_common.contract import DEFAULT_T0_NS
 from mill_common.paramschema import Param, Schema
+from mill_common.timing import MAX_RATE_HZ, MIN_RATE_HZ
 
 __all__ = ["TRAJECTORY", "DEFAULT_PATH"]
 
@@ -18,7 +19,8 @@ DEFAULT_PATH = ("{type: inclined_circle, diameter_mm: 5, inclination_deg: 45, ax
                 "start_mm: [0, 0, 0]}")
 
 TRAJECTORY = Schema(
-    Param("rate_hz", float, 1000.0, "control rate", "Hz", positive=True),
+    Param("rate_hz", float, 1000.0, "control rate", "Hz", min=MIN_RATE_HZ,
+          max=MAX_RATE_HZ),
     Param("t0_ns", int, DEFAULT_T0_NS, "stamp of tick 0", "ns", min=1),
     Param("scenario_text", str, "", "a stored scenario (YAML): when given, the path, limits, "
           "settle time and machine come from it, planned as the scenario loader plans them, "

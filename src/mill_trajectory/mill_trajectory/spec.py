@@ -7,11 +7,10 @@
 from __future__ import annotations
 
 import difflib
-import math
 import re
 from typing import Any
 
-from mill_common.config import UNITS, ConfigError, Section
+from mill_common.config import UNITS, ConfigError, Section, check_number
 from mill_trajectory.paths import _SPECS, path_from_spec
 
 __all__ = ["path_spec_from_section"]
@@ -19,6 +18,7 @@ __all__ = ["path_spec_from_section"]
 _LENGTH_KEY = re.compile(r"^(?P<base>.+)_(?P<unit>m|mm|um|nm)$")
 # path keys that are lengths: a file gives them with a unit suffix, never bare
 _LENGTHS = frozenset({"start", "end", "center", "diameter", "points", "side", "position"})
+_WORDS = frozenset({"type", "axis", "plane"})  # path keys whose values are words
 
 
 def _file_keys(kind: Any) -> list[str]:
@@ -28,9 +28,12 @@ def _file_keys(kind: Any) -> list[str]:
 
 
 def _check_keys(sec: Section) -> None:
-    """Bare length keys are refused with the suffixed spelling; unknown keys are listed
-    against the names a file may use."""
+    """The type is a string; bare length keys are refused with the suffixed spelling;
+    unknown keys are listed against the names a file may use."""
     kind = sec.data.get("type")
+    if "type" in sec.data and not isinstance(kind, str):
+        raise ConfigError(f"{sec.key_path('type')}: expected a string (one of: "
+                          f"{', '.join(sorted(_SPECS))}), got {type(kind).__name__} {kind!r}")
     names = _file_keys(kind) if kind in _SPECS else []
     for key in sec.data:
         key = str(key)
@@ -50,11 +53,7 @@ def _check_keys(sec: Section) -> None:
 def _si_value(v: Any, factor: float, where: str) -> Any:
     if isinstance(v, list):
         return [_si_value(x, factor, f"{where}[{i}]") for i, x in enumerate(v)]
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise ConfigError(f"{where}: expected a number, got {v!r}")
-    if not math.isfinite(v):
-        raise ConfigError(f"{where}: must be finite, got {v}")
-    return float(v) * factor
+    return check_number(where, v, factor=factor)
 
 
 def path_spec_from_section(sec: Section) -> dict[str, Any]:
@@ -65,8 +64,10 @@ def path_spec_from_section(sec: Section) -> dict[str, Any]:
         m = _LENGTH_KEY.match(str(key))
         if m:
             spec[m["base"]] = _si_value(value, UNITS["length"][m["unit"]], sec.key_path(key))
-        else:
+        elif key in _WORDS:
             spec[key] = value
+        else:  # numbers without a unit (angles in degrees, a normal vector)
+            spec[key] = _si_value(value, 1.0, sec.key_path(key))
         sec.raw(key)
     try:
         path_from_spec(spec)
