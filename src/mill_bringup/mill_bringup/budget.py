@@ -1,7 +1,8 @@
 """A run's size before anything is allocated: its tick count, its bag's bytes, the free disk.
 
 `check_ticks` refuses a run above the tick ceiling (`DEFAULT_MAX_TICKS`, `--max-ticks`);
-`check_memory` one that needs more memory than is available (`run_memory_bytes`);
+`check_memory` one that needs more memory than the process may take (`run_memory_bytes`;
+`mill_common.memory`: the machine's and `ulimit -v`'s);
 `bag_bytes` is the size of the run's MCAP file, from the exact CDR size of one tick's messages
 plus the MCAP record and index overhead; `check_disk` refuses a run whose bag would not fit
 in the free space of the output's file system (`shutil.disk_usage`). Each refusal is one
@@ -14,7 +15,7 @@ import shutil
 from pathlib import Path
 
 from mill_common import contract as c
-from mill_common.config import ConfigError
+from mill_common.memory import BudgetError, check_memory, human_bytes
 from mill_common.timing import MAX_RATE_HZ
 
 __all__ = ["DEFAULT_MAX_TICKS", "MAX_RATE_HZ", "BudgetError", "bag_bytes", "check_disk",
@@ -23,10 +24,6 @@ __all__ = ["DEFAULT_MAX_TICKS", "MAX_RATE_HZ", "BudgetError", "bag_bytes", "chec
 DEFAULT_MAX_TICKS = 20_000_000
 _MCAP_PER_MESSAGE = 31 + 16  # Message record header + its MessageIndex entry (bytes)
 _FIXED_BYTES = 2 * 1024 * 1024  # schemas, chunk and summary records, metadata, summary, plots
-
-
-class BudgetError(ConfigError):
-    """A run larger than a limit (ticks, disk): one line for the user (exit status 2)."""
 
 
 def check_ticks(n_ticks: float, max_ticks: int, what: str) -> None:
@@ -50,14 +47,6 @@ def bag_bytes(n_ticks: int, cross_coupled: bool, scenario_bytes: int = 0) -> int
     return n_ticks * _tick_message_bytes(cross_coupled) + scenario_bytes + _FIXED_BYTES
 
 
-def _human(n: float) -> str:
-    for unit in ("B", "kB", "MB", "GB", "TB"):
-        if n < 1000 or unit == "TB":
-            return f"{n:.0f} {unit}" if unit == "B" else f"{n:.1f} {unit}"
-        n /= 1000
-    return f"{n:.1f} TB"
-
-
 def check_disk(final: Path, need_bytes: int) -> None:
     """Refuse a run whose output would not fit in the free space where `final` goes."""
     probe = Path(final).absolute()
@@ -65,8 +54,8 @@ def check_disk(final: Path, need_bytes: int) -> None:
         probe = probe.parent
     free = shutil.disk_usage(probe).free
     if need_bytes > free:
-        raise BudgetError(f"{final}: the run needs about {_human(need_bytes)}, "
-                          f"{_human(free)} free (No space left on device)")
+        raise BudgetError(f"{final}: the run needs about {human_bytes(need_bytes)}, "
+                          f"{human_bytes(free)} free (No space left on device)")
 
 
 # resident bytes per tick a run needs beyond the interpreter's (measured: offline runs hold
@@ -83,22 +72,3 @@ def run_memory_bytes(n_ticks: int, motion_ticks: int, mode: str) -> int:
     if mode != "offline":
         need += n_ticks * _READ_BYTES_PER_TICK
     return need
-
-
-def _available_memory() -> int | None:
-    try:
-        with open("/proc/meminfo", encoding="ascii") as fh:
-            for line in fh:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:
-        pass
-    return None
-
-
-def check_memory(need_bytes: int, what: str) -> None:
-    """Refuse a run that needs more memory than the machine has available."""
-    free = _available_memory()
-    if free is not None and need_bytes > free:
-        raise BudgetError(f"{what} needs about {_human(need_bytes)} of memory, "
-                          f"{_human(free)} available")

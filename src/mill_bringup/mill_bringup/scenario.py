@@ -33,7 +33,7 @@ from mill_plant.cutting import Cutting, InputLoad, input_load
 from mill_plant.disturbance import DisturbanceTable, Term, check_rate, parse_disturbances
 from mill_plant.node_params import PLANT
 from mill_trajectory.gcode import Program
-from mill_trajectory.paths import Curve
+from mill_trajectory.paths import Curve, Line
 from mill_trajectory.planning import (
     PathLimits,
     Trajectory,
@@ -46,6 +46,7 @@ from mill_trajectory.planning import (
 )
 from mill_trajectory.sampler import check_travel, sample_path
 from mill_trajectory.scurve import ScurveLimits, plan_scurve
+from mill_trajectory.streaming import ProgramTrajectory
 
 __all__ = ["Scenario", "load_scenario", "parse_scenario", "scenario_path", "shipped_scenarios",
            "path_of_scenario_text", "program_of_scenario_text", "scenario_name_of_text",
@@ -180,12 +181,13 @@ def _motion_ticks(path: Curve, limits: ScurveLimits, rate: float, settle_ticks: 
 
 
 def _check_geometry(path: Curve, machine: MachineModel, where: str) -> None:
-    """The travel limits on the path's geometry (4097 points per segment), before any table
-    is sampled: a path far outside is refused at once."""
+    """The travel limits on the path's geometry (a line's ends, 4097 points of any other
+    segment), before any table is sampled: a path far outside is refused at once."""
     lo = np.array([machine.axes[a].travel_min_m for a in AXES])
     hi = np.array([machine.axes[a].travel_max_m for a in AXES])
     for seg in path.segments():
-        p, _, _ = seg.evaluate(np.linspace(0.0, seg.length, 4097))
+        n = 2 if isinstance(seg, Line) else 4097
+        p, _, _ = seg.evaluate(np.linspace(0.0, seg.length, n))
         pmin, pmax = p.min(axis=0), p.max(axis=0)
         for i, a in enumerate(AXES):
             if pmin[i] < lo[i] or pmax[i] > hi[i]:
@@ -209,7 +211,8 @@ def parse_scenario(text: str, name: str, max_ticks: int = DEFAULT_MAX_TICKS,
     top = parse_yaml(text, name)
     top.string("description", "")
     rate, t0_ns = scenario_timing(top, name)
-    seed = top.integer("seed", 0, min=0)
+    lo, hi = _PLANT["seed"].int_range()  # the range the plant node accepts
+    seed = top.integer("seed", 0, min=lo, max=hi)
     delay = top.integer("delay_ticks", 0, min=0)
     if delay > 1:
         raise ConfigError(f"{name}.delay_ticks: must be 0 or 1, got {delay}")
@@ -236,9 +239,12 @@ def parse_scenario(text: str, name: str, max_ticks: int = DEFAULT_MAX_TICKS,
         _check_geometry(path, machine, name)
         motion_ticks = _motion_ticks(path, limits, rate, settle_ticks)
     else:  # a program plans in proportion to its length and samples lazily
-        try:
-            program_traj = plan(planned, path_limits, rate, settle_ticks, lower, upper)
-        except ValueError as exc:  # its messages name the program's file and line
+        try:  # its messages name the program's file and line
+            program_traj = plan(planned, path_limits, rate, settle_ticks, None, None)
+            assert isinstance(program_traj, ProgramTrajectory)
+            if program_traj.n_ticks <= max_ticks:  # counted before the travel check
+                program_traj.check_travel(lower, upper)
+        except ValueError as exc:
             raise ConfigError(str(exc)) from None
         motion_ticks = program_traj.n_ticks
     check_ticks(motion_ticks, max_ticks, f"{name}: the path at these limits")

@@ -66,10 +66,13 @@ class Line(Curve):
     def __init__(self, start: ArrayLike, end: ArrayLike) -> None:
         self.start = _vec3(start, "line: start")
         self.end = _vec3(end, "line: end")
-        delta = self.end - self.start
-        self.length = float(np.linalg.norm(delta))
+        with np.errstate(over="ignore", invalid="ignore"):  # refused below if not finite
+            delta = self.end - self.start
+            self.length = float(np.linalg.norm(delta))
         if not self.length > 0.0:
             raise ValueError("line: start and end must differ (zero-length line)")
+        if not math.isfinite(self.length):
+            raise ValueError("line: its length is beyond a double")
         self.direction = delta / self.length
 
     def evaluate(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -114,10 +117,13 @@ class Arc(Curve):
             raise ValueError("arc: normal must be non-zero")
         if not math.isfinite(sweep_deg) or sweep_deg == 0.0 or abs(sweep_deg) > 360.0:
             raise ValueError(f"arc: sweep_deg must be non-zero, |sweep| <= 360, got {sweep_deg}")
-        radial = self.start - self.center
-        self.radius = float(np.linalg.norm(radial))
+        with np.errstate(over="ignore", invalid="ignore"):  # refused below if not finite
+            radial = self.start - self.center
+            self.radius = float(np.linalg.norm(radial))
         if not self.radius > 0.0:
             raise ValueError("arc: start must differ from center (zero radius)")
+        if not math.isfinite(self.radius * 2.0 * math.pi):
+            raise ValueError("arc: its radius is beyond a double")
         self.normal = n / n_norm
         e1 = radial / self.radius
         if abs(float(e1 @ self.normal)) > _PERP_TOL:
@@ -232,13 +238,22 @@ class Polyline(Curve):
             self.lines.append(Line(pts[i], pts[i + 1]))
         self._starts = np.concatenate([[0.0], np.cumsum([ln.length for ln in self.lines])])
         self.length = float(self._starts[-1])
+        if not math.isfinite(self.length):
+            raise ValueError("polyline: its length is beyond a double")
+        self._nearest: Any = None  # nearest.PartSet of the segments, made at the first query
 
     def evaluate(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """At a corner exactly, the tangent is that of the segment about to be traversed."""
         return evaluate_joined(list(self.lines), self._starts, self._s(s))
 
     def distance(self, points: np.ndarray) -> np.ndarray:
-        return np.min([line.distance(points) for line in self.lines], axis=0)
+        """Distance to the nearest segment (`nearest.PartSet`: memory and time follow the
+        points and the segments, not their product)."""
+        from .nearest import PartSet
+
+        if self._nearest is None:
+            self._nearest = PartSet(self.lines)
+        return self._nearest.distance(_points(points))
 
     def segments(self) -> list[Curve]:
         return list(self.lines)
@@ -253,11 +268,14 @@ def evaluate_joined(parts: list[Curve], starts: np.ndarray, s: np.ndarray
     [m]; at a joint exactly, the part about to be traversed."""
     idx = np.clip(np.searchsorted(starts, s, side="right") - 1, 0, len(parts) - 1)
     out = [np.empty((s.size, 3)) for _ in range(3)]
-    for i, part in enumerate(parts):
-        mask = idx == i
-        if np.any(mask):
-            for o, v in zip(out, part.evaluate(s[mask] - starts[i])):
-                o[mask] = v
+    order = np.argsort(idx, kind="stable")  # the samples of each part together: one pass
+    sorted_idx = idx[order]
+    bounds = np.flatnonzero(np.diff(sorted_idx)) + 1
+    for run in np.split(order, bounds):
+        if run.size:
+            i = int(idx[run[0]])
+            for o, v in zip(out, parts[i].evaluate(s[run] - starts[i])):
+                o[run] = v
     return out[0], out[1], out[2]
 
 
@@ -328,6 +346,7 @@ _SPECS: dict[str, tuple[tuple[str, ...], dict[str, Any], Any]] = {
 
 
 _STRING_KEYS = ("axis", "plane")
+_SCALAR_KEYS = ("diameter", "inclination_deg", "sweep_deg", "side")
 
 
 def _check_value(key: str, value: Any) -> None:
@@ -337,6 +356,8 @@ def _check_value(key: str, value: Any) -> None:
         return
     if isinstance(value, str):
         raise ValueError(f"path: key '{key}' must be numeric, got {value!r}")
+    if key in _SCALAR_KEYS and (isinstance(value, bool) or not isinstance(value, (int, float))):
+        raise ValueError(f"path: key '{key}' must be a number, got {value!r}")
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
@@ -354,7 +375,7 @@ def path_from_spec(spec: Mapping[str, Any]) -> Curve:
     if "type" not in spec:
         raise ValueError(f"path: missing key 'type' (expected one of: {', '.join(sorted(_SPECS))})")
     kind = spec["type"]
-    if kind not in _SPECS:
+    if not isinstance(kind, str) or kind not in _SPECS:
         raise ValueError(
             f"path: unknown type {kind!r} (expected one of: {', '.join(sorted(_SPECS))})"
         )

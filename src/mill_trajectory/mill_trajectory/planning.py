@@ -21,6 +21,8 @@ import yaml
 from mill_common.config import ConfigError, Section, parse_yaml
 from mill_common.contract import AXES
 from mill_common.machine import load_machine_model
+from mill_common.memory import check_memory
+from mill_common.userfile import MAX_PROGRAM_BYTES, read_user_text
 
 from .gcode import GcodeError, Program, parse_program
 from .paths import Curve, Hold, path_from_spec
@@ -31,13 +33,13 @@ from .scurve import ScurveLimits
 from .spec import path_spec_from_section
 from .streaming import ProgramTrajectory, plan_program
 
-__all__ = ["PathLimits", "PlannedPath", "read_path", "read_limits", "plan", "program_block",
+__all__ = ["PathLimits", "PlannedPath", "PROGRAM_BYTES_PER_LINE", "check_program_memory",
+           "read_path", "read_limits", "plan", "program_block",
            "Trajectory", "spec_from_section", "plan_from_spec", "setpoint_arrays",
            "program_spindle_rpm", "trajectory_of_scenario_text", "scenario_limits",
            "scenario_trajectory"]
 
 Trajectory = SampledTrajectory | ProgramTrajectory
-MAX_PROGRAM_BYTES = 64 * 2**20  # a part program larger than this is refused
 
 
 @dataclass(frozen=True)
@@ -77,23 +79,22 @@ def read_limits(sec: Section) -> PathLimits:
     return lim
 
 
+# bytes per program line that the G-code reader, the planner and the programmed path hold
+# at their peak, an upper estimate (measured: 2.1-2.5 kB per move for programs of 100k-200k
+# moves; a program's memory follows its length, whatever its moves' turns or duration)
+PROGRAM_BYTES_PER_LINE = 4096
+
+
+def check_program_memory(text: str, name: str) -> None:
+    """Refuse, before it is read, a program whose planning would not fit in memory."""
+    lines = text.count("\n") + 1
+    check_memory(lines * PROGRAM_BYTES_PER_LINE, f"{name}: planning its {lines} lines")
+
+
 def _read_text(path: FsPath, name: str) -> str:
-    try:
-        size = path.stat().st_size
-    except OSError:
-        raise ConfigError(f"{name}: cannot read the program file {path}") from None
-    if size > MAX_PROGRAM_BYTES:
-        raise ConfigError(f"{name}: program larger than {MAX_PROGRAM_BYTES >> 20} MiB")
-    data = path.read_bytes()
-    try:
-        text = data.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        line = data[:exc.start].count(b"\n") + 1
-        raise ConfigError(f"{name}:{line}: not a text file (not UTF-8)") from None
-    if "\0" in text:
-        raise ConfigError(f"{name}:{text[:text.index(chr(0))].count(chr(10)) + 1}: not a text "
-                          "file (NUL bytes)")
-    return text
+    """The program file's text (the one reader of user files: a regular UTF-8 file of at
+    most MAX_PROGRAM_BYTES)."""
+    return read_user_text(path, "part program", MAX_PROGRAM_BYTES, name)
 
 
 def read_path(top: Section, base_dir: FsPath | None) -> PlannedPath:
@@ -120,6 +121,7 @@ def read_path(top: Section, base_dir: FsPath | None) -> PlannedPath:
         if not path.is_absolute():
             path = (base_dir or FsPath.cwd()) / path
         text = _read_text(path, name)
+    check_program_memory(text, name)
     try:
         program = parse_program(text, name, (origin[0], origin[1], origin[2]))
         curve = ProgramPath(program)
@@ -151,11 +153,13 @@ _BlockDumper.add_representer(str, lambda d, s: d.represent_scalar(
 
 def plan(planned: PlannedPath, limits: PathLimits, rate_hz: float, extra_ticks: int,
          lower: Any, upper: Any) -> Trajectory:
-    """Plan and sample the path; ValueError if it leaves the travel limits [m]."""
+    """Plan and sample the path; ValueError if it leaves the travel limits [m] (a program
+    with `lower`, `upper` None: not checked, for a caller that counts its ticks first)."""
     if planned.program is not None:
         scale = planned.spec.get("feed_override_percent", 100.0) / 100.0
         program = plan_program(planned.program, limits.motion(scale), rate_hz, extra_ticks)
-        program.check_travel(lower, upper)
+        if lower is not None and upper is not None:
+            program.check_travel(lower, upper)
         return program
     sampled = sample_path(planned.curve, limits.scurve(), rate_hz, extra_ticks=extra_ticks)
     check_travel(sampled, lower, upper)
@@ -180,6 +184,7 @@ def plan_from_spec(spec: dict[str, Any], limits: PathLimits, rate_hz: float,
     """`plan` from an SI spec of the `path` parameter (G-code: text inline)."""
     if spec.get("type") == "gcode":
         origin = spec.get("origin", [0.0, 0.0, 0.0])
+        check_program_memory(spec["program"], spec.get("file", "program"))
         program = parse_program(spec["program"], spec.get("file", "program"),
                                 (origin[0], origin[1], origin[2]))
         return plan(PlannedPath(spec, ProgramPath(program), program), limits, rate_hz,

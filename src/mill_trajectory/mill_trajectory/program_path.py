@@ -3,15 +3,15 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
 from .gcode import Move, Program
-from .paths import Arc, Curve, Line, Polyline, evaluate_joined
+from .helix import Helix
+from .paths import Arc, Curve, Line, evaluate_joined
 
 __all__ = ["ProgramPath"]
-
-_HELIX_STEP_RAD = math.radians(0.25)  # helices are measured as chords of this angle
 
 
 def _primitive(m: Move) -> Curve:
@@ -21,35 +21,32 @@ def _primitive(m: Move) -> Curve:
     rise = float((m.end - m.start) @ m.normal)
     if abs(rise) <= 1e-15:
         return Arc(m.center, m.start, m.normal, math.degrees(m.sweep_rad))
-    # a helix: a fine polyline (error R (1 - cos(0.125 deg)) < 2.4e-6 R)
-    steps = max(2, math.ceil(abs(m.sweep_rad) / _HELIX_STEP_RAD))
-    th = np.linspace(0.0, m.sweep_rad, steps + 1)
-    e1 = m.start - m.center
-    r = float(np.linalg.norm(e1))
-    e1 = e1 / r
-    e2 = np.cross(m.normal, e1)
-    pts = (m.center + r * (np.cos(th)[:, None] * e1 + np.sin(th)[:, None] * e2)
-           + (th / m.sweep_rad)[:, None] * rise * m.normal)
-    return Polyline(pts)
+    return Helix(m.center, m.start, m.normal, m.sweep_rad, rise)  # exact, whatever its turns
 
 
 class ProgramPath(Curve):
     """The union of a program's moves (rapids included) as path primitives; its `length` is
-    the programmed length [m] and `distance` the distance to the nearest move."""
+    the programmed length [m] and `distance` the distance to the nearest move (memory and
+    time follow the moves and the points, `nearest.PartSet`)."""
 
     def __init__(self, program: Program) -> None:
         self.program = program
         self.parts = [_primitive(m) for m in program.moves if m.kind != "dwell"]
         if not self.parts:
             raise ValueError(f"{program.name}: the program has no motion")
-        self.length = float(sum(p.length for p in self.parts))
+        self._starts = np.concatenate([[0.0], np.cumsum([p.length for p in self.parts])])
+        self.length = float(self._starts[-1])
+        self._nearest: Any = None
 
     def evaluate(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        starts = np.concatenate([[0.0], np.cumsum([p.length for p in self.parts])])
-        return evaluate_joined(self.parts, starts, self._s(s))
+        return evaluate_joined(self.parts, self._starts, self._s(s))
 
     def distance(self, points: np.ndarray) -> np.ndarray:
-        return np.min([p.distance(points) for p in self.parts], axis=0)
+        from .nearest import PartSet
+
+        if self._nearest is None:
+            self._nearest = PartSet(self.parts)
+        return self._nearest.distance(points)
 
     def segments(self) -> list[Curve]:
         return list(self.parts)

@@ -69,9 +69,12 @@ def sample_path(
     acc = np.empty((n, 3))
     tan = np.empty((n, 3))
     speed = np.empty(n)
+    # idx does not decrease with t: segment i's samples are one slice (no mask per segment,
+    # which took segments x samples operations)
+    edges = np.searchsorted(idx, np.arange(len(segments) + 1), side="left")
     for i, (seg, prof) in enumerate(zip(segments, profiles, strict=True)):
-        mask = idx == i
-        if not np.any(mask):
+        mask = slice(int(edges[i]), int(edges[i + 1]))
+        if edges[i] == edges[i + 1]:
             continue
         local = t[mask] - starts[i]
         local[local >= prof.duration - _BOUNDARY_TOL_S] = prof.duration  # exactly at rest

@@ -139,50 +139,56 @@ class ProgramTrajectory:
             i = 0
         return self._rows[i]
 
-    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        """Lowest and highest point [m] per axis of the planned path (arcs sampled every
-        0.25 deg between their exact ends)."""
-        lo = np.full(3, np.inf)
-        hi = np.full(3, -np.inf)
-        curved = self._r > 0.0
-        for piece in (np.flatnonzero(~curved), np.flatnonzero(curved)):
-            if piece.size == 0:
-                continue
-            steps = np.ones(piece.size, dtype=int)
-            if curved[piece[0]]:
-                steps = np.maximum(np.ceil(np.abs(self._w[piece] * self._len[piece])
-                                           / math.radians(0.25)).astype(int), 1)
-            idx = np.repeat(piece, steps + 1)
-            frac = np.concatenate([np.linspace(0.0, 1.0, m + 1) for m in steps])
-            p, _, _ = self.geometry(idx, frac * self._len[idx])
-            lo = np.minimum(lo, p.min(axis=0))
-            hi = np.maximum(hi, p.max(axis=0))
+    def piece_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Lowest and highest point [m] of each piece per axis, (n, 3) each: exact, from the
+        ends and the turning points of p_i(s) = c_i + A cos(w s - phi) + u_i s (a line,
+        arc or helix coordinate), whatever the number of turns."""
+        c, r, w, length = self._c, self._r[:, None], self._w[:, None], self._len[:, None]
+        amp = r * np.hypot(self._e1, self._e2)  # A per axis
+        phase = np.arctan2(self._e2, self._e1)  # e1 cos(t) + e2 sin(t) = |.| cos(t - phase)
+
+        def at(s: np.ndarray) -> np.ndarray:
+            return c + amp * np.cos(w * s - phase) + self._u * s
+
+        lo = np.minimum(at(np.zeros_like(length)), at(length))
+        hi = np.maximum(at(np.zeros_like(length)), at(length))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            kappa = self._u / (amp * w)  # p' = 0 where sin(w s - phase) = kappa
+        turning = (amp * w != 0.0) & (np.abs(kappa) <= 1.0)
+        base = np.arcsin(np.clip(np.where(turning, kappa, 0.0), -1.0, 1.0))
+        theta_lo = np.minimum(0.0, w * length)
+        theta_hi = np.maximum(0.0, w * length)
+        for root in (base, math.pi - base):  # w s - phase = root + 2 pi k
+            for pick in (np.ceil, np.floor):  # the first and the last such turning point
+                edge = theta_lo if pick is np.ceil else theta_hi
+                k = pick((edge - phase - root) / (2.0 * math.pi))
+                theta = phase + root + 2.0 * math.pi * k
+                ok = turning & (theta >= theta_lo) & (theta <= theta_hi)
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    s = np.where(ok, theta / np.where(w != 0.0, w, 1.0), 0.0)
+                v = at(s)
+                lo = np.where(ok, np.minimum(lo, v), lo)
+                hi = np.where(ok, np.maximum(hi, v), hi)
         return lo, hi
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Lowest and highest point [m] per axis of the planned path (exact)."""
+        lo, hi = self.piece_bounds()
+        return lo.min(axis=0), hi.max(axis=0)
 
     def check_travel(self, lower: Sequence[float], upper: Sequence[float]) -> None:
         """Raise ValueError naming the program line if the planned path leaves [lower, upper]."""
         lo_lim, hi_lim = np.asarray(lower, float), np.asarray(upper, float)
-        lo, hi = self.bounds()
+        lo, hi = self.piece_bounds()
         for i, ax in enumerate(_AXES):
-            for value, bad, word in ((lo[i], lo[i] < lo_lim[i], "<"),
-                                     (hi[i], hi[i] > hi_lim[i], ">")):
-                if bad:
-                    limit = lo_lim[i] if word == "<" else hi_lim[i]
-                    line = self._line_reaching(i, limit, word == "<")
-                    raise ValueError(f"{self.program.name}:{line}: motion leaves the travel "
-                                     f"limits: {ax} reaches {value * 1e3:.3f} mm {word} "
-                                     f"{limit * 1e3:.3f} mm")
-
-    def _line_reaching(self, axis: int, limit: float, below: bool) -> int:
-        """The program line of the first piece that passes ``limit`` on ``axis``."""
-        for i in range(self.n_pieces):
-            steps = 1 if self._r[i] == 0.0 else max(
-                math.ceil(abs(self._w[i] * self._len[i]) / math.radians(0.25)), 1)
-            s = np.linspace(0.0, self._len[i], steps + 1)
-            p, _, _ = self.geometry(np.full(s.size, i), s)
-            if (p[:, axis].min() < limit) if below else (p[:, axis].max() > limit):
-                return int(self.lines[i])
-        return int(self.lines[-1])
+            for reach, bad, word, limit in ((lo[:, i], lo[:, i] < lo_lim[i], "<", lo_lim[i]),
+                                            (hi[:, i], hi[:, i] > hi_lim[i], ">", hi_lim[i])):
+                if bad.any():
+                    first = int(np.argmax(bad))  # the first piece that passes the limit
+                    value = reach.min() if word == "<" else reach.max()
+                    raise ValueError(f"{self.program.name}:{int(self.lines[first])}: motion "
+                                     f"leaves the travel limits: {ax} reaches "
+                                     f"{value * 1e3:.3f} mm {word} {limit * 1e3:.3f} mm")
 
 
 def plan_program(program: Program, limits: MotionLimits, rate_hz: float,
