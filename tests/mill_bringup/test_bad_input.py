@@ -1,10 +1,11 @@
-"""The bad-input table: every input of issue 7 that once gave a traceback, a silent wrong run
+"""The bad-input table: every input that once gave a traceback, a hang, a silent wrong run
 or lost data. Each row must end with exit status 2 and exactly one `millctl: error: ...`
-line (saying what is wrong), print no "Traceback", and leave the working directory as it
-was (nothing partial written, nothing of the user's changed).
+line (saying what is wrong), print no "Traceback", leave the working directory as it
+was (nothing partial written, nothing of the user's changed), and finish within its time
+bound (a row that would hang fails at its bound instead of waiting).
 
-Rows run `cli.main` in this process (fast); the `millctl node` rows run the real command
-(it replaces its process by the node's executable).
+Rows run `cli.main` in this process (fast); the `millctl node` rows and the rows under an
+address-space limit (`ulimit -v`) run the real command.
 """
 
 from __future__ import annotations
@@ -13,7 +14,9 @@ import contextlib
 import io
 import os
 import shutil
+import signal
 import subprocess
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,6 +28,7 @@ from mill_bringup.output import destination_lock
 from mill_bringup.rosenv import executable_path
 
 from .conftest import short_scenario
+from .limits import GB4, run_limited
 from .small_fs import tmpfs
 
 MILLCTL = str(executable_path("mill_bringup", "millctl"))  # ament index, as ros2 run
@@ -36,6 +40,8 @@ class Row:
     setup: Callable[[Path, Path], list[str]]  # (cwd, a finished bag to copy) -> argv
     expect: str  # in the error line
     subprocess: bool = False  # run the real millctl (for verbs that exec)
+    seconds: float = 60.0  # the row's time bound (wall time)
+    address_space: int | None = None  # RLIMIT_AS [bytes]: the real millctl under `ulimit -v`
 
 
 def scenario(cwd: Path, old: str = "", new: str = "", extra: str = "",
@@ -104,6 +110,60 @@ def params_file(cwd: Path, text: str | None) -> str:
     if text is None:
         return str(cwd / "missing.yaml")
     return str(in_dir(cwd, "p.yaml", text))
+
+
+def not_utf8(cwd: Path, name: str, text: str) -> Path:
+    """`text` with a Latin-1 comment appended (the byte 0xe9 is no UTF-8)."""
+    p = cwd / name
+    p.write_bytes(text.encode() + b"# r\xe9glage\n")
+    return p
+
+
+def shipped(rel: str) -> str:
+    """The text of a shipped file, `src/<rel>`."""
+    return (Path(__file__).resolve().parents[2] / "src" / rel).read_text()
+
+
+CIRCLE = """\
+path:
+  type: inclined_circle
+  diameter_mm: 1
+  inclination_deg: 45
+  axis: x
+  start_mm: [0, 0, 0]
+"""
+
+
+def with_program(file: str) -> Callable:
+    """A run of the short scenario with `path: {type: gcode, file: FILE}`."""
+    return run_scn("--mode", "offline", old=CIRCLE, new=f"path: {{type: gcode, file: {file}}}\n")
+
+
+def fifo_program(cwd: Path, bag: Path) -> list[str]:
+    os.mkfifo(cwd / "prog.ngc")  # no writer: reading it would wait forever
+    return with_program("prog.ngc")(cwd, bag)
+
+
+def laughs(levels: int = 9) -> str:
+    """A billion laughs: 9 aliases of 9 aliases ... of a point, 10^9 nodes from 600 bytes."""
+    lines = ["a0: &a0 [0.0, 0.0, 0.0]"]
+    lines += [f"a{i}: &a{i} [{', '.join([f'*a{i - 1}'] * 9)}]" for i in range(1, levels)]
+    return "\n".join(lines) + "\n"
+
+
+def laughs_scenario(cwd: Path, bag: Path) -> list[str]:
+    path = (f"path:\n  type: polyline\n  points_mm: [{', '.join(['*a8'] * 9)}]\n")
+    text = laughs() + short_scenario().replace(CIRCLE, path)
+    (cwd / "s.yaml").write_text(text)
+    return ["run", str(cwd / "s.yaml"), "--mode", "offline"]
+
+
+def program_file(cwd: Path, name: str, text: str) -> str:
+    (cwd / name).write_text(text)
+    return str(cwd / name)
+
+
+HELIX_1E6 = "G21 G90 G17\nG1 X0 Y0 Z0 F60\nG2 X0 Y0 Z-0.1 I0.05 J0 P1000000\nM30\n"
 
 
 ROWS = [
@@ -207,6 +267,68 @@ ROWS = [
     Row("node-p-malformed", lambda cwd, bag: [
         "node", "mill_control", "hinf_axis", "--ros-args", "-p", "axis:=["],
         "-p axis:=[", subprocess=True),
+    Row("node-params-file-fifo", lambda cwd, bag: (os.mkfifo(cwd / "p.yaml"), [
+        "node", "mill_control", "hinf_axis", "--ros-args", "--params-file",
+        str(cwd / "p.yaml")])[1], "it is a FIFO, not a regular file", subprocess=True,
+        seconds=30),
+    Row("node-params-file-laughs", lambda cwd, bag: [
+        "node", "mill_control", "hinf_axis", "--ros-args", "--params-file",
+        params_file(cwd, laughs() + "hinf_axis: {ros__parameters: {x: *a8}}\n")],
+        "aliases repeat more than 10000 nodes", subprocess=True, seconds=30),
+    # -- files that are not what they claim: one reader, bounded, UTF-8, a regular file
+    Row("scenario-not-utf8", lambda cwd, bag: [
+        "run", str(not_utf8(cwd, "s.yaml", short_scenario())), "--mode", "offline"],
+        "s.yaml:17: not a text file (not UTF-8: byte 0xe9 at offset 271)"),
+    Row("controller-not-utf8", lambda cwd, bag: (
+        not_utf8(cwd, "k.yaml", shipped("mill_control/config/controllers/published_hinf.yaml")),
+        ["run", scenario(cwd, "file: published_hinf", "file: k.yaml"), "--mode", "offline"])[1],
+        "k.yaml:"),
+    Row("machine-not-utf8", lambda cwd, bag: (
+        not_utf8(cwd, "m.yaml", shipped("mill_common/config/machine_default.yaml")),
+        ["run", scenario(cwd, extra="machine: m.yaml\n"), "--mode", "offline"])[1],
+        "m.yaml:"),
+    Row("weights-not-utf8", lambda cwd, bag: (
+        not_utf8(cwd, "w.yaml", shipped("mill_control/config/weights/thesis_weights.yaml")),
+        ["synth", "--axes", "x", "--weights", "w.yaml", "--out", "k.yaml"])[1],
+        "w.yaml:"),
+    Row("path-type-list", run_scn("--mode", "offline", old="type: inclined_circle",
+                                  new="type: [x]"), "path.type: expected a string"),
+    Row("path-type-map", run_scn("--mode", "offline", old="type: inclined_circle",
+                                 new="type: {a: 1}"), "path.type: expected a string"),
+    Row("unknown-keys-of-two-types", run_scn("--mode", "offline", extra="1: 2\nfoo: 3\n"),
+        "s.1: unknown key"),
+    Row("nested-5000-deep", run_scn("--mode", "offline",
+                                    extra="deep: " + "[" * 5000 + "]" * 5000 + "\n"),
+        "nested deeper than 64 levels", seconds=20),
+    Row("billion-laughs", laughs_scenario, "aliases repeat more than 10000 nodes", seconds=10),
+    Row("program-dev-zero", with_program("/dev/zero"), "it is a character device",
+        seconds=10),
+    Row("program-fifo", fifo_program, "it is a FIFO, not a regular file", seconds=10),
+    Row("program-too-large", lambda cwd, bag: (
+        os.truncate(program_file(cwd, "big.ngc", ""), 64 * 2**20 + 1),
+        with_program("big.ngc")(cwd, bag))[1], "above the limit of 64 MiB", seconds=20),
+    # -- numbers: finite, normal, within the ranges the nodes take
+    Row("feed-1e-320", run_scn("--mode", "offline", old="feed_mm_s: 4",
+                               new="feed_um_s: 1e-320"), "feed_um_s: 1e-320 is too small"),
+    Row("feed-underflows-in-si", run_scn("--mode", "offline", old="feed_mm_s: 4",
+                                         new="feed_um_s: 1e-303"),
+        "feed_um_s: 1e-303 is too small (below 2.23e-308, the smallest normal double, in SI "
+        "units)"),
+    Row("seed-beyond-int64", run_scn("--mode", "offline", old="seed: 3",
+                                     new=f"seed: {10**29}"),
+        "s.seed: must be <= 9223372036854775807"),
+    Row("rate-1e-300", run_scn("--mode", "offline", old="rate_hz: 1000", new="rate_hz: 1e-300"),
+        "rate_hz: must be >= 1"),
+    Row("diameter-beyond-a-double", run_scn("--mode", "offline", old="diameter_mm: 1",
+                                            new="diameter_mm: 1e308"), "beyond a double"),
+    # -- budgets: counted before anything is allocated
+    Row("helix-of-a-million-turns", lambda cwd, bag: [
+        "run", program_file(cwd, "helix.ngc", HELIX_1E6), "--mode", "offline"],
+        "above the limit of 2e+07 ticks", seconds=20),
+    Row("program-memory-under-ulimit", lambda cwd, bag: [
+        "run", program_file(cwd, "long.ngc", "G21 G90 G1 X0 F60\n" + "X0.00001\n" * 1_000_000),
+        "--mode", "offline"], "planning its 1000002 lines needs about 4.1 GB of memory",
+        address_space=GB4, seconds=60),
 ]
 
 
@@ -244,10 +366,33 @@ def _environment(row: Row, cwd: Path):
         yield
 
 
-def _call(argv: list[str], cwd: Path, sub: bool) -> tuple[int, str]:
-    if sub:
+class RowTimeout(Exception):
+    """A row ran past its time bound."""
+
+
+@contextlib.contextmanager
+def _bound(seconds: float):
+    """Raise RowTimeout in this thread after `seconds` (a blocking read or open is
+    interrupted by the signal, so a hang fails here instead of waiting)."""
+    def expire(signum, frame):
+        raise RowTimeout(f"the row ran longer than its bound of {seconds:g} s")
+
+    old = signal.signal(signal.SIGALRM, expire)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0.0)
+        signal.signal(signal.SIGALRM, old)
+
+
+def _call(argv: list[str], cwd: Path, row: Row) -> tuple[int, str]:
+    if row.address_space is not None:
+        r, _ = run_limited([MILLCTL, *argv], cwd, row.address_space, row.seconds)
+        return r.returncode, r.stderr
+    if row.subprocess:
         r = subprocess.run([MILLCTL, *argv], cwd=cwd, capture_output=True, text=True,
-                           timeout=60)
+                           timeout=row.seconds)
         return r.returncode, r.stderr
     err = io.StringIO()
     old = Path.cwd()
@@ -255,9 +400,12 @@ def _call(argv: list[str], cwd: Path, sub: bool) -> tuple[int, str]:
     try:
         with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
             try:
-                status = cli.main(argv)
+                with _bound(row.seconds):
+                    status = cli.main(argv)
             except SystemExit as exc:  # argparse
                 status = int(exc.code or 0)
+            except RowTimeout:
+                raise
             except BaseException:  # what the user would see: a traceback
                 import traceback
 
@@ -275,8 +423,11 @@ def test_bad_input(row: Row, tmp_path: Path, finished_bag: Path):
     with _environment(row, cwd):
         argv = row.setup(cwd, finished_bag)
         before = _tree(cwd)
-        status, err = _call(argv, cwd, row.subprocess)
+        t0 = time.monotonic()
+        status, err = _call(argv, cwd, row)
+        took = time.monotonic() - t0
         after = _tree(cwd)
+    assert took < row.seconds, f"{took:.1f} s, above the row's bound of {row.seconds:g} s"
     assert "Traceback" not in err, err
     assert status == 2, err
     errors = [ln for ln in err.splitlines() if "error:" in ln]

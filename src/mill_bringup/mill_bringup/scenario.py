@@ -148,7 +148,7 @@ def load_program(program: str, feed_override_percent: float | None = None,
     """A part program run with the shipped `program_default` scenario (named after the
     program's file); the program file must exist."""
     prog = Path(program)
-    if not prog.is_file():
+    if not prog.exists() or prog.is_dir():  # a FIFO or a device: the reader refuses it
         raise ConfigError(f"program not found: {program}")
     p = scenario_path("program_default")
     _, text = load_yaml(p, "scenario")

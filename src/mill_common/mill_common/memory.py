@@ -21,11 +21,12 @@ class BudgetError(ConfigError):
 
 
 def human_bytes(n: float) -> str:
-    for unit in ("B", "kB", "MB", "GB", "TB"):
-        if n < 1000 or unit == "TB":
+    """`n` bytes for a message: `512 B`, `4.1 GB`, `3015.9 TB`, `3.02e+288 TB`."""
+    for unit in ("B", "kB", "MB", "GB"):
+        if n < 1000:
             return f"{n:.0f} {unit}" if unit == "B" else f"{n:.1f} {unit}"
         n /= 1000
-    return f"{n:.1f} TB"
+    return f"{n:.1f} TB" if n < 1e6 else f"{n:.3g} TB"
 
 
 def _proc_kib(path: str, field: str) -> int | None:

@@ -45,7 +45,7 @@ def shipped_file(package: str, subdir: str, name: str, what: str, suffix: str = 
     found through the ament index) and then in its source tree (`src/<package>/<subdir>/`).
     """
     p = Path(name)
-    if p.is_file():
+    if p.exists() and not p.is_dir():  # a FIFO or a device too: the reader says what it is
         return p
     if "/" in name:
         raise ConfigError(f"{what} not found: {name}")

@@ -10,11 +10,15 @@ from typing import Any
 import numpy as np
 
 from mill_common.gcpause import gc_paused
+from mill_common.memory import check_memory
 
 from .paths import Curve
 from .scurve import ScurveLimits, plan_scurve
 
 _AXES = ("x", "y", "z")
+# bytes per tick that sample_path holds at its peak: the 13 columns of the result, the times,
+# the segment index and one segment's temporaries (an upper estimate)
+SAMPLE_BYTES_PER_TICK = 24 * 8
 # A sample within this time [s] of a segment boundary counts as being on it (float rounding).
 _BOUNDARY_TOL_S = 1e-12
 
@@ -58,6 +62,9 @@ def sample_path(
     profiles = [plan_scurve(seg.length, limits) for seg in segments]
     starts = np.concatenate([[0.0], np.cumsum([p.duration for p in profiles])])
     duration = float(starts[-1])
+    # the tables' size before they are made (a node started by hand has no tick ceiling)
+    check_memory((duration * rate_hz + 1 + extra_ticks) * SAMPLE_BYTES_PER_TICK,
+                 f"sampling the path: {duration * rate_hz + 1 + extra_ticks:.3g} ticks")
     n = math.ceil(duration * rate_hz) + 1 + int(extra_ticks)
     t = np.arange(n, dtype=float) / rate_hz
 

@@ -142,11 +142,12 @@ def reachable_speed(v0: float, length: float, acceleration: float, jerk: float) 
     # Without reaching a: (2 v0 + D) sqrt(D / j) = L; with x = sqrt(D / j):
     # x^3 + p x + q = 0, p = 2 v0 / j, q = -L / j (one real root; sinh form, no cancellation).
     p, q = 2.0 * v0 / j, -length / j
-    if p <= 0.0:
+    r = math.sqrt(p / 3.0) if p > 0.0 else 0.0
+    z = 1.5 * q / (p * r) if p * r > 0.0 else -math.inf
+    if not math.isfinite(z):  # p nil or negligible against q (a speed of 1e-305 m/s)
         x = (-q) ** (1.0 / 3.0)
     else:
-        r = math.sqrt(p / 3.0)
-        x = -2.0 * r * math.sinh(math.asinh(1.5 * q / (p * r)) / 3.0)
+        x = -2.0 * r * math.sinh(math.asinh(z) / 3.0)
     dv = j * x * x
     if dv > a * a / j:
         # a reached: (2 v0 + D)(D / a + a / j) = 2 L, a quadratic in D (stable root)

@@ -58,6 +58,9 @@ class ProgramTrajectory:
         self.rate_hz = rate_hz
         self.plan = plan
         self.duration = plan.duration
+        if not math.isfinite(plan.duration * rate_hz):
+            raise ValueError(f"planner: {program.name}: the motion lasts beyond a double "
+                             "(the limits are too small)")
         self.n_ticks = math.ceil(plan.duration * rate_hz) + 1 + int(extra_ticks)
         self.warnings = list(pieces.warnings)
         self.lines = np.array(pieces.line, dtype=int)
