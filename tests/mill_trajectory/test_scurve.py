@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import ruckig
 
-from mill_trajectory.scurve import ScurveLimits, ScurveProfile, plan_scurve
+from mill_trajectory.scurve import ScurveLimits, ScurveProfile, plan_scurve, reachable_speed
 
 REL = 1e-9
 
@@ -173,3 +173,11 @@ def test_matches_ruckig() -> None:
             s, v, _a, _j = p.evaluate(np.array([t]))
             assert s[0] == pytest.approx(pos[0], abs=2e-3 * length)
             assert v[0] == pytest.approx(vel[0], abs=2e-3 * lim.velocity)
+
+
+def test_reachable_speed_from_a_speed_near_zero():
+    """From 1.7e-305 m/s the cubic's linear term underflows (it divided by zero): the speed
+    reached is then the one from rest, plus that start."""
+    from_rest = reachable_speed(0.0, 1e-3, 5e-3, 5e-2)
+    assert reachable_speed(1.67e-305, 1e-3, 5e-3, 5e-2) == from_rest
+    assert reachable_speed(1e-9, 1e-3, 5e-3, 5e-2) == pytest.approx(from_rest, rel=1e-5)
