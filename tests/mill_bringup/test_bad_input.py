@@ -27,7 +27,7 @@ from mill_bringup import cli
 from mill_bringup.output import destination_lock
 from mill_bringup.rosenv import executable_path
 
-from .conftest import short_scenario
+from .conftest import CCPID, short_scenario
 from .limits import GB4, run_limited
 from .small_fs import tmpfs
 
@@ -156,6 +156,16 @@ def laughs_scenario(cwd: Path, bag: Path) -> list[str]:
     text = laughs() + short_scenario().replace(CIRCLE, path)
     (cwd / "s.yaml").write_text(text)
     return ["run", str(cwd / "s.yaml"), "--mode", "offline"]
+
+
+def ccpid_run(old: str, new: str) -> Callable:
+    """A run of the short scenario with the cross-coupled PID controller, `old` -> `new`."""
+    def setup(cwd: Path, bag: Path) -> list[str]:
+        text = short_scenario(CCPID)
+        assert old in text, old
+        (cwd / "s.yaml").write_text(text.replace(old, new, 1))
+        return ["run", str(cwd / "s.yaml"), "--mode", "offline"]
+    return setup
 
 
 def program_file(cwd: Path, name: str, text: str) -> str:
@@ -321,6 +331,10 @@ ROWS = [
         "rate_hz: must be >= 1"),
     Row("diameter-beyond-a-double", run_scn("--mode", "offline", old="diameter_mm: 1",
                                             new="diameter_mm: 1e308"), "beyond a double"),
+    Row("gain-beyond-a-double-in-v-per-m", ccpid_run("kp: 1.0,", "kp: 1e308,"),
+        "s.controller.axes.x.kp: 1e+308 is beyond a double in SI units"),
+    Row("gain-that-makes-the-gate-singular", ccpid_run("contour: {kp: 0.4,", "contour: {kp: 1e30,"),
+        "gate refused the loops: their analysis failed (Singular matrix)"),
     # -- budgets: counted before anything is allocated
     Row("helix-of-a-million-turns", lambda cwd, bag: [
         "run", program_file(cwd, "helix.ngc", HELIX_1E6), "--mode", "offline"],

@@ -17,9 +17,11 @@ Units: plants in m/V, controllers in V/m (any consistent pair works), frequencie
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Any, TypeVar, cast
 
 import numpy as np
 
@@ -118,6 +120,22 @@ class GateReport:
         return "\n".join(lines)
 
 
+_F = TypeVar("_F", bound=Callable[..., Any])
+
+
+def _numeric_refusal(fn: _F) -> _F:
+    """Loops whose numbers make the linear algebra fail (a singular return difference, an
+    SVD that does not converge: gains of 1e30) are refused as a GateError, not a traceback."""
+    @functools.wraps(fn)
+    def checked(*args: Any, **kw: Any) -> Any:
+        try:
+            return fn(*args, **kw)
+        except np.linalg.LinAlgError as exc:
+            raise GateError(f"gate refused the loops: their analysis failed ({exc}); a gain "
+                            "or a model is far out of range") from None
+    return cast(_F, checked)
+
+
 def enforce(report: GateReport) -> GateReport:
     """Raise GateError (one line) if the report refuses; return it otherwise."""
     if not report.ok:
@@ -192,6 +210,7 @@ def _judge_margins(report: GateReport, at: str, fig: AxisFigures, th: GateThresh
 # --------------------------------------------------------------------------------------
 # public checks
 # --------------------------------------------------------------------------------------
+@_numeric_refusal
 def check_axis(plant_d: ModalSystem, controller_d: ModalSystem,
                thresholds: GateThresholds | None = None, axis: str = "?") -> GateReport:
     """Gate one axis: discrete plant (exact ZOH, m/V) with discrete controller (V/m)."""
@@ -218,6 +237,7 @@ def check_axis(plant_d: ModalSystem, controller_d: ModalSystem,
     return report
 
 
+@_numeric_refusal
 def check_cross_coupled(plants: Mapping[str, ModalSystem],
                         axis_controllers: Mapping[str, ModalSystem],
                         cc_controller: ModalSystem | Mapping[str, ModalSystem],
@@ -437,6 +457,7 @@ def coupled_controllers(axis_controllers: Mapping[str, ModalSystem],
     return out
 
 
+@_numeric_refusal
 def closed_loop_radius(plants: Mapping[str, ModalSystem],
                        axis_controllers: Mapping[str, ModalSystem],
                        cc_laws: Mapping[str, ModalSystem] | ModalSystem | None = None,

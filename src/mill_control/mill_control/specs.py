@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from mill_common.config import ConfigError, Section, parse_yaml
+from mill_common.config import ConfigError, Section, check_number, parse_yaml
 from mill_common.contract import AXES
 from mill_common.excitation import Multisine, design_multisine, verification_of
 from mill_common.machine import MachineModel, load_machine_model
@@ -124,6 +124,8 @@ def _gains(sec: Section, unit: str, default: tuple[float, float, float, float]) 
     kd = sec.number("kd", default[2], min=0)
     n = sec.number("n", default[3], positive=True)
     sec.finish()
+    for key, v in (("kp", kp), ("ki", ki), ("kd", kd)):  # finite and normal in V/m too
+        check_number(sec.key_path(key), v, factor=GAIN_UNITS[unit])
     return PidGains.from_unit(kp, ki, kd, n, unit)
 
 
