@@ -162,3 +162,20 @@ def test_travel_of_a_million_turn_helix_is_checked_at_once():
     with pytest.raises(ValueError, match=r"^h\.ngc:3: motion leaves the travel limits: x "
                                          r"reaches 0\.100 mm > 0\.050 mm$"):
         tr.check_travel([-1, -1, -1], [0.05e-3, 1, 1])
+
+
+def test_a_points_distance_does_not_depend_on_the_others_measured_with_it():
+    """The offline loop measures a run in chunks, the batch loop many samples at once: each
+    point's distance must be the same bits either way."""
+    rng = np.random.default_rng(11)
+    parts = _random_parts(rng, 200)
+    pts = np.concatenate([p.evaluate(np.linspace(0, p.length, 7))[0] for p in parts])
+    pts = pts + rng.normal(size=pts.shape) * 1e-6
+    ps = PartSet(parts)
+    whole = ps.distance(pts)
+    order = rng.permutation(len(pts))
+    shuffled = np.empty_like(whole)
+    shuffled[order] = ps.distance(pts[order])
+    one_by_one = np.array([ps.distance(p[None])[0] for p in pts[::37]])
+    assert np.array_equal(whole, shuffled)
+    assert np.array_equal(whole[::37], one_by_one)

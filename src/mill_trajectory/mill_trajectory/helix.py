@@ -13,7 +13,7 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .paths import Curve, _points, _vec3
+from .paths import Curve, _dot, _points, _vec3
 
 __all__ = ["Helix"]
 
@@ -75,7 +75,7 @@ class Helix(Curve):
         included; the distance is then taken between the points themselves."""
         q = _points(points)
         w = q - self.c
-        x, y, z = w @ self.e1, w @ self.e2, w @ self.n
+        x, y, z = _dot(w, self.e1), _dot(w, self.e2), _dot(w, self.n)
         rho, phi = np.hypot(x, y), np.arctan2(y, x)
         rr, h, big_t = rho * self.radius, self.pitch, self.turn
 

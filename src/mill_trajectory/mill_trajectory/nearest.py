@@ -15,7 +15,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .paths import Arc, Curve, Hold, Line
+from .paths import Arc, Curve, Hold, Line, line_distance
 
 __all__ = ["PartSet", "part_box"]
 
@@ -123,12 +123,8 @@ class PartSet:
         parts = np.where(valid, parts, 0)
         lines = valid & self.is_line[parts]
         if lines.any():
-            a, u = self.a[parts], self.u[parts]
-            w = q[:, None, :] - a  # (points, parts, 3)
-            along = np.clip(np.einsum("mki,mki->mk", w, u), 0.0, self.length[parts])
-            gap = w - along[:, :, None] * u
-            d = np.where(lines, np.einsum("mki,mki->mk", gap, gap), np.inf)
-            best = np.sqrt(d.min(axis=1))
+            d = line_distance(q[:, None, :], self.a[parts], self.u[parts], self.length[parts])
+            best = np.where(lines, d, np.inf).min(axis=1)
         for leaf in np.unique(cur[(valid & ~lines).any(axis=1)]):
             at = np.flatnonzero(cur == leaf)
             best[at] = np.minimum(best[at], self._leaf(int(leaf), q[at]))
@@ -140,11 +136,8 @@ class PartSet:
         d = np.full(len(q), np.inf)
         lines = np.flatnonzero(self.is_line[i0:i1]) + i0
         if lines.size:
-            a, u, length = self.a[lines], self.u[lines], self.length[lines]
-            w = q[None, :, :] - a[:, None, :]  # (lines, points, 3)
-            along = np.clip(np.einsum("kmi,ki->km", w, u), 0.0, length[:, None])
-            gap = w - along[:, :, None] * u[:, None, :]
-            d = np.sqrt(np.einsum("kmi,kmi->km", gap, gap)).min(axis=0)
+            d = line_distance(q[None, :, :], self.a[lines][:, None], self.u[lines][:, None],
+                               self.length[lines][:, None]).min(axis=0)
         for i in np.flatnonzero(~self.is_line[i0:i1]) + i0:
             d = np.minimum(d, self.parts[i].distance(q))
         return d

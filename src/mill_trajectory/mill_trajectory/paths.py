@@ -30,6 +30,23 @@ def _vec3(value: Any, name: str) -> np.ndarray:
     return arr.copy()
 
 
+def _dot(w: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Row-wise w . v of (N, 3) rows, written out: each row's bits do not depend on N (a
+    matrix product's kernel may sum differently for other sizes)."""
+    return w[:, 0] * v[0] + w[:, 1] * v[1] + w[:, 2] * v[2]
+
+
+def line_distance(q: np.ndarray, a: np.ndarray, u: np.ndarray,
+                  length: float | np.ndarray) -> np.ndarray:
+    """Distance [m] of points q to lines from a along the unit u for length, broadcast
+    (..., 3) -> (...). Written out per coordinate: the same bits for a (point, line) pair
+    whatever else is measured with it (a run's figures do not depend on its chunks)."""
+    w0, w1, w2 = q[..., 0] - a[..., 0], q[..., 1] - a[..., 1], q[..., 2] - a[..., 2]
+    along = np.clip(w0 * u[..., 0] + w1 * u[..., 1] + w2 * u[..., 2], 0.0, length)
+    g0, g1, g2 = w0 - along * u[..., 0], w1 - along * u[..., 1], w2 - along * u[..., 2]
+    return np.sqrt(g0 * g0 + g1 * g1 + g2 * g2)
+
+
 def _points(points: np.ndarray) -> np.ndarray:
     q = np.asarray(points, dtype=float)
     if q.ndim == 1:
@@ -84,10 +101,7 @@ class Line(Curve):
         return p, dp, np.zeros_like(p)
 
     def distance(self, points: np.ndarray) -> np.ndarray:
-        q = _points(points)
-        along = np.clip((q - self.start) @ self.direction, 0.0, self.length)
-        closest = self.start + along[:, None] * self.direction
-        return np.linalg.norm(q - closest, axis=1)
+        return line_distance(_points(points), self.start, self.direction, self.length)
 
     def __repr__(self) -> str:
         return f"Line(start={self.start.tolist()}, end={self.end.tolist()})"
@@ -155,8 +169,8 @@ class Arc(Curve):
 
     def distance(self, points: np.ndarray) -> np.ndarray:
         w = _points(points) - self.center
-        h = w @ self.normal
-        x, y = w @ self.e1, w @ self.e2
+        h = _dot(w, self.normal)
+        x, y = _dot(w, self.e1), _dot(w, self.e2)
         rho = np.hypot(x, y)
         phi = np.mod(self.sign * np.arctan2(y, x), 2.0 * math.pi)
         on_span = (phi <= abs(self.sweep)) | (abs(self.sweep_deg) >= 360.0)
