@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mill_common.config import ConfigError, Section, load_yaml
+from mill_common.config import ConfigError, Section, check_number, load_yaml
 from mill_common.contract import AXES
 from mill_common.lti import ModalSystem, modal_from_ss, modal_from_tf, modal_from_zpk
 from mill_common.resources import shipped_file
@@ -104,11 +104,7 @@ def _roots(sec: Section, key: str) -> list[complex]:
 
 
 def _finite(v: object, where: str) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise ConfigError(f"{where}: expected a number, got {type(v).__name__} {v!r}")
-    if not math.isfinite(v):
-        raise ConfigError(f"{where}: must be finite, got {v}")
-    return float(v)
+    return check_number(where, v)  # the one check of numbers a file gives
 
 
 def _matrix(sec: Section, key: str) -> np.ndarray:
