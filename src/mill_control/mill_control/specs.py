@@ -7,6 +7,7 @@ that the offline simulator and the controller nodes both step.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 from mill_common.config import ConfigError, Section, check_number, parse_yaml
 from mill_common.contract import AXES
@@ -118,11 +119,14 @@ HOLD_GAINS_V_PER_MM = {
 }
 
 
-def _gains(sec: Section, unit: str, default: tuple[float, float, float, float]) -> PidGains:
-    kp = sec.number("kp", default[0], min=0)
-    ki = sec.number("ki", default[1], min=0)
-    kd = sec.number("kd", default[2], min=0)
-    n = sec.number("n", default[3], positive=True)
+def _gains(sec: Section, unit: str,
+           default: tuple[float, float, float, float] | None = None) -> PidGains:
+    """kp, ki, kd [V per `unit`...] and n of a section (required without `default`)."""
+    def number(i: int, key: str, **kw: Any) -> float:
+        return sec.number(key, **kw) if default is None else sec.number(key, default[i], **kw)
+
+    kp, ki, kd = (number(i, k, min=0) for i, k in enumerate(("kp", "ki", "kd")))
+    n = number(3, "n", positive=True)
     sec.finish()
     for key, v in (("kp", kp), ("ki", ki), ("kd", kd)):  # finite and normal in V/m too
         check_number(sec.key_path(key), v, factor=GAIN_UNITS[unit])
@@ -233,11 +237,7 @@ def _contour(sec: Section, unit_default: str) -> PidGains | ContourModelSpec | N
     cs = sec.section("contour")
     kind = cs.string("type", choices=("pid", "internal_model"))
     if kind == "pid":
-        unit = cs.string("gain_unit", unit_default, choices=tuple(GAIN_UNITS))
-        gains = PidGains.from_unit(cs.number("kp", min=0), cs.number("ki", min=0),
-                                   cs.number("kd", min=0), cs.number("n", positive=True), unit)
-        cs.finish()
-        return gains
+        return _gains(cs, cs.string("gain_unit", unit_default, choices=tuple(GAIN_UNITS)))
     d = ContourModelSpec()
     axes = cs.raw("axes", list(d.axes))
     if not isinstance(axes, list) or not axes or not all(a in AXES for a in axes):
