@@ -101,7 +101,7 @@ def test_axis_driver_on_the_sim_backend_gives_the_plant_sim_bag(tmp_path, scenar
     (["mill_control", "hinf_axis", "--ros-args", "-p", "axis:=w"],
      "parameter axis: 'w' is not one of: x, y, z"),
     (["mill_control", "pid_axis", "--ros-args", "-p", "rate_hz:=-1000.0"],
-     "parameter rate_hz: must be > 0"),
+     "parameter rate_hz: must be >= 1 and <= 1e+06, got -1000.0"),
     (["mill_control", "hinf_axis", "--ros-args", "-p", "controller_file:=/no/such.yaml"],
      "controller file not found: /no/such.yaml"),
     (["mill_plant", "plant_sim", "--ros-args", "-p", "model:=no_such_model"],
