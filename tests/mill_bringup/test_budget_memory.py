@@ -1,7 +1,7 @@
 """Long programs under a 4 GB address space (`ulimit -v 4000000`, the real millctl): planning
-memory follows the program's length. Programs of many moves or turns once ended in
-`_ArrayMemoryError` there (the distance to the programmed path built a moves x ticks array,
-a helix was 1440 chords a turn); they run now, and the bag holds every tick."""
+memory follows the program's length, so programs of many moves (the distance to the
+programmed path as a moves x ticks array would take 32 GB) or of many turns (a helix as
+chords) run there, without MemoryError, and the bag holds every tick."""
 
 from __future__ import annotations
 

@@ -116,8 +116,8 @@ def test_partset_distance_equals_the_brute_force():
 
 
 def test_distance_to_200k_collinear_moves_is_quick_and_small():
-    """The programmed path of 200k collinear G64 moves against 20k points: the points x
-    moves array this once built takes 32 GB."""
+    """The programmed path of 200k collinear G64 moves against 20k points (a points x moves
+    array would take 32 GB)."""
     xs = np.arange(200_001) * 1e-8
     pts3 = np.stack([xs, np.zeros_like(xs), np.zeros_like(xs)], axis=1)
     path = Polyline(pts3)

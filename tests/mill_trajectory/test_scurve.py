@@ -176,8 +176,8 @@ def test_matches_ruckig() -> None:
 
 
 def test_reachable_speed_from_a_speed_near_zero():
-    """From 1.7e-305 m/s the cubic's linear term underflows (it divided by zero): the speed
-    reached is then the one from rest, plus that start."""
+    """From 1.7e-305 m/s the cubic's linear term underflows (p r is 0): the speed reached is
+    then the one from rest, plus that start."""
     from_rest = reachable_speed(0.0, 1e-3, 5e-3, 5e-2)
     assert reachable_speed(1.67e-305, 1e-3, 5e-3, 5e-2) == from_rest
     assert reachable_speed(1e-9, 1e-3, 5e-3, 5e-2) == pytest.approx(from_rest, rel=1e-5)

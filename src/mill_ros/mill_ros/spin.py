@@ -113,22 +113,31 @@ def _init(args: Sequence[str] | None) -> str:
     dropped, so the user sees one error line, not three and a traceback."""
     from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 
-    sys.stderr.flush()
-    saved = os.dup(2)
-    why = ""
-    with tempfile.TemporaryFile() as held:
-        os.dup2(held.fileno(), 2)
+    def init() -> str:
         try:
             rclpy.init(args=list(args) if args is not None else None,
                        signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
         except _rclpy.RCLError as exc:
-            why = str(exc).split(", at ")[0]  # without rcl's source locations
+            return str(exc).split(", at ")[0]  # without rcl's source locations
+        return ""
+
+    sys.stderr.flush()
+    try:
+        held = tempfile.TemporaryFile()
+    except OSError:  # nowhere to hold rcl's lines: they go out as they come
+        return init()
+    saved = os.dup(2)
+    with held:
+        os.dup2(held.fileno(), 2)
+        try:
+            why = init()
         finally:
             os.dup2(saved, 2)
             os.close(saved)
         if not why:  # anything else rcl said goes out as it would have
             held.seek(0)
-            os.write(2, held.read())
+            sys.stderr.buffer.write(held.read())
+            sys.stderr.flush()
     return why
 
 

@@ -4,8 +4,9 @@ the parts (not their product) and in time that follows how many parts are near e
 `PartSet` keeps a box per part and a tree of boxes over runs of consecutive parts (a
 program's moves lie one after the other, so a run's box is small). A query goes through the
 points in chunks; per chunk it descends the tree, nearest box first, and measures a part
-only for the points whose distance to its box is below the best distance found so far. A
-program of 200k moves against a run's 20k-tick chunk once built a 200k x 20k array (32 GB).
+only for the points whose distance to its box is below the best distance found so far
+(measuring every part for every point would hold a parts x points array: 200k moves
+against a run's 20k-tick chunk is 32 GB).
 """
 
 from __future__ import annotations
