@@ -333,6 +333,8 @@ ROWS = [
                                             new="diameter_mm: 1e308"), "beyond a double"),
     Row("gain-beyond-a-double-in-v-per-m", ccpid_run("kp: 1.0,", "kp: 1e308,"),
         "s.controller.axes.x.kp: 1e+308 is beyond a double in SI units"),
+    Row("derivative-term-beyond-a-double", ccpid_run("kd: 0.0005, n: 100}", "kd: 1e300, n: 1e8}"),
+        "s.controller.axes.x: kd x n = 1e+300 x 1e+08 is beyond a double"),
     Row("gain-that-makes-the-gate-singular", ccpid_run("contour: {kp: 0.4,", "contour: {kp: 1e30,"),
         "gate refused the loops: their analysis failed (Singular matrix)"),
     # -- budgets: counted before anything is allocated

@@ -6,6 +6,7 @@ that the offline simulator and the controller nodes both step.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -119,6 +120,9 @@ HOLD_GAINS_V_PER_MM = {
 }
 
 
+MAX_FILTER_RAD_S = 1e9  # a PID's derivative filter n: far above any control rate's Nyquist
+
+
 def _gains(sec: Section, unit: str,
            default: tuple[float, float, float, float] | None = None) -> PidGains:
     """kp, ki, kd [V per `unit`...] and n of a section (required without `default`)."""
@@ -126,10 +130,12 @@ def _gains(sec: Section, unit: str,
         return sec.number(key, **kw) if default is None else sec.number(key, default[i], **kw)
 
     kp, ki, kd = (number(i, k, min=0) for i, k in enumerate(("kp", "ki", "kd")))
-    n = number(3, "n", positive=True)
+    n = number(3, "n", positive=True, max=MAX_FILTER_RAD_S)
     sec.finish()
     for key, v in (("kp", kp), ("ki", ki), ("kd", kd)):  # finite and normal in V/m too
         check_number(sec.key_path(key), v, factor=GAIN_UNITS[unit])
+    if not math.isfinite(kd * GAIN_UNITS[unit] * n):  # the derivative term's gain, kd n
+        raise ConfigError(f"{sec.where}: kd x n = {kd:g} x {n:g} is beyond a double in V/m/s")
     return PidGains.from_unit(kp, ki, kd, n, unit)
 
 
