@@ -3,11 +3,11 @@ a hang or lost data. Each row must end with exit status 2 and exactly one
 `millctl: error: ...` line (saying what is wrong; `alone`: and nothing else on stderr),
 print no "Traceback", leave the working directory as it was (nothing partial written,
 nothing of the user's changed, nothing made through a symbolic link) and end within its
-time bound (`seconds`).
+time bound (`seconds`: a row that would hang fails at its bound instead of waiting).
 
 Rows run `cli.main` in this process (fast; a row past its bound is interrupted, so a hang
-fails the row instead of the suite); the `millctl node` rows run the real command (it
-replaces its process by the node's executable).
+fails the row instead of the suite); the `millctl node` rows and the rows under an
+address-space limit (`ulimit -v`) run the real command.
 """
 
 from __future__ import annotations
@@ -29,7 +29,8 @@ from mill_bag.output import destination_lock
 from mill_cli import cli
 from mill_graph.rosenv import executable_path
 
-from .conftest import short_scenario
+from .conftest import CCPID, short_scenario
+from .limits import GB4, run_limited
 from .small_fs import tmpfs
 
 MILLCTL = str(executable_path("mill_bringup", "millctl"))  # ament index, as ros2 run
@@ -41,10 +42,11 @@ class Row:
     setup: Callable[[Path, Path], list[str]]  # (cwd, a finished bag to copy) -> argv
     expect: str  # in the error line
     subprocess: bool = False  # run the real millctl (for verbs that exec)
-    seconds: float = 60.0  # the row's time bound (s)
+    seconds: float = 60.0  # the row's time bound (s, wall time)
     alone: bool = False  # the error line is all of stderr (nothing printed before it)
     cwd: str = ""  # run in this subdirectory of the row's directory
     ro_content: Callable[[Path, Path], object] | None = None  # (ro mount, bag): its files
+    address_space: int | None = None  # RLIMIT_AS [bytes]: the real millctl under `ulimit -v`
 
 
 def scenario(cwd: Path, old: str = "", new: str = "", extra: str = "",
@@ -113,6 +115,70 @@ def params_file(cwd: Path, text: str | None) -> str:
     if text is None:
         return str(cwd / "missing.yaml")
     return str(in_dir(cwd, "p.yaml", text))
+
+
+def not_utf8(cwd: Path, name: str, text: str) -> Path:
+    """`text` with a Latin-1 comment appended (the byte 0xe9 is no UTF-8)."""
+    p = cwd / name
+    p.write_bytes(text.encode() + b"# r\xe9glage\n")
+    return p
+
+
+def shipped(rel: str) -> str:
+    """The text of a shipped file, `src/<rel>`."""
+    return (Path(__file__).resolve().parents[2] / "src" / rel).read_text()
+
+
+CIRCLE = """\
+path:
+  type: inclined_circle
+  diameter_mm: 1
+  inclination_deg: 45
+  axis: x
+  start_mm: [0, 0, 0]
+"""
+
+
+def with_program(file: str) -> Callable:
+    """A run of the short scenario with `path: {type: gcode, file: FILE}`."""
+    return run_scn("--mode", "offline", old=CIRCLE, new=f"path: {{type: gcode, file: {file}}}\n")
+
+
+def fifo_program(cwd: Path, bag: Path) -> list[str]:
+    os.mkfifo(cwd / "prog.ngc")  # no writer: reading it would wait forever
+    return with_program("prog.ngc")(cwd, bag)
+
+
+def laughs(levels: int = 9) -> str:
+    """A billion laughs: 9 aliases of 9 aliases ... of a point, 10^9 nodes from 600 bytes."""
+    lines = ["a0: &a0 [0.0, 0.0, 0.0]"]
+    lines += [f"a{i}: &a{i} [{', '.join([f'*a{i - 1}'] * 9)}]" for i in range(1, levels)]
+    return "\n".join(lines) + "\n"
+
+
+def laughs_scenario(cwd: Path, bag: Path) -> list[str]:
+    path = (f"path:\n  type: polyline\n  points_mm: [{', '.join(['*a8'] * 9)}]\n")
+    text = laughs() + short_scenario().replace(CIRCLE, path)
+    (cwd / "s.yaml").write_text(text)
+    return ["run", str(cwd / "s.yaml"), "--mode", "offline"]
+
+
+def ccpid_run(old: str, new: str) -> Callable:
+    """A run of the short scenario with the cross-coupled PID controller, `old` -> `new`."""
+    def setup(cwd: Path, bag: Path) -> list[str]:
+        text = short_scenario(CCPID)
+        assert old in text, old
+        (cwd / "s.yaml").write_text(text.replace(old, new, 1))
+        return ["run", str(cwd / "s.yaml"), "--mode", "offline"]
+    return setup
+
+
+def program_file(cwd: Path, name: str, text: str) -> str:
+    (cwd / name).write_text(text)
+    return str(cwd / name)
+
+
+HELIX_1E6 = "G21 G90 G17\nG1 X0 Y0 Z0 F60\nG2 X0 Y0 Z-0.1 I0.05 J0 P1000000\nM30\n"
 
 
 ROWS = [
@@ -223,6 +289,74 @@ ROWS = [
     Row("node-p-malformed", lambda cwd, bag: [
         "node", "mill_control", "hinf_axis", "--ros-args", "-p", "axis:=["],
         "-p axis:=[", subprocess=True),
+    Row("node-params-file-fifo", lambda cwd, bag: (os.mkfifo(cwd / "p.yaml"), [
+        "node", "mill_control", "hinf_axis", "--ros-args", "--params-file",
+        str(cwd / "p.yaml")])[1], "it is a FIFO, not a regular file", subprocess=True,
+        seconds=30),
+    Row("node-params-file-laughs", lambda cwd, bag: [
+        "node", "mill_control", "hinf_axis", "--ros-args", "--params-file",
+        params_file(cwd, laughs() + "hinf_axis: {ros__parameters: {x: *a8}}\n")],
+        "aliases repeat more than 10000 nodes", subprocess=True, seconds=30),
+    # -- files that are not what they claim: one reader, bounded, UTF-8, a regular file
+    Row("scenario-not-utf8", lambda cwd, bag: [
+        "run", str(not_utf8(cwd, "s.yaml", short_scenario())), "--mode", "offline"],
+        "s.yaml:17: not a text file (not UTF-8: byte 0xe9 at offset 271)"),
+    Row("controller-not-utf8", lambda cwd, bag: (
+        not_utf8(cwd, "k.yaml", shipped("mill_control/config/controllers/published_hinf.yaml")),
+        ["run", scenario(cwd, "file: published_hinf", "file: k.yaml"), "--mode", "offline"])[1],
+        "k.yaml:"),
+    Row("machine-not-utf8", lambda cwd, bag: (
+        not_utf8(cwd, "m.yaml", shipped("mill_common/config/machine_default.yaml")),
+        ["run", scenario(cwd, extra="machine: m.yaml\n"), "--mode", "offline"])[1],
+        "m.yaml:"),
+    Row("weights-not-utf8", lambda cwd, bag: (
+        not_utf8(cwd, "w.yaml", shipped("mill_control/config/weights/thesis_weights.yaml")),
+        ["synth", "--axes", "x", "--weights", "w.yaml", "--out", "k.yaml"])[1],
+        "w.yaml:"),
+    Row("path-type-list", run_scn("--mode", "offline", old="type: inclined_circle",
+                                  new="type: [x]"), "path.type: expected a string"),
+    Row("path-type-map", run_scn("--mode", "offline", old="type: inclined_circle",
+                                 new="type: {a: 1}"), "path.type: expected a string"),
+    Row("unknown-keys-of-two-types", run_scn("--mode", "offline", extra="1: 2\nfoo: 3\n"),
+        "s.1: unknown key"),
+    Row("nested-5000-deep", run_scn("--mode", "offline",
+                                    extra="deep: " + "[" * 5000 + "]" * 5000 + "\n"),
+        "nested deeper than 64 levels", seconds=20),
+    Row("billion-laughs", laughs_scenario, "aliases repeat more than 10000 nodes", seconds=10),
+    Row("program-dev-zero", with_program("/dev/zero"), "it is a character device",
+        seconds=10),
+    Row("program-fifo", fifo_program, "it is a FIFO, not a regular file", seconds=10),
+    Row("program-too-large", lambda cwd, bag: (
+        os.truncate(program_file(cwd, "big.ngc", ""), 64 * 2**20 + 1),
+        with_program("big.ngc")(cwd, bag))[1], "above the limit of 64 MiB", seconds=20),
+    # -- numbers: finite, normal, within the ranges the nodes take
+    Row("feed-1e-320", run_scn("--mode", "offline", old="feed_mm_s: 4",
+                               new="feed_um_s: 1e-320"), "feed_um_s: 1e-320 is too small"),
+    Row("feed-underflows-in-si", run_scn("--mode", "offline", old="feed_mm_s: 4",
+                                         new="feed_um_s: 1e-303"),
+        "feed_um_s: 1e-303 is too small (below 2.23e-308, the smallest normal double, in SI "
+        "units)"),
+    Row("seed-beyond-int64", run_scn("--mode", "offline", old="seed: 3",
+                                     new=f"seed: {10**29}"),
+        "s.seed: must be <= 9223372036854775807"),
+    Row("rate-1e-300", run_scn("--mode", "offline", old="rate_hz: 1000", new="rate_hz: 1e-300"),
+        "rate_hz: must be >= 1"),
+    Row("diameter-beyond-a-double", run_scn("--mode", "offline", old="diameter_mm: 1",
+                                            new="diameter_mm: 1e308"), "beyond a double"),
+    Row("gain-beyond-a-double-in-v-per-m", ccpid_run("kp: 1.0,", "kp: 1e308,"),
+        "s.controller.axes.x.kp: 1e+308 is beyond a double in SI units"),
+    Row("derivative-term-beyond-a-double", ccpid_run("kd: 0.0005, n: 100}", "kd: 1e300, n: 1e8}"),
+        "s.controller.axes.x: kd x n = 1e+300 x 1e+08 is beyond a double"),
+    Row("gain-that-makes-the-gate-singular", ccpid_run("contour: {kp: 0.4,", "contour: {kp: 1e30,"),
+        "gate refused the loops: their analysis failed (Singular matrix)"),
+    # -- budgets: counted before anything is allocated
+    Row("helix-of-a-million-turns", lambda cwd, bag: [
+        "run", program_file(cwd, "helix.ngc", HELIX_1E6), "--mode", "offline"],
+        "above the limit of 2e+07 ticks", seconds=20),
+    Row("program-memory-under-ulimit", lambda cwd, bag: [
+        "run", program_file(cwd, "long.ngc", "G21 G90 G1 X0 F60\n" + "X0.00001\n" * 1_000_000),
+        "--mode", "offline"], "planning its 1000002 lines needs about 4.1 GB of memory",
+        address_space=GB4, seconds=60),
 ]
 
 
@@ -355,8 +489,12 @@ def _over_time(signum, frame):
     raise _OverTime("the row did not end within its time bound")
 
 
-def _call(argv: list[str], cwd: Path, sub: bool, seconds: float = 60.0) -> tuple[int, str]:
-    if sub:
+def _call(argv: list[str], cwd: Path, row: Row) -> tuple[int, str]:
+    seconds = row.seconds
+    if row.address_space is not None:
+        r, _ = run_limited([MILLCTL, *argv], cwd, row.address_space, seconds)
+        return r.returncode, r.stderr
+    if row.subprocess:
         r = subprocess.run([MILLCTL, *argv], cwd=cwd, capture_output=True, text=True,
                            timeout=seconds)
         return r.returncode, r.stderr
@@ -371,6 +509,8 @@ def _call(argv: list[str], cwd: Path, sub: bool, seconds: float = 60.0) -> tuple
                 status = cli.main(argv)
             except SystemExit as exc:  # argparse
                 status = int(exc.code or 0)
+            except _OverTime:
+                raise
             except BaseException:  # what the user would see: a traceback
                 import traceback
 
@@ -391,9 +531,10 @@ def test_bad_input(row: Row, tmp_path: Path, finished_bag: Path):
         argv = row.setup(cwd, finished_bag)
         before = _tree(cwd)
         t0 = time.monotonic()
-        status, err = _call(argv, cwd / row.cwd, row.subprocess, row.seconds)
+        status, err = _call(argv, cwd / row.cwd, row)
         elapsed = time.monotonic() - t0
         after = _tree(cwd)
+    assert elapsed < row.seconds, f"{elapsed:.1f} s, above the row's bound of {row.seconds:g} s"
     assert "Traceback" not in err, err
     assert status == 2, err
     errors = [ln for ln in err.splitlines() if "error:" in ln]

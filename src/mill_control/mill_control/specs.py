@@ -6,12 +6,15 @@ that the offline simulator and the controller nodes both step.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
+from typing import Any
 
-from mill_common.config import ConfigError, Section, parse_yaml
+from mill_common.config import ConfigError, Section, check_number, parse_yaml
 from mill_common.contract import AXES
 from mill_common.excitation import Multisine, design_multisine, verification_of
 from mill_common.machine import MachineModel, load_machine_model
+from mill_common.paramschema import INT64_MAX
 from mill_control.axis_law import AxisLaw
 from mill_control.contour import CrossCoupling
 from mill_control.excited import Excited
@@ -117,12 +120,22 @@ HOLD_GAINS_V_PER_MM = {
 }
 
 
-def _gains(sec: Section, unit: str, default: tuple[float, float, float, float]) -> PidGains:
-    kp = sec.number("kp", default[0], min=0)
-    ki = sec.number("ki", default[1], min=0)
-    kd = sec.number("kd", default[2], min=0)
-    n = sec.number("n", default[3], positive=True)
+MAX_FILTER_RAD_S = 1e9  # a PID's derivative filter n: far above any control rate's Nyquist
+
+
+def _gains(sec: Section, unit: str,
+           default: tuple[float, float, float, float] | None = None) -> PidGains:
+    """kp, ki, kd [V per `unit`...] and n of a section (required without `default`)."""
+    def number(i: int, key: str, **kw: Any) -> float:
+        return sec.number(key, **kw) if default is None else sec.number(key, default[i], **kw)
+
+    kp, ki, kd = (number(i, k, min=0) for i, k in enumerate(("kp", "ki", "kd")))
+    n = number(3, "n", positive=True, max=MAX_FILTER_RAD_S)
     sec.finish()
+    for key, v in (("kp", kp), ("ki", ki), ("kd", kd)):  # finite and normal in V/m too
+        check_number(sec.key_path(key), v, factor=GAIN_UNITS[unit])
+    if not math.isfinite(kd * GAIN_UNITS[unit] * n):  # the derivative term's gain, kd n
+        raise ConfigError(f"{sec.where}: kd x n = {kd:g} x {n:g} is beyond a double in V/m/s")
     return PidGains.from_unit(kp, ki, kd, n, unit)
 
 
@@ -181,8 +194,9 @@ def _harmonic_list(sec: Section, key: str, default: list[int]) -> tuple[int, ...
     raw = sec.raw(key, default)
     name = f"{sec.where}.{key}"
     if not isinstance(raw, list) or not all(isinstance(h, int) and not isinstance(h, bool)
-                                            and h >= 0 for h in raw):
-        raise ConfigError(f"{name}: expected a list of integers >= 0 (0 = integral action)")
+                                            and 0 <= h <= INT64_MAX for h in raw):
+        raise ConfigError(f"{name}: expected a list of integers >= 0 (0 = integral action) "
+                          "within the 64-bit range")
     if len(set(raw)) != len(raw):
         raise ConfigError(f"{name}: harmonics must be distinct, got {raw}")
     return tuple(raw)
@@ -229,11 +243,7 @@ def _contour(sec: Section, unit_default: str) -> PidGains | ContourModelSpec | N
     cs = sec.section("contour")
     kind = cs.string("type", choices=("pid", "internal_model"))
     if kind == "pid":
-        unit = cs.string("gain_unit", unit_default, choices=tuple(GAIN_UNITS))
-        gains = PidGains.from_unit(cs.number("kp", min=0), cs.number("ki", min=0),
-                                   cs.number("kd", min=0), cs.number("n", positive=True), unit)
-        cs.finish()
-        return gains
+        return _gains(cs, cs.string("gain_unit", unit_default, choices=tuple(GAIN_UNITS)))
     d = ContourModelSpec()
     axes = cs.raw("axes", list(d.axes))
     if not isinstance(axes, list) or not axes or not all(a in AXES for a in axes):

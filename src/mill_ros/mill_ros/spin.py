@@ -6,6 +6,7 @@ import faulthandler
 import os
 import signal
 import sys
+import tempfile
 from collections.abc import Callable, Sequence
 from typing import NoReturn
 
@@ -49,8 +50,10 @@ def run_nodes(factories: Sequence[Callable[[], Node]], until: Callable[[], bool]
         print(f"{_exe_name()}: error: unexpected argument {stray[0]!r}: node arguments go "
               "after --ros-args (e.g. --ros-args -p axis:=y)", file=sys.stderr, flush=True)
         return 2
-    rclpy.init(args=list(args) if args is not None else None,
-               signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    refused = _init(args)
+    if refused:
+        print(f"{_exe_name()}: error: --ros-args: {refused}", file=sys.stderr, flush=True)
+        return 2
     nodes: list[Node] = []
     stop = {"flag": False}
     runner = os.environ.get(RUNNER_PID_ENV, "")  # set by the graph runner for its nodes
@@ -123,6 +126,40 @@ def stray_arguments(args: Sequence[str] | None) -> list[str]:
         elif not in_ros:
             stray.append(a)
     return stray
+
+
+def _init(args: Sequence[str] | None) -> str:
+    """rclpy.init; "" or, if rcl refuses the command line (a `-p` value it cannot parse),
+    why, in one line: rcl's own log lines of the refusal (written to fd 2 from C) are
+    dropped, so the user sees one error line, not three and a traceback."""
+    from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+
+    def init() -> str:
+        try:
+            rclpy.init(args=list(args) if args is not None else None,
+                       signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+        except _rclpy.RCLError as exc:
+            return str(exc).split(", at ")[0]  # without rcl's source locations
+        return ""
+
+    sys.stderr.flush()
+    try:
+        held = tempfile.TemporaryFile()
+    except OSError:  # nowhere to hold rcl's lines: they go out as they come
+        return init()
+    saved = os.dup(2)
+    with held:
+        os.dup2(held.fileno(), 2)
+        try:
+            why = init()
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+        if not why:  # anything else rcl said goes out as it would have
+            held.seek(0)
+            sys.stderr.buffer.write(held.read())
+            sys.stderr.flush()
+    return why
 
 
 def _arm_teardown_guard(limit_s: float) -> None:

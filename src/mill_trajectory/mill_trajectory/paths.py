@@ -30,6 +30,23 @@ def _vec3(value: Any, name: str) -> np.ndarray:
     return arr.copy()
 
 
+def _dot(w: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Row-wise w . v of (N, 3) rows, written out: each row's bits do not depend on N (a
+    matrix product's kernel may sum differently for other sizes)."""
+    return w[:, 0] * v[0] + w[:, 1] * v[1] + w[:, 2] * v[2]
+
+
+def line_distance(q: np.ndarray, a: np.ndarray, u: np.ndarray,
+                  length: float | np.ndarray) -> np.ndarray:
+    """Distance [m] of points q to lines from a along the unit u for length, broadcast
+    (..., 3) -> (...). Written out per coordinate: the same bits for a (point, line) pair
+    whatever else is measured with it (a run's figures do not depend on its chunks)."""
+    w0, w1, w2 = q[..., 0] - a[..., 0], q[..., 1] - a[..., 1], q[..., 2] - a[..., 2]
+    along = np.clip(w0 * u[..., 0] + w1 * u[..., 1] + w2 * u[..., 2], 0.0, length)
+    g0, g1, g2 = w0 - along * u[..., 0], w1 - along * u[..., 1], w2 - along * u[..., 2]
+    return np.sqrt(g0 * g0 + g1 * g1 + g2 * g2)
+
+
 def _points(points: np.ndarray) -> np.ndarray:
     q = np.asarray(points, dtype=float)
     if q.ndim == 1:
@@ -66,10 +83,13 @@ class Line(Curve):
     def __init__(self, start: ArrayLike, end: ArrayLike) -> None:
         self.start = _vec3(start, "line: start")
         self.end = _vec3(end, "line: end")
-        delta = self.end - self.start
-        self.length = float(np.linalg.norm(delta))
+        with np.errstate(over="ignore", invalid="ignore"):  # refused below if not finite
+            delta = self.end - self.start
+            self.length = float(np.linalg.norm(delta))
         if not self.length > 0.0:
             raise ValueError("line: start and end must differ (zero-length line)")
+        if not math.isfinite(self.length):
+            raise ValueError("line: its length is beyond a double")
         self.direction = delta / self.length
 
     def evaluate(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -81,10 +101,7 @@ class Line(Curve):
         return p, dp, np.zeros_like(p)
 
     def distance(self, points: np.ndarray) -> np.ndarray:
-        q = _points(points)
-        along = np.clip((q - self.start) @ self.direction, 0.0, self.length)
-        closest = self.start + along[:, None] * self.direction
-        return np.linalg.norm(q - closest, axis=1)
+        return line_distance(_points(points), self.start, self.direction, self.length)
 
     def __repr__(self) -> str:
         return f"Line(start={self.start.tolist()}, end={self.end.tolist()})"
@@ -114,10 +131,13 @@ class Arc(Curve):
             raise ValueError("arc: normal must be non-zero")
         if not math.isfinite(sweep_deg) or sweep_deg == 0.0 or abs(sweep_deg) > 360.0:
             raise ValueError(f"arc: sweep_deg must be non-zero, |sweep| <= 360, got {sweep_deg}")
-        radial = self.start - self.center
-        self.radius = float(np.linalg.norm(radial))
+        with np.errstate(over="ignore", invalid="ignore"):  # refused below if not finite
+            radial = self.start - self.center
+            self.radius = float(np.linalg.norm(radial))
         if not self.radius > 0.0:
             raise ValueError("arc: start must differ from center (zero radius)")
+        if not math.isfinite(self.radius * 2.0 * math.pi):
+            raise ValueError("arc: its radius is beyond a double")
         self.normal = n / n_norm
         e1 = radial / self.radius
         if abs(float(e1 @ self.normal)) > _PERP_TOL:
@@ -149,8 +169,8 @@ class Arc(Curve):
 
     def distance(self, points: np.ndarray) -> np.ndarray:
         w = _points(points) - self.center
-        h = w @ self.normal
-        x, y = w @ self.e1, w @ self.e2
+        h = _dot(w, self.normal)
+        x, y = _dot(w, self.e1), _dot(w, self.e2)
         rho = np.hypot(x, y)
         phi = np.mod(self.sign * np.arctan2(y, x), 2.0 * math.pi)
         on_span = (phi <= abs(self.sweep)) | (abs(self.sweep_deg) >= 360.0)
@@ -232,13 +252,22 @@ class Polyline(Curve):
             self.lines.append(Line(pts[i], pts[i + 1]))
         self._starts = np.concatenate([[0.0], np.cumsum([ln.length for ln in self.lines])])
         self.length = float(self._starts[-1])
+        if not math.isfinite(self.length):
+            raise ValueError("polyline: its length is beyond a double")
+        self._nearest: Any = None  # nearest.PartSet of the segments, made at the first query
 
     def evaluate(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """At a corner exactly, the tangent is that of the segment about to be traversed."""
         return evaluate_joined(list(self.lines), self._starts, self._s(s))
 
     def distance(self, points: np.ndarray) -> np.ndarray:
-        return np.min([line.distance(points) for line in self.lines], axis=0)
+        """Distance to the nearest segment (`nearest.PartSet`: memory and time follow the
+        points and the segments, not their product)."""
+        from .nearest import PartSet
+
+        if self._nearest is None:
+            self._nearest = PartSet(self.lines)
+        return self._nearest.distance(_points(points))
 
     def segments(self) -> list[Curve]:
         return list(self.lines)
@@ -253,11 +282,14 @@ def evaluate_joined(parts: list[Curve], starts: np.ndarray, s: np.ndarray
     [m]; at a joint exactly, the part about to be traversed."""
     idx = np.clip(np.searchsorted(starts, s, side="right") - 1, 0, len(parts) - 1)
     out = [np.empty((s.size, 3)) for _ in range(3)]
-    for i, part in enumerate(parts):
-        mask = idx == i
-        if np.any(mask):
-            for o, v in zip(out, part.evaluate(s[mask] - starts[i])):
-                o[mask] = v
+    order = np.argsort(idx, kind="stable")  # the samples of each part together: one pass
+    sorted_idx = idx[order]
+    bounds = np.flatnonzero(np.diff(sorted_idx)) + 1
+    for run in np.split(order, bounds):
+        if run.size:
+            i = int(idx[run[0]])
+            for o, v in zip(out, parts[i].evaluate(s[run] - starts[i])):
+                o[run] = v
     return out[0], out[1], out[2]
 
 
@@ -328,6 +360,7 @@ _SPECS: dict[str, tuple[tuple[str, ...], dict[str, Any], Any]] = {
 
 
 _STRING_KEYS = ("axis", "plane")
+_SCALAR_KEYS = ("diameter", "inclination_deg", "sweep_deg", "side")
 
 
 def _check_value(key: str, value: Any) -> None:
@@ -337,6 +370,8 @@ def _check_value(key: str, value: Any) -> None:
         return
     if isinstance(value, str):
         raise ValueError(f"path: key '{key}' must be numeric, got {value!r}")
+    if key in _SCALAR_KEYS and (isinstance(value, bool) or not isinstance(value, (int, float))):
+        raise ValueError(f"path: key '{key}' must be a number, got {value!r}")
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
@@ -354,7 +389,7 @@ def path_from_spec(spec: Mapping[str, Any]) -> Curve:
     if "type" not in spec:
         raise ValueError(f"path: missing key 'type' (expected one of: {', '.join(sorted(_SPECS))})")
     kind = spec["type"]
-    if kind not in _SPECS:
+    if not isinstance(kind, str) or kind not in _SPECS:
         raise ValueError(
             f"path: unknown type {kind!r} (expected one of: {', '.join(sorted(_SPECS))})"
         )
