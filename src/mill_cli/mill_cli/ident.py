@@ -34,8 +34,9 @@ def _experiment(bag: Path, axis: str):
     spec = scn.controller
     if not isinstance(spec, ExcitationSpec):
         raise UserError(f"{bag}: not an excitation experiment (controller {spec.kind})")
-    if spec.axis != axis:
-        raise UserError(f"{bag}: the experiment excites axis {spec.axis}, not {axis}")
+    if axis not in spec.signals:
+        raise UserError(f"{bag}: the experiment excites axis {', '.join(spec.signals)}, "
+                        f"not {axis}")
     return scn, spec
 
 
@@ -52,7 +53,7 @@ def _record(bag: Path, axis: str):
     u, y = run.effort[:, i], run.measured[:, i]
     if not (np.all(np.isfinite(u)) and np.all(np.isfinite(y))):
         raise UserError(f"{bag}: axis {axis} has missing commands or measurements")
-    ms = spec.signal
+    ms = spec.signals[axis]
     need = ms.period_ticks * (ms.transient_periods + 2)
     if len(u) < need:
         raise UserError(f"{bag}: too few periods: {len(u) / ms.period_ticks:.2f} periods of "

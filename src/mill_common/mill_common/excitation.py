@@ -39,7 +39,9 @@ class Multisine:
     """x_k = sum_i a_i sin(2 pi h_i k / P + phi_i) (V), periodic with P ticks.
 
     `repetitions` periods are recorded and averaged after `transient_periods` leading periods
-    that are discarded.
+    that are discarded. `fade_in_ticks` (within the transient periods): the signal rises
+    from 0 over its first ticks (a raised cosine), so the start excites no transient larger
+    than the periodic regime.
     """
 
     rate_hz: float
@@ -49,9 +51,14 @@ class Multisine:
     phases_rad: tuple[float, ...]
     repetitions: int = 5
     transient_periods: int = 1
+    fade_in_ticks: int = 0
 
     def __post_init__(self) -> None:
         n = len(self.harmonics)
+        if not 0 <= self.fade_in_ticks <= self.period_ticks * self.transient_periods:
+            raise ValueError(f"fade_in_ticks must lie within the transient periods (0.."
+                             f"{self.period_ticks * self.transient_periods}), got "
+                             f"{self.fade_in_ticks}")
         if not (math.isfinite(self.rate_hz) and self.rate_hz > 0):
             raise ValueError(f"rate must be positive and finite, got {self.rate_hz} Hz")
         if self.period_ticks < 2:
@@ -107,6 +114,10 @@ class Multisine:
         out = np.zeros(k.shape)
         for h, a, ph in zip(self.harmonics, self.amplitudes_v, self.phases_rad):
             out += a * np.sin((2.0 * np.pi / p) * ((h * k) % p) + ph)
+        if self.fade_in_ticks:
+            f = self.fade_in_ticks
+            ramp = k < f
+            out[ramp] *= 0.5 - 0.5 * np.cos(np.pi * k[ramp] / f)
         return out
 
     def value(self, k: int) -> float:
@@ -293,3 +304,130 @@ def verification_of(ms: Multisine, amplitude_scale: float = 0.7,
         ph = np.random.default_rng(phase_seed).uniform(0, 2 * np.pi, len(ms.harmonics))
     return replace(ms, amplitudes_v=tuple(float(v) * amplitude_scale for v in ms.amplitudes_v),
                    phases_rad=tuple(float(v) for v in ph))
+
+
+# -- designed from data (commissioning) ----------------------------------------------------
+
+def probe_harmonics(period_ticks: int, rate_hz: float, w_min_rad_s: float,
+                    w_max_rad_s: float, rel_spacing: float) -> tuple[int, ...]:
+    """Harmonics of a P-tick period from w_min to w_max (rad/s): every harmonic where their
+    spacing is finer than `rel_spacing` of the frequency, above that log-spaced at it (a
+    lightly damped mode of damping ratio >= rel_spacing / 2 falls between no two lines)."""
+    w0 = 2.0 * math.pi * rate_hz / period_ticks
+    h_min = max(1, int(math.ceil(w_min_rad_s / w0 - _HARMONIC_SLACK)))
+    h_max = min((period_ticks - 1) // 2, int(math.floor(w_max_rad_s / w0 + _HARMONIC_SLACK)))
+    out: list[int] = []
+    h = h_min
+    while h <= h_max:
+        out.append(h)
+        h = max(h + 1, int(math.floor(h * (1.0 + rel_spacing))))
+    return tuple(out)
+
+
+def allocate_lines(wanted: dict[str, Sequence[float]], period_ticks: int, rate_hz: float,
+                   avoid_rad_s: Sequence[float] = (), avoid_bins: int = 2,
+                   round_robin_to: int = 0,
+                   first: dict[str, Sequence[float]] | None = None,
+                   ) -> dict[str, tuple[int, ...]]:
+    """Disjoint harmonics of a P-tick period for several axes (interleaved lines).
+
+    Harmonics 1..round_robin_to go to the axes in turn (x, y, z, x, ...: the few lowest
+    harmonics shared out evenly); then each axis takes the harmonics nearest to its `first`
+    frequencies (rad/s: around a resonance), where free; then each wanted frequency of
+    each axis takes the nearest free harmonic, in order of frequency; one with no free
+    harmonic within a factor 1.25 is dropped. Harmonics within `avoid_bins` of an
+    `avoid_rad_s` frequency (a disturbance's tone) are never used."""
+    w0 = 2.0 * math.pi * rate_hz / period_ticks
+    h_top = (period_ticks - 1) // 2
+    taken: set[int] = set()
+    for w in avoid_rad_s:
+        c = w / w0
+        taken.update(range(max(1, int(math.floor(c - avoid_bins))),
+                           int(math.ceil(c + avoid_bins)) + 1))
+    axes = list(wanted)
+    out: dict[str, list[int]] = {a: [] for a in axes}
+    turn = 0
+    for h in range(1, min(round_robin_to, h_top) + 1):
+        if h in taken:
+            continue
+        out[axes[turn % len(axes)]].append(h)
+        taken.add(h)
+        turn += 1
+    for a, ws in (first or {}).items():
+        for w in ws:
+            h = int(round(w / w0))
+            if 1 <= h <= h_top and h not in taken:
+                taken.add(h)
+                out[a].append(h)
+    floor = (round_robin_to + 0.5) * w0
+    requests = sorted((w, i, a) for i, (a, ws) in enumerate(wanted.items()) for w in ws
+                      if w > floor)
+    for w, _, a in requests:
+        best = _nearest_free(w / w0, taken, h_top)
+        if best is None or not (w / 1.25 <= best * w0 <= w * 1.25):
+            continue
+        taken.add(best)
+        out[a].append(best)
+    return {a: tuple(sorted(hs)) for a, hs in out.items()}
+
+
+def _nearest_free(c: float, taken: set[int], h_top: int) -> int | None:
+    """The harmonic in 1..h_top nearest to c (in harmonics) that is not taken."""
+    base = min(max(int(round(c)), 1), h_top)
+    for d in range(h_top):
+        for h in ((base,) if d == 0 else (base - d, base + d)):
+            if 1 <= h <= h_top and h not in taken:
+                return h
+    return None
+
+
+def _peak(p: int, harmonics: Sequence[int], amp: np.ndarray, phase: np.ndarray) -> float:
+    return float(np.max(np.abs(_synth(p, harmonics, amp, phase))))
+
+
+def shape_lines(rate_hz: float, period_ticks: int, harmonics: Sequence[int],
+                position_per_v: ArrayLike, command_per_v: ArrayLike, working_range_m: float,
+                command_limit_v: float, verification_scale: float | None = None,
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """(amplitudes V, phases rad) of excitation lines added to a holding law's command.
+
+    `position_per_v` (m/V) and `command_per_v` (V/V) are the loop's responses from the
+    excitation to the position and to the plant input at the lines (G S and S, from a probe
+    or a bound). Every line moves the axis by the same amount (position phases
+    Schroeder's), as much as the predicted peak position (`working_range_m`) allows; lines
+    whose volts would make the predicted peak command (of the excitation and of the plant
+    input) exceed `command_limit_v` first are capped in volts, only as far as needed for
+    the position to be the binding limit. `verification_scale`: the signal of the same lines
+    at that fraction of the amplitudes, its position waveform time-reversed."""
+    t = np.asarray(position_per_v, complex)
+    s = np.asarray(command_per_v, complex)
+    p = int(period_ticks)
+    if len(harmonics) == 0:
+        return np.zeros(0), np.zeros(0)
+    e0 = 1.0 / np.abs(t)  # V per unit of position amplitude
+
+    def peaks(cap: float) -> tuple[float, float, np.ndarray, np.ndarray]:
+        e = np.minimum(e0, cap)
+        ph = np.mod(schroeder_phases(e * np.abs(t)) - np.angle(t), 2 * np.pi)
+        py = _peak(p, harmonics, e * np.abs(t), ph + np.angle(t))
+        pu = max(_peak(p, harmonics, e * np.abs(s), ph + np.angle(s)), _peak(p, harmonics, e, ph))
+        return working_range_m / py, command_limit_v / pu, e, ph
+
+    cap = float(np.max(e0))
+    by_y, by_u, _, _ = peaks(cap)
+    if by_u < by_y:  # the command binds first: cap the most expensive lines
+        lo, hi = float(np.min(e0)) * 1e-3, cap
+        for _ in range(40):
+            mid = math.sqrt(lo * hi)
+            by_y, by_u, _, _ = peaks(mid)
+            if by_y <= by_u:
+                lo = mid
+            else:
+                hi = mid
+        cap = lo
+    by_y, by_u, e, ph = peaks(cap)
+    amp = e * min(by_y, by_u)
+    if verification_scale is not None:
+        ph = np.mod(-schroeder_phases(e * np.abs(t)) - np.angle(t), 2 * np.pi)
+        amp = amp * verification_scale
+    return amp, ph

@@ -90,18 +90,29 @@ CcPidSpec = PidSpec  # the earlier name (it also described plain PIDs)
 
 @dataclass(frozen=True)
 class ExcitationSpec:
-    """Identification experiment: a low-gain P law holds every axis; one axis also gets a
-    multisine added to its command (closed-loop excitation: the near-integrating axes drift
-    open loop)."""
+    """Identification experiment: a low-gain law holds every axis; one axis (or several at
+    once, each on its own lines) also gets a multisine added to its command (closed-loop
+    excitation: the near-integrating axes drift open loop)."""
 
     hold: dict[str, PidGains]  # the holding law per axis (SI: V/m, V s/m)
-    axis: str  # the excited axis
+    axis: str  # the excited axis (the first one when several are excited)
     signal: Multisine
+    also: tuple[tuple[str, Multisine], ...] = ()  # further axes excited at the same time
     kind: str = field(default="excitation", init=False)
 
     @property
     def cross_coupled(self) -> bool:
         return False
+
+    @property
+    def signals(self) -> dict[str, Multisine]:
+        """Every excited axis and its multisine."""
+        return {self.axis: self.signal, **dict(self.also)}
+
+    @property
+    def n_ticks(self) -> int:
+        """Ticks of the whole experiment (the longest signal's)."""
+        return max(ms.n_ticks for ms in self.signals.values())
 
 
 ControllerSpec = HinfSpec | PidSpec | ExcitationSpec
@@ -126,12 +137,52 @@ def _gains(sec: Section, unit: str, default: tuple[float, float, float, float]) 
     return PidGains.from_unit(kp, ki, kd, n, unit)
 
 
+def _lines(sec: Section, rate_hz: float) -> tuple[tuple[str, Multisine], ...]:
+    """`signals:`: explicit multisines per axis (period, repetitions and transient periods
+    shared; per axis `harmonics`, `amplitudes_v`, `phases_rad`), as designed from data."""
+    period = sec.integer("period_ticks", min=2)
+    reps = sec.integer("repetitions", 1, min=1)
+    transient = sec.integer("transient_periods", 0, min=0)
+    fade = sec.integer("fade_in_ticks", 0, min=0)
+    out = []
+    for a in AXES:
+        if not sec.has(a):
+            continue
+        ax = sec.section(a)
+        harmonics = ax.raw("harmonics")
+        if not isinstance(harmonics, list) or not all(
+                isinstance(h, int) and not isinstance(h, bool) for h in harmonics):
+            raise ConfigError(f"{ax.where}.harmonics: expected a list of integers")
+        n = len(harmonics)
+        try:
+            ms = Multisine(rate_hz, period, tuple(harmonics),
+                           tuple(ax.numbers("amplitudes_v", length=n)),
+                           tuple(ax.numbers("phases_rad", length=n)), reps, transient, fade)
+        except ValueError as exc:
+            raise ConfigError(f"{ax.where}: {exc}") from None
+        ax.finish()
+        out.append((a, ms))
+    sec.finish()
+    if not out:
+        raise ConfigError(f"{sec.where}: no axis given (x, y, z)")
+    used = [h for _, ms in out for h in ms.harmonics]
+    if len(set(used)) != len(used):
+        raise ConfigError(f"{sec.where}: the axes must be excited on disjoint harmonics")
+    return tuple(out)
+
+
 def _parse_excitation(sec: Section, rate_hz: float, machine: MachineModel) -> ExcitationSpec:
-    axis = sec.string("axis", choices=AXES)
     hold_sec = sec.section("hold", {})
     unit = hold_sec.string("gain_unit", "V/mm", choices=tuple(GAIN_UNITS))
     hold = {a: _gains(hold_sec.section(a, {}), unit, HOLD_GAINS_V_PER_MM[a]) for a in AXES}
     hold_sec.finish()
+    if sec.has("signals"):
+        if sec.has("axis") or sec.has("signal"):
+            raise ConfigError(f"{sec.where}: give either signals or axis and signal")
+        signals = _lines(sec.section("signals"), rate_hz)
+        sec.finish()
+        return ExcitationSpec(hold, signals[0][0], signals[0][1], signals[1:])
+    axis = sec.string("axis", choices=AXES)
     kp = hold[axis].kp
     sig = sec.section("signal")
     kind = sig.string("kind", "identification", choices=("identification", "verification"))
@@ -303,7 +354,8 @@ def build_axis_controller(spec: ControllerSpec, axis: str, rate_hz: float, limit
     """
     if isinstance(spec, ExcitationSpec):
         law = PidController(spec.hold[axis], rate_hz, limit_v, anti_windup=False)
-        return Excited(law, spec.signal.table()) if axis == spec.axis else law
+        signals = spec.signals
+        return Excited(law, signals[axis].table(spec.n_ticks)) if axis in signals else law
     if isinstance(spec, HinfSpec):
         system = load_controller_file(shipped_controller_path(spec.file))[axis]
         lti = LtiAxisController(system, rate_hz, spec.discretization, spec.reduce_above_rad_s,
