@@ -63,12 +63,15 @@ def machine_side(scn: Scenario, plant: MachineModel | None = None) -> MachineSid
 class ClosedLoop:
     """The nodes' role objects of a scenario (`MachineSide`, `SetpointSource`,
     `ContourLoop`, three `AxisLaw`s), built and stepped in the graph's tick order.
-    `plant`: the machine simulated, when it differs from `scn.machine` (robustness)."""
+    `plant`: the machine simulated, when it differs from `scn.machine` (robustness);
+    `side`: a machine side built by the caller (its own backend and safety limits: the
+    machine an experiment runs on), instead of the simulator of `plant`."""
 
-    def __init__(self, scn: Scenario, plant: MachineModel | None = None) -> None:
+    def __init__(self, scn: Scenario, plant: MachineModel | None = None,
+                 side: MachineSide | None = None) -> None:
         rate = scn.rate_hz
         self.scenario = scn
-        self.machine = machine_side(scn, plant)
+        self.machine = side if side is not None else machine_side(scn, plant)
         self.source = SetpointSource(TrajectoryTable(scn.trajectory))
         limits = [scn.machine.axes[a].command_limit_v for a in c.AXES]
         self.axes = tuple(build_axis_law(scn.controller, a, rate, scn.machine) for a in c.AXES)

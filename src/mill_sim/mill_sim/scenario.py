@@ -204,8 +204,10 @@ def _check_stamps(t0_ns: int, n_ticks: int, period_ns: int, where: str) -> None:
 
 
 def parse_scenario(text: str, name: str, max_ticks: int = DEFAULT_MAX_TICKS,
-                   base_dir: Path | None = None) -> Scenario:
-    """Validate and plan a scenario text; G-code files are relative to `base_dir`."""
+                   base_dir: Path | None = None, machine: MachineModel | None = None
+                   ) -> Scenario:
+    """Validate and plan a scenario text; G-code files are relative to `base_dir`.
+    `machine`: the model to use when the text names none (instead of the default file)."""
     top = parse_yaml(text, name)
     top.string("description", "")
     rate, t0_ns = scenario_timing(top, name)
@@ -213,7 +215,8 @@ def parse_scenario(text: str, name: str, max_ticks: int = DEFAULT_MAX_TICKS,
     delay = top.integer("delay_ticks", 0, min=0)
     if delay > 1:
         raise ConfigError(f"{name}.delay_ticks: must be 0 or 1, got {delay}")
-    machine = load_machine_model(top.string("machine", "machine_default"))
+    if machine is None or top.has("machine"):
+        machine = load_machine_model(top.string("machine", "machine_default"))
 
     planned = read_path(top, base_dir)
     path, path_spec = planned.curve, planned.spec
@@ -246,7 +249,7 @@ def parse_scenario(text: str, name: str, max_ticks: int = DEFAULT_MAX_TICKS,
         check_ticks(duration * rate, max_ticks, f"{name}.duration")
     n_ticks = motion_ticks if duration is None else round(duration * rate)
     if isinstance(controller, ExcitationSpec) and duration is None:
-        n_ticks = max(n_ticks, controller.signal.n_ticks)  # the whole experiment
+        n_ticks = max(n_ticks, controller.n_ticks)  # the whole experiment
     check_ticks(n_ticks, max_ticks, f"{name}.duration" if duration is not None else name)
     _check_stamps(t0_ns, n_ticks, period_ns(rate), name)
     if planned.program is None:

@@ -1,0 +1,219 @@
+"""The machine experiments run on: the one holder of the machine that commissioning sees.
+
+Commissioning designs its experiments from data and learns the machine only from what they
+record; it holds a `Machine` and nothing else of it. A `Machine` states its `interface`
+(what a drive's configuration says: control rate, command limits, travel, encoder
+resolution; no dynamics) and runs an `Experiment` (a scenario text without `machine:` and
+`disturbance:`: those are the machine's) into a bag, returning its `Record` (applied
+commands, encoder readings, setpoints, faults).
+
+Every experiment starts with the machine at rest at its start position (a real machine
+settles under its holding law first), under every trip of the safety supervisor
+(`mill_plant.safety`): the command limits, NaN commands, the following error of the
+scenario's `safety:` section, the lockstep watchdog and the travel, narrowed to the
+experiment's safe box (start +- `box_m` on every axis). A fault ends the experiment at
+that tick; its bag is kept.
+
+`SimulatedMachine`: a machine-model file (`mill_common.machine`) and a disturbance list in
+the scenario `disturbance:` syntax, stepped by the offline loop's role objects
+(`closed_loop.ClosedLoop` over a `MachineSide` of its own); its disturbance runs on the
+machine's clock (each experiment starts where the last one ended). A machine behind the
+`udp` backend takes the same `MachineSide` over a `UdpBackend`.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+import yaml
+
+from mill_common.config import ConfigError
+from mill_common.console import finite_or_none
+from mill_common.contract import AXES
+from mill_common.machine import MachineModel, load_machine_model
+from mill_plant.disturbance import DisturbanceTable, Term, parse_disturbance_text
+from mill_plant.safety import SafetyLimits
+
+__all__ = ["Interface", "Experiment", "Record", "Machine", "SimulatedMachine"]
+
+Vec3 = tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class Interface:
+    """What the machine's drive configuration states (SI): no dynamics."""
+
+    rate_hz: float
+    command_limit_v: Vec3
+    travel_min_m: Vec3
+    travel_max_m: Vec3
+    encoder_resolution_m: Vec3
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """A scenario text to run on the machine (no `machine:`, no `disturbance:`), inside the
+    safe box start +- `box_m` (m) on every axis (None: the machine's travel)."""
+
+    name: str
+    text: str
+    box_m: float | None = None
+
+
+@dataclass
+class Record:
+    """What one experiment recorded, per tick (SI: V, m); `faults` as the bag's summary."""
+
+    name: str
+    rate_hz: float
+    effort: np.ndarray  # (n, 3) V: the commands the machine applied
+    measured: np.ndarray  # (n, 3) m: the encoder readings
+    setpoint: np.ndarray  # (n, 3) m
+    bag: Path | None
+    faults: list[dict[str, Any]] = field(default_factory=list)
+    metrics: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def n_ticks(self) -> int:
+        return len(self.effort)
+
+    @property
+    def seconds(self) -> float:
+        """Machine time the experiment took (s)."""
+        return self.n_ticks / self.rate_hz
+
+
+class Machine(Protocol):
+    """The target of commissioning (the simulated machine, or one behind the udp backend)."""
+
+    @property
+    def interface(self) -> Interface: ...
+
+    @property
+    def elapsed_s(self) -> float:
+        """Machine time used so far (s)."""
+        ...
+
+    def run(self, experiment: Experiment, bag: Path | None,
+            progress: Callable[[int, int], None] | None = None) -> Record: ...
+
+
+class _ClockTable(DisturbanceTable):
+    """A disturbance table read from tick `offset` of the machine's clock on."""
+
+    def __init__(self, terms: list[Term], rate_hz: float, n_ticks: int, seed: int,
+                 offset: int) -> None:
+        super().__init__(terms, rate_hz, offset + n_ticks, seed)
+        self.offset = offset
+
+    def at(self, k: int) -> tuple[float, float, float]:
+        return super().at(k + self.offset)
+
+
+class SimulatedMachine:
+    """A machine-model file plus a disturbance list (scenario `disturbance:` syntax, YAML
+    text or terms), simulated exactly as the offline loop simulates a scenario's plant."""
+
+    def __init__(self, model: str | Path | MachineModel,
+                 disturbance: str | list[Term] | None = None,
+                 seed: int = 0, delay_ticks: int = 0, rate_hz: float = 1000.0) -> None:
+        self._model: MachineModel = (model if isinstance(model, MachineModel)
+                                     else load_machine_model(model))
+        self._terms: list[Term] = (parse_disturbance_text(disturbance)
+                                   if isinstance(disturbance, str) else list(disturbance or []))
+        self._seed = int(seed)
+        self._delay = int(delay_ticks)
+        ax = [self._model.axes[a] for a in AXES]
+        self._interface = Interface(
+            float(rate_hz), tuple(a.command_limit_v for a in ax),  # type: ignore[arg-type]
+            tuple(a.travel_min_m for a in ax), tuple(a.travel_max_m for a in ax),  # type: ignore[arg-type]
+            tuple(a.encoder_resolution_m for a in ax))  # type: ignore[arg-type]
+        self._clock = 0  # ticks of machine time used
+
+    @property
+    def interface(self) -> Interface:
+        return self._interface
+
+    @property
+    def elapsed_s(self) -> float:
+        return self._clock / self._interface.rate_hz
+
+    def _scenario(self, experiment: Experiment) -> Any:
+        from mill_sim.scenario import parse_scenario
+
+        doc = yaml.safe_load(experiment.text) or {}
+        for key in ("disturbance",):
+            if key in doc:
+                raise ConfigError(f"{experiment.name}: an experiment states no {key} (the "
+                                  "machine's is applied)")
+        if float(doc.get("rate_hz", self._interface.rate_hz)) != self._interface.rate_hz:
+            raise ConfigError(f"{experiment.name}: rate_hz must be the machine's "
+                              f"{self._interface.rate_hz:g} Hz")
+        # the controllers' model: the text's (a design model), else the machine's own
+        # (the experiments' laws need its command limits only); the file is not read again
+        return parse_scenario(experiment.text, experiment.name, machine=self._model)
+
+    def _limits(self, scn: Any, box_m: float | None) -> SafetyLimits:
+        """The supervisor's limits: the machine's command limits and travel, the latter
+        narrowed to start +- box_m; the scenario's following error."""
+        fe = scn.safety.following_error_m or None
+        lo, hi = list(self._interface.travel_min_m), list(self._interface.travel_max_m)
+        if box_m is not None:
+            start = np.asarray(scn.trajectory.position[0], float)
+            lo = [max(v, s - box_m) for v, s in zip(lo, start)]
+            hi = [min(v, s + box_m) for v, s in zip(hi, start)]
+        return SafetyLimits(self._interface.command_limit_v, (fe, fe, fe) if fe else None,
+                            tuple(lo), tuple(hi))  # type: ignore[arg-type]
+
+    def run(self, experiment: Experiment, bag: Path | None,
+            progress: Callable[[int, int], None] | None = None) -> Record:
+        """Run the experiment from rest into the bag directory `bag` (must not exist; None:
+        no bag, a dry run)."""
+        from mill_bag.runbag import write_run_bag
+        from mill_plant.backends import SimBackend
+        from mill_plant.machine_side import MachineSide
+        from mill_plant.sim import MachineSim
+        from mill_sim.closed_loop import ClosedLoop
+        from mill_sim.metrics import run_metrics
+        from mill_sim.offline import TickLog
+
+        scn = self._scenario(experiment)
+        rate = scn.rate_hz
+        n = scn.n_ticks
+        table = _ClockTable(self._terms, rate, n, self._seed, self._clock)
+        backend = SimBackend(MachineSim(self._model, rate, table, self._delay, None))
+        backend.open()
+        backend.enable_amplifiers()
+        backend.release_brake()
+        side = MachineSide(backend, self._limits(scn, experiment.box_m), rate, scn.t0_ns, n,
+                           scn.safety.lockstep_timeout_s)
+        loop = ClosedLoop(scn, side=side)
+        ticks = []
+        every = max(1, n // 20)
+        while not loop.done:
+            if progress is not None and loop.k % every == 0:
+                progress(loop.k, n)
+            tick = loop.step()
+            ticks.append(tick)
+            if tick.faults:  # the experiment ends at its first fault
+                break
+        if progress is not None:
+            progress(n, n)
+        self._clock += len(ticks)
+        run = TickLog.of_ticks(scn, ticks, 0).to_run_data()
+        metrics = run_metrics(run, scn.path)
+        metrics.update({"scenario": experiment.name, "mode": "offline",
+                        "rate_hz": rate, "duration_s": len(ticks) / rate,
+                        "controller": scn.controller.kind, "box_mm": (
+                            None if experiment.box_m is None else experiment.box_m * 1e3)})
+        if bag is not None:
+            write_run_bag(bag, run, scn.t0_ns)
+            (bag / "summary.json").write_text(json.dumps(finite_or_none(metrics), indent=2)
+                                              + "\n")
+        return Record(experiment.name, rate, run.effort.copy(), run.measured.copy(),
+                      run.setpoint.copy(), bag, list(metrics["faults"]), metrics)
