@@ -15,7 +15,7 @@ from typing import NamedTuple
 import numpy as np
 
 __all__ = ["Signal", "as_segments", "PeriodicAverage", "periodic_average", "LineFrf",
-           "frf_at_lines", "fit_percent"]
+           "frf_at_lines", "frf_with_transient", "fit_percent"]
 
 # One experiment's samples, or several separate experiments (segments), each from its start.
 Signal = np.ndarray | Sequence[np.ndarray]
@@ -128,3 +128,49 @@ def fit_percent(x: np.ndarray, x_hat: np.ndarray) -> float:
     if den == 0:
         raise ValueError("the measured data is constant: the fit is undefined")
     return float(100.0 * (1.0 - np.linalg.norm(x - x_hat) / den))
+
+
+def frf_with_transient(u: np.ndarray, y: np.ndarray, harmonics: Sequence[int],
+                       free_bins: int = 3, degree: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """G = Y / U at harmonics h of ONE period of a record that is not in steady state (m/V).
+
+    The transient (the loop's free response, not periodic in the window) leaks into every
+    bin as a function smooth in frequency; at the bins no line excites it is all there is.
+    Per excited bin, the transient of Y and of U is the polynomial of `degree` fitted (least
+    squares, complex) to the `free_bins` nearest unexcited bins on each side, and is
+    subtracted before the ratio (a local polynomial method). Needs unexcited bins between
+    the lines (e.g. odd harmonics only). Returns (G, snr): snr the line's |Y| over the
+    scatter of Y about the polynomial at its free bins (the noise there)."""
+    u = np.asarray(u, float)
+    y = np.asarray(y, float)
+    p = len(u)
+    h = np.asarray(harmonics, int)
+    if len(y) != p or h.size == 0 or np.any(h < 1) or np.any(2 * h >= p):
+        raise ValueError(f"harmonics must lie in 1..{(p - 1) // 2} of a {p}-tick period")
+    uf = np.fft.rfft(u)
+    yf = np.fft.rfft(y)
+    excited = np.zeros(len(uf), bool)
+    excited[h] = True
+    excited[0] = True  # the mean: not a transient sample
+    free = np.nonzero(~excited)[0]
+    g = np.empty(len(h), complex)
+    snr = np.empty(len(h))
+    for i, k in enumerate(h):
+        below = free[free < k][-free_bins:]
+        above = free[free > k][:free_bins]
+        near = np.concatenate([below, above])
+        if len(near) < degree + 1:
+            raise ValueError(f"line {k}: too few unexcited bins beside it for the transient")
+        x = (near - k).astype(float)
+        a = np.vander(x, degree + 1)
+        coef_u = np.linalg.lstsq(a, uf[near], rcond=None)[0]
+        coef_y = np.linalg.lstsq(a, yf[near], rcond=None)[0]
+        du = uf[k] - coef_u[-1]
+        if du == 0:
+            raise ValueError("the input has no energy on some excited line")
+        yk = yf[k] - coef_y[-1]
+        g[i] = yk / du
+        dof = max(len(near) - degree - 1, 1)
+        noise = float(np.sqrt(np.sum(np.abs(yf[near] - a @ coef_y) ** 2) / dof))
+        snr[i] = abs(yk) / noise if noise > 0 else np.inf
+    return g, snr

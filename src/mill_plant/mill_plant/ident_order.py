@@ -1,0 +1,107 @@
+"""Identification, the order from the data: the smallest model the verification supports.
+
+For every candidate order (1..max_poles poles, 0..poles-1 zeros: strictly proper), a
+continuous model is fitted to the identification record's FRF at the excited lines
+(`ident_levy`; poles in the right half-plane reflected and the numerator refitted, so every
+candidate is stable) and scored on the verification record's FRF at the same lines with
+eq. 2.2 (`fit_percent`). Chosen: the candidate with the fewest poles (then zeros) whose
+verification fit is within `tolerance` points of the best candidate's.
+
+The frequency-domain verification fit judges every excited line; the time-domain one
+(eq. 2.2 on the averaged period) is dominated by the largest, slowest lines, and there a
+model that misses an in-band pole by several percent still scores within a tenth of a
+point (on the shipped X axis: 99.81 against 99.93 %). A lightly damped mode between the
+lines that the experiment placed around it costs a model without it many points, so it is
+kept.
+
+Units: rad/s; the FRFs in m/V, sampled (ZOH), as `frf_at_lines` measures them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from mill_plant.ident_frf import fit_percent
+from mill_plant.ident_levy import check_order, fit_tf_frequency
+
+__all__ = ["Candidate", "OrderSearch", "stable_fit", "order_search"]
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """One candidate order and its verification fit (eq. 2.2 on the FRF, %)."""
+
+    n_poles: int
+    n_zeros: int
+    fit_val_freq_percent: float
+    num: np.ndarray
+    den: np.ndarray
+
+
+@dataclass(frozen=True)
+class OrderSearch:
+    """Every candidate (ordered by poles, then zeros) and the chosen one."""
+
+    candidates: tuple[Candidate, ...]
+    chosen: Candidate
+    best_percent: float
+    tolerance: float
+
+
+def _numerator(w: np.ndarray, g: np.ndarray, den: np.ndarray, n_zeros: int,
+               w_ref: float) -> np.ndarray:
+    """The numerator (descending in s) that best fits g with the denominator fixed (least
+    squares on the relative error)."""
+    s = 1j * w / w_ref
+    d = np.polyval(den, 1j * w)
+    cols = s[:, None] ** np.arange(n_zeros + 1)[None, :] / d[:, None] / g[:, None]
+    a = np.vstack([cols.real, cols.imag])
+    b = np.concatenate([np.ones(len(w)), np.zeros(len(w))])
+    sc = np.linalg.norm(a, axis=0)
+    sc[sc == 0] = 1.0
+    coef = np.linalg.lstsq(a / sc, b, rcond=None)[0] / sc  # ascending in s'
+    return (coef / w_ref ** np.arange(n_zeros + 1))[::-1]
+
+
+def stable_fit(w: np.ndarray, g: np.ndarray, n_poles: int, n_zeros: int
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """A stable continuous num/den (descending powers of s) fitted to g(jw): Levy and
+    Sanathanan-Koerner, right-half-plane poles reflected, the numerator refitted."""
+    num, den = fit_tf_frequency(w, g, n_poles, n_zeros)
+    poles = np.roots(den)
+    if np.all(poles.real < 0):
+        return num, den
+    poles = -np.abs(poles.real) + 1j * poles.imag
+    poles = np.where(poles.real == 0, -1e-9 * np.maximum(np.abs(poles), 1.0) + 1j * poles.imag,
+                     poles)
+    den = np.real(np.poly(poles))
+    w_ref = float(np.sqrt(w.min() * w.max()))
+    return _numerator(w, g, den, n_zeros, w_ref), den
+
+
+def order_search(w: np.ndarray, g_id: np.ndarray, g_val: np.ndarray, dt: float,
+                 max_poles: int = 6, tolerance: float = 0.5) -> OrderSearch:
+    """Candidates up to `max_poles` poles fitted to the identification FRF `g_id` and scored
+    on the verification FRF `g_val` (both sampled, at the lines w rad/s, period dt s)."""
+    w = np.asarray(w, float)
+    shift = np.exp(0.5j * w * dt)  # the sampled FRF of a ZOH-driven plant: G(jw) e^{-jwT/2}
+    gi, gv = np.asarray(g_id, complex) * shift, np.asarray(g_val, complex) * shift
+    found: list[Candidate] = []
+    for n in range(1, max_poles + 1):
+        for m in range(n):
+            try:
+                check_order(n, m, len(w))
+                num, den = stable_fit(w, gi, n, m)
+            except (ValueError, np.linalg.LinAlgError):
+                continue
+            model = np.polyval(num, 1j * w) / np.polyval(den, 1j * w)
+            if not np.all(np.isfinite(model)):
+                continue
+            found.append(Candidate(n, m, fit_percent(gv, model), num, den))
+    if not found:
+        raise ValueError(f"no model order fits {len(w)} excited lines")
+    best = max(c.fit_val_freq_percent for c in found)
+    chosen = next(c for c in found if c.fit_val_freq_percent >= best - tolerance)
+    return OrderSearch(tuple(found), chosen, best, tolerance)
