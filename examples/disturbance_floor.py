@@ -9,7 +9,10 @@ pulse responses, `PERIOD_STEPS` held steps per period, about the 1 kHz tick), ar
 input the path needs there (the plant inverted on the path). Over the run X and Y track
 exactly, so the contour error is Z's residual normal to the path: Ec^2 = (1 - t_z^2) e_z^2
 with t the unit tangent, averaged over the path (the path turns once in 10 s, the
-disturbance 120 times: each point of the path sees a periodic steady state).
+disturbance 120 times: each point of the path sees a periodic steady state). The
+computation is `mill_sim.floor.contour_floor`, the general floor (any machine model, any
+tones) that `millctl commission` reports beside its benchmark; this script is its shipped
+case.
 
     .venv/bin/python examples/disturbance_floor.py [--samples 200] [--spread 0.2] [--seed 0]
 
@@ -23,20 +26,19 @@ import argparse
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.interpolate import CubicSpline
-from scipy.optimize import lsq_linear
-from scipy.signal import lfilter, ss2tf
 
-from mill_common.machine import AxisModel, MachineModel
+from mill_common.machine import MachineModel
 from mill_plant.disturbance import Sinusoid
+from mill_sim import floor as general
+from mill_sim.floor import path_input_v, periodic_pulses
 from mill_sim.robust import perturb_machine
 from mill_sim.scenario import Scenario, load_scenario
 
+__all__ = ["SCENARIO", "PERIOD_STEPS", "Floor", "z_sinusoid", "periodic_pulses",
+           "periodic_optimum_m", "path_input_v", "plant_floor", "robust_floors", "main"]
+
 SCENARIO = "contour_best_disturbed"
 PERIOD_STEPS = 84  # held input steps per disturbance period (83.8 ms: about 1 ms each)
-BIAS_POINTS = 5  # biases from 0 to the path's largest where the periodic optimum is solved
-# (a cubic spline between them: within 0.001 um of 33 points on the nominal and varied plants)
-UM = 1e6
 
 
 @dataclass(frozen=True)
@@ -59,59 +61,26 @@ def z_sinusoid(scn: Scenario) -> Sinusoid:
     return terms[0]
 
 
-def periodic_pulses(model: AxisModel, period_s: float, steps: int) -> np.ndarray:
-    """(steps, steps) m/V: the output at t_k = k h, h = period/steps, in periodic steady
-    state, per volt held over [t_j, t_j + h) of every period (exact ZOH). Time-invariant
-    and periodic: column j is column 0 turned by j steps (a circulant matrix)."""
-    a, b, c, _ = model.continuous().discretize(period_s / steps, "zoh").to_ss()
-    n = a.shape[0]
-    x = np.linalg.solve(np.eye(n) - np.linalg.matrix_power(a, steps),  # the pulse of step
-                        np.linalg.matrix_power(a, steps - 1) @ b[:, 0])  # 0 at t_0, periodic
-    first = np.empty(steps)
-    for k in range(steps):
-        first[k] = float(c[0] @ x)
-        x = a @ x + (b[:, 0] if k == 0 else 0.0)
-    return np.column_stack([np.roll(first, j) for j in range(steps)])
-
-
 def periodic_optimum_m(pulses: np.ndarray, amplitude_m: float, bias_v: float,
                        limit_v: float) -> float:
     """RMS of y + d (m) over one period for the best input in [-limit, limit] around
-    `bias_v` (the bias's own output is the path's, not an error)."""
+    `bias_v`, d a sinusoid of `amplitude_m` sampled at the pulses' steps."""
     steps = len(pulses)
     d = amplitude_m * np.sin(2.0 * np.pi * np.arange(steps) / steps)
-    r = lsq_linear(pulses * UM, -d * UM, bounds=(-limit_v - bias_v, limit_v - bias_v),
-                   method="bvls", tol=1e-12)
-    res = pulses @ r.x + d
-    return float(np.sqrt(np.mean(res * res)))
-
-
-def path_input_v(model: AxisModel, z_m: np.ndarray, rate_hz: float) -> np.ndarray:
-    """The input (V per tick) whose ZOH response is the path z_m (m per tick): the discrete
-    plant inverted (its zeros are inside the unit circle), the relative degree as ticks of
-    look-ahead."""
-    num, den = ss2tf(*model.discrete(rate_hz).to_ss())
-    num = np.trim_zeros(num[0], "f")
-    lag = len(den) - len(num)
-    ahead = np.concatenate([z_m[lag:], np.full(lag, z_m[-1])])
-    return lfilter(den, num, ahead)
+    return general.periodic_optimum_m(pulses, d, bias_v, limit_v)
 
 
 def plant_floor(scn: Scenario, plant: MachineModel) -> Floor:
-    """The floor of `plant` on the scenario's path and Z disturbance."""
-    z = plant.axes["z"]
+    """The floor of `plant` on the scenario's path and Z disturbance (mill_sim.floor's
+    general floor, with the scenario's sinusoid as the one tone)."""
     dist = z_sinusoid(scn)
-    w = dist.frequency_rad_s
-    pulses = periodic_pulses(z, 2.0 * np.pi / w, PERIOD_STEPS)
-    limit = z.command_limit_v
-    bias = path_input_v(z, np.asarray(scn.trajectory.position)[:, 2], scn.rate_hz)
-    grid = np.linspace(0.0, float(np.max(np.abs(bias))), BIAS_POINTS)
-    opt = np.array([periodic_optimum_m(pulses, dist.amplitude_m, b, limit) for b in grid])
-    e_z = CubicSpline(grid, opt)(np.abs(bias))  # m per tick (the optimum is even in the bias)
-    t_z = np.asarray(scn.trajectory.tangent)[:, 2]
-    cancel = dist.amplitude_m / abs(complex(z.continuous().freqresp(np.array([w]))[0]))
-    return Floor(opt[0] * UM, opt[-1] * UM, grid[-1], float(np.sqrt(np.mean(e_z ** 2))) * UM,
-                 float(np.sqrt(np.mean((1.0 - t_z ** 2) * e_z ** 2))) * UM, cancel)
+    amp = tuple(dist.amplitude_m if a in dist.axes else 0.0 for a in "xyz")
+    tone = general.ToneSpec(dist.frequency_rad_s, amp, (dist.phase_rad,) * 3)  # type: ignore[arg-type]
+    f = general.contour_floor(plant, np.asarray(scn.trajectory.position),
+                              np.asarray(scn.trajectory.tangent), scn.rate_hz, [tone])
+    z = f.axes["z"]
+    return Floor(z.at_rest_um, z.at_extreme_um, z.extreme_bias_v, z.rms_um, f.contour_um,
+                 z.cancel_v)
 
 
 def robust_floors(scn: Scenario, samples: int, spread: float, seed: int) -> list[Floor]:

@@ -192,6 +192,9 @@ def closed_loop_norm(p: tuple[np.ndarray, ...], k: tuple[np.ndarray, ...],
 def _sb10ad_worker(conn, p: tuple[np.ndarray, ...], gamma_factor: float,
                    gamma: float | None) -> None:
     """Child process: gamma_opt estimate, then the suboptimal controller at fixed gamma."""
+    import signal
+
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)  # not the parent's handler: just end
     try:
         import slycot
 

@@ -1,0 +1,178 @@
+"""The floor under a periodic disturbance: how small a bounded input can make the contour
+error of a path, for any machine model and any tones.
+
+A tone added after the plant (position, m) is cancelled exactly by an axis whose command
+can afford it (the volts its amplitude needs at |G(jw)|, on top of the input the path
+needs). Where it cannot, the best input knows the disturbance in advance and is bounded by
+the command limit: per period of the disturbance, the bounded least-squares input of the
+ZOH plant in periodic steady state (`scipy.optimize.lsq_linear` over the plant's periodic
+pulse responses, one held step per tick), around the input the path needs there (the
+plant inverted on the path, `path_input_v`), solved at `BIAS_POINTS` biases over the
+path's range and interpolated (cubic spline). The contour error is the residual normal to
+the path: Ec^2 = sum_i (1 - t_i^2) e_i^2 with t the unit tangent, averaged over the path
+(exact when at most one axis is left with a residual, as when only Z saturates; the cross
+terms of two such axes are left out). Tones that are harmonics of the strongest one share
+its period (their phases as measured); others are solved on their own periods and added in
+quadrature.
+
+`examples/disturbance_floor.py` is the shipped case (Z, 100 um at 75 rad/s).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from mill_common.contract import AXES
+from mill_common.machine import AxisModel, MachineModel
+
+__all__ = ["BIAS_POINTS", "ToneSpec", "AxisFloor", "Floor", "periodic_pulses",
+           "periodic_optimum_m", "path_input_v", "contour_floor"]
+
+BIAS_POINTS = 5  # biases over the path's range where the periodic optimum is solved
+_HARMONIC_RTOL = 1e-3  # a tone within this (relative) of k w1 is harmonic k of w1
+UM = 1e6
+
+
+@dataclass(frozen=True)
+class ToneSpec:
+    """A tone: frequency (rad/s), per-axis amplitude (m) and phase (rad)."""
+
+    frequency_rad_s: float
+    amplitude_m: tuple[float, float, float]
+    phase_rad: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class AxisFloor:
+    """One axis: the volts cancelling its tones would need, the periodic optimum at rest
+    and at the path's largest input (um), that input (V) and the run's RMS (um)."""
+
+    cancel_v: float
+    at_rest_um: float
+    at_extreme_um: float
+    extreme_bias_v: float
+    rms_um: float
+
+
+@dataclass(frozen=True)
+class Floor:
+    """The floor of a plant on a path under tones (um)."""
+
+    contour_um: float
+    axes: dict[str, AxisFloor]
+
+
+def periodic_pulses(model: AxisModel, period_s: float, steps: int) -> np.ndarray:
+    """(steps, steps) m/V: the output at t_k = k h, h = period/steps, in periodic steady
+    state, per volt held over [t_j, t_j + h) of every period (exact ZOH). Time-invariant
+    and periodic: column j is column 0 turned by j steps (a circulant matrix)."""
+    a, b, c, _ = model.continuous().discretize(period_s / steps, "zoh").to_ss()
+    n = a.shape[0]
+    x = np.linalg.solve(np.eye(n) - np.linalg.matrix_power(a, steps),  # the pulse of step
+                        np.linalg.matrix_power(a, steps - 1) @ b[:, 0])  # 0 at t_0, periodic
+    first = np.empty(steps)
+    for k in range(steps):
+        first[k] = float(c[0] @ x)
+        x = a @ x + (b[:, 0] if k == 0 else 0.0)
+    return np.column_stack([np.roll(first, j) for j in range(steps)])
+
+
+def periodic_optimum_m(pulses: np.ndarray, disturbance_m: np.ndarray, bias_v: float,
+                       limit_v: float) -> float:
+    """RMS of y + d (m) over one period (d per step) for the best input in [-limit, limit]
+    around `bias_v` (the bias's own output is the path's, not an error)."""
+    from scipy.optimize import lsq_linear
+
+    d = np.asarray(disturbance_m, float)
+    r = lsq_linear(pulses * UM, -d * UM, bounds=(-limit_v - bias_v, limit_v - bias_v),
+                   method="bvls", tol=1e-12)
+    res = pulses @ r.x + d
+    return float(np.sqrt(np.mean(res * res)))
+
+
+def path_input_v(model: AxisModel, z_m: np.ndarray, rate_hz: float) -> np.ndarray:
+    """The input (V per tick) whose ZOH response is the path z_m (m per tick): the discrete
+    plant inverted (its zeros are inside the unit circle), the relative degree as ticks of
+    look-ahead."""
+    from scipy.signal import lfilter, ss2tf
+
+    num, den = ss2tf(*model.discrete(rate_hz).to_ss())
+    num = np.trim_zeros(num[0], "f")
+    lag = len(den) - len(num)
+    ahead = np.concatenate([z_m[lag:], np.full(lag, z_m[-1])])
+    return lfilter(den, num, ahead)
+
+
+def _groups(tones: Sequence[ToneSpec]) -> list[list[tuple[int, ToneSpec]]]:
+    """Tones grouped by a common fundamental: [(harmonic, tone)] per group."""
+    rest = sorted(tones, key=lambda t: -max(t.amplitude_m))
+    out = []
+    while rest:
+        w1 = rest[0].frequency_rad_s
+        group, left = [], []
+        for t in rest:
+            k = t.frequency_rad_s / w1
+            if round(k) >= 1 and abs(k - round(k)) <= _HARMONIC_RTOL * round(k):
+                group.append((int(round(k)), t))
+            else:
+                left.append(t)
+        out.append(group)
+        rest = left
+    return out
+
+
+def _axis_floor(model: AxisModel, i: int, tones: Sequence[ToneSpec], path_m: np.ndarray,
+                rate_hz: float) -> tuple[AxisFloor, np.ndarray]:
+    """The axis' floor and its residual RMS per tick of the path (m)."""
+    from scipy.interpolate import CubicSpline
+
+    limit = model.command_limit_v
+    bias = path_input_v(model, path_m, rate_hz)
+    g = model.continuous()
+    mine = [t for t in tones if t.amplitude_m[i] > 0]
+    cancel = sum(t.amplitude_m[i] / abs(complex(g.freqresp(np.array([t.frequency_rad_s]))[0]))
+                 for t in mine)
+    extreme = float(np.max(np.abs(bias))) if len(bias) else 0.0
+    if not mine or cancel + extreme <= limit:
+        return AxisFloor(cancel, 0.0, 0.0, extreme, 0.0), np.zeros(len(path_m))
+    lo, hi = float(np.min(bias)), float(np.max(bias))
+    grid = np.linspace(lo, hi, BIAS_POINTS) if hi > lo else np.array([lo])
+    sq = np.zeros(len(path_m))
+    at_rest = at_extreme = 0.0
+    for group in _groups(mine):
+        w1 = group[0][1].frequency_rad_s
+        period = 2.0 * math.pi / w1
+        steps = max(8, int(round(period * rate_hz)))
+        tau = np.arange(steps) * period / steps
+        d = np.zeros(steps)
+        for k, t in group:
+            d += t.amplitude_m[i] * np.sin(k * w1 * tau + t.phase_rad[i])
+        pulses = periodic_pulses(model, period, steps)
+        opt = np.array([periodic_optimum_m(pulses, d, b, limit) for b in grid])
+        e = CubicSpline(grid, opt)(bias) if len(grid) > 1 else np.full(len(bias), opt[0])
+        sq += e * e
+        rest = periodic_optimum_m(pulses, d, 0.0, limit)
+        at_rest = math.hypot(at_rest, rest)
+        j = int(np.argmax(np.abs(grid)))
+        at_extreme = math.hypot(at_extreme, float(opt[j]))
+    rms = float(np.sqrt(np.mean(sq))) * UM
+    return AxisFloor(cancel, at_rest * UM, at_extreme * UM, extreme, rms), np.sqrt(sq)
+
+
+def contour_floor(plant: MachineModel, position_m: np.ndarray, tangent: np.ndarray,
+                  rate_hz: float, tones: Sequence[ToneSpec]) -> Floor:
+    """The Ec floor (um) of `plant` on a path (positions and unit tangents per tick, (n, 3))
+    under `tones` (see the module docstring)."""
+    pos = np.asarray(position_m, float)
+    tan = np.asarray(tangent, float)
+    axes: dict[str, AxisFloor] = {}
+    ec2 = np.zeros(len(pos))
+    for i, a in enumerate(AXES):
+        fl, e = _axis_floor(plant.axes[a], i, tones, pos[:, i], rate_hz)
+        axes[a] = fl
+        ec2 += (1.0 - tan[:, i] ** 2) * e * e
+    return Floor(float(np.sqrt(np.mean(ec2))) * UM, axes)
