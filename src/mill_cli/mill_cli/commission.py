@@ -1,97 +1,341 @@
-"""Commissioning: excite, identify, synthesise, gate and run (behind `millctl commission`).
+"""Commissioning a machine: experiments designed from data, identification, design,
+verification (the service behind `millctl commission`).
 
-For each axis: run its shipped identification and verification experiments (`ident_<a>`,
-`verify_<a>`), identify it (orders: X 2 poles 1 zero, Y and Z 3 poles 1 zero, as the
-source), write the identified machine model, synthesise H-infinity controllers from it with
-the source's weights, gate them, and run the inclined-circle benchmark with them on the
-(simulated) machine, beside the published controllers. Everything lands in one directory
-(default `bags/commission/`), moved into place only when complete.
+The target is a `mill_sim.machine_runner.Machine`: `--machine FILE [--disturbance YAML]`
+makes a simulated one (a machine-model file and a disturbance list). It is the only holder
+of the machine: every step gets what the experiments recorded and the machine's interface
+(rate, command limits, travel), never its model; the shipped model (or any) serves as a
+prior only when asked (`--prior FILE`: the multisines' shaping below the probe's band).
+
+Steps (each experiment inside the safe box, start +- 2 mm by default, every trip of the
+supervisor armed; a fault ends commissioning, its bag kept, exit status 3):
+1. listen: the axes held by the ladder's smallest gain: the disturbance's tones;
+2. the holding law: step tests raising a P gain per axis (`mill_control.holding`);
+3. probe: per axis a short low-amplitude multisine: the plant's gain, band and resonances;
+4. identification: multisines on all three axes at once, interleaved lines shaped from the
+   probe (the 3x3 response), repetitions averaged; a verification run;
+5. quiet hold: the disturbance (tones, noise) and the identification of every axis: the
+   order from the data, poles and zeros with uncertainties (`commission_learn`);
+6. design: H-infinity cores with weights from the identified plants inside the project's
+   laws, gated on the model and on plants from its uncertainty (`commission_design`);
+7. verification: the inclined-circle benchmark on the machine, beside the floor of the
+   identified model under the measured disturbance (`mill_sim.floor`).
+Everything lands in one directory (default `bags/commission/`), moved into place when
+complete: identified_model.yaml, controllers.yaml, benchmark.yaml (`millctl run` replays it
+on the identified model), commission.json, summary.json, report/ (PNG pages) and the
+experiments' bags (experiments/, benchmark/).
 """
 
 from __future__ import annotations
 
 import json
-from collections.abc import Sequence
+import math
+import time
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-import yaml
+import numpy as np
 
-from mill_common.console import UserError, finite_or_none, log
+from mill_cli.commission_plan import Plan
+from mill_common.console import Progress, UserError, finite_or_none, log, root_pairs
+from mill_common.contract import AXES
+from mill_sim.machine_runner import Experiment, Machine, Record
 
-__all__ = ["ORDERS", "commission"]
+__all__ = ["CommissionFault", "Session", "commission", "simulated_machine"]
 
-ORDERS = {"x": (2, 1), "y": (3, 1), "z": (3, 1)}  # (poles, zeros) as the source identified
+UM = 1e6
 
 
-def _scenario_with_controller(name: str, controller_file: Path, out: Path) -> Path:
-    """A copy of scenario `name` that runs the H-inf controllers of `controller_file`."""
-    from mill_sim.scenario import scenario_path
+class CommissionFault(Exception):
+    """An experiment ended by a safety trip: commissioning stops there."""
 
-    doc = yaml.safe_load(scenario_path(name).read_text())
-    doc["description"] = f"{doc.get('description', name)}; commissioned controllers"
-    doc["controller"] = {"type": "hinf", "file": str(controller_file),
-                         "discretization": "tustin", "anti_windup": False}
-    out.write_text(yaml.safe_dump(doc, sort_keys=False))
+    def __init__(self, record: Record) -> None:
+        self.record = record
+        codes = ", ".join(f"{f['code']} {f['axis']}".strip() for f in record.faults)
+        super().__init__(f"{record.name}: {codes}")
+
+
+class Session:
+    """The machine and the record of what ran on it (names, machine time, bags)."""
+
+    def __init__(self, machine: Machine, plan: Plan, bags: Path) -> None:
+        self.machine = machine
+        self.plan = plan
+        self.bags = bags
+        self.records: list[Record] = []
+        self.started = time.perf_counter()
+
+    def left_s(self, rungs_done: bool) -> float:
+        """Machine time still to come at most (s): the plan minus what ran."""
+        if rungs_done:
+            steps = sum(1 for r in self.records if r.name.startswith("step_"))
+            total = self.plan.machine_time_s(steps)
+        else:
+            total = self.plan.machine_time_s()
+        return max(0.0, total - self.machine.elapsed_s)
+
+    def run(self, experiment: Experiment, bag: Path | None = None) -> Record:
+        """Run one experiment into its bag; raise CommissionFault if it tripped."""
+        ladder_done = not experiment.name.startswith(("listen", "step_"))
+        log(f"commission: {experiment.name} (machine time {self.machine.elapsed_s:.1f} s "
+            f"so far, at most {self.left_s(ladder_done):.0f} s to go)")
+        bag = bag or self.bags / experiment.name
+        bag.parent.mkdir(parents=True, exist_ok=True)
+        show = None if experiment.name.startswith(("step_", "listen")) else Progress(
+            f"commission: {experiment.name}")
+        rec = self.machine.run(experiment, bag, show)
+        self.records.append(rec)
+        if rec.faults:
+            raise CommissionFault(rec)
+        return rec
+
+
+def simulated_machine(model: str, disturbance: str | None, seed: int = 0) -> Machine:
+    """The simulated machine of a model file and a disturbance file (a YAML list in the
+    scenario `disturbance:` syntax, or a mapping with a `disturbance:` key)."""
+    import yaml
+
+    from mill_common.config import ConfigError, load_yaml
+    from mill_sim.machine_runner import SimulatedMachine
+
+    text = None
+    if disturbance is not None:
+        p = Path(disturbance)
+        if not p.is_file():
+            raise UserError(f"--disturbance: no such file: {disturbance}")
+        raw = yaml.safe_load(p.read_text())
+        if isinstance(raw, dict):
+            if "disturbance" not in raw:
+                raise ConfigError(f"{p}: expected a list of disturbance terms or a "
+                                  "`disturbance:` key")
+            load_yaml(p, "disturbance")  # the strict loader's checks of the file
+            raw = raw["disturbance"]
+        text = yaml.safe_dump(raw if raw is not None else [], default_flow_style=True,
+                              width=10_000)
+    try:
+        return SimulatedMachine(model, text, seed=seed)
+    except ConfigError as exc:
+        where = f"{disturbance}: " if disturbance and "disturbance" in str(exc) else ""
+        raise ConfigError(f"{where}{exc}") from None
+
+
+def _prior(prior: str | None, rate_hz: float) -> dict[str, Any] | None:
+    if prior is None:
+        return None
+    from mill_common.machine import load_machine_model
+
+    model = load_machine_model(prior)
+    return {a: model.axes[a].discrete(rate_hz).freqresp for a in AXES}
+
+
+def _ident_doc(ax: Any) -> dict[str, Any]:
+    res, search = ax.result, ax.search
+    lo, hi = res.band_rad_s
+    return {
+        "order": {"poles": len(res.poles), "zeros": len(res.zeros)},
+        "poles": root_pairs(res.poles), "zeros": root_pairs(res.zeros),
+        "pole_uncertainty": root_pairs(res.pole_uncertainty),
+        "zero_uncertainty": root_pairs(res.zero_uncertainty),
+        "in_band_poles": [bool(res.in_band(p)) for p in res.poles],
+        "in_band_zeros": [bool(res.in_band(z)) for z in res.zeros],
+        "fit_val_percent": res.fit_val_percent, "fit_id_percent": res.fit_id_percent,
+        "fit_val_freq_percent": res.fit_val_freq_percent,
+        "fit_id_freq_percent": res.fit_id_freq_percent,
+        "num_um_per_v": [float(c) for c in res.num_um], "den": [float(c) for c in res.den],
+        "band_rad_s": [lo, hi], "lines": len(res.w),
+        "order_search": [{"poles": c.n_poles, "zeros": c.n_zeros,
+                          "fit_val_freq_percent": c.fit_val_freq_percent}
+                         for c in search.candidates],
+    }
+
+
+def _loops(scn: Any, models: Mapping[str, Any], idents: Mapping[str, Any], n: int,
+           seed: int) -> dict[str, Any]:
+    """Per axis (nominal loop L(w), a few sampled loops, dt) for the margins page."""
+    from mill_common.lti import modal_from_tf
+    from mill_control.design_rule import sample_plants
+    from mill_control.specs import build_axis_controller
+
+    rng = np.random.default_rng(seed)
+    dt = 1.0 / scn.rate_hz
+    out = {}
+    for a in AXES:
+        k = build_axis_controller(scn.controller, a, scn.rate_hz,
+                                  scn.machine.axes[a].command_limit_v, scn.machine).discrete  # type: ignore[union-attr]
+        num, den = models[a]
+        g = modal_from_tf(num, den).discretize(dt, "zoh")
+        lo, hi = idents[a].result.band_rad_s
+        samples = [modal_from_tf(nm, dn).discretize(dt, "zoh") for nm, dn in sample_plants(
+            num, den, [], [], math.sqrt(lo * hi), n, rng)]
+        out[a] = ((lambda w, g=g, k=k: g.freqresp(w) * k.freqresp(w)),
+                  [(lambda w, s=s, k=k: s.freqresp(w) * k.freqresp(w)) for s in samples], dt)
     return out
 
 
-def commission(axes: Sequence[str], mode: str = "offline", weights: str = "thesis_weights",
-               scenario: str = "thesis_hinf", out: str | None = None,
-               domain_id: int | None = None) -> dict[str, Any]:
-    """Commission `axes` into `out` (default bags/commission); return commission.json's doc.
+def _experiments_doc(session: Session, root: Path) -> list[dict[str, Any]]:
+    return [{"name": r.name, "seconds": r.seconds, "bag": str(root / r.bag.relative_to(
+        session.bags.parent))} for r in session.records]
 
-    The document: identification (axis -> ident document), synthesis (axis -> figures),
-    model_file, controller_file, scenario_file and runs (commissioned, published).
-    """
+
+def _write(work: Path, doc: dict[str, Any], faults: list[dict[str, Any]]) -> None:
+    (work / "commission.json").write_text(json.dumps(finite_or_none(doc), indent=2) + "\n")
+    summary = {"kind": "commission", "faults": faults,
+               "machine_time_s": doc.get("machine_time_s")}
+    (work / "summary.json").write_text(json.dumps(finite_or_none(summary), indent=2) + "\n")
+
+
+def commission(machine: Machine, plan: Plan, out: str | None = None,
+               prior: str | None = None, target: Mapping[str, Any] | None = None
+               ) -> dict[str, Any]:
+    """Commission `machine` into `out` (default bags/commission); return commission.json's
+    document (its `fault` key set when an experiment tripped: its bag is kept)."""
     from mill_bag.output import staged_output
-    from mill_cli.ident import ident_document, identify_bags, write_identified_model
-    from mill_cli.runs import run_scenario
-    from mill_cli.synth import synthesize_axes
-    from mill_common.machine import load_machine_model
 
-    final = Path(out) if out else Path.cwd() / "bags" / "commission"
-    if out and final.exists():
-        raise UserError(f"output directory exists, refusing to overwrite: {final}")
-    with staged_output(final, explicit=out is not None) as work:
+    final = Path(out).absolute() if out else Path.cwd() / "bags" / "commission"
+    iface = machine.interface
+    prior_frf = _prior(prior, iface.rate_hz)
+    log(f"commission: at most {plan.machine_time_s():.0f} s of machine time (identification "
+        f"period {plan.ident_period_s:g} s, safe box +-{plan.box_m * 1e3:g} mm)")
+    with staged_output(final, explicit=out is not None, log=log) as work:
         work.mkdir()
-        fits: dict[str, Any] = {}
-        idents: dict[str, Any] = {}
-        for a in axes:
-            bags = {}
-            for kind in ("ident", "verify"):
-                bags[kind] = work / f"{kind}_{a}"
-                run_scenario(f"{kind}_{a}", mode, str(bags[kind]), plots=False,
-                             domain_id=domain_id)
-            n_poles, n_zeros = ORDERS[a]
-            log(f"commission: identifying {a} ({n_poles} poles, {n_zeros} zero)")
-            fits[a], _ = identify_bags([bags["ident"]], [bags["verify"]], a, n_poles, n_zeros)
-            idents[a] = ident_document(fits[a], a)
-        model_file = write_identified_model(fits, None, work / "identified_model.yaml",
-                                            f"identified axes {''.join(axes)}")
-        controllers = work / "controllers.yaml"
-        synth = synthesize_axes(load_machine_model(model_file), weights, list("xyz"),
-                                controllers)
-        scenario_file = _scenario_with_controller(scenario, final / "controllers.yaml",
-                                                  work / f"{scenario}_commissioned.yaml")
-        # The scenario names the controller file at its final place; run it from here.
-        (work / "staging").mkdir()
-        staged = _scenario_with_controller(scenario, controllers,
-                                           work / "staging" / scenario_file.name)
-        ours = run_scenario(str(staged), mode, str(work / "circle_commissioned"),
-                            domain_id=domain_id)
-        published = run_scenario(scenario, mode, str(work / "circle_published"),
-                                 domain_id=domain_id)
-        staged.unlink()
-        (work / "staging").rmdir()
-        ours["scenario"] = f"{scenario} (commissioned)"
-        published["scenario"] = f"{scenario} (published)"
-        summary = {"identification": idents, "synthesis": synth,
-                   "model_file": str(final / model_file.name),
-                   "controller_file": str(final / controllers.name),
-                   "scenario_file": str(final / scenario_file.name),
-                   "runs": [ours, published]}
-        (work / "commission.json").write_text(
-            json.dumps(finite_or_none(summary), indent=2) + "\n")
-    log(f"commission: results in {final}")
-    return summary
+        session = Session(machine, plan, work / "experiments")
+        doc: dict[str, Any] = {"target": dict(target or {}), "prior": prior,
+                               "plan": _plan_doc(plan)}
+        try:
+            _steps(session, plan, prior_frf, work, final, doc)
+        except CommissionFault as fault:
+            rec = fault.record
+            doc["machine_time_s"] = machine.elapsed_s
+            doc["experiments"] = _experiments_doc(session, final)
+            bag = final / rec.bag.relative_to(work)
+            doc["fault"] = {"experiment": rec.name, "bag": str(bag), "faults": rec.faults}
+            _write(work, doc, rec.faults)
+            log(f"commission: {rec.name} ended by a fault; the bags are kept in {final}")
+            return doc
+        _write(work, doc, [])
+    log(f"commission: results in {final} ({doc['machine_time_s']:.1f} s of machine time)")
+    return doc
+
+
+def _plan_doc(plan: Plan) -> dict[str, Any]:
+    return {"box_mm": plan.box_m * 1e3, "listen_s": plan.listen_s,
+            "step_window_s": plan.hold.window_s, "probe_period_s": plan.probe_period_s,
+            "ident_period_s": plan.ident_period_s,
+            "ident_repetitions": plan.ident_repetitions,
+            "verify_repetitions": plan.verify_repetitions, "quiet_s": plan.quiet_s,
+            "lines_per_axis": plan.lines_per_axis,
+            "machine_time_budget_s": plan.machine_time_s()}
+
+
+def _steps(session: Session, plan: Plan, prior: Any, work: Path, final: Path,
+           doc: dict[str, Any]) -> None:
+    """The experiments, identification, design and benchmark; fills `doc`."""
+    from mill_bag.bagio import read_run
+    from mill_cli import commission_learn as learn
+    from mill_cli.commission_design import benchmark_text, design_controllers, without_disturbance
+    from mill_cli.commission_experiments import excitation_experiment, hold_experiment
+    from mill_cli.commission_report import write_report
+    from mill_plant.ident_mimo import coupling_ratios
+    from mill_sim.floor import ToneSpec, contour_floor
+    from mill_sim.scenario import parse_scenario
+
+    machine = session.machine
+    iface = machine.interface
+    run = session.run
+    heard = learn.listen(run, plan, iface)
+    freqs = [t.frequency_rad_s for t in heard]
+    log(f"commission: tones heard: {', '.join(f'{w:.2f}' for w in freqs) or 'none'} rad/s")
+    try:
+        gains, ladders = learn.holding_law(run, plan, iface, freqs)
+    except ValueError as exc:
+        raise UserError(f"commission: {exc}") from None
+    log("commission: holding law P " + ", ".join(f"{a} {gains[a]:.4g}" for a in AXES) + " V/m")
+    probes = learn.probe(run, plan, iface, gains, freqs)
+    for a in AXES:
+        lo, hi = probes[a].band_rad_s
+        log(f"commission: probe {a}: measured {lo:.3g}..{hi:.3g} rad/s, resonances "
+            f"{', '.join(f'{w:.3g}' for w in probes[a].resonances) or 'none'} rad/s")
+    ident_ms, verify_ms = learn.multisines(plan, iface, probes, gains, freqs, prior)
+    fe, box = plan.following_error_m, plan.box_m
+    rec_i = run(excitation_experiment("ident", gains, ident_ms, box, fe))
+    rec_v = run(excitation_experiment("verify", gains, verify_ms, box, fe))
+    rec_q = run(hold_experiment("quiet", gains, plan.quiet_s, iface.rate_hz, box, fe))
+    idents, frf = learn.identify_axes(rec_i, rec_v, ident_ms, verify_ms, freqs, plan)
+    for a in AXES:
+        r = idents[a].result
+        log(f"commission: {a}: {len(r.poles)} poles, {len(r.zeros)} zeros, verification fit "
+            f"{r.fit_val_percent:.2f} % (time), {r.fit_val_freq_percent:.2f} % (frequency)")
+    dist = learn.disturbance(rec_q, {a: (idents[a].result.num, idents[a].result.den)
+                                     for a in AXES}, freqs)
+    try:
+        design, models = design_controllers({a: idents[a].result for a in AXES}, iface,
+                                            dist.tones, dist.noise_m, work,
+                                            plan.robust_samples, plan.seed)
+    except ValueError as exc:
+        raise UserError(f"commission: design: {exc}") from None
+    final_text = benchmark_text(final / "identified_model.yaml", final / "controllers.yaml",
+                                iface.rate_hz, design.fundamental_rad_s, design.harmonics,
+                                design.contour, design.feedforward, dist.tones, dist.noise_m)
+    (work / "benchmark.yaml").write_text(final_text)
+    stage_text = benchmark_text(work / "identified_model.yaml", work / "controllers.yaml",
+                                iface.rate_hz, design.fundamental_rad_s, design.harmonics,
+                                design.contour, design.feedforward)
+    bench = run(Experiment("benchmark", without_disturbance(stage_text)), work / "benchmark")
+    scn = parse_scenario(stage_text, "benchmark")
+    tones = [ToneSpec(t.frequency_rad_s, t.amplitude_m, t.phase_rad) for t in dist.tones]
+    traj: Any = scn.trajectory  # a sampled path (not a program)
+    floor = contour_floor(scn.machine, np.asarray(traj.position), np.asarray(traj.tangent),
+                          scn.rate_hz, tones)
+    rms = bench.metrics["rms_um"]
+    ratio = rms["contour"] / floor.contour_um if floor.contour_um > 0 else math.nan
+    ratios = coupling_ratios(frf)
+    lines = {a: np.asarray(ms.frequencies_rad_s) for a, ms in ident_ms.items()}
+    pages = write_report(work / "report", idents, probes, frf, lines, ratios, dist,
+                         iface.rate_hz, _loops(scn, models, idents, 12, plan.seed), design,
+                         read_run(bench.bag), floor.contour_um, rms["contour"])
+    doc.update({
+        "machine_time_s": machine.elapsed_s,
+        "experiments": _experiments_doc(session, final),
+        "holding_law": {a: {"kp_v_per_m": gains[a], "ladder": [
+            {"kp_v_per_m": g, "reached": f.reached, "overshoot": f.overshoot,
+             "peak_v": f.peak_v} for g, f in ladders[a].history]} for a in AXES},
+        "probe": {a: {"band_rad_s": list(probes[a].band_rad_s),
+                      "resonances_rad_s": list(probes[a].resonances),
+                      "lines": len(probes[a].w)} for a in AXES},
+        "identification": {a: _ident_doc(idents[a]) for a in AXES},
+        "cross_coupling": ratios,
+        "disturbance": {
+            "tones": [{"frequency_rad_s": t.frequency_rad_s,
+                       "amplitude_um": {a: t.amplitude_m[i] * UM for i, a in enumerate(AXES)}}
+                      for t in dist.tones],
+            "noise_um": {a: dist.noise_m[i] * UM for i, a in enumerate(AXES)}},
+        "design": {a: _design_doc(design.axes[a]) for a in AXES},
+        "internal_model": {"frequency_rad_s": design.fundamental_rad_s,
+                           "harmonics": design.harmonics, "contour": design.contour},
+        "feedforward": design.feedforward,
+        "cross_coupled_gate": design.cross_coupled,
+        "robust": {"samples": design.samples, "stable_fraction": design.stable_fraction,
+                   "worst": {a: design.axes[a].worst for a in AXES}},
+        "benchmark": {"rms_um": rms, "max_um": bench.metrics["max_um"],
+                      "saturation_percent": bench.metrics["saturation_percent"],
+                      "bag": str(final / "benchmark")},
+        "floor_um": floor.contour_um,
+        "floor_axes_um": {a: floor.axes[a].rms_um for a in AXES},
+        "ratio_to_floor": ratio,
+        "files": {"identified_model": str(final / "identified_model.yaml"),
+                  "controllers": str(final / "controllers.yaml"),
+                  "scenario": str(final / "benchmark.yaml"),
+                  "report": [str(final / "report" / p.name) for p in pages]},
+    })
+
+
+def _design_doc(ax: Any) -> dict[str, Any]:
+    f = ax.figures
+    r = ax.synthesis
+    return {"phase_margin_deg": f["phase_margin_deg"], "gain_margin_db": f["gain_margin_db"],
+            "modulus_margin": f["modulus_margin"], "crossover_rad_s": f["crossover_rad_s"],
+            "crossover_target_rad_s": ax.crossover_target_rad_s,
+            "crossover_limits_rad_s": ax.limits, "lightly_damped_modes_rad_s": ax.modes_rad_s,
+            "crossovers_tried_rad_s": ax.tried, "gamma": r.gamma, "gamma_opt": r.gamma_opt,
+            "controller_order": r.controller.order}

@@ -1,10 +1,11 @@
-"""`millctl commission`: identify the axes, synthesise controllers, run the benchmark."""
+"""`millctl commission`: learn a machine from its own experiments, design its controllers,
+verify them on it."""
 
 from __future__ import annotations
 
 import argparse
+from typing import Any
 
-from mill_cli.verbs._args import parse_axes
 from mill_common.console import emit_json
 
 ORDER = 80
@@ -14,34 +15,83 @@ def register(sub: argparse._SubParsersAction) -> None:
     from mill_cli import commission
 
     s = sub.add_parser(
-        "commission", help="identify the axes, synthesise controllers, run the benchmark",
-        description=(commission.__doc__ or "").split("\n\n")[1].replace("\n", " "))
-    s.add_argument("--axes", default="xyz", help="axes to identify (default xyz)")
-    s.add_argument("--mode", default="offline", choices=("offline", "graph", "composed"),
-                   help="how the experiments and the benchmark run (default offline)")
-    s.add_argument("--weights", default="thesis_weights", help="weights for the synthesis")
-    s.add_argument("--scenario", default="thesis_hinf",
-                   help="benchmark scenario run with both controller sets")
+        "commission", help="identify a machine from its own experiments, design and verify "
+        "its controllers",
+        description=(commission.__doc__ or "").split("\n\n")[0].replace("\n", " "))
+    s.add_argument("--machine", default="machine_default",
+                   help="the machine to commission: a machine-model file, simulated "
+                        "(default the shipped machine_default); commissioning reads only "
+                        "its experiments' data")
+    s.add_argument("--disturbance", default=None, metavar="YAML",
+                   help="the simulated machine's disturbance: a list in the scenario "
+                        "`disturbance:` syntax (not told to commissioning)")
+    s.add_argument("--prior", default=None, metavar="FILE",
+                   help="a machine model used as a prior (the multisines' shaping below the "
+                        "probe's band); none by default")
+    s.add_argument("--max-machine-time-s", type=float, default=180.0,
+                   help="machine-time budget of the experiments and the benchmark "
+                        "(default 180 s)")
+    s.add_argument("--box-mm", type=float, default=2.0,
+                   help="the safe box: every experiment stays within start +- this "
+                        "(default 2 mm)")
+    s.add_argument("--seed", type=int, default=0,
+                   help="the simulated machine's noise seed and the robustness draws' seed")
     s.add_argument("--out", default=None, help="output directory (default bags/commission)")
-    s.add_argument("--domain-id", type=int, default=None)
-    s.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
+    s.add_argument("--json", action="store_true", help="print commission.json on stdout")
     s.set_defaults(func=cmd_commission)
 
 
-def cmd_commission(args: argparse.Namespace) -> int:
-    from mill_cli.commission import commission
-    from mill_common.console import log
-    from mill_sim.faults import report_faults
-    from mill_sim.report import emit
+def _table(doc: dict[str, Any]) -> str:
+    lines = []
+    for a, d in doc["identification"].items():
+        poles = ", ".join(f"{p[0]:.4g}{p[1]:+.4g}j" if p[1] else f"{p[0]:.4g}"
+                          for p in d["poles"])
+        lines.append(f"axis {a}: {d['order']['poles']} poles, {d['order']['zeros']} zeros "
+                     f"(poles {poles} rad/s); verification fit {d['fit_val_percent']:.2f} % "
+                     f"(time), {d['fit_val_freq_percent']:.2f} % (frequency)")
+    for t in doc["disturbance"]["tones"]:
+        amp = ", ".join(f"{a} {v:.3g}" for a, v in t["amplitude_um"].items())
+        lines.append(f"tone {t['frequency_rad_s']:.3f} rad/s: {amp} um")
+    noise = ", ".join(f"{a} {v:.3g}" for a, v in doc["disturbance"]["noise_um"].items())
+    lines.append(f"noise: {noise} um RMS")
+    for a, d in doc["design"].items():
+        lines.append(f"design {a}: crossover {d['crossover_rad_s']:.4g} rad/s, PM "
+                     f"{d['phase_margin_deg']:.1f} deg, GM {d['gain_margin_db']:.1f} dB, "
+                     f"modulus margin {d['modulus_margin']:.2f}")
+    rb = doc["robust"]
+    lines.append(f"robust: {rb['samples']} sampled plants per axis, stable fraction "
+                 f"{rb['stable_fraction']:.3g}")
+    rms = doc["benchmark"]["rms_um"]
+    lines.append(f"benchmark: Ex {rms['x']:.3f}, Ey {rms['y']:.3f}, Ez {rms['z']:.3f}, "
+                 f"Ec {rms['contour']:.3f} um; floor {doc['floor_um']:.3f} um; ratio "
+                 f"{doc['ratio_to_floor']:.3f}")
+    lines.append(f"machine time: {doc['machine_time_s']:.1f} s")
+    return "\n".join(lines)
 
-    summary = commission(parse_axes(args.axes), args.mode, args.weights, args.scenario,
-                         args.out, args.domain_id)
+
+def cmd_commission(args: argparse.Namespace) -> int:
+    from mill_cli.commission import commission, simulated_machine
+    from mill_cli.commission_plan import plan_for_budget
+    from mill_common.console import UserError, log
+    from mill_sim.faults import EXIT_FAULT
+
+    if not args.box_mm > 0:
+        raise UserError(f"--box-mm must be > 0, got {args.box_mm:g}")
+    if args.seed < 0:
+        raise UserError(f"--seed must be >= 0, got {args.seed}")
+    plan = plan_for_budget(args.max_machine_time_s, args.box_mm * 1e-3, args.seed)
+    machine = simulated_machine(args.machine, args.disturbance, args.seed)
+    doc = commission(machine, plan, args.out, args.prior,
+                     {"machine": args.machine, "disturbance": args.disturbance})
     if args.json:
-        emit_json(summary)
-    else:
-        for a, d in summary["identification"].items():
-            print(f"axis {a}: fit id {d['fit_id_percent']:.2f} % / val "
-                  f"{d['fit_val_percent']:.2f} % (time), id {d['fit_id_freq_percent']:.2f} % /"
-                  f" val {d['fit_val_freq_percent']:.2f} % (frequency)")
-        emit(summary["runs"], False)
-    return report_faults(summary["runs"], log)
+        emit_json(doc)
+    elif "fault" not in doc:
+        print(_table(doc))
+    if "fault" in doc:
+        f = doc["fault"]
+        for x in f["faults"]:
+            log(f"millctl: fault: {f['experiment']}: {x['code']}"
+                f"{' ' + x['axis'] if x['axis'] else ''}: {x['detail']}")
+        log(f"millctl: commissioning ended by a fault; the bag is kept: {f['bag']}")
+        return EXIT_FAULT
+    return 0

@@ -1,0 +1,323 @@
+"""Commissioning, the data side: experiments designed from the data so far, and what the
+records say (holding law, probe, identification, coupling, disturbance).
+
+Every function here gets the records of experiments (arrays) and the machine's interface
+(rate, command limits: what a drive's configuration states), never a model of the
+machine: `run(experiment)` is the only way to the machine (`Session.run` in
+`mill_cli.commission`). Units: SI (V, m, s, rad/s).
+
+- `listen`: the axes held by the ladder's smallest gain: the disturbance's tones
+  (`mill_plant.ident_tones.find_tones`), which every later record is cleaned of;
+- `holding_law`: step tests raising a P gain per axis (`mill_control.holding`);
+- `probe`: per axis a short multisine of low amplitude on odd harmonics of a short period
+  (`probe_harmonics`: every one at low frequency, then 3 % apart), its amplitude bounded by
+  the holding law (a P loop moves the axis by at most about 1.5 / kp per volt): the plant's
+  response over the band from one period (`frf_with_transient`), its signal-to-noise per
+  line, and its resonances;
+- `multisines`: the identification and verification signals, all axes at once on
+  interleaved lines (`allocate_lines`), log-spaced from 2 pi / period to a eighth of the
+  rate, every harmonic within +-15 % of a resonance the probe found, the amplitudes shaped
+  from the probe (`shape_lines`) to the working range and command budget; where the probe
+  says nothing (below its reliable lines) the holding law's bound (or, with `--prior`, the
+  prior model) stands in;
+- `identify_axes`: the 3x3 response (`ident_mimo`), per axis the order
+  (`ident_order.order_search`) and the output-error model of that order with its
+  uncertainties (`identification.identify`);
+- `disturbance`: the quiet hold minus the identified model's response to the applied
+  command: the tones (frequency, amplitude per axis) and the noise left.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from mill_cli.commission_experiments import (
+    excitation_experiment,
+    hold_experiment,
+    step_experiment,
+)
+from mill_cli.commission_plan import Plan
+from mill_common.contract import AXES
+from mill_common.excitation import (
+    Multisine,
+    allocate_lines,
+    probe_harmonics,
+    schroeder_phases,
+    shape_lines,
+)
+from mill_control.holding import HoldSearch, step_figures
+from mill_plant.ident_tones import Tone, find_tones, fit_tones, line_columns, smooth_basis
+from mill_sim.machine_runner import Experiment, Interface, Record
+
+__all__ = ["Run", "listen", "holding_law", "ProbeResult", "probe", "multisines",
+           "AxisIdent", "identify_axes", "Disturbance", "disturbance", "clean"]
+
+Run = Callable[[Experiment], Record]
+TONE_FLOOR_M = 0.05e-6  # the smallest tone amplitude reported (m)
+LOOP_PEAK = 1.5  # the bound on |T| of a holding loop accepted by the ladder
+RELIABLE_SNR = 10.0  # a probe line is measured where its signal is this far above noise
+RESONANCE_RATIO = 2.0  # a probe line this far above its neighbours' mean is a resonance
+RESONANCE_NEIGHBOURS = 3  # lines each side judged
+DENSE_BAND = 0.15  # +- this (relative) around a resonance: every harmonic excited
+BAND_TOP_OF_RATE = 1.0 / 8.0  # the highest line: this fraction of the rate (Hz)
+
+
+def _gains(search: Mapping[str, HoldSearch]) -> dict[str, float]:
+    return {a: (s.accepted if s.accepted is not None else s.gain) for a, s in search.items()}
+
+
+def listen(run: Run, plan: Plan, interface: Interface) -> list[Tone]:
+    """The tones of the machine held at rest by the ladder's smallest gain."""
+    g0 = plan.hold.start_v_per_m
+    rec = run(hold_experiment("listen", {a: g0 for a in AXES}, plan.listen_s,
+                              interface.rate_hz, plan.box_m, plan.following_error_m))
+    return find_tones(rec.measured, rec.rate_hz, TONE_FLOOR_M)
+
+
+def holding_law(run: Run, plan: Plan, interface: Interface, freqs: list[float]
+                ) -> tuple[dict[str, float], dict[str, HoldSearch]]:
+    """The P gains (V/m) the step tests accept, and each axis' ladder. A ladder that fails
+    raises ValueError (its reason)."""
+    rule = plan.hold
+    search = {a: HoldSearch(rule) for a in AXES}
+    i = 0
+    while not all(s.done for s in search.values()):
+        rec = run(step_experiment(f"step_{i}", _gains(search), rule.step_m, rule.window_s,
+                                  interface.rate_hz, plan.box_m, plan.following_error_m))
+        n = rec.n_ticks
+        for j, a in enumerate(AXES):
+            s = search[a]
+            if s.done:
+                continue
+            _, y = fit_tones(rec.measured[:, j], rec.rate_hz, freqs, smooth_basis(n, 40))
+            _, u = fit_tones(rec.effort[:, j], rec.rate_hz, freqs, smooth_basis(n, 40))
+            s.judge(step_figures(y, rule.step_m, u))
+            if s.failed is not None:
+                raise ValueError(f"holding law of axis {a}: {s.failed}")
+        i += 1
+    return _gains(search), search
+
+
+@dataclass(frozen=True)
+class ProbeResult:
+    """One axis' probe: lines (rad/s), the plant's response (m/V, sampled), its
+    signal-to-noise per line, the resonances found (rad/s) and the cross responses."""
+
+    w: np.ndarray
+    g: np.ndarray
+    snr: np.ndarray
+    resonances: tuple[float, ...]
+
+    @property
+    def reliable(self) -> np.ndarray:
+        """The lines measured above the noise (mask)."""
+        return self.snr >= RELIABLE_SNR
+
+    @property
+    def band_rad_s(self) -> tuple[float, float]:
+        ok = self.reliable
+        return (float(self.w[ok][0]), float(self.w[ok][-1])) if ok.any() else (
+            math.nan, math.nan)
+
+
+def _resonances(w: np.ndarray, g: np.ndarray, ok: np.ndarray) -> tuple[float, ...]:
+    """Reliable lines that stand RESONANCE_RATIO above the geometric mean of the reliable
+    lines RESONANCE_NEIGHBOURS away on both sides (a local peak)."""
+    idx = np.nonzero(ok)[0]
+    mag = np.log(np.abs(g[idx]))
+    k = RESONANCE_NEIGHBOURS
+    out = []
+    for i in range(k, len(idx) - k):
+        around = 0.5 * (mag[i - k] + mag[i + k])
+        if (mag[i] >= mag[i - k:i + k + 1].max()
+                and mag[i] - around >= math.log(RESONANCE_RATIO)):
+            out.append(float(w[idx[i]]))
+    return tuple(out)
+
+
+def probe(run: Run, plan: Plan, interface: Interface, gains: Mapping[str, float],
+          freqs: list[float]) -> dict[str, ProbeResult]:
+    """One short multisine per axis in turn (see the module docstring)."""
+    from mill_plant.ident_frf import frf_with_transient
+
+    rate = interface.rate_hz
+    p = int(round(plan.probe_period_s * rate))
+    w_bin = 2.0 * math.pi * rate / p
+    top = 2.0 * math.pi * rate * BAND_TOP_OF_RATE
+    out = {}
+    for j, a in enumerate(AXES):
+        h = [k for k in probe_harmonics(p, rate, w_bin, top, 0.03) if k % 2 == 1
+             and all(abs(k * w_bin - f) > 2 * w_bin for f in freqs)]
+        w = np.array(h) * w_bin
+        shape = np.sqrt(w)
+        limit = interface.command_limit_v[j]
+        e_rms = min(plan.probe_fraction * plan.box_m * gains[a] / (3.0 * LOOP_PEAK),
+                    0.1 * limit / 3.0)
+        amp = shape * e_rms / math.sqrt(float(np.sum(shape ** 2)) / 2.0)
+        ms = Multisine(rate, p, tuple(h), tuple(float(v) for v in amp),
+                       tuple(float(v) for v in schroeder_phases(amp)), 1, 0)
+        rec = run(excitation_experiment(f"probe_{a}", gains, {a: ms}, plan.box_m,
+                                        plan.following_error_m))
+        cols = line_columns(p, p, h)
+        _, y = fit_tones(rec.measured[:p, j], rate, freqs, cols)
+        _, u = fit_tones(rec.effort[:p, j], rate, freqs, cols)
+        g, snr = frf_with_transient(u, y, h)
+        res = ProbeResult(w, g, snr, ())
+        out[a] = ProbeResult(w, g, snr, _resonances(w, g, res.reliable))
+    return out
+
+
+def _loop_responses(pr: ProbeResult, kp: float, w: np.ndarray,
+                    prior: Callable[[np.ndarray], np.ndarray] | None
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """(G S, S) of the holding loop at w from the probe's reliable lines (log-log
+    interpolation); below them the bound (LOOP_PEAK / kp, LOOP_PEAK) or the prior model's
+    response (`prior(w)`: m/V, sampled); above them the last line falling as 1/w^2."""
+    ok = pr.reliable
+    if not ok.any():
+        raise ValueError("the probe measured no line above the noise")
+    wr, gr = pr.w[ok], pr.g[ok]
+    lw = np.log(w)
+    mag = np.interp(lw, np.log(wr), np.log(np.abs(gr)))
+    ph = np.interp(lw, np.log(wr), np.unwrap(np.angle(gr)))
+    g = np.exp(mag + 1j * ph)
+    hi = w > wr[-1]
+    g[hi] = gr[-1] * (wr[-1] / w[hi]) ** 2
+    t, s = g / (1.0 + kp * g), 1.0 / (1.0 + kp * g)
+    lo = w < wr[0]
+    if prior is not None:
+        gp = prior(w[lo])
+        t[lo], s[lo] = gp / (1.0 + kp * gp), 1.0 / (1.0 + kp * gp)
+    else:
+        t[lo], s[lo] = LOOP_PEAK / kp, LOOP_PEAK
+    return t, s
+
+
+def multisines(plan: Plan, interface: Interface, probes: Mapping[str, ProbeResult],
+               gains: Mapping[str, float], freqs: list[float],
+               prior: Mapping[str, Callable[[np.ndarray], np.ndarray]] | None = None
+               ) -> tuple[dict[str, Multisine], dict[str, Multisine]]:
+    """(identification, verification) multisines per axis (see the module docstring)."""
+    rate = interface.rate_hz
+    p = int(round(plan.ident_period_s * rate))
+    w_lo = 2.0 * math.pi / plan.ident_period_s
+    w_hi = 2.0 * math.pi * rate * BAND_TOP_OF_RATE
+    n = plan.lines_per_axis
+    w_bin = 2.0 * math.pi * rate / p
+    wanted: dict[str, Sequence[float]] = {}
+    dense: dict[str, Sequence[float]] = {}
+    for a in AXES:
+        wanted[a] = list(np.geomspace(w_lo, w_hi, n))
+        near: list[float] = []
+        for wr in probes[a].resonances:
+            lo, hi = int(math.ceil(wr * (1 - DENSE_BAND) / w_bin)), int(
+                math.floor(wr * (1 + DENSE_BAND) / w_bin))
+            near += [k * w_bin for k in range(lo, hi + 1)]
+        dense[a] = near
+    rr = int(3 * n / math.log(w_hi / w_lo))  # below: fewer harmonics than lines wanted
+    lines = allocate_lines(wanted, p, rate, freqs, round_robin_to=rr, first=dense)
+    ident, verify = {}, {}
+    for j, a in enumerate(AXES):
+        h = lines[a]
+        w = np.array(h) * w_bin
+        t, s = _loop_responses(probes[a], gains[a], w, None if prior is None else prior[a])
+        working = plan.working_fraction * plan.box_m
+        budget = plan.command_fraction * interface.command_limit_v[j]
+        amp, ph = shape_lines(rate, p, h, t, s, working, budget)
+        vamp, vph = shape_lines(rate, p, h, t, s, working, budget, verification_scale=0.7)
+        fade = p // 2
+        ident[a] = Multisine(rate, p, h, tuple(float(v) for v in amp),
+                             tuple(float(v) for v in ph), plan.ident_repetitions, 1, fade)
+        verify[a] = Multisine(rate, p, h, tuple(float(v) for v in vamp),
+                              tuple(float(v) for v in vph), plan.verify_repetitions, 1, fade)
+    return ident, verify
+
+
+def clean(rec: Record, freqs: list[float], period_ticks: int,
+          harmonics: list[int]) -> tuple[np.ndarray, np.ndarray]:
+    """(u, y) of a record without the tones (fitted beside the excited lines near them)."""
+    w_bin = 2.0 * math.pi * rec.rate_hz / period_ticks
+    near = [h for h in harmonics if any(abs(h * w_bin - f) < 0.2 * f for f in freqs)]
+    cols = line_columns(rec.n_ticks, period_ticks, near)
+    _, u = fit_tones(rec.effort, rec.rate_hz, freqs, cols)
+    _, y = fit_tones(rec.measured, rec.rate_hz, freqs, cols)
+    return u, y
+
+
+@dataclass(frozen=True)
+class AxisIdent:
+    """One axis: the order search and the identified model (IdentResult)."""
+
+    search: Any  # mill_plant.ident_order.OrderSearch
+    result: Any  # mill_plant.identification.IdentResult
+
+
+def identify_axes(ident_rec: Record, verify_rec: Record, ident: Mapping[str, Multisine],
+                  verify: Mapping[str, Multisine], freqs: list[float], plan: Plan
+                  ) -> tuple[dict[str, AxisIdent], dict[tuple[str, str], np.ndarray]]:
+    """Per axis the order and the model; the 3x3 response at each axis' lines."""
+    from mill_plant.ident_frf import frf_at_lines, periodic_average
+    from mill_plant.ident_mimo import cross_frf
+    from mill_plant.ident_order import order_search
+    from mill_plant.identification import Record as IdRecord
+    from mill_plant.identification import identify
+
+    first = next(iter(ident.values()))
+    p = first.period_ticks
+    every = sorted(h for ms in ident.values() for h in ms.harmonics)
+    ui, yi = clean(ident_rec, freqs, p, every)
+    uv, yv = clean(verify_rec, freqs, p, every)
+    lines = {a: ms.harmonics for a, ms in ident.items()}
+    frf = cross_frf(ui, yi, p, first.repetitions, first.transient_periods, lines)
+    out = {}
+    for j, a in enumerate(AXES):
+        ms, vs = ident[a], verify[a]
+        vav = periodic_average(uv[:, j], yv[:, j], p, vs.repetitions, vs.transient_periods)
+        g_val = frf_at_lines(vav.u_avg, vav.y_avg, ms.harmonics).g
+        search = order_search(ms.frequencies_rad_s, frf[(a, a)], g_val, 1.0 / ms.rate_hz,
+                              plan.max_poles, plan.order_tolerance)
+        c = search.chosen
+        vrec = IdRecord(uv[:, j], yv[:, j], p, vs.repetitions, vs.transient_periods,
+                        ms.harmonics)
+        res = identify(ui[:, j], yi[:, j], ms.rate_hz, p, ms.repetitions,
+                       ms.transient_periods, ms.harmonics, c.n_poles, c.n_zeros, verify=vrec)
+        out[a] = AxisIdent(search, res)
+    return out, frf
+
+
+@dataclass(frozen=True)
+class Disturbance:
+    """The tones (frequency rad/s, amplitude m and phase per axis) and the noise left
+    (RMS m per axis) of the quiet hold, the identified loop's part taken out."""
+
+    tones: list[Tone]
+    noise_m: tuple[float, float, float]
+    residual: np.ndarray  # (n, 3) m: the disturbance as measured (tones included)
+
+
+def disturbance(quiet: Record, models: Mapping[str, tuple[np.ndarray, np.ndarray]],
+                freqs: list[float]) -> Disturbance:
+    """The measured disturbance: encoder reading minus the identified model's response to
+    the applied command, from rest (`models`: axis -> num, den in m/V)."""
+    from mill_plant.ident_zoh import simulate_zoh
+
+    d = np.empty_like(quiet.measured)
+    for j, a in enumerate(AXES):
+        num, den = models[a]
+        d[:, j] = quiet.measured[:, j] - simulate_zoh(num, den, quiet.effort[:, j],
+                                                      quiet.rate_hz)
+    found = find_tones(d, quiet.rate_hz, TONE_FLOOR_M)
+    known = [t.frequency_rad_s for t in found]
+    for f in freqs:  # a tone the listening found but the quiet hold hides below its floor
+        if all(abs(f - k) > 1e-3 * f for k in known):
+            known.append(f)
+    tones, rest = fit_tones(d, quiet.rate_hz, known)
+    tones = [t for t in tones if max(t.amplitude_m) >= TONE_FLOOR_M]
+    noise = tuple(float(v) for v in np.sqrt(np.mean(rest ** 2, axis=0)))
+    return Disturbance(sorted(tones, key=lambda t: -max(t.amplitude_m)), noise,  # type: ignore[arg-type]
+                       d)
