@@ -32,6 +32,7 @@ import json
 import math
 import time
 from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -42,7 +43,7 @@ from mill_common.console import Progress, UserError, finite_or_none, log, root_p
 from mill_common.contract import AXES
 from mill_sim.machine_runner import Experiment, Machine, Record
 
-__all__ = ["CommissionFault", "Session", "commission", "simulated_machine"]
+__all__ = ["CommissionFault", "Session", "Learned", "learn", "commission", "simulated_machine"]
 
 UM = 1e6
 
@@ -173,9 +174,17 @@ def _loops(scn: Any, models: Mapping[str, Any], idents: Mapping[str, Any], n: in
     return out
 
 
+def _bag(rec: Record) -> Path:
+    """The bag of a record of the session (every one has a bag)."""
+    if rec.bag is None:
+        raise RuntimeError(f"{rec.name}: ran without a bag")
+    return rec.bag
+
+
 def _experiments_doc(session: Session, root: Path) -> list[dict[str, Any]]:
-    return [{"name": r.name, "seconds": r.seconds, "bag": str(root / r.bag.relative_to(
-        session.bags.parent))} for r in session.records]
+    return [{"name": r.name, "seconds": r.seconds,
+             "bag": str(root / _bag(r).relative_to(session.bags.parent))}
+            for r in session.records]
 
 
 def _write(work: Path, doc: dict[str, Any], faults: list[dict[str, Any]]) -> None:
@@ -208,7 +217,7 @@ def commission(machine: Machine, plan: Plan, out: str | None = None,
             rec = fault.record
             doc["machine_time_s"] = machine.elapsed_s
             doc["experiments"] = _experiments_doc(session, final)
-            bag = final / rec.bag.relative_to(work)
+            bag = final / _bag(rec).relative_to(work)
             doc["fault"] = {"experiment": rec.name, "bag": str(bag), "faults": rec.faults}
             _write(work, doc, rec.faults)
             log(f"commission: {rec.name} ended by a fault; the bags are kept in {final}")
@@ -228,13 +237,62 @@ def _plan_doc(plan: Plan) -> dict[str, Any]:
             "machine_time_budget_s": plan.machine_time_s()}
 
 
+@dataclass
+class Learned:
+    """What the experiments said (see `learn`)."""
+
+    freqs: list[float]
+    gains: dict[str, float]
+    ladders: dict[str, Any]
+    probes: dict[str, Any]
+    ident_ms: dict[str, Any]
+    verify_ms: dict[str, Any]
+    idents: dict[str, Any]
+    frf: dict[tuple[str, str], np.ndarray]
+    dist: Any
+
+
+def learn(session: Session, plan: Plan, prior: Any = None) -> Learned:
+    """The experiments and what they say: tones, holding law, probe, multisines,
+    identification with the 3x3 response, disturbance (commission_learn's steps)."""
+    from mill_cli import commission_learn as steps
+    from mill_cli.commission_experiments import excitation_experiment, hold_experiment
+
+    iface = session.machine.interface
+    run = session.run
+    heard = steps.listen(run, plan, iface)
+    freqs = [t.frequency_rad_s for t in heard]
+    log(f"commission: tones heard: {', '.join(f'{w:.2f}' for w in freqs) or 'none'} rad/s")
+    try:
+        gains, ladders = steps.holding_law(run, plan, iface, freqs)
+    except ValueError as exc:
+        raise UserError(f"commission: {exc}") from None
+    log("commission: holding law P " + ", ".join(f"{a} {gains[a]:.4g}" for a in AXES) + " V/m")
+    probes = steps.probe(run, plan, iface, gains, freqs)
+    for a in AXES:
+        lo, hi = probes[a].band_rad_s
+        log(f"commission: probe {a}: measured {lo:.3g}..{hi:.3g} rad/s, resonances "
+            f"{', '.join(f'{w:.3g}' for w in probes[a].resonances) or 'none'} rad/s")
+    ident_ms, verify_ms = steps.multisines(plan, iface, probes, gains, freqs, prior)
+    fe, box = plan.following_error_m, plan.box_m
+    rec_i = run(excitation_experiment("ident", gains, ident_ms, box, fe))
+    rec_v = run(excitation_experiment("verify", gains, verify_ms, box, fe))
+    rec_q = run(hold_experiment("quiet", gains, plan.quiet_s, iface.rate_hz, box, fe))
+    idents, frf = steps.identify_axes(rec_i, rec_v, ident_ms, verify_ms, freqs, plan)
+    for a in AXES:
+        r = idents[a].result
+        log(f"commission: {a}: {len(r.poles)} poles, {len(r.zeros)} zeros, verification fit "
+            f"{r.fit_val_percent:.2f} % (time), {r.fit_val_freq_percent:.2f} % (frequency)")
+    dist = steps.disturbance(rec_q, {a: (idents[a].result.num, idents[a].result.den)
+                                     for a in AXES}, freqs)
+    return Learned(freqs, gains, ladders, probes, ident_ms, verify_ms, idents, frf, dist)
+
+
 def _steps(session: Session, plan: Plan, prior: Any, work: Path, final: Path,
            doc: dict[str, Any]) -> None:
     """The experiments, identification, design and benchmark; fills `doc`."""
     from mill_bag.bagio import read_run
-    from mill_cli import commission_learn as learn
     from mill_cli.commission_design import benchmark_text, design_controllers, without_disturbance
-    from mill_cli.commission_experiments import excitation_experiment, hold_experiment
     from mill_cli.commission_report import write_report
     from mill_plant.ident_mimo import coupling_ratios
     from mill_sim.floor import ToneSpec, contour_floor
@@ -243,31 +301,10 @@ def _steps(session: Session, plan: Plan, prior: Any, work: Path, final: Path,
     machine = session.machine
     iface = machine.interface
     run = session.run
-    heard = learn.listen(run, plan, iface)
-    freqs = [t.frequency_rad_s for t in heard]
-    log(f"commission: tones heard: {', '.join(f'{w:.2f}' for w in freqs) or 'none'} rad/s")
-    try:
-        gains, ladders = learn.holding_law(run, plan, iface, freqs)
-    except ValueError as exc:
-        raise UserError(f"commission: {exc}") from None
-    log("commission: holding law P " + ", ".join(f"{a} {gains[a]:.4g}" for a in AXES) + " V/m")
-    probes = learn.probe(run, plan, iface, gains, freqs)
-    for a in AXES:
-        lo, hi = probes[a].band_rad_s
-        log(f"commission: probe {a}: measured {lo:.3g}..{hi:.3g} rad/s, resonances "
-            f"{', '.join(f'{w:.3g}' for w in probes[a].resonances) or 'none'} rad/s")
-    ident_ms, verify_ms = learn.multisines(plan, iface, probes, gains, freqs, prior)
-    fe, box = plan.following_error_m, plan.box_m
-    rec_i = run(excitation_experiment("ident", gains, ident_ms, box, fe))
-    rec_v = run(excitation_experiment("verify", gains, verify_ms, box, fe))
-    rec_q = run(hold_experiment("quiet", gains, plan.quiet_s, iface.rate_hz, box, fe))
-    idents, frf = learn.identify_axes(rec_i, rec_v, ident_ms, verify_ms, freqs, plan)
-    for a in AXES:
-        r = idents[a].result
-        log(f"commission: {a}: {len(r.poles)} poles, {len(r.zeros)} zeros, verification fit "
-            f"{r.fit_val_percent:.2f} % (time), {r.fit_val_freq_percent:.2f} % (frequency)")
-    dist = learn.disturbance(rec_q, {a: (idents[a].result.num, idents[a].result.den)
-                                     for a in AXES}, freqs)
+    got = learn(session, plan, prior)
+    gains, ladders, probes, idents, frf, dist = (got.gains, got.ladders, got.probes,
+                                                 got.idents, got.frf, got.dist)
+    ident_ms = got.ident_ms
     try:
         design, models = design_controllers({a: idents[a].result for a in AXES}, iface,
                                             dist.tones, dist.noise_m, work,
@@ -293,7 +330,7 @@ def _steps(session: Session, plan: Plan, prior: Any, work: Path, final: Path,
     lines = {a: np.asarray(ms.frequencies_rad_s) for a, ms in ident_ms.items()}
     pages = write_report(work / "report", idents, probes, frf, lines, ratios, dist,
                          iface.rate_hz, _loops(scn, models, idents, 12, plan.seed), design,
-                         read_run(bench.bag), floor.contour_um, rms["contour"])
+                         read_run(_bag(bench)), floor.contour_um, rms["contour"])
     doc.update({
         "machine_time_s": machine.elapsed_s,
         "experiments": _experiments_doc(session, final),

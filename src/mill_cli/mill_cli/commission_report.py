@@ -84,7 +84,7 @@ def _coupling_page(plt: Any, frf: Mapping[tuple[str, str], np.ndarray],
             if g is None:
                 continue
             ax[i, j].loglog(lines[a], np.abs(g) * UM, "k.-" if i == j else "C0.", ms=3)
-            ax[i, j].set_title(f"{b} per volt on {a}: peak ratio {ratios[i][j]:.3g}",
+            ax[i, j].set_title(f"{b} per volt on {a}: peak gain ratio {ratios[i][j]:.3g}",
                                fontsize=9)
             if j == 0:
                 ax[i, j].set_ylabel("|G| [um/V]")

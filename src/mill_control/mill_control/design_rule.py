@@ -24,8 +24,9 @@ that bound, so the controller does not cancel a pole at the origin; the model is
 over the band.
 
 `sample_plants`: each pole and zero moved by a normal draw of its standard deviation, at
-least `floor_rel` of its magnitude (conjugate pairs together), the gain at the band's
-geometric centre scaled by a normal draw of `floor_rel`. Units: m/V, rad/s.
+least `floor_rel` and at most CAP_REL of its magnitude (a root the data does not determine
+has a standard deviation larger than itself; conjugate pairs together), the gain at the
+band's geometric centre scaled by a normal draw of `floor_rel`. Units: m/V, rad/s.
 """
 
 from __future__ import annotations
@@ -38,6 +39,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from mill_control.synthesis import Weights
+
+CAP_REL = 0.25  # the largest standard deviation of a sampled root, relative to it
 
 __all__ = ["DesignRule", "design_weights", "crossover_candidates", "design_plant",
            "synthesis_plant", "sample_plants", "lightly_damped_modes"]
@@ -153,7 +156,7 @@ def _perturbed(roots: np.ndarray, sigma: np.ndarray, floor_rel: float,
     for i, r in enumerate(roots):
         if i in done:
             continue
-        s = max(abs(complex(sigma[i])), floor_rel * abs(r))
+        s = min(max(abs(complex(sigma[i])), floor_rel * abs(r)), CAP_REL * abs(r))
         if abs(r.imag) > 0:
             j = next((k for k in range(len(roots)) if k != i and k not in done
                       and abs(roots[k] - np.conj(r)) <= 1e-9 * max(abs(r), 1.0)), None)

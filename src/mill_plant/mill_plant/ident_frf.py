@@ -140,7 +140,9 @@ def frf_with_transient(u: np.ndarray, y: np.ndarray, harmonics: Sequence[int],
     squares, complex) to the `free_bins` nearest unexcited bins on each side, and is
     subtracted before the ratio (a local polynomial method). Needs unexcited bins between
     the lines (e.g. odd harmonics only). Returns (G, snr): snr the line's |Y| over the
-    scatter of Y about the polynomial at its free bins (the noise there)."""
+    scatter of Y about the polynomial at its free bins (the noise there, and what of the
+    transient the polynomial misses: a straight line, the default, flags the lines near a
+    slow mode's ringing; a quadratic is more accurate there and flags less)."""
     u = np.asarray(u, float)
     y = np.asarray(y, float)
     p = len(u)

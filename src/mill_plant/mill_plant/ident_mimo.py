@@ -4,9 +4,9 @@ All axes are excited at once, each on harmonics of the common period that no oth
 uses (interleaved lines), so at axis j's lines the input is (nearly) axis j's alone and the
 outputs of all axes give column j of the response: G_ij = Y_i / U_j at those lines (m/V).
 The other inputs at j's lines are only the holding laws' reaction to what the coupling
-moves (second order in the coupling, neglected). `coupling_ratios`: per pair the peak of
-|G_ij| / |G_jj| over j's lines (1 on the diagonal): how much of input j reaches axis i,
-relative to its own axis.
+moves (second order in the coupling, neglected). `coupling_ratios`: per pair the peak gain
+ratio max |G_ij| / max |G_jj| over j's lines (1 on the diagonal): how much of input j
+reaches axis i at most, relative to the most it moves its own axis.
 """
 
 from __future__ import annotations
@@ -38,13 +38,13 @@ def cross_frf(u: np.ndarray, y: np.ndarray, period_ticks: int, repetitions: int,
 
 
 def coupling_ratios(frf: Mapping[tuple[str, str], np.ndarray]) -> list[list[float]]:
-    """3x3 (rows: output axis i, columns: input axis j) peak |G_ij| / |G_jj|; NaN where
+    """3x3 (rows: output axis i, columns: input axis j) max |G_ij| / max |G_jj|; NaN where
     axis j was not excited."""
     out = [[float("nan")] * 3 for _ in AXES]
     for j, a in enumerate(AXES):
         if (a, a) not in frf:
             continue
-        own = np.abs(frf[(a, a)])
+        own = float(np.max(np.abs(frf[(a, a)])))
         for i, b in enumerate(AXES):
-            out[i][j] = 1.0 if i == j else float(np.max(np.abs(frf[(b, a)]) / own))
+            out[i][j] = 1.0 if i == j else float(np.max(np.abs(frf[(b, a)]))) / own
     return out

@@ -2,8 +2,7 @@
 
 For every candidate order (1..max_poles poles, 0..poles-1 zeros: strictly proper), a
 continuous model is fitted to the identification record's FRF at the excited lines
-(`ident_levy`; poles in the right half-plane reflected and the numerator refitted, so every
-candidate is stable) and scored on the verification record's FRF at the same lines with
+(`ident_levy`; poles in the right half-plane reflected, so every candidate is stable) and scored on the verification record's FRF at the same lines with
 eq. 2.2 (`fit_percent`). Chosen: the candidate with the fewest poles (then zeros) whose
 verification fit is within `tolerance` points of the best candidate's.
 
@@ -50,25 +49,11 @@ class OrderSearch:
     tolerance: float
 
 
-def _numerator(w: np.ndarray, g: np.ndarray, den: np.ndarray, n_zeros: int,
-               w_ref: float) -> np.ndarray:
-    """The numerator (descending in s) that best fits g with the denominator fixed (least
-    squares on the relative error)."""
-    s = 1j * w / w_ref
-    d = np.polyval(den, 1j * w)
-    cols = s[:, None] ** np.arange(n_zeros + 1)[None, :] / d[:, None] / g[:, None]
-    a = np.vstack([cols.real, cols.imag])
-    b = np.concatenate([np.ones(len(w)), np.zeros(len(w))])
-    sc = np.linalg.norm(a, axis=0)
-    sc[sc == 0] = 1.0
-    coef = np.linalg.lstsq(a / sc, b, rcond=None)[0] / sc  # ascending in s'
-    return (coef / w_ref ** np.arange(n_zeros + 1))[::-1]
-
-
 def stable_fit(w: np.ndarray, g: np.ndarray, n_poles: int, n_zeros: int
                ) -> tuple[np.ndarray, np.ndarray]:
     """A stable continuous num/den (descending powers of s) fitted to g(jw): Levy and
-    Sanathanan-Koerner, right-half-plane poles reflected, the numerator refitted."""
+    Sanathanan-Koerner, right-half-plane poles reflected (the magnitude kept, the phase
+    not: such a candidate scores what it is worth)."""
     num, den = fit_tf_frequency(w, g, n_poles, n_zeros)
     poles = np.roots(den)
     if np.all(poles.real < 0):
@@ -76,9 +61,7 @@ def stable_fit(w: np.ndarray, g: np.ndarray, n_poles: int, n_zeros: int
     poles = -np.abs(poles.real) + 1j * poles.imag
     poles = np.where(poles.real == 0, -1e-9 * np.maximum(np.abs(poles), 1.0) + 1j * poles.imag,
                      poles)
-    den = np.real(np.poly(poles))
-    w_ref = float(np.sqrt(w.min() * w.max()))
-    return _numerator(w, g, den, n_zeros, w_ref), den
+    return num, np.real(np.poly(poles))
 
 
 def order_search(w: np.ndarray, g_id: np.ndarray, g_val: np.ndarray, dt: float,

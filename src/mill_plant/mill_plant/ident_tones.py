@@ -128,13 +128,15 @@ def find_tones(y: np.ndarray, rate_hz: float, floor_m: float,
     w_bin = 2.0 * np.pi * rate_hz / n
     freqs: list[float] = []
     tones: list[Tone] = []
+    rest_y = y
     for b in bins[:max_tones]:
-        w = _refine(y, rate_hz, b * w_bin, w_bin)
+        w = _refine(rest_y, rate_hz, b * w_bin, w_bin)  # the stronger tones removed
         trial, rest = fit_tones(y, rate_hz, [*freqs, w])
         noise = np.sqrt(np.mean(rest ** 2, axis=0))
         if np.any(np.asarray(trial[-1].amplitude_m) > NOISE_FACTOR * noise[:3]):
             freqs.append(w)
             tones = trial
+            rest_y = rest
         else:
             break  # the strongest line left is noise: so are the weaker ones
     return sorted(tones, key=lambda tn: -max(tn.amplitude_m))

@@ -9,15 +9,23 @@ from typing import Any
 from mill_common.console import emit_json
 
 ORDER = 80
+DESCRIPTION = (
+    "Commission a machine from its own experiments (the machine is the only holder of its "
+    "model): the disturbance's tones heard, a holding law by step tests, a probe per axis, "
+    "multisines on all axes at once on interleaved lines, a verification run and a quiet "
+    "hold, each inside a safe box; per axis the model order from the data, poles and zeros "
+    "with uncertainties, the 3x3 coupling; H-infinity cores with weights from the identified "
+    "plants inside the feedforward and internal models at the measured tones, gated on the "
+    "model and on sampled plants; the inclined-circle benchmark on the machine beside the "
+    "floor. Exit status 3 when an experiment ends by a safety trip (its bag kept).")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from mill_cli import commission
 
     s = sub.add_parser(
         "commission", help="identify a machine from its own experiments, design and verify "
         "its controllers",
-        description=(commission.__doc__ or "").split("\n\n")[0].replace("\n", " "))
+        description=DESCRIPTION)
     s.add_argument("--machine", default="machine_default",
                    help="the machine to commission: a machine-model file, simulated "
                         "(default the shipped machine_default); commissioning reads only "
