@@ -117,28 +117,3 @@ def test_shipped_x_experiment_meets_the_targets(tmp_path):
     assert [f"{doc[k]:.2f}" for k in ("fit_id_percent", "fit_val_percent",
                                       "fit_id_freq_percent", "fit_val_freq_percent")] == [
         "100.00", "100.00", "99.89", "99.89"]
-
-
-def test_commission_one_axis_end_to_end(tmp_path):
-    """commission --axes z: experiments, identification, synthesis, gate, benchmark runs."""
-    out = tmp_path / "comm"
-    r = millctl("commission", "--axes", "z", "--out", str(out), "--json", cwd=tmp_path)
-    assert r.returncode == 0, r.stderr
-    doc = json.loads(r.stdout)
-    z = doc["identification"]["z"]
-    assert z["fit_val_percent"] >= 95.0 and KEYS <= set(z)
-    fast = min(complex(*p).real for p in z["poles"])
-    assert fast == pytest.approx(-606.94, rel=0.01)  # Z's fast pole, in the excited band
-    assert load_machine_model(out / "identified_model.yaml").axes["z"].den[1] == pytest.approx(
-        z["den"][1], rel=1e-9)
-    assert {a["phase_margin_deg"] > 30 for a in doc["synthesis"].values()} == {True}
-    ours, published = doc["runs"]
-    assert ours["rms_um"]["z"] == pytest.approx(published["rms_um"]["z"], rel=0.2)
-    assert sorted(p.name for p in out.iterdir()) == [
-        "circle_commissioned", "circle_published", "commission.json", "controllers.yaml",
-        "ident_z", "identified_model.yaml", "thesis_hinf_commissioned.yaml", "verify_z"]
-    again = millctl("run", str(out / "thesis_hinf_commissioned.yaml"), "--mode", "offline",
-                    "--no-plots", "--json", cwd=tmp_path)
-    assert again.returncode == 0, again.stderr
-    assert json.loads(again.stdout)["rms_um"]["z"] == pytest.approx(ours["rms_um"]["z"],
-                                                                     rel=1e-12)

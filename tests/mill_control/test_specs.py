@@ -102,3 +102,38 @@ def test_hold_gains_are_the_documented_low_gain_law():
     assert {a: g[:3] for a, g in HOLD_GAINS_V_PER_MM.items()} == {
         "x": (0.1, 0.0, 0.0), "y": (0.1, 0.0, 0.02), "z": (0.1, 0.0, 0.0)}
     assert all(math.isclose(g[3], 100.0) for g in HOLD_GAINS_V_PER_MM.values())
+
+
+SIGNALS = """type: excitation
+hold: {gain_unit: V/m, x: {kp: 30, kd: 0}, y: {kp: 10, kd: 0}, z: {kp: 300, kd: 0}}
+signals:
+  period_ticks: 400
+  repetitions: 2
+  transient_periods: 1
+  fade_in_ticks: 200
+  x: {harmonics: [1, 4], amplitudes_v: [0.1, 0.2], phases_rad: [0.0, 1.0]}
+  z: {harmonics: [3, 6], amplitudes_v: [0.3, 0.1], phases_rad: [0.5, 0.0]}
+"""
+
+
+def test_explicit_signals_excite_several_axes_at_once():
+    spec = _parse(SIGNALS)
+    assert isinstance(spec, ExcitationSpec) and set(spec.signals) == {"x", "z"}
+    assert spec.n_ticks == 1200 and spec.signals["z"].fade_in_ticks == 200
+    assert spec.hold["y"] == PidGains(10.0, 0.0, 0.0, 100.0)
+    x, y, z = (build_axis_controller(spec, a, RATE, 10.0) for a in "xyz")
+    assert isinstance(x, Excited) and isinstance(z, Excited) and isinstance(y, PidController)
+    table = spec.signals["z"].table()
+    assert [z.step(0.0)[0] for _ in range(300)][-1] == pytest.approx(table[299], abs=1e-15)
+
+
+@pytest.mark.parametrize(("change", "message"), [
+    (("z: {harmonics: [3, 6]", "z: {harmonics: [4, 6]"), "disjoint harmonics"),
+    (("signals:", "axis: x\nsignals:"), "either signals or axis and signal"),
+    (("amplitudes_v: [0.3, 0.1]", "amplitudes_v: [0.3]"), "expected 2 numbers"),
+    (("fade_in_ticks: 200", "fade_in_ticks: 500"), "fade_in_ticks must lie within"),
+    (("[1, 4]", "[1, 200]"), "below Nyquist"),
+])
+def test_bad_signals_are_refused_with_the_key(change, message):
+    with pytest.raises(ConfigError, match=message):
+        _parse(SIGNALS.replace(*change))
