@@ -1,0 +1,140 @@
+"""The full commissioning run against its goal: the shipped machine, not told its model nor
+its disturbance (100 um at 75 rad/s on every axis), commissioned within 3 minutes of
+machine time to an Ec within 1.3 x the floor.
+
+Runs `millctl commission`'s service (`mill_cli.commission.commission`, the default plan for
+the machine-time budget) on a simulated machine, then, as the harness that knows the
+machine, prints beside what commissioning found: the true poles and the relative error of
+each identified one inside the excited band, the true tone, and the floor of the true
+machine for the same path and disturbance (`mill_sim.floor`) beside the one commissioning
+computed from its identified model. Exit status 1 when the goal is missed.
+
+    .venv/bin/python benchmarks/commission.py [--machine FILE] [--disturbance YAML]
+        [--max-machine-time-s 180] [--out DIR] [--json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mill_cli.commission import commission, simulated_machine
+from mill_cli.commission_plan import plan_for_budget
+from mill_common.console import finite_or_none
+from mill_common.machine import load_machine_model
+from mill_plant.disturbance import Sinusoid, parse_disturbance_text
+from mill_sim.floor import ToneSpec, contour_floor
+from mill_sim.scenario import parse_scenario
+
+DIST75 = "- {type: sinusoid, amplitude_um: 100, frequency_rad_s: 75, axes: [x, y, z]}\n"
+GOAL_RATIO = 1.3
+GOAL_MACHINE_S = 180.0
+
+
+def true_floor(machine_file: str, disturbance_text: str, benchmark: Path) -> float:
+    """The floor of the true machine (um) on the benchmark's path under its sinusoids."""
+    import yaml
+
+    plant = load_machine_model(machine_file)
+    terms = parse_disturbance_text(json.dumps(yaml.safe_load(disturbance_text)))
+    tones = [ToneSpec(t.frequency_rad_s, tuple(t.amplitude_m if a in t.axes else 0.0
+                                               for a in "xyz"),  # type: ignore[arg-type]
+                      (t.phase_rad,) * 3) for t in terms if isinstance(t, Sinusoid)]
+    scn = parse_scenario(benchmark.read_text(), "benchmark")
+    traj: Any = scn.trajectory
+    return contour_floor(plant, np.asarray(traj.position), np.asarray(traj.tangent),
+                         scn.rate_hz, tones).contour_um
+
+
+def pole_errors(machine_file: str, ident: dict[str, Any]) -> dict[str, list[str]]:
+    """Per axis each true pole: its value and, inside the excited band, the relative error
+    of the nearest identified pole."""
+    model = load_machine_model(machine_file)
+    out = {}
+    for a in "xyz":
+        lo, hi = ident[a]["band_rad_s"]
+        got = np.array([complex(*p) for p in ident[a]["poles"]])
+        rows = []
+        for p in np.roots(model.axes[a].den):
+            if lo / 3 < abs(p) < 3 * hi:
+                err = float(np.min(np.abs(got - p)) / abs(p))
+                rows.append(f"{p:.5g}: {100 * err:.2f} %")
+            else:
+                rows.append(f"{p:.5g}: outside the band")
+        out[a] = rows
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--machine", default="machine_default")
+    ap.add_argument("--disturbance", default=None, help="a YAML list (default 100 um at "
+                    "75 rad/s on every axis)")
+    ap.add_argument("--max-machine-time-s", type=float, default=GOAL_MACHINE_S)
+    ap.add_argument("--out", default=None, help="output directory (default a temporary one)")
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args(argv)
+    tmp = Path(tempfile.mkdtemp(prefix="commission-"))
+    dist = Path(args.disturbance) if args.disturbance else tmp / "dist.yaml"
+    if not args.disturbance:
+        dist.write_text(DIST75)
+    out = Path(args.out) if args.out else tmp / "out"
+    t0 = time.perf_counter()
+    machine = simulated_machine(args.machine, str(dist))
+    doc = commission(machine, plan_for_budget(args.max_machine_time_s), str(out), None,
+                     {"machine": args.machine, "disturbance": str(dist)})
+    wall = time.perf_counter() - t0
+    if "fault" in doc:
+        print(f"commissioning ended by a fault: {doc['fault']}", file=sys.stderr)
+        return 1
+    floor_true = true_floor(args.machine, dist.read_text(), out / "benchmark.yaml")
+    ec = doc["benchmark"]["rms_um"]["contour"]
+    result = {
+        "machine_time_s": doc["machine_time_s"], "wall_s": wall,
+        "poles": pole_errors(args.machine, doc["identification"]),
+        "orders": {a: doc["identification"][a]["order"] for a in "xyz"},
+        "tones": doc["disturbance"]["tones"], "rms_um": doc["benchmark"]["rms_um"],
+        "floor_um": doc["floor_um"], "floor_true_um": floor_true,
+        "ratio_to_floor": doc["ratio_to_floor"],
+        "ratio_to_true_floor": ec / floor_true if floor_true > 0 else math.nan,
+        "design": {a: {k: doc["design"][a][k] for k in ("crossover_rad_s", "phase_margin_deg",
+                                                        "modulus_margin")} for a in "xyz"},
+        "out": str(out),
+    }
+    ok = (doc["machine_time_s"] <= GOAL_MACHINE_S
+          and (floor_true == 0 or ec <= GOAL_RATIO * floor_true))
+    if args.json:
+        print(json.dumps(finite_or_none(result), indent=2))
+    else:
+        for a in "xyz":
+            o = result["orders"][a]
+            print(f"axis {a}: {o['poles']} poles, {o['zeros']} zeros; true poles "
+                  + "; ".join(result["poles"][a]))
+        for t in result["tones"]:
+            print(f"tone {t['frequency_rad_s']:.4f} rad/s: " + ", ".join(
+                f"{a} {v:.2f}" for a, v in t["amplitude_um"].items()) + " um")
+        for a, d in result["design"].items():
+            print(f"design {a}: crossover {d['crossover_rad_s']:.0f} rad/s, PM "
+                  f"{d['phase_margin_deg']:.1f} deg, modulus margin {d['modulus_margin']:.2f}")
+        rms = result["rms_um"]
+        print(f"benchmark: Ex {rms['x']:.2f}, Ey {rms['y']:.2f}, Ez {rms['z']:.2f}, "
+              f"Ec {ec:.2f} um")
+        print(f"floor: {doc['floor_um']:.2f} um (identified model), {floor_true:.2f} um "
+              f"(true machine); Ec / floor {doc['ratio_to_floor']:.3f} / "
+              f"{result['ratio_to_true_floor']:.3f}")
+        print(f"machine time {doc['machine_time_s']:.1f} s, wall {wall:.0f} s; goal (Ec <= "
+              f"{GOAL_RATIO} x floor, machine time <= {GOAL_MACHINE_S:.0f} s): "
+              f"{'met' if ok else 'MISSED'}; results in {out}")
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
