@@ -15,6 +15,7 @@ import pytest
 from mill_bag.bagio import compare_bags, read_run
 from mill_cli import cli
 from mill_common import contract as c
+from mill_common.config import ConfigError
 from mill_graph import graph
 from mill_sim.offline import simulate
 from mill_sim.part_metrics import part_metrics
@@ -25,6 +26,8 @@ from mill_sim.scenario import (
     program_of_scenario_text,
     scenario_path,
 )
+
+from .conftest import DOCS
 
 MILLCTL = str(graph.executable_path("mill_bringup", "millctl"))
 REPO = Path(__file__).resolve().parents[2]
@@ -75,8 +78,12 @@ def test_run_a_program_file_with_the_program_default_scenario(tmp_path: Path) ->
     ("G21 F10\nG1 X1\nG1 X30\n", 3, "motion leaves the travel limits: x reaches 30.000 mm > "
                                     "25.000 mm"),
     ("G21 F10\nG2 X0 Y0 I0 J13\n", 2, "motion leaves the travel limits: y reaches 26.000 mm"),
-    ("G21\nG81 X1\n", 2, "unsupported word 'G81'"),
+    ("G21\nG81 X1\n", 2, "canned cycle (G81) is not supported"),
     ("G21\nG1 X#1 F1\n", 2, "parameters and expressions"),
+    ("G21\nG41 D1 X2\n", 2, "cutter radius compensation (G41) is not supported"),
+    ("G21\nG0 X" + "9" * 400 + "\n", 2, "number out of range in 'X9999"),
+    ("G21\nF60 G1 X0.1\nG4 P" + "9" * 400 + "\n", 3, "number out of range in 'P9999"),
+    ("G21\nF60 G1 X0.1\nG4 P500\n", 3, "G4 P500 is a dwell of 500 s (P is in seconds"),
 ])
 def test_bad_programs_give_one_line_and_exit_2_and_write_nothing(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture,
@@ -90,6 +97,51 @@ def test_bad_programs_give_one_line_and_exit_2_and_write_nothing(
     assert len(lines) == 1 and lines[0].startswith(f"millctl: error: bad.ngc:{line}: ")
     assert message in lines[0] and out.out == ""
     assert not (tmp_path / "bags").exists()
+
+
+CAM_HEADER = "G90 G94 G17 G21 G40 G49 G80 G54\n"
+
+
+def test_the_cam_header_runs_and_each_note_is_printed_once(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture) -> None:
+    part = tmp_path / "cam.ngc"
+    part.write_text(CAM_HEADER + "S20000 M3 M8\nG1 X0.2 F60\nG94 G54 M8\nG1 X0.4\nM9 M5\n"
+                    "M2\n")
+    monkeypatch.chdir(tmp_path)
+    assert cli.main(["run", str(part), "--mode", "offline", "--no-plots", "--json"]) == 0
+    out = capsys.readouterr()
+    notes = [ln for ln in out.err.splitlines() if ln.startswith("note: ")]
+    assert [n.split(":")[1:3] for n in notes] == [
+        [" cam.ngc", "1"]] * 5 + [[" cam.ngc", "2"], [" cam.ngc", "6"]]
+    words = [n.split(": ", 2)[2].split()[0] for n in notes]
+    assert words == ["G94", "G40", "G49", "G80", "G54", "M8", "M9"]  # each once
+    assert json.loads(out.out)["scenario"] == "cam"
+
+
+def test_a_long_dwell_runs_only_when_allowed_and_the_bag_keeps_the_permission(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture) -> None:
+    part = tmp_path / "dwell.ngc"
+    part.write_text("G21\nG1 X0.1 F60\nG4 P61\nM2\n")
+    monkeypatch.chdir(tmp_path)
+    assert cli.main(["run", str(part), "--mode", "offline", "--no-plots"]) == 2
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert line.startswith("millctl: error: dwell.ngc:3: G4 P61 is a dwell of 61 s (P is in "
+                           "seconds, as in LinuxCNC; a Fanuc P is in milliseconds)")
+    assert not (tmp_path / "bags").exists()
+    assert cli.main(["run", str(part), "--mode", "offline", "--no-plots",
+                     "--allow-long-dwell"]) == 0
+    run = read_run(tmp_path / "bags" / "dwell")
+    program = program_of_scenario_text(run.scenario_text)  # what the nodes read
+    assert program is not None and program.moves[-1].dwell_s == 61.0
+    # a scenario says it in its path; without it the same program is refused at its line
+    text = (REPO / "src/mill_bringup/scenarios/program_default.yaml").read_text().replace(
+        "file: ../parts/circle_5mm.ngc", f"file: {part}")
+    (tmp_path / "s.yaml").write_text(text)
+    with pytest.raises(ConfigError, match=r"^dwell.ngc:3: G4 P61 is a dwell of 61 s"):
+        load_scenario(str(tmp_path / "s.yaml"))
+    (tmp_path / "s.yaml").write_text(text.replace("origin_mm: [0, 0, 0]",
+                                                  "origin_mm: [0, 0, 0]\n  allow_long_dwell: true"))
+    assert load_scenario(str(tmp_path / "s.yaml")).n_ticks > 61_000
 
 
 def test_binary_file_and_missing_program_are_refused(tmp_path: Path) -> None:
@@ -210,15 +262,15 @@ def full_cut() -> PartOf:
 
 
 def _prose() -> str:
-    return " ".join((REPO / "README.md").read_text().split())
+    return " ".join(DOCS.read_text().split())
 
 
 @pytest.mark.parametrize("name", CUT_SCENARIOS)
 def test_readme_cut_table_row(name: str, full_cut: PartOf) -> None:
-    """The README's `millctl cuts` rows, to their printed precision: each a full cut at
+    """The docs' `millctl cuts` rows, to their printed precision: each a full cut at
     4 mm/min (4-9 s CPU offline); for the H-infinity square also the prose's Y and Z sides
     and corner error."""
-    readme = (REPO / "README.md").read_text()
+    readme = DOCS.read_text()
     table = readme[readme.index("Chapter 4 cuts (size error"):].split("```")[0]
     row = next(x for x in table.splitlines() if x.startswith(f"{name} "))
     part = full_cut(name)

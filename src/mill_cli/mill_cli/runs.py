@@ -7,7 +7,7 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from mill_common.console import Progress, UserError, finite_or_none, log
+from mill_common.console import Progress, RunFault, UserError, finite_or_none, log, shown
 from mill_sim.budget import DEFAULT_MAX_TICKS
 
 if TYPE_CHECKING:
@@ -18,7 +18,7 @@ __all__ = ["THESIS_SCENARIOS", "BEYOND_SCENARIOS", "MODES", "run_scenario", "run
 
 THESIS_SCENARIOS = ("thesis_ccpid", "thesis_ccpid_disturbed", "thesis_hinf",
                     "thesis_hinf_disturbed")
-# The rows beyond the source (issue 11): the same benchmark, nominal and disturbed, with a
+# The rows beyond the source: the same benchmark, nominal and disturbed, with a
 # model-inverse feedforward, a CC-PID tuned by a stated rule (with and without the
 # cross-coupling), the cross-coupled robust controller and the project's best scheme (and
 # its adaptive variant on a disturbance frequency it is not told).
@@ -35,33 +35,49 @@ def run_scenario(scenario: str, mode: str, out: str | None, plots: bool = True,
                  domain_id: int | None = None, discovery: str = "LOCALHOST",
                  backend: str = "sim", namespace: str = "",
                  max_ticks: int = DEFAULT_MAX_TICKS,
-                 feed_override_percent: float | None = None) -> dict[str, Any]:
+                 feed_override_percent: float | None = None,
+                 allow_long_dwell: bool = False,
+                 address: str | None = None, live_port: int | None = None) -> dict[str, Any]:
     """Run one scenario (or a part program PART.ngc, with the `program_default` scenario;
-    `feed_override_percent` scales a program's F words) into its bag directory; return its
+    `feed_override_percent` scales a program's F words, `allow_long_dwell` lets its G4 P
+    exceed 60 s; its reader's notes are logged) into its bag directory; return its
     summary (its `faults` and
     `node_exits` say whether it ended by a fault: see `faults`; `discovery`: the nodes'
-    ROS_AUTOMATIC_DISCOVERY_RANGE).
+    ROS_AUTOMATIC_DISCOVERY_RANGE; `address`: with backend `udp`, the DAQ already running
+    there, instead of an emulator started for the run; `live_port`: the live node beside the
+    run serves it to Foxglove on 127.0.0.1 at that port).
 
     The output (`bags/<stem>/` or `out`: see `output`) and the arguments are checked first,
     then the scenario (its tick count against `max_ticks`, its bag against the free disk),
     then the gate; only then is anything allocated or started."""
-    from mill_bag.output import check_output, default_output, staged_output
+    from mill_bag.output import check_output, default_output
     from mill_sim.budget import bag_bytes, check_disk, check_memory, run_memory_bytes
     from mill_sim.gate_cache import cached_gate_scenario
-    from mill_sim.metrics import run_metrics
-    from mill_sim.report import plot_run
     from mill_sim.scenario import load_program, load_scenario, scenario_path
 
-    _check_run_args(mode, realtime, plant, backend, namespace, domain_id)
+    _check_run_args(mode, realtime, plant, backend, namespace, domain_id, address)
+    if live_port is not None:
+        if mode == "offline":
+            raise UserError("--live needs a mode with nodes: graph, composed or manager (an "
+                            "offline run has no topics to serve)")
+        if not 0 <= live_port <= 65535:
+            raise UserError(f"--live: the port must be in 0..65535, got {live_port}")
     explicit = out is not None
     final = check_output(out if out is not None else default_output(scenario), explicit)
     if scenario.endswith(".ngc"):
-        scn = load_program(scenario, feed_override_percent, max_ticks=max_ticks)
+        scn = load_program(scenario, feed_override_percent, max_ticks=max_ticks,
+                           allow_long_dwell=allow_long_dwell)
     else:
         scn = load_scenario(scenario, max_ticks=max_ticks,
-                            feed_override_percent=feed_override_percent)
+                            feed_override_percent=feed_override_percent,
+                            allow_long_dwell=allow_long_dwell)
+    for n in scn.program.notes if scn.program is not None else ():
+        log(f"note: {n}")
     for w in scn.warnings:
         log(f"warning: {w}")
+    if backend == "udp" and address is None and _cuts(scn):
+        raise UserError("a cutting load is computed from the run's path, which the DAQ "
+                        "emulator does not know: run it with --backend sim or plant_sim")
     check_disk(final, bag_bytes(scn.n_ticks, scn.cross_coupled, len(scn.text)))
     check_memory(run_memory_bytes(scn.n_ticks, scn.trajectory.n_ticks, mode), scn.name)
     gate = cached_gate_scenario(scn)
@@ -70,7 +86,30 @@ def run_scenario(scenario: str, mode: str, out: str | None, plots: bool = True,
     log(f"{scn.name}: {scn.n_ticks} ticks at {scn.rate_hz:g} Hz, "
         f"{scn.controller.kind} controller, mode {mode}"
         + (", real time" if realtime else "") + (f", {plant}" if mode != "offline" else ""))
-    with staged_output(final, explicit, inputs=[scenario_path(scenario)], log=log) as work:
+    nodes = {"realtime": realtime, "plant": plant, "domain_id": domain_id,
+             "discovery": discovery, "backend": backend, "namespace": namespace,
+             "address": address, "live_port": live_port}
+    try:
+        summary = _run_staged(scn, final, explicit, scenario_path(scenario), mode, plots, gate,
+                              nodes)
+    except RunFault as exc:  # the recorder died: its staged bag is kept for `recover`
+        raise RunFault(f"{scn.name}: {exc}", exc.codes,
+                       f"; what it recorded is kept: `millctl recover {shown(final)}` "
+                       "restores it") from None
+    summary["bag"] = str(final)
+    log(f"{scn.name}: bag written to {shown(final)}")
+    return summary
+
+
+def _run_staged(scn: Scenario, final: Path, explicit: bool, scenario_file: Path,
+                mode: str, plots: bool, gate: Any, nodes: dict[str, Any]) -> dict[str, Any]:
+    """The run itself, into a staging directory moved to `final` when complete (see
+    `output.staged_output`); its summary. `nodes`: `_run_nodes`'s options."""
+    from mill_bag.output import staged_output
+    from mill_sim.metrics import run_metrics
+    from mill_sim.report import plot_run
+
+    with staged_output(final, explicit, inputs=[scenario_file], log=log) as work:
         if mode == "offline":
             from mill_sim.longrun import run_offline
 
@@ -84,8 +123,7 @@ def run_scenario(scenario: str, mode: str, out: str | None, plots: bool = True,
         else:
             from mill_bag.bagio import read_run
 
-            extra = _run_nodes(scn, work, mode, realtime, plant, domain_id, discovery,
-                               backend, namespace)
+            extra = _run_nodes(scn, work, mode, **nodes)
             run = read_run(work)
             summary = run_metrics(run, scn.path)
         if scn.program is not None:
@@ -93,47 +131,58 @@ def run_scenario(scenario: str, mode: str, out: str | None, plots: bool = True,
 
             summary["part"] = part_metrics(run, scn.program, scn.rate_hz, scn.tool_diameter_m)
         summary.update({
-            "scenario": scn.name, "mode": mode, "realtime": realtime, "rate_hz": scn.rate_hz,
+            "scenario": scn.name, "mode": mode, "realtime": nodes["realtime"],
+            "rate_hz": scn.rate_hz,
             "duration_s": scn.n_ticks / scn.rate_hz, "controller": scn.controller.kind,
             **extra, "gate": gate.summary_dict(),
         })
         (work / "summary.json").write_text(json.dumps(finite_or_none(summary), indent=2) + "\n")
         if plots:
             plot_run(run, summary, work / "plots" / f"{scn.name}.png")
-    summary["bag"] = str(final)
-    log(f"{scn.name}: bag written to {final}")
     return summary
 
 
+def _cuts(scn: Scenario) -> bool:
+    """The scenario has a cutting load (a disturbance term at the plant input)."""
+    from mill_plant.cutting import Cutting
+
+    return any(isinstance(t, Cutting) for t in scn.disturbances)
+
+
 def _check_run_args(mode: str, realtime: bool, plant: str, backend: str, namespace: str,
-                    domain_id: int | None) -> None:
-    """The run options that do not go together (UserError: one line)."""
+                    domain_id: int | None, address: str | None = None) -> None:
+    """The run options that do not go together (UserError: one line), and a DAQ given by
+    `address` that does not answer or is held by another driver."""
     if mode not in MODES:
         raise UserError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
     if mode == "offline" and (realtime or plant != "plant_sim"):
-        raise UserError("--realtime and --plant need --mode graph or composed")
-    if mode == "manager" and plant != "plant_sim":
-        raise UserError("--plant needs --mode graph or composed (the manager simulates the "
-                        "machine itself)")
+        raise UserError("--realtime and --plant need --mode graph, composed or manager")
     if backend != "sim" and plant != "axis_driver":
         raise UserError(f"--backend {backend} needs --plant axis_driver")
+    if address is not None and backend != "udp":
+        raise UserError("--address needs --plant axis_driver --backend udp")
     if namespace:
         from mill_graph.rosenv import check_namespace
 
         check_namespace(namespace)
     check_domain_id(domain_id)
+    if address is not None:
+        from mill_graph.daq import check_address
+
+        check_address(address)
 
 
 def _run_nodes(scn: Scenario, work: Path, mode: str, realtime: bool, plant: str,
-               domain_id: int | None, discovery: str, backend: str, namespace: str
-               ) -> dict[str, Any]:
+               domain_id: int | None, discovery: str, backend: str, namespace: str,
+               address: str | None = None, live_port: int | None = None) -> dict[str, Any]:
     """Run the scenario's nodes (graph, composed or manager) into the bag `work`; the
     summary's run entries (plant, node_exits, elapsed_s, ticks_per_s)."""
     from mill_graph.graph import run_graph
 
     t0 = time.perf_counter()
     plant_summary = run_graph(scn, work, mode, realtime, plant, domain_id, discovery=discovery,
-                              backend=backend, namespace=namespace)
+                              backend=backend, namespace=namespace, address=address,
+                              live_port=live_port)
     elapsed = time.perf_counter() - t0
     return {"plant": plant_summary, "node_exits": plant_summary.pop("node_exits", []),
             "elapsed_s": elapsed, "ticks_per_s": scn.n_ticks / elapsed}
@@ -144,17 +193,10 @@ def run_thesis(mode: str, bags: str | None, plots: bool = True,
     """The four source scenarios, then (`beyond`) the rows beyond the source, into
     `bags`/<name> (default bags/<name>, replaced); every output is checked before the first
     run starts; each result says `beyond_source`."""
-    from mill_bag.output import check_output, default_output
-
     names = THESIS_SCENARIOS + (BEYOND_SCENARIOS if beyond else ())
-    outs = [str(Path(bags) / name) if bags else None for name in names]
-    for name, out in zip(names, outs):
-        check_output(Path(out) if out else default_output(name), explicit=out is not None)
-    results = []
-    for name, out in zip(names, outs):
-        r = run_scenario(name, mode, out, plots=plots, domain_id=domain_id)
+    results = _run_each("thesis", names, mode, bags, plots=plots, domain_id=domain_id)
+    for name, r in zip(names, results):
         r["beyond_source"] = name in BEYOND_SCENARIOS
-        results.append(r)
     return results
 
 
@@ -163,15 +205,26 @@ def run_cuts(mode: str, bags: str | None, plots: bool = True, domain_id: int | N
     """The four chapter 4 cuts into `bags`/<name> (default bags/<name>, replaced); every
     output is checked before the first run starts; a feed override (percent, LinuxCNC's)
     shortens them for a quick look."""
-    from mill_bag.output import check_output, default_output
     from mill_sim.part_table import CUT_SCENARIOS
 
-    outs = [str(Path(bags) / name) if bags else None for name in CUT_SCENARIOS]
-    for name, out in zip(CUT_SCENARIOS, outs):
+    return _run_each("cuts", CUT_SCENARIOS, mode, bags, plots=plots, domain_id=domain_id,
+                     feed_override_percent=feed_override_percent)
+
+
+def _run_each(verb: str, names: tuple[str, ...], mode: str, bags: str | None,
+              **kw: Any) -> list[dict[str, Any]]:
+    """Run each scenario into `bags`/<name> (default bags/<name>), every output checked
+    before the first run starts, saying which run of how many."""
+    from mill_bag.output import check_output, default_output
+
+    outs = [str(Path(bags) / name) if bags else None for name in names]
+    for name, out in zip(names, outs):
         check_output(Path(out) if out else default_output(name), explicit=out is not None)
-    return [run_scenario(name, mode, out, plots=plots, domain_id=domain_id,
-                         feed_override_percent=feed_override_percent)
-            for name, out in zip(CUT_SCENARIOS, outs)]
+    results = []
+    for i, (name, out) in enumerate(zip(names, outs), 1):
+        log(f"{verb}: run {i} of {len(names)}: {name}")
+        results.append(run_scenario(name, mode, out, **kw))
+    return results
 
 
 MAX_DOMAIN_ID = 232  # ROS 2 on Linux: 0..232 (port arithmetic of DDS)

@@ -28,29 +28,42 @@ from mill_bag.node_params import RECORDER
 from mill_bag.output import KeepStaged
 from mill_bag.recording import FAULT_LINE
 from mill_common import contract as c
-from mill_common.console import GraphError
+from mill_common.console import GraphError, Progress, RunFault
 from mill_common.contract import AXES
 from mill_common.paramschema import Schema
 from mill_control.node_params import CONTOUR_ERROR, hinf_axis_schema, pid_axis_schema
 from mill_control.specs import HinfSpec
 from mill_graph import rtsched
 from mill_graph.node_params import MANAGER
-from mill_graph.rosenv import DISCOVERY_RANGES, check_namespace, executable_path, ros_env
+from mill_graph.rosenv import (
+    DISCOVERY_RANGES,
+    check_namespace,
+    executable_path,
+    fastdds_profile_env,
+    ros_env,
+)
+from mill_live.node_params import LIVE
 from mill_plant.node_params import AXIS_DRIVER, PLANT
 from mill_sim.scenario import Scenario, section_text, stored_text
 from mill_trajectory.node_params import TRAJECTORY
 
 __all__ = ["NodeSpec", "NodeExit", "plan", "run_graph", "executable_path", "ros_env",
            "GraphError", "start_processes", "stop_processes", "run_composed", "run_processes",
-           "write_params_file", "DISCOVERY_RANGES", "plan_manager", "node_schema", "node_spec"]
+           "write_params_file", "params_text", "DISCOVERY_RANGES", "plan_manager",
+           "node_schema", "node_spec"]
 
 PLANTS = ("plant_sim", "axis_driver")
 BACKENDS = ("sim", "udp")
 
 
-class RecorderDied(GraphError, KeepStaged):
-    """The recorder ended without closing its bag: what it wrote is kept in the staging
-    directory for `millctl recover`."""
+class RecorderDied(GraphError, RunFault, KeepStaged):
+    """The recorder (or a manager recording itself) ended without closing its bag: a node
+    died, so a fault (exit status 3, `NODE_EXIT <name>`), and what it wrote is kept in the
+    staging directory for `millctl recover`."""
+
+    def __init__(self, message: str, name: str = "recorder") -> None:
+        GraphError.__init__(self, message)
+        self.codes, self.where = (f"NODE_EXIT {name}",), ""
 
 
 @dataclass(frozen=True)
@@ -67,7 +80,7 @@ def node_schema(executable: str, axis: str = "x") -> Schema:
         "recorder": lambda a: RECORDER, "manager": lambda a: MANAGER,
         "plant_sim": lambda a: PLANT, "axis_driver": lambda a: AXIS_DRIVER,
         "trajectory": lambda a: TRAJECTORY, "contour_error": lambda a: CONTOUR_ERROR,
-        "hinf_axis": hinf_axis_schema, "pid_axis": pid_axis_schema}
+        "hinf_axis": hinf_axis_schema, "pid_axis": pid_axis_schema, "live": lambda a: LIVE}
     return schemas[executable](axis)
 
 
@@ -84,6 +97,29 @@ def _recorder(scn: Scenario, bag_dir: Path, realtime: bool) -> NodeSpec:
         "expected_ticks": scn.n_ticks, "t0_ns": scn.t0_ns, "drain_s": 1.0 if realtime else 0.0})
 
 
+def _check_plant(plant: str, backend: str) -> None:
+    if plant not in PLANTS:
+        raise ValueError(f"plant must be one of {', '.join(PLANTS)}, got {plant!r}")
+    if backend not in BACKENDS or (backend != "sim" and plant != "axis_driver"):
+        raise ValueError(f"backend must be one of {', '.join(BACKENDS)} (udp needs the "
+                         f"axis_driver plant), got {backend!r} with {plant}")
+
+
+def machine_params(scn: Scenario, realtime: bool = False,
+                   stats_file: Path | None = None) -> dict[str, Any]:
+    """The machine side's parameters of a scenario run (plant_sim's; axis_driver adds its
+    backend's): also what the DAQ emulator of a `udp` run is started with."""
+    return {
+        "model": scn.machine.source, "rate_hz": scn.rate_hz, "t0_ns": scn.t0_ns,
+        "n_ticks": scn.n_ticks, "seed": scn.seed,
+        "disturbance": section_text(scn, "disturbance", []),
+        "delay_ticks": scn.delay_ticks, "realtime": realtime, "cross_coupled": scn.cross_coupled,
+        "expect_recorder": True, "scenario_text": stored_text(scn),
+        "stats_file": str(stats_file or ""),
+        **scn.safety.plant_params(),
+    }
+
+
 def plan(scn: Scenario, bag_dir: Path, realtime: bool = False, plant: str = "plant_sim",
          stats_file: Path | None = None, backend: str = "sim",
          daq_address: str = "127.0.0.1:47800") -> list[NodeSpec]:
@@ -92,21 +128,10 @@ def plan(scn: Scenario, bag_dir: Path, realtime: bool = False, plant: str = "pla
     node's schema. The nodes get the scenario itself, not a translation of it: the
     trajectory its stored text, the controllers its `controller:` section; each builds its
     part with the offline loop's own builders."""
-    if plant not in PLANTS:
-        raise ValueError(f"plant must be one of {', '.join(PLANTS)}, got {plant!r}")
-    if backend not in BACKENDS or (backend != "sim" and plant != "axis_driver"):
-        raise ValueError(f"backend must be one of {', '.join(BACKENDS)} (udp needs the "
-                         f"axis_driver plant), got {backend!r} with {plant}")
-    rate, t0, cc, text = scn.rate_hz, scn.t0_ns, scn.cross_coupled, stored_text(scn)
-    plant_params = {
-        "model": scn.machine.source, "rate_hz": rate, "t0_ns": t0, "n_ticks": scn.n_ticks,
-        "seed": scn.seed, "disturbance": section_text(scn, "disturbance", []),
-        "delay_ticks": scn.delay_ticks, "realtime": realtime, "cross_coupled": cc,
-        "expect_recorder": True, "scenario_text": text, "stats_file": str(stats_file or ""),
-        "following_error_um": scn.safety.following_error_m * 1e6,
-        "watchdog_ticks": scn.safety.watchdog_ticks,
-        "lockstep_timeout_s": scn.safety.lockstep_timeout_s,
-    }
+    _check_plant(plant, backend)
+    rate, t0, cc = scn.rate_hz, scn.t0_ns, scn.cross_coupled
+    plant_params = machine_params(scn, realtime, stats_file)
+    text = plant_params["scenario_text"]
     if plant == "axis_driver":
         plant_params.update(backend=backend, autostart=True)  # the runner activates it
         if backend == "udp":
@@ -130,15 +155,22 @@ def plan(scn: Scenario, bag_dir: Path, realtime: bool = False, plant: str = "pla
 
 
 def plan_manager(scn: Scenario, bag_dir: Path, realtime: bool = False,
-                 stats_file: Path | None = None) -> list[NodeSpec]:
+                 stats_file: Path | None = None, plant: str = "plant_sim",
+                 backend: str = "sim", daq_address: str = "127.0.0.1:47800"
+                 ) -> list[NodeSpec]:
     """The controller-manager run: one `manager` node that steps the whole loop, writes the
     bag in its own process and publishes every contract topic for viewers
-    (`mill_graph.manager_node`); in real time its loop thread asks for SCHED_FIFO 50."""
-    return [node_spec("mill_graph", "manager", "manager", {
-                "scenario_text": stored_text(scn), "realtime": realtime,
-                "stats_file": str(stats_file or ""), "output": str(bag_dir),
-                "expect_recorder": False,
-                "rt_priority": rtsched.DEFAULT_PRIORITY if realtime else 0})]
+    (`mill_graph.manager_node`); in real time its loop thread asks for SCHED_FIFO 50. Its
+    machine side is the simulator in-process (`plant_sim`, or `axis_driver` on the `sim`
+    backend), or the DAQ at `daq_address` (`axis_driver` on `udp`)."""
+    _check_plant(plant, backend)
+    params: dict[str, Any] = {
+        "scenario_text": stored_text(scn), "realtime": realtime,
+        "stats_file": str(stats_file or ""), "output": str(bag_dir), "expect_recorder": False,
+        "rt_priority": rtsched.DEFAULT_PRIORITY if realtime else 0, "backend": backend}
+    if backend == "udp":
+        params["address"] = daq_address
+    return [node_spec("mill_graph", "manager", "manager", params)]
 
 
 # executable -> its role in mill_common.contract.node_topics (axis controllers: axis_topics)
@@ -178,11 +210,18 @@ _QuotingDumper.add_representer(
     str, lambda d, s: d.represent_scalar("tag:yaml.org,2002:str", s, style="'"))
 
 
-def write_params_file(nodes: list[NodeSpec], path: Path, namespace: str = "") -> Path:
-    """One --params-file for all nodes (a section per node, under `namespace`)."""
+def params_text(nodes: list[NodeSpec], namespace: str = "") -> str:
+    """The text of one --params-file for all nodes (a section per node, under
+    `namespace`)."""
     doc = {f"{check_namespace(namespace)}/{n.name}" if namespace else n.name:
            {"ros__parameters": n.params} for n in nodes}
-    path.write_text(yaml.dump(doc, Dumper=_QuotingDumper, width=10_000))
+    return yaml.dump(doc, Dumper=_QuotingDumper, width=10_000)
+
+
+def write_params_file(nodes: list[NodeSpec], path: Path, namespace: str = "") -> Path:
+    """One --params-file for all nodes (`params_text`) at `path` (in a run's own staging
+    directory)."""
+    path.write_text(params_text(nodes, namespace))
     return path
 
 
@@ -194,11 +233,14 @@ STOPPED = (0, -signal.SIGINT, 130, TEARDOWN_CUT)
 
 def stop_processes(procs: list[subprocess.Popen], timeout_s: float = 10.0,
                    stacks_s: float = 1.0) -> None:
-    """SIGINT every process still running; what has not stopped after timeout_s is asked for
-    its stacks (SIGUSR1: a node writes them to its log), given stacks_s, then SIGKILLed."""
+    """SIGINT every process still running (and SIGCONT: a stopped one handles it); what has
+    not stopped after timeout_s is asked for its stacks (SIGUSR1: a node writes them to its
+    log), given stacks_s, then SIGKILLed."""
     for p in procs:
         if p.poll() is None:
             p.send_signal(signal.SIGINT)
+            with contextlib.suppress(ProcessLookupError):
+                p.send_signal(signal.SIGCONT)  # a stopped node (SIGSTOP) handles it too
     end = time.monotonic() + timeout_s
     for p in procs:
         with contextlib.suppress(subprocess.TimeoutExpired):
@@ -250,8 +292,10 @@ def start_processes(nodes: list[NodeSpec], workdir: Path, domain_id: int | None 
     their runner, even after a SIGKILL."""
     params = write_params_file(nodes, workdir / "params.yaml", namespace)
     ns = ["-r", f"__ns:={namespace}"] if namespace else []
-    # the runner's pid (mill_ros.spin.RUNNER_PID_ENV): a node whose runner died exits at once
-    env = {**ros_env(domain_id, discovery), "MILL_RUNNER_PID": str(os.getpid())}
+    # the runner's pid (mill_ros.spin.RUNNER_PID_ENV): a node whose runner died exits at once;
+    # Fast DDS's heartbeats every 0.1 s (a sample a stopped node missed comes again quickly)
+    env = {**ros_env(domain_id, discovery), **fastdds_profile_env(workdir),
+           "MILL_RUNNER_PID": str(os.getpid())}
     procs: dict[str, subprocess.Popen] = {}
     logs: dict[str, Path] = {}
     setup = _pdeathsig_setup(os.getpid())
@@ -282,15 +326,41 @@ def _signal_name(status: int | None) -> str:
 
 @dataclass
 class NodeExit:
-    """A node that ended before the run did (not by the runner's stop)."""
+    """A node that ended before the run did (not by the runner's stop), or (`stopped`) one
+    found stopped (SIGSTOP: alive, never answering) when the plant's watchdog tripped or
+    for longer than the runner waits for a fault."""
 
     name: str
     status: int | None
     detail: str  # the last lines of its log
+    stopped: bool = False
+
+    @property
+    def code(self) -> str:
+        """Its fault code in a run's summary: NODE_EXIT, or NODE_STOPPED."""
+        return "NODE_STOPPED" if self.stopped else "NODE_EXIT"
 
     def describe(self) -> str:
+        if self.stopped:
+            return f"node {self.name} was stopped (SIGSTOP: process state T, not running)"
         return f"node {self.name} exited with {_signal_name(self.status)}" + (
             f": {self.detail}" if self.detail else "")
+
+
+def _is_stopped(pid: int) -> bool:
+    """The process is stopped (state T, by SIGSTOP, or t, by a tracer)."""
+    try:
+        with open(f"/proc/{pid}/stat", "rb") as fh:
+            return fh.read().rsplit(b")", 1)[1].split()[0] in (b"T", b"t")
+    except (OSError, IndexError):
+        return False
+
+
+# Recorded faults after which no tick comes unless a node answers again: the lockstep loop
+# waits for a command that a watchdog found missing, or the machine's backend is gone. They
+# end the run (the bag holds the fault and the safe state); other trips (following error,
+# travel, NaN command, e-stop) hold the machine while the run completes.
+STALLING_FAULTS = ("WATCHDOG ", "BACKEND ")
 
 
 @dataclass
@@ -300,6 +370,7 @@ class _Watch:
     label: str
     offset: int = 0
     faults: list[str] = field(default_factory=list)
+    progress: Progress | None = None
 
     def read(self, log: Path) -> None:
         try:
@@ -313,10 +384,20 @@ class _Watch:
             # rclpy's console format: "[INFO] [1765.12] [recorder]: progress 10/90 ticks"
             line = line.split("]: ", 1)[1] if line.startswith("[") and "]: " in line else line
             if line.startswith("progress "):
-                print(f"{self.label}: {line[len('progress '):]}", file=sys.stderr, flush=True)
+                self._progress(line[len("progress "):])
             elif line.startswith(FAULT_LINE):
                 self.faults.append(line[len(FAULT_LINE):])
         self.offset += end
+
+    def _progress(self, text: str) -> None:
+        """A node's `progress K/N ticks` line, shown as every mode shows progress."""
+        try:
+            k, n = (int(x) for x in text.split()[0].split("/"))
+        except ValueError:
+            return
+        if self.progress is None:
+            self.progress = Progress(self.label)
+        self.progress(k, n)
 
 
 def _recorder_failed(status: int | None, log: Path, name: str = "recorder") -> GraphError:
@@ -325,8 +406,8 @@ def _recorder_failed(status: int | None, log: Path, name: str = "recorder") -> G
     lines = [ln for ln in _tail(log, 50).split(" | ") if ": error: " in ln]
     if status in (1, 2) and lines:
         return GraphError(lines[-1].replace(": error: ", ": ", 1))
-    return RecorderDied(f"{name} exited with {_signal_name(status)}: {_tail(log, 3)}; "
-                        "what it recorded is kept for `millctl recover`")
+    return RecorderDied(f"node {name} exited with {_signal_name(status)}: {_tail(log, 3)}",
+                        name)
 
 
 def run_processes(nodes: list[NodeSpec], workdir: Path, timeout_s: float,
@@ -339,13 +420,17 @@ def run_processes(nodes: list[NodeSpec], workdir: Path, timeout_s: float,
     mid-run (a killed controller) ends the run once the plant's watchdog fault has been
     recorded (`after_fault_s` later, so the bag holds the safe state too), or `fault_wait_s`
     after the death if no fault comes; the recorder then closes the bag (SIGINT), which is
-    kept, and the dead nodes are returned. The recorder itself dying is a GraphError."""
+    kept, and the dead nodes are returned. A recorded WATCHDOG or BACKEND fault ends the run
+    alike with every node alive (a node stopped by SIGSTOP, returned as `stopped`; a
+    machine that lost its hardware). The recorder itself dying is a RecorderDied (a fault
+    with the bag so far kept)."""
     procs, logs = start_processes(nodes, workdir, domain_id, discovery, namespace)
     # the process that records and ends the run: the recorder, or a manager recording itself
     finisher = "recorder" if "recorder" in procs else "manager"
     watch = _Watch(label)
     died: dict[str, NodeExit] = {}
     died_at = fault_at = 0.0
+    stopped_since: dict[str, float] = {}  # node -> when it was first seen stopped
     try:
         recorder = procs[finisher]
         deadline = time.monotonic() + timeout_s
@@ -360,11 +445,32 @@ def run_processes(nodes: list[NodeSpec], workdir: Path, timeout_s: float,
                 died[name] = NodeExit(name, p.returncode, _tail(logs[name], 2))
                 print(f"{label}: {died[name].describe()}", file=sys.stderr, flush=True)
                 died_at = died_at or now
-            if not died and any(f.startswith("BACKEND ") for f in watch.faults):
-                # the machine lost its hardware: no more ticks will come
-                fault_at = fault_at or now
+            stalled = [f for f in watch.faults if f.startswith(STALLING_FAULTS)]
+            if not died and stalled:
+                # a node stopped answering, or the machine lost its hardware: the loop waits
+                if not fault_at:
+                    fault_at = now
+                    what = " ".join(stalled[0].split()[:2]).removesuffix(" -")
+                    print(f"{label}: the plant recorded {what}: ending the run",
+                          file=sys.stderr, flush=True)
                 if now - fault_at >= after_fault_s:
+                    for name, p in procs.items():
+                        if name != finisher and _is_stopped(p.pid):
+                            died[name] = NodeExit(name, None, "", stopped=True)
+                            print(f"{label}: {died[name].describe()}", file=sys.stderr,
+                                  flush=True)
                     break
+            # a node stopped so long that no watchdog of the loop can say it (the plant or
+            # the recorder stopped): the run ends, the node named
+            for name, p in procs.items():
+                if not _is_stopped(p.pid):
+                    stopped_since.pop(name, None)
+                elif now - stopped_since.setdefault(name, now) > fault_wait_s:
+                    died[name] = NodeExit(name, None, "", stopped=True)
+                    print(f"{label}: node {name} stopped (SIGSTOP) for more than "
+                          f"{fault_wait_s:.0f} s: ending the run", file=sys.stderr, flush=True)
+            if any(e.stopped for e in died.values()):
+                break
             if died:
                 if watch.faults and not fault_at:
                     fault_at = now
@@ -405,6 +511,7 @@ def node_class(package: str, executable: str) -> type:
     from mill_control.axis_node import HinfAxisNode, PidAxisNode
     from mill_control.contour_node import ContourErrorNode
     from mill_graph.manager_node import ManagerNode
+    from mill_live.live_node import LiveNode
     from mill_plant.axis_driver_node import AxisDriverNode
     from mill_plant.plant_sim_node import PlantSimNode
     from mill_trajectory.trajectory_node import TrajectoryNode
@@ -412,7 +519,7 @@ def node_class(package: str, executable: str) -> type:
     return {"recorder": RecorderNode, "manager": ManagerNode, "plant_sim": PlantSimNode,
             "axis_driver": AxisDriverNode, "trajectory": TrajectoryNode,
             "contour_error": ContourErrorNode, "hinf_axis": HinfAxisNode,
-            "pid_axis": PidAxisNode}[executable]
+            "pid_axis": PidAxisNode, "live": LiveNode}[executable]
 
 
 def run_composed(nodes: list[NodeSpec], timeout_s: float, domain_id: int | None = None,
@@ -474,32 +581,48 @@ def run_composed(nodes: list[NodeSpec], timeout_s: float, domain_id: int | None 
 def run_graph(scn: Scenario, bag_dir: Path, mode: str, realtime: bool = False,
               plant: str = "plant_sim", domain_id: int | None = None,
               timeout_s: float | None = None, discovery: str = "LOCALHOST",
-              backend: str = "sim", namespace: str = "") -> dict[str, Any]:
+              backend: str = "sim", namespace: str = "",
+              address: str | None = None, live_port: int | None = None) -> dict[str, Any]:
     """Run the scenario through the graph into `bag_dir`; return the plant's run figures
-    (`discovery`: the nodes' ROS_AUTOMATIC_DISCOVERY_RANGE; `backend` `udp`: the driver
-    reaches a DAQ emulator process started for the run; `namespace`: of every node)."""
+    (`discovery`: the nodes' ROS_AUTOMATIC_DISCOVERY_RANGE; `backend` `udp`: the driver,
+    or the manager, reaches the DAQ at `address`, or without one a DAQ emulator process
+    started for the run; `namespace`: of every node; `live_port`: the live node beside the
+    run, serving it to Foxglove on 127.0.0.1 at that port)."""
     from mill_graph.daq import start_emulator, stop_emulator
 
     workdir = bag_dir.parent
     stats = workdir / "plant_stats.json"
-    if mode == "manager":
-        nodes = plan_manager(scn, bag_dir, realtime, stats)
-    else:
-        nodes = plan(scn, bag_dir, realtime, plant, stats, backend)
     if mode not in ("graph", "composed", "manager"):
         raise ValueError(f"unknown mode {mode!r}")
+
+    def nodes_for(daq_address: str = "127.0.0.1:47800") -> list[NodeSpec]:
+        if mode == "manager":
+            nodes = plan_manager(scn, bag_dir, realtime, stats, plant, backend, daq_address)
+        else:
+            nodes = plan(scn, bag_dir, realtime, plant, stats, backend, daq_address)
+        if live_port is not None:  # beside the run: it only listens
+            nodes.append(node_spec("mill_live", "live", "live", {"port": live_port}))
+        return nodes
+
+    nodes = nodes_for(address or "127.0.0.1:47800")  # checked before anything starts
     if timeout_s is None:
         # generous: a shared 2-core machine runs the lockstep graph at 100-1500 ticks/s
         timeout_s = 60.0 + scn.n_ticks / (scn.rate_hz if realtime else 20.0)
     emulator = None
     exits: list[NodeExit] = []
-    if backend == "udp":
-        machine = next(n for n in nodes if n.package == "mill_plant")
-        emulator, address = start_emulator(machine.params, workdir)
-        nodes = plan(scn, bag_dir, realtime, plant, stats, backend, address)
+    if backend == "udp" and address is None:
+        # the emulator stands in for the DAQ's hardware: in real time it runs SCHED_FIFO too
+        emulator, address = start_emulator(
+            machine_params(scn, realtime), workdir,
+            priority=rtsched.DEFAULT_PRIORITY if realtime else 0)
+        nodes = nodes_for(address)
     # real time: the nodes' processes (started by this thread, or composed in it) run
     # SCHED_FIFO when permitted; the manager asks for it for its loop thread only
     priority = rtsched.DEFAULT_PRIORITY if realtime and mode != "manager" else 0
+    if live_port is not None:
+        print(f"{scn.name}: live view on ws://127.0.0.1:{live_port or '<port in live.log>'} "
+              "(Foxglove: open connection, Foxglove WebSocket; layout "
+              "share/mill_live/layouts/mill_live.json)", file=sys.stderr, flush=True)
     try:
         with rtsched.priority_of_this_thread(priority) as scheduler:
             if mode in ("graph", "manager"):
@@ -524,9 +647,12 @@ def run_graph(scn: Scenario, bag_dir: Path, mode: str, realtime: bool = False,
     if not (bag_dir / "metadata.yaml").is_file():
         raise RecorderDied("the recorder left no complete bag")
     figures = json.loads(stats.read_text()) if stats.is_file() else {}
+    if backend == "udp":
+        figures["daq"] = ("DAQ emulator started for the run" if emulator is not None
+                          else f"DAQ at {address}")
     if priority:
         figures["scheduler"] = scheduler
     if exits:
         figures["node_exits"] = [{"node": e.name, "status": e.status, "detail": e.detail,
-                                  "message": e.describe()} for e in exits]
+                                  "code": e.code, "message": e.describe()} for e in exits]
     return figures

@@ -2,9 +2,10 @@
 
 For every candidate order (1..max_poles poles, 0..poles-1 zeros: strictly proper), a
 continuous model is fitted to the identification record's FRF at the excited lines
-(`ident_levy`; poles in the right half-plane reflected, so every candidate is stable) and scored on the verification record's FRF at the same lines with
-eq. 2.2 (`fit_percent`). Chosen: the candidate with the fewest poles (then zeros) whose
-verification fit is within `tolerance` points of the best candidate's.
+(`ident_levy`; poles in the right half-plane reflected, so every candidate is stable) and
+scored on the verification record's FRF at the same lines with eq. 2.2 (`fit_percent`).
+Chosen: the candidate with the fewest poles (then zeros) whose verification fit is within
+`tolerance` points of the best candidate's.
 
 The frequency-domain verification fit judges every excited line; the time-domain one
 (eq. 2.2 on the averaged period) is dominated by the largest, slowest lines, and there a

@@ -11,7 +11,8 @@ a tick does is `mill_plant.machine_side.MachineSide`, the object the offline loo
   plan, discovered and matched, and every other node's readiness report on mill/ready
   saying its own endpoints are matched as often: `mill_common.readiness`; the plan names
   those nodes, `ready_nodes`, or the plant counts the reports); a command
-  missing for `lockstep_timeout_s` (counted from the sample of tick 0 on) trips WATCHDOG;
+  missing for `lockstep_timeout_s`, counted from the publication of its tick's measurement
+  (when the controllers' inputs were due), trips WATCHDOG;
 - real time: a wall timer samples at the control rate; a command that missed its tick is
   counted and the last one held (one tick of delay); `watchdog_ticks` (>= 1) consecutive
   ticks without a command trip.
@@ -37,6 +38,7 @@ from rclpy.timer import Timer
 
 from mill_common import contract as c
 from mill_common.config import ConfigError, parse_yaml
+from mill_common.console import finite_or_none
 from mill_common.diagnostics import PeriodTally, Status, machine_status
 from mill_common.machine import MachineModel, load_machine_model
 from mill_common.readiness import parse_report, qualified_names, unready
@@ -44,7 +46,12 @@ from mill_common.timing import check_node_timing
 from mill_common.wire import layouts
 from mill_plant.backends import Backend
 from mill_plant.cutting import Cutting, InputLoad, input_load
-from mill_plant.disturbance import DisturbanceTable, parse_disturbance_text
+from mill_plant.disturbance import (
+    CHUNK_TICKS,
+    REALTIME_CHUNK_TICKS,
+    DisturbanceTable,
+    parse_disturbance_text,
+)
 from mill_plant.machine_side import MachineSide, machine_limits
 from mill_plant.node_params import PLANT
 from mill_plant.safety import Fault, safe_state
@@ -87,12 +94,25 @@ class PlantConfig:
     graph_endpoints: str = ""  # {topic: [pubs, subs]} to wait for; "" = the standard graph
     ready_nodes: str = ""  # the nodes whose readiness report tick 0 waits for; "" = counted
 
+    def describe(self) -> str:
+        """The configuration in one log line."""
+        fe = (f"following error {self.following_error_m * 1e6:g} um"
+              if self.following_error_m else "no following-error limit")
+        timing = ("real time, watchdog " f"{self.watchdog_ticks} ticks" if self.realtime else
+                  f"lockstep, timeout {self.lockstep_timeout_s:g} s")
+        ticks = f"{self.n_ticks} ticks" if self.n_ticks else "until stopped"
+        return (f"model {self.model.source}, {self.rate_hz:g} Hz, {ticks}, {timing}, {fe}, "
+                f"disturbance {self.disturbance_text}")
+
     def make_sim(self) -> MachineSim:
         try:
             terms = parse_disturbance_text(self.disturbance_text)
         except ConfigError as exc:
             raise ParameterError(f"parameter disturbance: {exc}") from None
-        table = DisturbanceTable(terms, self.rate_hz, self.n_ticks or 1, self.seed)
+        # a plant run until stopped (n_ticks 0) has a disturbance without end; in real time
+        # it is evaluated a few ticks at a time (no stall of the sampling at a chunk boundary)
+        table = DisturbanceTable(terms, self.rate_hz, self.n_ticks or None, self.seed,
+                                 REALTIME_CHUNK_TICKS if self.realtime else CHUNK_TICKS)
         return MachineSim(self.model, self.rate_hz, table, self.delay_ticks,
                           self._cutting_load(terms))
 
@@ -128,7 +148,7 @@ def plant_config(v: dict[str, Any]) -> PlantConfig:
         n_ticks=v["n_ticks"], seed=v["seed"], disturbance_text=v["disturbance"],
         delay_ticks=v["delay_ticks"], realtime=v["realtime"], cross_coupled=v["cross_coupled"],
         expect_recorder=v["expect_recorder"], scenario_text=v["scenario_text"],
-        watchdog_ticks=v["watchdog_ticks"], following_error_m=v["following_error_um"] * 1e-6,
+        watchdog_ticks=v["watchdog_ticks"], following_error_m=v["following_error_m"],
         lockstep_timeout_s=v["lockstep_timeout_s"], stats_file=v["stats_file"],
         graph_endpoints=v["graph_endpoints"], ready_nodes=v["ready_nodes"])
 
@@ -354,6 +374,7 @@ class PlantIO:
             self.pub_true.publish(self._true_out(t, true))
         self._sent_at = time.monotonic()
         self.pub_js.publish(self._js_out(t, s.measured))
+        m.inputs_due(self._sent_at)
         self.stats.ticks += 1
         self._tally.add(self._sent_at)
 
@@ -369,7 +390,7 @@ class PlantIO:
     def _apply(self, commands: tuple[float, float, float]) -> None:
         m = self.machine
         t = m.t_ns(m.k)
-        self._publish_faults(t, m.apply(commands, time.monotonic()))
+        self._publish_faults(t, m.apply(commands))
 
     # -- inputs ------------------------------------------------------------------------------
     def on_command(self, axis: str, data: bytes) -> None:
@@ -467,12 +488,13 @@ class PlantIO:
                 "deadline_misses": dict(self.machine.misses.per_axis),
                 "latency_p50_s": pct(0.5), "latency_p99_s": pct(0.99),
                 "faults": [f.code for f in self.safety.faults],
-                "safe_state": self._final_state or self.machine.safe_state_figures()}
+                "safe_state": self._final_state or self.machine.safe_state_figures(),
+                **({"link": link} if (link := self.backend.link_figures()) else {})}
 
     def write_summary(self) -> None:
         """Log the run figures and write them to `stats_file` when one is configured."""
-        summary = self.summary()
-        self.node.get_logger().info("run figures: " + json.dumps(summary))
+        summary = finite_or_none(self.summary())  # JSON: no NaN (a run without latencies)
+        self.node.get_logger().info("run figures: " + json.dumps(summary, allow_nan=False))
         if self.cfg.stats_file:
             try:
                 with open(self.cfg.stats_file, "w", encoding="utf-8") as fh:

@@ -23,6 +23,7 @@ class PlantSimNode(Node):
         backend.release_brake()
         self.io = PlantIO(self, cfg, backend)
         self.io.start()
+        self.get_logger().info(f"{cfg.describe()}, backend sim")
 
     def on_shutdown(self) -> None:
         self.io.shutdown()

@@ -15,17 +15,24 @@ from typing import Any
 import numpy as np
 import yaml
 
-from mill_common.config import ConfigError, Section, load_yaml, parse_yaml
+from mill_common.config import ConfigError, load_yaml, parse_yaml
 from mill_common.config import _Loader as YamlLoader
+from mill_common.console import shown
 from mill_common.contract import AXES, period_ns
 from mill_common.machine import MachineModel, load_machine_model
-from mill_common.resources import shipped_file
+from mill_common.resources import share_roots, shipped_file
 from mill_common.timing import scenario_timing
-from mill_control.gate import GateThresholds
+from mill_control.gate import GateThresholds, parse_gate_thresholds
 from mill_control.specs import ControllerSpec, ExcitationSpec, parse_controller
 from mill_plant.cutting import Cutting, InputLoad, input_load
-from mill_plant.disturbance import DisturbanceTable, Term, check_rate, parse_disturbances
-from mill_plant.node_params import PLANT
+from mill_plant.disturbance import (
+    CHUNK_TICKS,
+    DisturbanceTable,
+    Term,
+    check_rate,
+    parse_disturbances,
+)
+from mill_plant.safety_config import SafetyConfig, parse_safety
 from mill_sim.budget import (
     DEFAULT_MAX_TICKS,
     check_memory,
@@ -79,8 +86,10 @@ class Scenario:
     def cross_coupled(self) -> bool:
         return self.controller.cross_coupled
 
-    def disturbance_table(self) -> DisturbanceTable:
-        return DisturbanceTable(self.disturbances, self.rate_hz, self.n_ticks, self.seed)
+    def disturbance_table(self, chunk_ticks: int = CHUNK_TICKS) -> DisturbanceTable:
+        """The output disturbance of the run's ticks (m; evaluated `chunk_ticks` at a time)."""
+        return DisturbanceTable(self.disturbances, self.rate_hz, self.n_ticks, self.seed,
+                                chunk_ticks)
 
     def input_load(self) -> InputLoad | None:
         """The cutting load [V] at the plant input per tick (None without `type: cutting`)."""
@@ -92,13 +101,17 @@ class Scenario:
 
 
 def scenario_path(name: str) -> Path:
-    """A shipped scenario name or a YAML file path."""
+    """A shipped scenario name or a YAML file path. The shipped scenarios are mill_bringup's
+    data, found through the ament index where mill_bringup is installed (mill_sim declares no
+    dependency on it: mill_bringup depends on this package)."""
     return shipped_file("mill_bringup", "scenarios", name, "scenario")
 
 
 def shipped_scenarios() -> list[str]:
-    d = Path(__file__).resolve().parents[1] / "scenarios"
-    return sorted(p.stem for p in d.glob("*.yaml"))
+    """The names of the scenarios mill_bringup ships (its share directory, found as
+    `scenario_path` finds them)."""
+    return sorted({p.stem for root in share_roots("mill_bringup", "scenarios") if root.is_dir()
+                   for p in root.glob("*.yaml")})
 
 
 def path_of_scenario_text(text: str) -> Curve:
@@ -132,30 +145,55 @@ def section_text(scn: Scenario, key: str, default: Any) -> str:
 
 
 def load_scenario(name_or_path: str, max_ticks: int = DEFAULT_MAX_TICKS,
-                  feed_override_percent: float | None = None) -> Scenario:
+                  feed_override_percent: float | None = None,
+                  allow_long_dwell: bool = False) -> Scenario:
     """Load, validate and plan a scenario (shipped name or YAML path); a feed override [%]
-    (G-code paths only) goes into the scenario text, so the nodes and the bag see it."""
+    and `allow_long_dwell` (G-code paths only) go into the scenario text, so the nodes and
+    the bag see them."""
     p = scenario_path(name_or_path)
+    name = _run_name(p)
     _, text = load_yaml(p, "scenario")
-    if feed_override_percent is not None:
-        text = _with_path_keys(text, p.stem, {"feed_override_percent": feed_override_percent})
-    return parse_scenario(text, p.stem, max_ticks, p.resolve().parent)
+    keys = _program_keys(feed_override_percent, allow_long_dwell)
+    if keys:
+        text = _with_path_keys(text, name, keys)
+    return parse_scenario(text, name, max_ticks, p.resolve().parent)
+
+
+def _run_name(p: Path) -> str:
+    """A scenario's name, its file's stem: it names the run, its bag and its log lines, so
+    it must be printable (ConfigError for a newline or another control character)."""
+    if not p.stem.isprintable():
+        raise ConfigError(f"{shown(p)}: the file's name names the run, its bag and its log "
+                          "lines, and holds a control character: rename the file")
+    return p.stem
 
 
 def load_program(program: str, feed_override_percent: float | None = None,
-                 max_ticks: int = DEFAULT_MAX_TICKS) -> Scenario:
+                 max_ticks: int = DEFAULT_MAX_TICKS, allow_long_dwell: bool = False
+                 ) -> Scenario:
     """A part program run with the shipped `program_default` scenario (named after the
     program's file); the program file must exist."""
     prog = Path(program)
     if not prog.is_file():
-        raise ConfigError(f"program not found: {program}")
+        raise ConfigError(f"program not found: {shown(program)}")
+    _run_name(prog)
     p = scenario_path("program_default")
     _, text = load_yaml(p, "scenario")
-    keys: dict[str, Any] = {"file": str(prog.resolve())}
-    if feed_override_percent is not None:
-        keys["feed_override_percent"] = feed_override_percent
+    keys = {"file": str(prog.resolve()), **_program_keys(feed_override_percent,
+                                                          allow_long_dwell)}
     return parse_scenario(_with_path_keys(text, prog.stem, keys), prog.stem, max_ticks,
                           p.parent)
+
+
+def _program_keys(feed_override_percent: float | None, allow_long_dwell: bool
+                  ) -> dict[str, Any]:
+    """The `path:` keys of the run options (only those given)."""
+    keys: dict[str, Any] = {}
+    if feed_override_percent is not None:
+        keys["feed_override_percent"] = feed_override_percent
+    if allow_long_dwell:
+        keys["allow_long_dwell"] = True
+    return keys
 
 
 def _with_path_keys(text: str, name: str, keys: dict[str, Any]) -> str:
@@ -163,7 +201,9 @@ def _with_path_keys(text: str, name: str, keys: dict[str, Any]) -> str:
     doc = yaml.load(text, Loader=YamlLoader) or {}  # the strict loader's number syntax
     path = doc.get("path")
     if not isinstance(path, dict) or path.get("type") != "gcode":
-        raise ConfigError(f"{name}.path: a feed override needs `type: gcode`")
+        what = ("a feed override" if "feed_override_percent" in keys
+                else "allowing long dwells")
+        raise ConfigError(f"{name}.path: {what} needs `type: gcode`")
     path.update(keys)
     return yaml.safe_dump(doc, sort_keys=False, width=10_000)
 
@@ -266,8 +306,8 @@ def parse_scenario(text: str, name: str, max_ticks: int = DEFAULT_MAX_TICKS,
     if duration is None:
         n_ticks = max(n_ticks, traj.n_ticks)
     tool = top.optional_quantity("tool_diameter", "length", positive=True)
-    gate = _gate_thresholds(top.section("gate", {}))
-    safety = _safety(top.section("safety", {}))
+    gate = parse_gate_thresholds(top.section("gate", {}))
+    safety = parse_safety(top.section("safety", {}))
     top.finish()
     if planned.program is not None and not top.has("program"):
         text = text.rstrip("\n") + "\n" + program_block(planned)  # the bag carries it
@@ -275,43 +315,3 @@ def parse_scenario(text: str, name: str, max_ticks: int = DEFAULT_MAX_TICKS,
     return Scenario(name, text, rate, t0_ns, seed, delay, n_ticks, machine, path, path_spec,
                     limits, controller, disturbances, traj, gate, settle_ticks, safety,
                     path_limits, planned.program, warnings, tool)
-
-
-_PLANT = PLANT.by_name  # the defaults of `safety:` are the plant node's
-
-
-@dataclass(frozen=True)
-class SafetyConfig:
-    """Trip limits of the machine side (see mill_plant.safety); the defaults are those of
-    the plant node's parameters (`mill_plant.node_params.PLANT`)."""
-
-    following_error_m: float = _PLANT["following_error_um"].default * 1e-6  # per axis; 0 = off
-    # real time: consecutive missed command ticks that trip
-    watchdog_ticks: int = _PLANT["watchdog_ticks"].default
-    # lockstep: a command missing this long trips [s]
-    lockstep_timeout_s: float = _PLANT["lockstep_timeout_s"].default
-
-
-def _safety(sec: Section) -> SafetyConfig:
-    d = SafetyConfig()
-    fe = sec.quantity("following_error", "length", default=d.following_error_m)
-    if fe < 0:
-        raise ConfigError(f"{sec.where}.following_error: must be >= 0 (0 = off)")
-    cfg = SafetyConfig(fe, sec.integer("watchdog_ticks", d.watchdog_ticks, min=1),
-                       sec.quantity("lockstep_timeout", "time", default=d.lockstep_timeout_s,
-                                    positive=True))
-    sec.finish()
-    return cfg
-
-
-def _gate_thresholds(sec: Section) -> GateThresholds:
-    """Optional `gate:` overrides of the stability gate's thresholds."""
-    d = GateThresholds()
-    th = GateThresholds(
-        max_pole_radius=sec.number("max_pole_radius", d.max_pole_radius, positive=True, max=1.0),
-        min_gain_margin_db=sec.number("min_gain_margin_db", d.min_gain_margin_db, min=0.0),
-        min_phase_margin_deg=sec.number("min_phase_margin_deg", d.min_phase_margin_deg, min=0.0),
-        min_modulus_margin=sec.number("min_modulus_margin", d.min_modulus_margin, min=0.0),
-    )
-    sec.finish()
-    return th
