@@ -116,6 +116,13 @@ def test_shipped_machine_json_contract_and_outputs(shipped):
         "5_benchmark.png"]
     assert all(p.stat().st_size > 10_000 for p in (out / "report").iterdir())
     assert json.loads((out / "summary.json").read_text())["faults"] == []
+    from mill_cli.verbs.commission import _table
+
+    table = _table(doc)  # what the verb prints without --json
+    rms = doc["benchmark"]["rms_um"]
+    assert (f"Ec {rms['contour']:.3f} um; floor {doc['floor_um']:.3f} um; ratio "
+            f"{doc['ratio_to_floor']:.3f}") in table
+    assert f"machine time: {doc['machine_time_s']:.1f} s" in table
 
 
 def test_shipped_machine_poles_tone_and_benchmark(shipped):
@@ -245,6 +252,23 @@ def test_lightly_damped_mode_found_and_identified(tmp_path):
     assert -mode[0].real / abs(mode[0]) == pytest.approx(ZETA_MODE, rel=0.05)
     assert got.dist.tones == []  # no disturbance on this machine
     assert session.machine.elapsed_s <= plan.machine_time_s()
+
+
+def test_a_prior_shapes_the_lines_below_the_probe():
+    """Below the probe's measured lines the holding law's bound stands in (1.5 / kp per
+    volt), or, with --prior, the prior model's loop response."""
+    from mill_cli.commission_learn import LOOP_PEAK, ProbeResult, _loop_responses
+
+    w = np.array([20.0, 40.0, 80.0])
+    probe = ProbeResult(w, 5e-2 / (1j * w), np.full(3, 100.0), ())
+    low = np.array([1.0, 5.0])
+    t, s = _loop_responses(probe, 30.0, low, None)
+    assert np.allclose(t, LOOP_PEAK / 30.0) and np.allclose(s, LOOP_PEAK)
+    g = 5e-2 / (1j * low)
+    tp, sp = _loop_responses(probe, 30.0, low, lambda x: 5e-2 / (1j * x))
+    assert np.allclose(tp, g / (1 + 30.0 * g)) and np.allclose(sp, 1 / (1 + 30.0 * g))
+    mid, _ = _loop_responses(probe, 30.0, np.array([30.0]), None)  # between two lines
+    assert abs(mid[0]) == pytest.approx(abs(5e-2 / 30j / (1 + 30 * 5e-2 / 30j)), rel=0.01)
 
 
 def test_a_fault_ends_commissioning_with_the_bag_kept(tmp_path):

@@ -46,6 +46,7 @@ from mill_sim.machine_runner import Experiment, Machine, Record
 __all__ = ["CommissionFault", "Session", "Learned", "learn", "commission", "simulated_machine"]
 
 UM = 1e6
+SCENARIO_BYTES = 200_000  # an experiment's scenario text in its bag, at most (the lines)
 
 
 class CommissionFault(Exception):
@@ -200,10 +201,14 @@ def commission(machine: Machine, plan: Plan, out: str | None = None,
     """Commission `machine` into `out` (default bags/commission); return commission.json's
     document (its `fault` key set when an experiment tripped: its bag is kept)."""
     from mill_bag.output import staged_output
+    from mill_sim.budget import bag_bytes, check_disk
 
     final = Path(out).absolute() if out else Path.cwd() / "bags" / "commission"
     iface = machine.interface
     prior_frf = _prior(prior, iface.rate_hz)
+    ticks = int(plan.machine_time_s() * iface.rate_hz)
+    experiments = 20  # at most: listen, the ladder's rungs, 3 probes, 3 multisine runs, ...
+    check_disk(final, bag_bytes(ticks, False, experiments * SCENARIO_BYTES))
     log(f"commission: at most {plan.machine_time_s():.0f} s of machine time (identification "
         f"period {plan.ident_period_s:g} s, safe box +-{plan.box_m * 1e3:g} mm)")
     with staged_output(final, explicit=out is not None, log=log) as work:

@@ -10,8 +10,9 @@ commands, encoder readings, setpoints, faults).
 Every experiment starts with the machine at rest at its start position (a real machine
 settles under its holding law first), under every trip of the safety supervisor
 (`mill_plant.safety`): the command limits, NaN commands, the following error of the
-scenario's `safety:` section, the lockstep watchdog and the travel, narrowed to the
-experiment's safe box (start +- `box_m` on every axis). A fault ends the experiment at
+scenario's `safety:` section and the travel, narrowed to the experiment's safe box (start
++- `box_m` on every axis); the simulated machine steps in lockstep with its laws (no
+command is late: a machine in real time adds the watchdog). A fault ends the experiment at
 that tick; its bag is kept.
 
 `SimulatedMachine`: a machine-model file (`mill_common.machine`) and a disturbance list in
