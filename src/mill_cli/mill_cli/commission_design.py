@@ -232,7 +232,7 @@ def _dry_runs(text: str, model: MachineModel, tones: Sequence[Tone], noise_m: Se
     bench = Experiment("dry run", without_disturbance(text))
     failed: set[str] = set()
     for shift in DRY_RUN_PHASES_DEG:
-        terms = [replace_phase(t, math.radians(shift) * t.frequency_rad_s / tones[0].
+        terms = [_shifted(t, math.radians(shift) * t.frequency_rad_s / tones[0].
                                frequency_rad_s) for t in tones]
         machine = SimulatedMachine(model, _terms(terms, noise_m, rate_hz), rate_hz=rate_hz)
         try:
@@ -240,14 +240,15 @@ def _dry_runs(text: str, model: MachineModel, tones: Sequence[Tone], noise_m: Se
         except ValueError as exc:  # a law's output went NaN: the loop ran away
             log(f"commission: dry run at {shift:g} deg: {exc}")
             return set(AXES)
-        failed |= {f["axis"] or "x" for f in rec.faults}
+        for f in rec.faults:  # a machine-wide fault names no axis: every axis's then
+            failed |= {f["axis"]} if f["axis"] else set(AXES)
         if failed:
             log(f"commission: dry run at {shift:g} deg trips axis {', '.join(sorted(failed))}")
             return failed
     return failed
 
 
-def replace_phase(t: Tone, shift_rad: float) -> Tone:
+def _shifted(t: Tone, shift_rad: float) -> Tone:
     """The tone advanced by `shift_rad` on every axis."""
     return Tone(t.frequency_rad_s, t.amplitude_m,
                 tuple(p + shift_rad for p in t.phase_rad))  # type: ignore[arg-type]
