@@ -152,12 +152,13 @@ def test_the_benchmark_scenario_replays_on_the_identified_model(shipped, tmp_pat
 
 
 def _profile_watch(model) -> tuple[set[str], object]:
-    """A profile hook recording every function outside SimulatedMachine's own code (its
+    """A profile hook recording every function outside the machine's own code (its
     __init__ and run and what they call) that receives `model`, its axes or an axis."""
-    from mill_sim.machine_runner import SimulatedMachine
+    from mill_sim.machine_runner import BackendMachine, SimulatedMachine
 
     watched = {id(model), id(model.axes), *(id(v) for v in model.axes.values())}
-    own = {SimulatedMachine.__init__.__code__, SimulatedMachine.run.__code__}
+    own = {f.__code__ for f in (BackendMachine.__init__, BackendMachine.run,
+                                SimulatedMachine.__init__)}
     seen: set[str] = set()
     depth = [0]
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from mill_common.config import ConfigError
-from mill_sim.machine_runner import Experiment, SimulatedMachine
+from mill_sim.machine_runner import BackendMachine, Experiment, SimulatedMachine
 from mill_sim.offline import simulate
 from mill_sim.scenario import parse_scenario
 
@@ -43,6 +43,30 @@ def test_an_experiment_is_the_offline_loop_of_its_scenario():
     run = simulate(scn).to_run_data()
     assert np.array_equal(rec.measured, run.measured) and np.array_equal(rec.effort, run.effort)
     assert rec.seconds == 0.5 and machine.elapsed_s == 0.5 and rec.faults == []
+
+
+def test_a_machine_behind_any_backend():
+    """BackendMachine over a backend its factory makes per experiment (a SimBackend here, a
+    UdpBackend for a DAQ): the offline loop's run, the backend closed after it."""
+    from mill_common.machine import load_machine_model
+    from mill_plant.backends import SimBackend
+    from mill_plant.sim import MachineSim
+
+    made = []
+
+    def backend(scn, start_tick):
+        b = SimBackend(MachineSim(load_machine_model(), scn.rate_hz, parse_scenario(
+            HOLD + f"disturbance: {DIST}\n", "hold").disturbance_table()))
+        b.open()
+        made.append((b, start_tick))
+        return b
+
+    machine = BackendMachine(load_machine_model(), backend)
+    rec = machine.run(Experiment("hold", HOLD), None)
+    run = simulate(parse_scenario(HOLD + f"disturbance: {DIST}\n", "hold")).to_run_data()
+    assert np.array_equal(rec.measured, run.measured) and np.array_equal(rec.effort, run.effort)
+    machine.run(Experiment("again", HOLD), None)
+    assert [k for _, k in made] == [0, 500] and not any(b.is_open for b, _ in made)
 
 
 def test_the_disturbance_runs_on_the_machine_clock(tmp_path):

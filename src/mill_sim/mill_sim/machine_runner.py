@@ -15,11 +15,12 @@ scenario's `safety:` section and the travel, narrowed to the experiment's safe b
 command is late: a machine in real time adds the watchdog). A fault ends the experiment at
 that tick; its bag is kept.
 
-`SimulatedMachine`: a machine-model file (`mill_common.machine`) and a disturbance list in
-the scenario `disturbance:` syntax, stepped by the offline loop's role objects
-(`closed_loop.ClosedLoop` over a `MachineSide` of its own); its disturbance runs on the
-machine's clock (each experiment starts where the last one ended). A machine behind the
-`udp` backend takes the same `MachineSide` over a `UdpBackend`.
+`BackendMachine`: any `mill_plant.backends.Backend` (made per experiment) under the
+offline loop's role objects (`closed_loop.ClosedLoop` over a `MachineSide` of its own);
+with a `UdpBackend` it reaches a DAQ. `SimulatedMachine`: a machine-model file
+(`mill_common.machine`) and a disturbance list in the scenario `disturbance:` syntax behind
+a `SimBackend`; its disturbance runs on the machine's clock (each experiment starts where
+the last one ended).
 """
 
 from __future__ import annotations
@@ -37,10 +38,12 @@ from mill_common.config import ConfigError
 from mill_common.console import finite_or_none
 from mill_common.contract import AXES
 from mill_common.machine import MachineModel, load_machine_model
+from mill_plant.backends import Backend
 from mill_plant.disturbance import DisturbanceTable, Term, parse_disturbance_text
 from mill_plant.safety import SafetyLimits
 
-__all__ = ["Interface", "Experiment", "Record", "Machine", "SimulatedMachine"]
+__all__ = ["Interface", "Experiment", "Record", "Machine", "BackendMachine",
+           "SimulatedMachine"]
 
 Vec3 = tuple[float, float, float]
 
@@ -116,20 +119,20 @@ class _ClockTable(DisturbanceTable):
         return super().at(k + self.offset)
 
 
-class SimulatedMachine:
-    """A machine-model file plus a disturbance list (scenario `disturbance:` syntax, YAML
-    text or terms), simulated exactly as the offline loop simulates a scenario's plant."""
+class BackendMachine:
+    """A machine behind a `mill_plant.backends.Backend`: `backend(scn, start_tick)` returns
+    an opened backend for one experiment (the `udp` one reaches a DAQ, or the DAQ emulator;
+    `start_tick`: the machine's clock), `config` is the drive's configuration as a machine
+    model (command limits, encoders, travel; its transfer functions are not used: the
+    experiments' laws take the command limits from it). Each run enables the amplifiers,
+    releases the brake, steps the scenario's role objects over a `MachineSide` with the safe
+    box's limits, and closes the backend."""
 
-    def __init__(self, model: str | Path | MachineModel,
-                 disturbance: str | list[Term] | None = None,
-                 seed: int = 0, delay_ticks: int = 0, rate_hz: float = 1000.0) -> None:
-        self._model: MachineModel = (model if isinstance(model, MachineModel)
-                                     else load_machine_model(model))
-        self._terms: list[Term] = (parse_disturbance_text(disturbance)
-                                   if isinstance(disturbance, str) else list(disturbance or []))
-        self._seed = int(seed)
-        self._delay = int(delay_ticks)
-        ax = [self._model.axes[a] for a in AXES]
+    def __init__(self, config: MachineModel, backend: Callable[[Any, int], Backend],
+                 rate_hz: float = 1000.0) -> None:
+        self._model = config
+        self._backend = backend
+        ax = [config.axes[a] for a in AXES]
         self._interface = Interface(
             float(rate_hz), tuple(a.command_limit_v for a in ax),  # type: ignore[arg-type]
             tuple(a.travel_min_m for a in ax), tuple(a.travel_max_m for a in ax),  # type: ignore[arg-type]
@@ -176,9 +179,7 @@ class SimulatedMachine:
         """Run the experiment from rest into the bag directory `bag` (must not exist; None:
         no bag, a dry run)."""
         from mill_bag.runbag import write_run_bag
-        from mill_plant.backends import SimBackend
         from mill_plant.machine_side import MachineSide
-        from mill_plant.sim import MachineSim
         from mill_sim.closed_loop import ClosedLoop
         from mill_sim.metrics import run_metrics
         from mill_sim.offline import TickLog
@@ -186,23 +187,24 @@ class SimulatedMachine:
         scn = self._scenario(experiment)
         rate = scn.rate_hz
         n = scn.n_ticks
-        table = _ClockTable(self._terms, rate, n, self._seed, self._clock)
-        backend = SimBackend(MachineSim(self._model, rate, table, self._delay, None))
-        backend.open()
-        backend.enable_amplifiers()
-        backend.release_brake()
-        side = MachineSide(backend, self._limits(scn, experiment.box_m), rate, scn.t0_ns, n,
-                           scn.safety.lockstep_timeout_s)
-        loop = ClosedLoop(scn, side=side)
+        backend = self._backend(scn, self._clock)
         ticks = []
-        every = max(1, n // 20)
-        while not loop.done:
-            if progress is not None and loop.k % every == 0:
-                progress(loop.k, n)
-            tick = loop.step()
-            ticks.append(tick)
-            if tick.faults:  # the experiment ends at its first fault
-                break
+        try:
+            backend.enable_amplifiers()  # first: the axis is held when the brake lets go
+            backend.release_brake()
+            side = MachineSide(backend, self._limits(scn, experiment.box_m), rate, scn.t0_ns,
+                               n, scn.safety.lockstep_timeout_s)
+            loop = ClosedLoop(scn, side=side)
+            every = max(1, n // 20)
+            while not loop.done:
+                if progress is not None and loop.k % every == 0:
+                    progress(loop.k, n)
+                tick = loop.step()
+                ticks.append(tick)
+                if tick.faults:  # the experiment ends at its first fault
+                    break
+        finally:
+            backend.close()
         if progress is not None:
             progress(n, n)
         self._clock += len(ticks)
@@ -218,3 +220,29 @@ class SimulatedMachine:
                                               + "\n")
         return Record(experiment.name, rate, run.effort.copy(), run.measured.copy(),
                       run.setpoint.copy(), bag, list(metrics["faults"]), metrics)
+
+
+class SimulatedMachine(BackendMachine):
+    """A machine-model file plus a disturbance list (scenario `disturbance:` syntax, YAML
+    text or terms), simulated exactly as the offline loop simulates a scenario's plant (a
+    `SimBackend`), its disturbance on the machine's clock."""
+
+    def __init__(self, model: str | Path | MachineModel,
+                 disturbance: str | list[Term] | None = None,
+                 seed: int = 0, delay_ticks: int = 0, rate_hz: float = 1000.0) -> None:
+        loaded = model if isinstance(model, MachineModel) else load_machine_model(model)
+        self._terms: list[Term] = (parse_disturbance_text(disturbance)
+                                   if isinstance(disturbance, str) else list(disturbance or []))
+        self._seed = int(seed)
+        self._delay = int(delay_ticks)
+        super().__init__(loaded, self._simulator, rate_hz)
+
+    def _simulator(self, scn: Any, start_tick: int) -> Backend:
+        """The simulator of the machine for one experiment, from rest, opened."""
+        from mill_plant.backends import SimBackend
+        from mill_plant.sim import MachineSim
+
+        table = _ClockTable(self._terms, scn.rate_hz, scn.n_ticks, self._seed, start_tick)
+        backend = SimBackend(MachineSim(self._model, scn.rate_hz, table, self._delay, None))
+        backend.open()
+        return backend
