@@ -24,5 +24,5 @@ def test_every_verb_and_node_executable_has_a_section():
     sub = next(a for a in build_parser()._actions if a.dest == "command")
     assert all(f"## millctl {v}\n" in cli for v in sub.choices)
     for exe in ("trajectory", "plant_sim", "axis_driver", "hinf_axis", "pid_axis",
-                "contour_error", "recorder", "manager", "path_viewer"):
+                "contour_error", "recorder", "manager", "path_viewer", "live"):
         assert f" {exe}\n" in nodes, exe

@@ -37,6 +37,8 @@ NODES: tuple[tuple[str, str, str, str], ...] = (
      "the whole loop in one node, publishing every topic (--mode manager)"),
     ("mill_graph", "path_viewer", "path_viewer",
      "nav_msgs/Path of the desired and measured path for RViz or Foxglove"),
+    ("mill_live", "live", "live",
+     "the recorded topics and the planned path served to Foxglove (`millctl run --live`)"),
 )
 # The contract role of an executable (mill_common.contract.node_topics), where it has one.
 _ROLES = {"trajectory": "trajectory", "plant_sim": "plant", "axis_driver": "plant",
