@@ -84,6 +84,11 @@ def test_lockstep_graph_bag_equals_offline_bag(tmp_path, scenario_file, domain_i
         assert summary["saturation_percent"][a] == 0.0
     n = load_scenario(str(scn)).n_ticks
     assert summary["n_ticks"] == n
+    # progress as every mode shows it, off a terminal a line per 10 %, ending at 100 %
+    for run in (off, on):
+        shown = [ln for ln in run.stderr.splitlines() if ln.startswith("lock: ") and "%" in ln]
+        assert shown and shown[-1].startswith(f"lock: 100% ({n}/{n} ticks"), run.stderr
+        assert all(" ticks" in ln for ln in shown)
 
 
 def test_axis_driver_on_the_sim_backend_gives_the_plant_sim_bag(tmp_path, scenario_file,

@@ -48,6 +48,8 @@ class RecorderNode(Node):
         self._tick_set = frozenset(self.tick_topics)
         self._complete = 0  # tick topics that hold expected_ticks messages
         self._progress_every = max(1, self.expected // 10)
+        # progress(k, n) when composed into the runner's process, else progress log lines
+        self.progress: Callable[[int, int], None] | None = None
         self._drain_until: float | None = None
         topics = c.tick_topics(cross, simulated) + [c.SCENARIO, c.FAULT, c.ESTOP,
                                                     c.DIAGNOSTICS]
@@ -149,7 +151,10 @@ class RecorderNode(Node):
         n = self.bag.counts[topic]
         if n != self.expected or topic not in self._tick_set:
             if topic == c.JOINT_STATES.name and n % self._progress_every == 0:
-                self.get_logger().info(f"progress {n}/{self.expected} ticks")
+                if self.progress is not None:  # in the runner's process: shown directly
+                    self.progress(n, self.expected)
+                else:  # a line the runner relays (mill_graph.graph reads the log)
+                    self.get_logger().info(f"progress {n}/{self.expected} ticks")
             return
         # this topic has just reached the expected count (checked once per topic, not per
         # message: this callback runs ten times per tick)

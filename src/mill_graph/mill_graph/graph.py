@@ -371,6 +371,7 @@ class _Watch:
     offset: int = 0
     faults: list[str] = field(default_factory=list)
     progress: Progress | None = None
+    total: int = 0  # the ticks the progress lines count to
 
     def read(self, log: Path) -> None:
         try:
@@ -397,7 +398,13 @@ class _Watch:
             return
         if self.progress is None:
             self.progress = Progress(self.label)
+        self.total = n
         self.progress(k, n)
+
+    def done(self) -> None:
+        """The run completed: its progress at 100 %."""
+        if self.progress is not None:
+            self.progress(self.total, self.total)
 
 
 def _recorder_failed(status: int | None, log: Path, name: str = "recorder") -> GraphError:
@@ -502,6 +509,8 @@ def run_processes(nodes: list[NodeSpec], workdir: Path, timeout_s: float,
         name = next(iter(bad))
         raise GraphError(f"node {name} did not stop cleanly ({_signal_name(bad[name])}): "
                          f"{_tail(logs[name])}")
+    if not died:
+        watch.done()
     return list(died.values())
 
 
@@ -524,8 +533,10 @@ def node_class(package: str, executable: str) -> type:
 
 def run_composed(nodes: list[NodeSpec], timeout_s: float, domain_id: int | None = None,
                  extra: Sequence[Callable[[], Any]] = (),
-                 discovery: str | None = "LOCALHOST", namespace: str = "") -> None:
-    """All nodes in this process, one executor (plus `extra` node factories: tests)."""
+                 discovery: str | None = "LOCALHOST", namespace: str = "",
+                 label: str = "graph") -> None:
+    """All nodes in this process, one executor (plus `extra` node factories: tests); the
+    recorder's progress shown as every mode shows it (`label`: the run's name)."""
     from rclpy.parameter import Parameter
 
     from mill_ros.spin import run_nodes
@@ -540,6 +551,8 @@ def run_composed(nodes: list[NodeSpec], timeout_s: float, domain_id: int | None 
             cls = node_class(n.package, n.executable)
             node = cls(n.name, namespace=check_namespace(namespace) or None,
                        parameter_overrides=[Parameter(k, value=v) for k, v in n.params.items()])
+            if n.executable == "recorder":
+                node.progress = Progress(label)
             made.append(node)
             return node
         return make
@@ -572,6 +585,9 @@ def run_composed(nodes: list[NodeSpec], timeout_s: float, domain_id: int | None 
     failed = [n.error for n in made if getattr(n, "error", "")]  # the recorder's write error
     if failed:
         raise GraphError(f"recorder: {failed[0]}")
+    for n in made:  # a completed run's progress at 100 %
+        if getattr(n, "progress", None) is not None and getattr(n, "finished", False):
+            n.progress(n.expected, n.expected)
     if timed_out["flag"]:
         raise GraphError(f"run did not complete within {timeout_s:.0f} s")
     if not completed["flag"]:  # SIGINT/SIGTERM stopped the executor: an interrupted run
@@ -634,7 +650,7 @@ def run_graph(scn: Scenario, bag_dir: Path, mode: str, realtime: bool = False,
                                       fault_wait_s=watchdog_s + 5.0)
             else:
                 run_composed(nodes, timeout_s, domain_id, discovery=discovery,
-                             namespace=namespace)
+                             namespace=namespace, label=scn.name)
     except GraphError:
         if emulator is not None:  # the DAQ's side of a failed run (a dropped session?)
             stop_emulator(emulator)
