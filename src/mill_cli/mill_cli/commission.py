@@ -308,7 +308,10 @@ def _steps(session: Session, plan: Plan, prior: Any, work: Path, final: Path,
     machine = session.machine
     iface = machine.interface
     run = session.run
-    got = learn(session, plan, prior)
+    try:
+        got = learn(session, plan, prior)
+    except np.linalg.LinAlgError as exc:  # a fit the data cannot carry: one line, not a trace
+        raise UserError(f"commission: identification failed: {exc}") from None
     gains, ladders, probes, idents, frf, dist = (got.gains, got.ladders, got.probes,
                                                  got.idents, got.frf, got.dist)
     ident_ms = got.ident_ms
@@ -316,7 +319,7 @@ def _steps(session: Session, plan: Plan, prior: Any, work: Path, final: Path,
         design, models = design_controllers({a: idents[a].result for a in AXES}, iface,
                                             dist.tones, dist.noise_m, work,
                                             plan.robust_samples, plan.seed)
-    except ValueError as exc:
+    except (ValueError, TimeoutError) as exc:  # no design passed; a synthesis over its time
         raise UserError(f"commission: design: {exc}") from None
     final_text = benchmark_text(final / "identified_model.yaml", final / "controllers.yaml",
                                 iface.rate_hz, design.fundamental_rad_s, design.harmonics,
