@@ -14,7 +14,8 @@ from __future__ import annotations
 import os
 
 # One BLAS thread unless the environment sets a count (before numpy loads OpenBLAS): the
-# printed figures then do not depend on the machine's core count (docs/DEVELOPING.md).
+# printed figures then do not depend on the machine's core count (CONTRIBUTING.md:
+# "Golden figures").
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 

@@ -29,7 +29,7 @@ disturbance:
     kr_n_mm2: 600
     ploughing_n_mm: 2        # radial edge force per mm of depth of a tooth that forms no chip
     min_chip_um: 0.5         # minimum chip thickness (about 1/3 of a 1.5 um edge radius)
-    force_to_volts_v_per_n: 0.1  # not identified in the source: a 10 N/V drive (README)
+    force_to_volts_v_per_n: 0.1  # not identified in the source: a 10 N/V drive (docs/user-guide.md)
     spindle_axis: x
     surface_mm: 0            # the work surface along the spindle axis
 tool_diameter_mm: 0.5        # not stated in the source: a typical micro end mill

@@ -38,7 +38,7 @@ __all__ = ["HinfSpec", "PidSpec", "CcPidSpec", "ExcitationSpec", "ControllerSpec
 FEEDFORWARD_TYPES = ("model_inverse",)
 
 # The source's cross-coupled PID table (parallel form P + I/s + D N s/(s+N)), gains read as
-# V per mm of error: read as V per um they are not samplable at 1 kHz (see README).
+# V per mm of error: read as V per um they are not samplable at 1 kHz (see docs/user-guide.md).
 THESIS_PID = {
     "x": (1.0, 0.01, 0.0005, 100.0),
     "y": (1.5, 0.01, 0.0005, 100.0),

@@ -16,7 +16,7 @@ Transitions (ros2 lifecycle, managed through the standard lifecycle services, e.
 A transition that is not valid from the current state is answered `success=False`.
 
 Parameters: `mill_plant.node_params.AXIS_DRIVER`. `backend` selects the backend from
-`mill_plant.backends.BACKENDS` (`sim`, `udp`; see the README for writing one for a real
+`mill_plant.backends.BACKENDS` (`sim`, `udp`; see the user guide for writing one for a real
 machine). `autostart` (default false) makes the
 node configure and activate itself at start; `millctl run` sets it (the runner drives the
 transitions); a lifecycle manager leaves it false.

@@ -1,4 +1,4 @@
-"""QoS profiles of the contract topics (documented in the README).
+"""QoS profiles of the contract topics (documented in docs/user-guide.md).
 
 Every per-tick contract topic is published RELIABLE with TRANSIENT_LOCAL durability and a
 KEEP_LAST history of 1000 samples; subscriptions are VOLATILE (below). Reliable: lockstep
