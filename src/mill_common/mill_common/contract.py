@@ -60,6 +60,16 @@ RECORDER_READY = Topic("/mill/recorder/ready", "std_msgs/msg/Bool", per_tick=Fal
 READY = Topic("/mill/ready", "std_msgs/msg/String", per_tick=False)
 # The scenario itself, stored once in every bag (YAML text).
 SCENARIO = Topic("/mill/scenario", "std_msgs/msg/String", per_tick=False)
+SCENARIO_NAME_PREFIX = "# mill scenario: "  # the stored text's first line: its name
+
+
+def scenario_name_of_text(text: str, default: str) -> str:
+    """The name a stored scenario text carries on its first line (`# mill scenario: NAME`),
+    else `default`."""
+    first = text.split("\n", 1)[0]
+    return (first[len(SCENARIO_NAME_PREFIX):].strip() if first.startswith(SCENARIO_NAME_PREFIX)
+            else default)
+
 # Each node's status once per second of its clock (diagnostic_msgs; graph runs only).
 DIAGNOSTICS = Topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", per_tick=False)
 

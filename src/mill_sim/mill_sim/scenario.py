@@ -18,7 +18,7 @@ import yaml
 from mill_common.config import ConfigError, load_yaml, parse_yaml
 from mill_common.config import _Loader as YamlLoader
 from mill_common.console import shown
-from mill_common.contract import AXES, period_ns
+from mill_common.contract import AXES, SCENARIO_NAME_PREFIX, period_ns, scenario_name_of_text
 from mill_common.machine import MachineModel, load_machine_model
 from mill_common.resources import share_roots, shipped_file
 from mill_common.timing import scenario_timing
@@ -126,17 +126,10 @@ def program_of_scenario_text(text: str) -> Program | None:
     return read_path(parse_yaml(text, "scenario"), None).program
 
 
-def scenario_name_of_text(text: str, default: str) -> str:
-    """The name recorded in a stored scenario's first line (`# mill scenario: NAME`)."""
-    first = text.split("\n", 1)[0]
-    prefix = "# mill scenario: "
-    return first[len(prefix):].strip() if first.startswith(prefix) else default
-
-
 def stored_text(scn: Scenario) -> str:
     """The scenario text as stored in bags: its name on a comment line, then the YAML (with
     the part program under `program:` when the path is G-code: a bag is complete)."""
-    return f"# mill scenario: {scn.name}\n{scn.text}"
+    return f"{SCENARIO_NAME_PREFIX}{scn.name}\n{scn.text}"
 
 
 def section_text(scn: Scenario, key: str, default: Any) -> str:

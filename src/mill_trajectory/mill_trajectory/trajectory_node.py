@@ -56,10 +56,8 @@ class TrajectoryNode(Node):
     def _source(v: dict[str, Any]) -> str:
         """Where the setpoints come from, for the configuration line."""
         if v["scenario_text"]:
-            first = v["scenario_text"].split("\n", 1)[0]
-            prefix = "# mill scenario: "
-            return ("scenario " + first[len(prefix):].strip() if first.startswith(prefix)
-                    else "the scenario_text parameter")
+            name = c.scenario_name_of_text(v["scenario_text"], "")
+            return f"scenario {name}" if name else "the scenario_text parameter"
         default = " (the default path: no scenario_text or path given)" if (
             v["path"] == TRAJECTORY.by_name["path"].default) else ""
         return f"path {v['path']}{default}"
