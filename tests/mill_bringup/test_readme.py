@@ -14,7 +14,8 @@ from .conftest import README, ROOT
 from .test_golden import GOLDEN as THESIS
 from .test_golden_beyond import GOLDEN as BEYOND
 
-HISTORY = re.compile(r"session [0-9]|next session|end of session|issue [0-9]+", re.IGNORECASE)
+# words of development history: a numbered session or issue, the next or the end of a session
+HISTORY = re.compile(r"(?:session|issue) [0-9]+|(?:next|end of) session", re.IGNORECASE)
 
 
 def _table() -> dict[str, tuple[str, str]]:
