@@ -9,7 +9,8 @@ each identified one inside the excited band, the true tone, and the floor of the
 machine for the same path and disturbance (`mill_sim.floor`) beside the one commissioning
 computed from its identified model. Exit status 1 when the goal is missed.
 
-    .venv/bin/python benchmarks/commission.py [--machine FILE] [--disturbance YAML]
+    .venv/bin/python benchmarks/commission.py [--case NAME | --machine FILE]
+        [--disturbance YAML]
         [--max-machine-time-s 180] [--out DIR] [--json]
 """
 
@@ -32,6 +33,7 @@ from mill_common.console import finite_or_none
 from mill_common.machine import load_machine_model
 from mill_plant.disturbance import Sinusoid, parse_disturbance_text
 from mill_sim.floor import ToneSpec, contour_floor
+from mill_sim.machine_cases import case_names, get_case, write_case
 from mill_sim.scenario import parse_scenario
 
 DIST75 = "- {type: sinusoid, amplitude_um: 100, frequency_rad_s: 75, axes: [x, y, z]}\n"
@@ -75,6 +77,9 @@ def pole_errors(machine_file: str, ident: dict[str, Any]) -> dict[str, list[str]
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--case", default=None, choices=case_names(),
+                    help="a machine of mill_sim.machine_cases (its model and disturbance; "
+                         "its goal instead of 1.3 x the floor)")
     ap.add_argument("--machine", default="machine_default")
     ap.add_argument("--disturbance", default=None, help="a YAML list (default 100 um at "
                     "75 rad/s on every axis)")
@@ -84,7 +89,11 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     tmp = Path(tempfile.mkdtemp(prefix="commission-"))
     dist = Path(args.disturbance) if args.disturbance else tmp / "dist.yaml"
-    if not args.disturbance:
+    case = get_case(args.case) if args.case else None
+    if case is not None:
+        model_file, dist = write_case(case, tmp)
+        args.machine = str(model_file)
+    elif not args.disturbance:
         dist.write_text(DIST75)
     out = Path(args.out) if args.out else tmp / "out"
     t0 = time.perf_counter()
@@ -109,8 +118,10 @@ def main(argv: list[str] | None = None) -> int:
                                                         "modulus_margin")} for a in "xyz"},
         "out": str(out),
     }
+    goal_um = case.goal_um(floor_true) if case else GOAL_RATIO * floor_true
+    result["goal_um"] = goal_um
     ok = (doc["machine_time_s"] <= GOAL_MACHINE_S
-          and (floor_true == 0 or ec <= GOAL_RATIO * floor_true))
+          and (floor_true == 0 and case is None or ec <= goal_um))
     if args.json:
         print(json.dumps(finite_or_none(result), indent=2))
     else:
@@ -131,7 +142,7 @@ def main(argv: list[str] | None = None) -> int:
               f"(true machine); Ec / floor {doc['ratio_to_floor']:.3f} / "
               f"{result['ratio_to_true_floor']:.3f}")
         print(f"machine time {doc['machine_time_s']:.1f} s, wall {wall:.0f} s; goal (Ec <= "
-              f"{GOAL_RATIO} x floor, machine time <= {GOAL_MACHINE_S:.0f} s): "
+              f"{goal_um:.2f} um, machine time <= {GOAL_MACHINE_S:.0f} s): "
               f"{'met' if ok else 'MISSED'}; results in {out}")
     return 0 if ok else 1
 
