@@ -10,7 +10,7 @@ machine for the same path and disturbance (`mill_sim.floor`) beside the one comm
 computed from its identified model. Exit status 1 when the goal is missed.
 
     .venv/bin/python benchmarks/commission.py [--case NAME | --machine FILE]
-        [--disturbance YAML]
+        [--disturbance YAML] [--udp]
         [--max-machine-time-s 180] [--out DIR] [--json]
 """
 
@@ -27,8 +27,9 @@ from typing import Any
 
 import numpy as np
 
-from mill_cli.commission import commission, simulated_machine
+from mill_cli.commission import commission
 from mill_cli.commission_plan import plan_for_budget
+from mill_cli.commission_target import RETURN_BUDGET_S, Target, open_target
 from mill_common.console import finite_or_none
 from mill_common.machine import load_machine_model
 from mill_plant.disturbance import Sinusoid, parse_disturbance_text
@@ -81,6 +82,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="a machine of mill_sim.machine_cases (its model and disturbance; "
                          "its goal instead of 1.3 x the floor)")
     ap.add_argument("--machine", default="machine_default")
+    ap.add_argument("--udp", action="store_true",
+                    help="through the DAQ emulator (--plant axis_driver --backend udp): the "
+                         "machine in its own process, its state kept between experiments")
     ap.add_argument("--disturbance", default=None, help="a YAML list (default 100 um at "
                     "75 rad/s on every axis)")
     ap.add_argument("--max-machine-time-s", type=float, default=GOAL_MACHINE_S)
@@ -97,9 +101,12 @@ def main(argv: list[str] | None = None) -> int:
         dist.write_text(DIST75)
     out = Path(args.out) if args.out else tmp / "out"
     t0 = time.perf_counter()
-    machine = simulated_machine(args.machine, str(dist))
-    doc = commission(machine, plan_for_budget(args.max_machine_time_s), str(out), None,
-                     {"machine": args.machine, "disturbance": str(dist)})
+    target = Target("axis_driver" if args.udp else "plant_sim", "udp" if args.udp else None,
+                    None, args.machine, str(dist))
+    plan = plan_for_budget(args.max_machine_time_s,
+                           return_s=RETURN_BUDGET_S if args.udp else 0.0)
+    with open_target(target) as machine:
+        doc = commission(machine, plan, str(out), None, target.doc())
     wall = time.perf_counter() - t0
     if "fault" in doc:
         print(f"commissioning ended by a fault: {doc['fault']}", file=sys.stderr)

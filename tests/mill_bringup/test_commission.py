@@ -272,6 +272,34 @@ def test_a_prior_shapes_the_lines_below_the_probe():
     assert abs(mid[0]) == pytest.approx(abs(5e-2 / 30j / (1 + 30 * 5e-2 / 30j)), rel=0.01)
 
 
+def test_shipped_machine_through_the_daq_emulator(tmp_path):
+    """`--plant axis_driver --backend udp`: the machine in a DAQ emulator's process, over
+    UDP in lockstep, its state kept between experiments (each preceded by a return to its
+    start, its bag kept): learned and commissioned to within 1.3 x the floor, the poles
+    within 5 % where excited, the wall time stated."""
+    (tmp_path / "dist.yaml").write_text(DIST75)
+    r = millctl("commission", "--plant", "axis_driver", "--backend", "udp", "--disturbance",
+                "dist.yaml", "--max-machine-time-s", "130", "--out", "out", "--json",
+                cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    doc = json.loads(r.stdout)
+    assert doc["target"]["plant"] == "axis_driver" and doc["target"]["backend"] == "udp"
+    assert "DAQ emulator started at 127.0.0.1:" in r.stderr
+    names = [e["name"] for e in doc["experiments"]]
+    assert "verify_return" in names and names.index("verify_return") + 1 == \
+        names.index("verify")
+    for e in doc["experiments"]:
+        assert Path(e["bag"]).is_dir(), e
+    assert sum(e["seconds"] for e in doc["experiments"]) == pytest.approx(
+        doc["machine_time_s"], abs=1e-9)
+    assert doc["machine_time_s"] <= 130.0 and doc["wall_time_s"] > 0
+    assert excited_poles_within(SHIPPED, doc["identification"]) == []
+    tone = max(doc["disturbance"]["tones"], key=lambda t: t["amplitude_um"]["x"])
+    assert tone["frequency_rad_s"] == pytest.approx(75.0, rel=1e-3)
+    assert all(v < 1.0 for v in doc["disturbance"]["noise_um"].values())  # none was added
+    assert doc["ratio_to_floor"] <= 1.3
+
+
 def test_a_fault_ends_commissioning_with_the_bag_kept(tmp_path):
     """A 3 mm jump of the X reading 1 s into the first experiment leaves the 2 mm box."""
     (tmp_path / "jump.yaml").write_text(
@@ -296,6 +324,12 @@ def test_a_fault_ends_commissioning_with_the_bag_kept(tmp_path):
     (["--disturbance", "missing.yaml"], "--disturbance: no such file: missing.yaml"),
     (["--max-machine-time-s", "30"], "commissioning needs at least"),
     (["--box-mm", "0"], "--box-mm must be > 0"),
+    (["--backend", "udp"], "--backend and --address need --plant axis_driver"),
+    (["--plant", "axis_driver"], "--plant axis_driver takes --backend udp"),
+    (["--plant", "axis_driver", "--backend", "udp", "--address", "127.0.0.1"],
+     "expected host:port"),
+    (["--plant", "axis_driver", "--backend", "udp", "--address", "127.0.0.1:9"],
+     "no DAQ answers there"),
 ])
 def test_bad_input_gives_one_line(tmp_path, args, message):
     r = millctl("commission", *args, "--out", "out", cwd=tmp_path)

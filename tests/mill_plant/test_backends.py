@@ -182,6 +182,31 @@ def test_brake_freezes_the_plant():
     assert b.read_encoders(151) != frozen
 
 
+def test_the_brake_stops_the_axis_where_it_is():
+    """Engaged while the axes move fast, the brake leaves them at rest at their position:
+    released with the input that holds that position (y / G(1)), no axis moves by more
+    than 1e-12 m in 200 ticks, where before the brake each moved by millimetres."""
+    b = active(MachineSim(MODEL, RATE, quiet()))
+    for k in range(300):
+        b.read_encoders(k)
+        b.write_commands(k, (8.0, -6.0, 4.0))
+    before = np.array(b.ground_truth(299)[0])
+    b.read_encoders(300)
+    moving = np.array(b.ground_truth(300)[0]) - before
+    assert np.all(np.abs(moving) > 1e-6)  # m per tick: each axis moves
+    b.engage_brake()
+    held = np.array(b.ground_truth(300)[0])
+    b.release_brake()
+    dc = [float(np.polyval(MODEL.axes[a].num, 0) / np.polyval(MODEL.axes[a].den, 0))
+          for a in "xyz"]
+    hold = tuple(float(y / g) for y, g in zip(held, dc))
+    for k in range(300, 500):
+        b.read_encoders(k)
+        b.write_commands(k, hold)  # type: ignore[arg-type]
+    b.read_encoders(500)
+    assert np.all(np.abs(np.array(b.ground_truth(500)[0]) - held) < 1e-12)
+
+
 def test_make_backend():
     sim = MachineSim(MODEL, RATE, quiet())
     b = make_backend("sim", sim=sim)

@@ -43,7 +43,8 @@ from mill_common.console import Progress, UserError, finite_or_none, log, root_p
 from mill_common.contract import AXES
 from mill_sim.machine_runner import Experiment, Machine, Record
 
-__all__ = ["CommissionFault", "Session", "Learned", "learn", "commission", "simulated_machine"]
+__all__ = ["CommissionFault", "Session", "Learned", "learn", "commission", "simulated_machine",
+           "disturbance_text"]
 
 UM = 1e6
 SCENARIO_BYTES = 200_000  # an experiment's scenario text in its bag, at most (the lines)
@@ -93,30 +94,38 @@ class Session:
         return rec
 
 
-def simulated_machine(model: str, disturbance: str | None, seed: int = 0) -> Machine:
-    """The simulated machine of a model file and a disturbance file (a YAML list in the
-    scenario `disturbance:` syntax, or a mapping with a `disturbance:` key)."""
+def disturbance_text(disturbance: str | None) -> str | None:
+    """The disturbance file's terms as YAML text (a list in the scenario `disturbance:`
+    syntax, or a mapping with a `disturbance:` key); None without a file."""
     import yaml
 
     from mill_common.config import ConfigError, _Loader, load_yaml
     from mill_common.userfile import read_user_text
+
+    if disturbance is None:
+        return None
+    p = Path(disturbance)
+    if not p.is_file():
+        raise UserError(f"--disturbance: no such file: {disturbance}")
+    # the one reader of user files and the guarded loader (limits, strict numbers)
+    raw = yaml.load(read_user_text(p, "disturbance"), Loader=_Loader)
+    if isinstance(raw, dict):
+        if "disturbance" not in raw:
+            raise ConfigError(f"{p}: expected a list of disturbance terms or a "
+                              "`disturbance:` key")
+        load_yaml(p, "disturbance")  # the strict loader's checks of the file
+        raw = raw["disturbance"]
+    return yaml.safe_dump(raw if raw is not None else [], default_flow_style=True,
+                          width=10_000)
+
+
+def simulated_machine(model: str, disturbance: str | None, seed: int = 0) -> Machine:
+    """The simulated machine of a model file and a disturbance file (see
+    `disturbance_text`)."""
+    from mill_common.config import ConfigError
     from mill_sim.machine_runner import SimulatedMachine
 
-    text = None
-    if disturbance is not None:
-        p = Path(disturbance)
-        if not p.is_file():
-            raise UserError(f"--disturbance: no such file: {disturbance}")
-        # the one reader of user files and the guarded loader (limits, strict numbers)
-        raw = yaml.load(read_user_text(p, "disturbance"), Loader=_Loader)
-        if isinstance(raw, dict):
-            if "disturbance" not in raw:
-                raise ConfigError(f"{p}: expected a list of disturbance terms or a "
-                                  "`disturbance:` key")
-            load_yaml(p, "disturbance")  # the strict loader's checks of the file
-            raw = raw["disturbance"]
-        text = yaml.safe_dump(raw if raw is not None else [], default_flow_style=True,
-                              width=10_000)
+    text = disturbance_text(disturbance)
     try:
         return SimulatedMachine(model, text, seed=seed)
     except ConfigError as exc:
@@ -185,9 +194,13 @@ def _bag(rec: Record) -> Path:
 
 
 def _experiments_doc(session: Session, root: Path) -> list[dict[str, Any]]:
+    """Every experiment and every return to the start before one (on a machine that keeps
+    its state), in the order they ran: name, machine time (s), bag."""
+    returns = [r for r in getattr(session.machine, "returns", [])
+               if all(r is not x for x in session.records)]  # a tripped one is in both
     return [{"name": r.name, "seconds": r.seconds,
              "bag": str(root / _bag(r).relative_to(session.bags.parent))}
-            for r in session.records]
+            for r in sorted([*session.records, *returns], key=lambda r: r.started_s)]
 
 
 def _write(work: Path, doc: dict[str, Any], faults: list[dict[str, Any]]) -> None:
@@ -206,6 +219,7 @@ def commission(machine: Machine, plan: Plan, out: str | None = None,
     from mill_sim.budget import bag_bytes, check_disk
 
     final = Path(out).absolute() if out else Path.cwd() / "bags" / "commission"
+    started = time.perf_counter()
     iface = machine.interface
     prior_frf = _prior(prior, iface.rate_hz)
     ticks = int(plan.machine_time_s() * iface.rate_hz)
@@ -220,9 +234,11 @@ def commission(machine: Machine, plan: Plan, out: str | None = None,
                                "plan": _plan_doc(plan)}
         try:
             _steps(session, plan, prior_frf, work, final, doc)
+            doc["wall_time_s"] = time.perf_counter() - started
         except CommissionFault as fault:
             rec = fault.record
             doc["machine_time_s"] = machine.elapsed_s
+            doc["wall_time_s"] = time.perf_counter() - started
             doc["experiments"] = _experiments_doc(session, final)
             bag = final / _bag(rec).relative_to(work)
             doc["fault"] = {"experiment": rec.name, "bag": str(bag), "faults": rec.faults}
@@ -328,7 +344,9 @@ def _steps(session: Session, plan: Plan, prior: Any, work: Path, final: Path,
     stage_text = benchmark_text(work / "identified_model.yaml", work / "controllers.yaml",
                                 iface.rate_hz, design.fundamental_rad_s, design.harmonics,
                                 design.contour, design.feedforward)
-    bench = run(Experiment("benchmark", without_disturbance(stage_text)), work / "benchmark")
+    bench = run(Experiment("benchmark", without_disturbance(stage_text),
+                           hold_v_per_m=tuple(gains[a] for a in AXES)),  # type: ignore[arg-type]
+                work / "benchmark")
     scn = parse_scenario(stage_text, "benchmark")
     tones = [ToneSpec(t.frequency_rad_s, t.amplitude_m, t.phase_rad) for t in dist.tones]
     traj: Any = scn.trajectory  # a sampled path (not a program)

@@ -24,6 +24,11 @@ __all__ = ["hold_experiment", "step_experiment", "excitation_experiment"]
 N_FILTER = 100.0  # rad/s, the PID's derivative filter (unused by a P law; stated)
 
 
+def _hold_law(gains: Mapping[str, float]) -> tuple[float, float, float]:
+    """The P law that returns the axes to the start before the experiment (V/m)."""
+    return (float(gains["x"]), float(gains["y"]), float(gains["z"]))
+
+
 def _gains(gains: Mapping[str, float]) -> dict:
     return {a: {"kp": float(gains[a]), "ki": 0.0, "kd": 0.0, "n": N_FILTER} for a in AXES}
 
@@ -52,7 +57,8 @@ def hold_experiment(name: str, gains: Mapping[str, float], duration_s: float, ra
                 following_error_m)
     doc.update({"path": {"type": "hold"}, "duration_s": float(duration_s),
                 "controller": _pid(gains)})
-    return Experiment(name, _text(doc, "commissioning experiment (millctl commission)"), box_m)
+    return Experiment(name, _text(doc, "commissioning experiment (millctl commission)"), box_m,
+                      _hold_law(gains))
 
 
 def step_experiment(name: str, gains: Mapping[str, float], step_m: float, duration_s: float,
@@ -69,7 +75,8 @@ def step_experiment(name: str, gains: Mapping[str, float], step_m: float, durati
                    "jerk_mm_s3": 1e8 * max(d, 1e-3)},
         "duration_s": float(duration_s),
         "controller": _pid(gains)})
-    return Experiment(name, _text(doc, "commissioning experiment (millctl commission)"), box_m)
+    return Experiment(name, _text(doc, "commissioning experiment (millctl commission)"), box_m,
+                      _hold_law(gains))
 
 
 def excitation_experiment(name: str, gains: Mapping[str, float],
@@ -95,4 +102,5 @@ def excitation_experiment(name: str, gains: Mapping[str, float],
                 "controller": {"type": "excitation", "hold": _hold(gains), "signals": sig}})
     if duration_s is not None:
         doc["duration_s"] = float(duration_s)
-    return Experiment(name, _text(doc, "commissioning experiment (millctl commission)"), box_m)
+    return Experiment(name, _text(doc, "commissioning experiment (millctl commission)"), box_m,
+                      _hold_law(gains))

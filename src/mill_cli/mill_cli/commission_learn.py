@@ -300,17 +300,30 @@ class Disturbance:
     residual: np.ndarray  # (n, 3) m: the disturbance as measured (tones included)
 
 
+NOISE_SETTLE_S = 1.0  # the quiet hold's start left out of the noise (s): the hold settles
+
+
 def disturbance(quiet: Record, models: Mapping[str, tuple[np.ndarray, np.ndarray]],
                 freqs: list[float]) -> Disturbance:
     """The measured disturbance: encoder reading minus the identified model's response to
-    the applied command, from rest (`models`: axis -> num, den in m/V)."""
-    from mill_plant.ident_zoh import simulate_zoh
+    the applied command (`models`: axis -> num, den in m/V), and minus the model's free
+    response from the hold's initial state and a quadratic trend (least squares over the
+    modes' responses and 1, t, t^2: a machine that keeps its state starts the hold where
+    the last experiment left it, and the model is not determined below its lowest line)."""
+    from mill_plant.ident_zoh import free_response_basis, simulate_zoh
 
     d = np.empty_like(quiet.measured)
     for j, a in enumerate(AXES):
         num, den = models[a]
         d[:, j] = quiet.measured[:, j] - simulate_zoh(num, den, quiet.effort[:, j],
                                                       quiet.rate_hz)
+        t = np.linspace(-1.0, 1.0, len(d))
+        free = np.column_stack([free_response_basis(den, len(d), quiet.rate_hz),
+                                np.ones_like(t), t, t * t])
+        ts = np.arange(len(d)) / quiet.rate_hz  # the tones heard, fitted with it
+        heard = [f(w * ts) for w in freqs for f in (np.cos, np.sin)]
+        coef = np.linalg.lstsq(np.column_stack([free, *heard]), d[:, j], rcond=None)[0]
+        d[:, j] -= free @ coef[:free.shape[1]]
     found = find_tones(d, quiet.rate_hz, TONE_FLOOR_M)
     known = [t.frequency_rad_s for t in found]
     for f in freqs:  # a tone the listening found but the quiet hold hides below its floor
@@ -318,6 +331,7 @@ def disturbance(quiet: Record, models: Mapping[str, tuple[np.ndarray, np.ndarray
             known.append(f)
     tones, rest = fit_tones(d, quiet.rate_hz, known)
     tones = [t for t in tones if max(t.amplitude_m) >= TONE_FLOOR_M]
-    noise = tuple(float(v) for v in np.sqrt(np.mean(rest ** 2, axis=0)))
+    settled = rest[min(len(rest) // 2, int(NOISE_SETTLE_S * quiet.rate_hz)):]
+    noise = tuple(float(v) for v in np.sqrt(np.mean(settled ** 2, axis=0)))
     return Disturbance(sorted(tones, key=lambda t: -max(t.amplitude_m)), noise,  # type: ignore[arg-type]
                        d)

@@ -36,6 +36,8 @@ class Plan:
     command_fraction: float = 0.5  # of the limit: their predicted peak command
     quiet_s: float = 6.0
     benchmark_s: float = 10.6  # the inclined circle's run (as planned at 1.6 mm/s)
+    return_s: float = 0.0  # before each experiment on a machine that keeps its state: the
+    # return to the start and the settle there (s, a typical figure)
     max_poles: int = 6
     order_tolerance: float = 0.5  # points of the verification fit
     robust_samples: int = 40
@@ -56,15 +58,20 @@ class Plan:
         """Machine time of the whole plan (s), the step tests with `rungs` tests (default
         the ladder's longest)."""
         n = self.hold.rungs if rungs is None else rungs
-        return (self.listen_s + n * self.step_s + 3 * self.probe_period_s
+        experiments = 8 + n  # listen, the rungs, 3 probes, ident, verify, quiet, benchmark
+        return (experiments * self.return_s
+                + self.listen_s + n * self.step_s + 3 * self.probe_period_s
                 + self.ident_period_s * (1 + self.ident_repetitions)
                 + self.ident_period_s * (1 + self.verify_repetitions)
                 + self.quiet_s + self.benchmark_s)
 
 
-def plan_for_budget(max_machine_s: float, box_m: float = 2e-3, seed: int = 0) -> Plan:
-    """The plan with the longest identification period that fits the budget (s)."""
-    base = Plan(box_m=box_m, seed=seed)
+def plan_for_budget(max_machine_s: float, box_m: float = 2e-3, seed: int = 0,
+                    return_s: float = 0.0) -> Plan:
+    """The plan with the longest identification period that fits the budget (s);
+    `return_s`: each experiment's return to the start (s; 0 on a machine that starts every
+    experiment at rest)."""
+    base = Plan(box_m=box_m, seed=seed, return_s=return_s)
     for period in IDENT_PERIODS_S:
         p = replace(base, ident_period_s=period)
         if p.machine_time_s() <= max_machine_s:

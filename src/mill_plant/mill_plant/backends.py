@@ -163,11 +163,11 @@ class SimBackend(KnownOutputs, Backend):
 
     Amplifiers disabled: the plant input is 0 V (no motor current), so the axis coasts per
     its own dynamics; with `delay_ticks=1` the delayed command is dropped as well.
-    Brake engaged: the plant is not stepped, so the true position (and the whole state) is
-    held; the encoder still reads it plus the disturbance of the tick. This is the simplest
-    honest model of a holding brake that the LTI plant allows; it does not model the
-    brake's engagement time or its dissipating the axis's momentum: on release the plant
-    resumes from the state it had when the brake engaged.
+    Brake engaged: the axis stops where it is (its state becomes the rest state at its
+    position, `MachineSim.come_to_rest`) and the plant is not stepped, so the true position
+    is held; the encoder still reads it plus the disturbance of the tick. On release the
+    axis starts from rest there. This is the simplest honest model of a holding brake that
+    the LTI plant allows; it does not model the brake's engagement time.
     """
 
     def __init__(self, sim: MachineSim, start_tick: int = 0) -> None:
@@ -200,6 +200,8 @@ class SimBackend(KnownOutputs, Backend):
         self._amps = False
 
     def engage_brake(self) -> None:
+        if not self._brake:  # the brake stops the axis: its momentum is gone on release
+            self.sim.come_to_rest()
         self._brake = True
 
     def release_brake(self) -> None:

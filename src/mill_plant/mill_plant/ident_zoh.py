@@ -91,3 +91,18 @@ def simulate_zoh(num: ArrayLike, den: ArrayLike, u: np.ndarray,
     poles = np.roots(den)
     phi = response_basis(u, poles, len(num) - 1, 1.0, 1.0 / rate_hz, False)
     return phi @ (num[::-1] / den[0])
+
+
+def free_response_basis(den: ArrayLike, n_ticks: int, rate_hz: float) -> np.ndarray:
+    """(n_ticks, order) columns spanning the free response of a plant with denominator
+    `den` from any initial state: exp(p t) per real pole, its real and imaginary parts per
+    complex pair (distinct poles), sampled at the ticks."""
+    poles = np.roots(np.trim_zeros(np.asarray(den, float), "f"))
+    t = np.arange(int(n_ticks)) / float(rate_hz)
+    cols: list[np.ndarray] = []
+    for p in poles:
+        if p.imag < 0:
+            continue  # the pair's columns come from its upper member
+        e = np.exp(np.outer(t, [p]))[:, 0]
+        cols += [e.real] if p.imag == 0 else [e.real, e.imag]
+    return np.column_stack(cols) if cols else np.zeros((len(t), 0))

@@ -11,6 +11,8 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+import numpy as np
+
 from mill_common.contract import AXES
 from mill_common.machine import AxisModel, Friction, MachineModel
 from mill_plant.cutting import InputLoad
@@ -75,6 +77,23 @@ class AxisPlant:
         self._stepper.reset()
         self._y_prev = 0.0
 
+    def come_to_rest(self) -> None:
+        """Stand the axis still where it is (what a holding brake does to its momentum):
+        the state becomes x = (I - A)^-1 B u, with u the constant input that holds the
+        present output y there (least squares where the plant has a pole at z = 1)."""
+        y = self.output()
+        a, b, c, _ = self.system.to_ss()
+        n = a.shape[0]
+        m = np.zeros((n + 1, n + 1))
+        m[:n, :n] = np.eye(n) - a
+        m[:n, n] = -b[:, 0]
+        m[n, :n] = c[0]
+        rhs = np.zeros(n + 1)
+        rhs[n] = y
+        sol = np.linalg.lstsq(m, rhs, rcond=None)[0]
+        self._stepper._x[:] = [float(v) for v in sol[:n]]
+        self._y_prev = self.output()
+
 
 class Measurement(NamedTuple):  # a tuple: made every tick, cheaply
     true: tuple[float, float, float]  # plant output, m
@@ -110,6 +129,13 @@ class MachineSim:
                 floor(my / ry + 0.5) * ry if ry > 0.0 else my,
                 floor(mz / rz + 0.5) * rz if rz > 0.0 else mz)
         return Measurement(true, d, meas)
+
+    def come_to_rest(self) -> None:
+        """Every axis stood still where it is (`AxisPlant.come_to_rest`), and a delayed
+        command dropped."""
+        for p in self.axes:
+            p.come_to_rest()
+        self._held = (0.0, 0.0, 0.0)
 
     def apply(self, commands: tuple[float, float, float]) -> tuple[float, float, float]:
         """Apply this tick's commands (or the previous tick's, with one tick of delay)."""

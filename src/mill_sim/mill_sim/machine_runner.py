@@ -43,9 +43,15 @@ from mill_plant.disturbance import DisturbanceTable, Term, parse_disturbance_tex
 from mill_plant.safety import SafetyLimits
 
 __all__ = ["Interface", "Experiment", "Record", "Machine", "BackendMachine",
-           "SimulatedMachine"]
+           "SimulatedMachine", "return_text"]
 
 Vec3 = tuple[float, float, float]
+
+RETURN_FEED_MM_S = 2.0  # the return to an experiment's start: slow, so a weak P law follows
+RETURN_ACCEL_MM_S2 = 20.0
+RETURN_JERK_MM_S3 = 400.0
+RETURN_SETTLE_S = 0.5  # held at the start before the experiment (s)
+RETURN_TOLERANCE_M = 1e-6  # a machine that has not run and reads this near its start stays
 
 
 @dataclass(frozen=True)
@@ -62,11 +68,16 @@ class Interface:
 @dataclass(frozen=True)
 class Experiment:
     """A scenario text to run on the machine (no `machine:`, no `disturbance:`), inside the
-    safe box start +- `box_m` (m) on every axis (None: the machine's travel)."""
+    safe box start +- `box_m` (m) on every axis (None: the machine's travel).
+
+    `hold_v_per_m`: the P law (V/m per axis) that, on a machine that keeps its state from
+    one experiment to the next, first brings the axes to the experiment's start and holds
+    them there to settle (None: the experiment starts wherever the machine is)."""
 
     name: str
     text: str
     box_m: float | None = None
+    hold_v_per_m: Vec3 | None = None
 
 
 @dataclass
@@ -81,6 +92,7 @@ class Record:
     bag: Path | None
     faults: list[dict[str, Any]] = field(default_factory=list)
     metrics: dict[str, Any] = field(default_factory=dict)
+    started_s: float = 0.0  # the machine's time when it started (s)
 
     @property
     def n_ticks(self) -> int:
@@ -129,9 +141,13 @@ class BackendMachine:
     box's limits, and closes the backend."""
 
     def __init__(self, config: MachineModel, backend: Callable[[Any, int], Backend],
-                 rate_hz: float = 1000.0) -> None:
+                 rate_hz: float = 1000.0, keeps_state: bool = True,
+                 settle_s: float = RETURN_SETTLE_S) -> None:
         self._model = config
         self._backend = backend
+        self.keeps_state = bool(keeps_state)
+        self.settle_s = float(settle_s)
+        self.returns: list[Record] = []  # the returns to the start that ran
         ax = [config.axes[a] for a in AXES]
         self._interface = Interface(
             float(rate_hz), tuple(a.command_limit_v for a in ax),  # type: ignore[arg-type]
@@ -176,15 +192,53 @@ class BackendMachine:
 
     def run(self, experiment: Experiment, bag: Path | None,
             progress: Callable[[int, int], None] | None = None) -> Record:
-        """Run the experiment from rest into the bag directory `bag` (must not exist; None:
-        no bag, a dry run)."""
+        """Run the experiment into the bag directory `bag` (must not exist; None: no bag, a
+        dry run). On a machine that keeps its state, an experiment with a holding law is
+        preceded by a return to its start (its own session and bag, `<bag>_return`): the
+        record of a return that tripped is returned instead of the experiment's."""
+        scn = self._scenario(experiment)
+        if self.keeps_state and experiment.hold_v_per_m is not None:
+            back = self._return_to_start(experiment, scn, bag)
+            if back is not None and back.faults:
+                return back
+        return self._run_scenario(scn, experiment.name, experiment.box_m, bag, progress)
+
+    def position_m(self) -> Vec3:
+        """The encoders' reading now (m), in a session of its own (amplifiers off, brake
+        on: nothing moves)."""
+        backend = self._backend(None, self._clock)
+        try:
+            return backend.read_encoders(0)
+        finally:
+            backend.close()
+
+    def _return_to_start(self, experiment: Experiment, scn: Any, bag: Path | None
+                         ) -> Record | None:
+        """A line from where the encoders read to the experiment's start at
+        RETURN_FEED_MM_S, then `settle_s` of holding there, under the experiment's holding
+        law and following error (the machine's travel as the box); None when the machine
+        has not run yet and reads within RETURN_TOLERANCE_M of the start."""
+        start = np.asarray(scn.trajectory.position[0], float)
+        here = np.asarray(self.position_m(), float)
+        if self._clock == 0 and np.all(np.abs(here - start) <= RETURN_TOLERANCE_M):
+            return None
+        name = f"{experiment.name}_return"
+        text = return_text(name, tuple(here), tuple(start), experiment.hold_v_per_m,  # type: ignore[arg-type]
+                           self.settle_s, scn.rate_hz, scn.safety.following_error_m)
+        back = self._run_scenario(self._scenario(Experiment(name, text)), name, None,
+                                  None if bag is None else bag.with_name(bag.name + "_return"))
+        self.returns.append(back)
+        return back
+
+    def _run_scenario(self, scn: Any, name: str, box_m: float | None, bag: Path | None,
+                      progress: Callable[[int, int], None] | None = None) -> Record:
+        """Step the scenario over the backend from its tick 0 to its end or first fault."""
         from mill_bag.runbag import write_run_bag
         from mill_plant.machine_side import MachineSide
         from mill_sim.closed_loop import ClosedLoop
         from mill_sim.metrics import run_metrics
         from mill_sim.offline import TickLog
 
-        scn = self._scenario(experiment)
         rate = scn.rate_hz
         n = scn.n_ticks
         backend = self._backend(scn, self._clock)
@@ -192,7 +246,7 @@ class BackendMachine:
         try:
             backend.enable_amplifiers()  # first: the axis is held when the brake lets go
             backend.release_brake()
-            side = MachineSide(backend, self._limits(scn, experiment.box_m), rate, scn.t0_ns,
+            side = MachineSide(backend, self._limits(scn, box_m), rate, scn.t0_ns,
                                n, scn.safety.lockstep_timeout_s)
             loop = ClosedLoop(scn, side=side)
             every = max(1, n // 20)
@@ -207,19 +261,47 @@ class BackendMachine:
             backend.close()
         if progress is not None:
             progress(n, n)
+        started_s = self.elapsed_s
         self._clock += len(ticks)
         run = TickLog.of_ticks(scn, ticks, 0).to_run_data()
         metrics = run_metrics(run, scn.path)
-        metrics.update({"scenario": experiment.name, "mode": "offline",
+        metrics.update({"scenario": name, "mode": "offline",
                         "rate_hz": rate, "duration_s": len(ticks) / rate,
                         "controller": scn.controller.kind, "box_mm": (
-                            None if experiment.box_m is None else experiment.box_m * 1e3)})
+                            None if box_m is None else box_m * 1e3)})
         if bag is not None:
             write_run_bag(bag, run, scn.t0_ns)
             (bag / "summary.json").write_text(json.dumps(finite_or_none(metrics), indent=2)
                                               + "\n")
-        return Record(experiment.name, rate, run.effort.copy(), run.measured.copy(),
-                      run.setpoint.copy(), bag, list(metrics["faults"]), metrics)
+        return Record(name, rate, run.effort.copy(), run.measured.copy(),
+                      run.setpoint.copy(), bag, list(metrics["faults"]), metrics, started_s)
+
+
+def return_text(name: str, here_m: Vec3, start_m: Vec3, gains_v_per_m: Vec3,
+                settle_s: float, rate_hz: float, following_error_m: float | None) -> str:
+    """The scenario of a return to the start: a line from `here_m` to `start_m` (m) at
+    RETURN_FEED_MM_S under P laws (V/m per axis), then `settle_s` of holding there."""
+    here, start = np.asarray(here_m, float), np.asarray(start_m, float)
+    dist_mm = float(np.linalg.norm(here - start)) * 1e3
+    if dist_mm * 1e-3 <= RETURN_TOLERANCE_M:
+        path: dict[str, Any] = {"type": "hold", "position_mm": [float(v) * 1e3 for v in start]}
+        move_s = 0.0
+    else:
+        path = {"type": "line", "start_mm": [float(v) * 1e3 for v in here],
+                "end_mm": [float(v) * 1e3 for v in start]}
+        move_s = dist_mm / RETURN_FEED_MM_S + 2 * RETURN_FEED_MM_S / RETURN_ACCEL_MM_S2
+    doc: dict[str, Any] = {
+        "description": f"{name}: back to the start and settle there", "rate_hz": rate_hz,
+        "seed": 0, "path": path,
+        "limits": {"feed_mm_s": RETURN_FEED_MM_S, "acceleration_mm_s2": RETURN_ACCEL_MM_S2,
+                   "jerk_mm_s3": RETURN_JERK_MM_S3},
+        "duration_s": round(move_s + settle_s, 3),
+        "controller": {"type": "pid", "gain_unit": "V/m", "anti_windup": True,
+                       "axes": {a: {"kp": float(g), "ki": 0.0, "kd": 0.0, "n": 100.0}
+                                for a, g in zip(AXES, gains_v_per_m)}}}
+    if following_error_m:
+        doc["safety"] = {"following_error_mm": following_error_m * 1e3}
+    return yaml.safe_dump(doc, sort_keys=False, width=10_000)
 
 
 class SimulatedMachine(BackendMachine):
@@ -235,7 +317,7 @@ class SimulatedMachine(BackendMachine):
                                    if isinstance(disturbance, str) else list(disturbance or []))
         self._seed = int(seed)
         self._delay = int(delay_ticks)
-        super().__init__(loaded, self._simulator, rate_hz)
+        super().__init__(loaded, self._simulator, rate_hz, keeps_state=False)
 
     def _simulator(self, scn: Any, start_tick: int) -> Backend:
         """The simulator of the machine for one experiment, from rest, opened."""

@@ -29,10 +29,22 @@ def register(sub: argparse._SubParsersAction) -> None:
     s.add_argument("--machine", default="machine_default",
                    help="the machine to commission: a machine-model file, simulated "
                         "(default the shipped machine_default); commissioning reads only "
-                        "its experiments' data")
+                        "its experiments' data. With --plant axis_driver: the DAQ "
+                        "emulator's model, or with --address the drive's configuration "
+                        "only (command limits, travel, encoders)")
     s.add_argument("--disturbance", default=None, metavar="YAML",
                    help="the simulated machine's disturbance: a list in the scenario "
                         "`disturbance:` syntax (not told to commissioning)")
+    s.add_argument("--plant", default="plant_sim", choices=("plant_sim", "axis_driver"),
+                   help="plant_sim: the simulated machine in this process (each experiment "
+                        "from rest); axis_driver: the machine behind --backend udp")
+    s.add_argument("--backend", default=None, choices=("udp",),
+                   help="with --plant axis_driver: udp, a DAQ (the DAQ emulator started "
+                        "for the commissioning with --machine and --disturbance, or the "
+                        "one at --address)")
+    s.add_argument("--address", default=None, metavar="HOST:PORT",
+                   help="with --backend udp: commission the DAQ already running there (a "
+                        "real machine, or an emulator started by hand)")
     s.add_argument("--prior", default=None, metavar="FILE",
                    help="a machine model used as a prior (the multisines' shaping below the "
                         "probe's band); none by default")
@@ -73,13 +85,15 @@ def _table(doc: dict[str, Any]) -> str:
     lines.append(f"benchmark: Ex {rms['x']:.3f}, Ey {rms['y']:.3f}, Ez {rms['z']:.3f}, "
                  f"Ec {rms['contour']:.3f} um; floor {doc['floor_um']:.3f} um; ratio "
                  f"{doc['ratio_to_floor']:.3f}")
-    lines.append(f"machine time: {doc['machine_time_s']:.1f} s")
+    lines.append(f"machine time: {doc['machine_time_s']:.1f} s (wall {doc['wall_time_s']:.1f} "
+                 "s, lockstep)")
     return "\n".join(lines)
 
 
 def cmd_commission(args: argparse.Namespace) -> int:
-    from mill_cli.commission import commission, simulated_machine
+    from mill_cli.commission import commission
     from mill_cli.commission_plan import plan_for_budget
+    from mill_cli.commission_target import RETURN_BUDGET_S, Target, check_target, open_target
     from mill_common.console import UserError, log
     from mill_sim.faults import EXIT_FAULT
 
@@ -87,10 +101,13 @@ def cmd_commission(args: argparse.Namespace) -> int:
         raise UserError(f"--box-mm must be > 0, got {args.box_mm:g}")
     if args.seed < 0:
         raise UserError(f"--seed must be >= 0, got {args.seed}")
-    plan = plan_for_budget(args.max_machine_time_s, args.box_mm * 1e-3, args.seed)
-    machine = simulated_machine(args.machine, args.disturbance, args.seed)
-    doc = commission(machine, plan, args.out, args.prior,
-                     {"machine": args.machine, "disturbance": args.disturbance})
+    target = Target(args.plant, args.backend, args.address, args.machine, args.disturbance,
+                    args.seed)
+    check_target(target)
+    plan = plan_for_budget(args.max_machine_time_s, args.box_mm * 1e-3, args.seed,
+                           RETURN_BUDGET_S if target.plant == "axis_driver" else 0.0)
+    with open_target(target) as machine:
+        doc = commission(machine, plan, args.out, args.prior, target.doc())
     if args.json:
         emit_json(doc)
     elif "fault" not in doc:
