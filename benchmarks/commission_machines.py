@@ -1,0 +1,110 @@
+"""Commissioning on every machine of `mill_sim.machine_cases`, beside the published
+controllers on the same machine: the table of the README.
+
+For each case, `benchmarks/commission.py --case NAME --json` (the full default plan; the
+simulated machine, or with `--udp` the DAQ emulator) gives the commissioned Ec, the true
+machine's floor, the case's goal, the poles' errors and the margins; then the published
+H-infinity controllers (`thesis_hinf`) run the same inclined circle on the true machine
+under the case's disturbance, when the stability gate admits them there. Prints a Markdown
+table (and `--json` the rows); exit status 1 when a case misses its goal.
+
+    .venv/bin/python benchmarks/commission_machines.py [--cases a,b] [--udp] [--json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from mill_sim.machine_cases import case_names, get_case, write_case
+
+HERE = Path(__file__).resolve().parent
+PUBLISHED = HERE.parent / "src" / "mill_bringup" / "scenarios" / "thesis_hinf.yaml"
+
+
+def published_ec(case_name: str, tmp: Path) -> tuple[float | None, str]:
+    """Ec (um) of the published H-infinity controllers on the case's true machine under its
+    disturbance, or None and why (the gate's refusal, or a fault)."""
+    from mill_common.config import ConfigError
+    from mill_sim.metrics import run_metrics
+    from mill_sim.offline import simulate
+    from mill_sim.scenario import parse_scenario
+    from mill_sim.scenario_gate import gate_scenario
+
+    case = get_case(case_name)
+    model, _ = write_case(case, tmp)
+    doc = yaml.safe_load(PUBLISHED.read_text())
+    doc["machine"] = str(model)
+    doc["disturbance"] = yaml.safe_load(case.disturbance)
+    try:
+        scn = parse_scenario(yaml.safe_dump(doc), f"published on {case_name}")
+        gate_scenario(scn)
+    except (ConfigError, ValueError) as exc:
+        return None, f"gate: {str(exc).splitlines()[0][:80]}"
+    run = simulate(scn).to_run_data()
+    m = run_metrics(run, scn.path)
+    if m["faults"]:
+        return None, "fault: " + ", ".join(f["code"] for f in m["faults"])
+    return float(m["rms_um"]["contour"]), ""
+
+
+def commissioned(case_name: str, udp: bool) -> dict[str, Any]:
+    cmd = [sys.executable, str(HERE / "commission.py"), "--case", case_name, "--json"]
+    if udp:
+        cmd.append("--udp")
+    r = subprocess.run(cmd, capture_output=True, text=True)
+    if not r.stdout.strip():
+        last = (r.stderr.strip().splitlines() or ["no output"])[-1]
+        return {"error": last}
+    doc = json.loads(r.stdout)
+    doc["met"] = r.returncode == 0
+    return doc
+
+
+def _f(v: float | None, digits: int = 2) -> str:
+    return "-" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{v:.{digits}f}"
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--cases", default=",".join(case_names()))
+    ap.add_argument("--udp", action="store_true", help="through the DAQ emulator")
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args(argv)
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="cases-") as tmp:
+        for name in args.cases.split(","):
+            got = commissioned(name, args.udp)
+            pub, why = published_ec(name, Path(tmp))
+            rows.append({"case": name, "description": get_case(name).description,
+                         "commissioned": got, "published_ec_um": pub, "published_note": why})
+            print(f"{name}: done", file=sys.stderr)
+    if args.json:
+        print(json.dumps(rows, indent=2, default=str))
+    else:
+        print("| machine | Ec commissioned (um) | floor (um) | goal (um) | met | machine "
+              "time (s) | published H-inf Ec (um) |")
+        print("|---|---|---|---|---|---|---|")
+        for row in rows:
+            c = row["commissioned"]
+            if "error" in c:
+                print(f"| {row['case']} | {c['error']} | | | no | | "
+                      f"{_f(row['published_ec_um'])} {row['published_note']} |")
+                continue
+            print(f"| {row['case']} | {_f(c['rms_um']['contour'])} | {_f(c['floor_true_um'])} "
+                  f"| {_f(c.get('goal_um'))} | {'yes' if c['met'] else 'no'} | "
+                  f"{c['machine_time_s']:.1f} | {_f(row['published_ec_um'])}"
+                  f"{' (' + row['published_note'] + ')' if row['published_note'] else ''} |")
+    return 0 if all(r["commissioned"].get("met") for r in rows) else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
