@@ -7,7 +7,10 @@ the machine-time budget) on a simulated machine, then, as the harness that knows
 machine, prints beside what commissioning found: the true poles and the relative error of
 each identified one inside the excited band, the true tone, and the floor of the true
 machine for the same path and disturbance (`mill_sim.floor`) beside the one commissioning
-computed from its identified model. Exit status 1 when the goal is missed.
+computed from its identified model, and the commissioned loops' margins on the true plant
+of each axis (the controllers as the benchmark scenario builds them). Exit status 1 when
+the goal is missed (with --case: also identified poles off by more than 5 % inside the
+band, or a loop on the true plant below PM 40 deg or modulus margin 0.5).
 
     .venv/bin/python benchmarks/commission.py [--case NAME | --machine FILE]
         [--disturbance YAML]
@@ -39,6 +42,9 @@ from mill_sim.scenario import parse_scenario
 DIST75 = "- {type: sinusoid, amplitude_um: 100, frequency_rad_s: 75, axes: [x, y, z]}\n"
 GOAL_RATIO = 1.3
 GOAL_MACHINE_S = 180.0
+MIN_PHASE_MARGIN_DEG = 40.0  # the margins the goal holds on the true plant
+MIN_MODULUS_MARGIN = 0.5
+POLE_GOAL_REL = 0.05  # identified poles within 5 % where excited
 
 
 def true_floor(machine_file: str, disturbance_text: str, benchmark: Path) -> float:
@@ -56,22 +62,47 @@ def true_floor(machine_file: str, disturbance_text: str, benchmark: Path) -> flo
                          scn.rate_hz, tones).contour_um
 
 
-def pole_errors(machine_file: str, ident: dict[str, Any]) -> dict[str, list[str]]:
+def pole_errors(machine_file: str, ident: dict[str, Any]
+                ) -> tuple[dict[str, list[str]], dict[str, list[float]]]:
     """Per axis each true pole: its value and, inside the excited band, the relative error
-    of the nearest identified pole."""
+    of the nearest identified pole; and those relative errors."""
     model = load_machine_model(machine_file)
-    out = {}
+    out, rel = {}, {}
     for a in "xyz":
         lo, hi = ident[a]["band_rad_s"]
         got = np.array([complex(*p) for p in ident[a]["poles"]])
-        rows = []
+        rows, errs = [], []
         for p in np.roots(model.axes[a].den):
             if lo / 3 < abs(p) < 3 * hi:
                 err = float(np.min(np.abs(got - p)) / abs(p))
                 rows.append(f"{p:.5g}: {100 * err:.2f} %")
+                errs.append(err)
             else:
                 rows.append(f"{p:.5g}: outside the band")
-        out[a] = rows
+        out[a], rel[a] = rows, errs
+    return out, rel
+
+
+def true_margins(machine_file: str, scenario: Path) -> dict[str, dict[str, float]]:
+    """Per axis the commissioned loop K (1 + R) (built as the benchmark scenario builds it:
+    its internal models designed on the identified model) on the TRUE plant: closed-loop
+    pole radius, phase margin (deg), gain margin (dB), modulus margin, crossover (rad/s)."""
+    from mill_control.gate import GateThresholds, check_axis
+    from mill_control.specs import build_axis_controller
+
+    plant = load_machine_model(machine_file)
+    scn = parse_scenario(scenario.read_text(), "benchmark")
+    out = {}
+    for a in "xyz":
+        ctrl = build_axis_controller(scn.controller, a, scn.rate_hz,
+                                     scn.machine.axes[a].command_limit_v, scn.machine)
+        rep = check_axis(plant.axes[a].discrete(scn.rate_hz), ctrl.discrete,  # type: ignore[union-attr]
+                         GateThresholds(min_modulus_margin=MIN_MODULUS_MARGIN,
+                                        min_phase_margin_deg=MIN_PHASE_MARGIN_DEG), axis=a)
+        f = rep.axes[a]
+        out[a] = {"pole_radius": f.pole_radius, "phase_margin_deg": f.phase_margin_deg,
+                  "gain_margin_db": f.gain_margin_db, "modulus_margin": f.modulus_margin,
+                  "crossover_rad_s": f.crossover_rad_s, "ok": rep.ok}
     return out
 
 
@@ -106,9 +137,10 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     floor_true = true_floor(args.machine, dist.read_text(), out / "benchmark.yaml")
     ec = doc["benchmark"]["rms_um"]["contour"]
+    poles, rel = pole_errors(args.machine, doc["identification"])
     result = {
         "machine_time_s": doc["machine_time_s"], "wall_s": wall,
-        "poles": pole_errors(args.machine, doc["identification"]),
+        "poles": poles, "pole_rel_errors": rel,
         "orders": {a: doc["identification"][a]["order"] for a in "xyz"},
         "tones": doc["disturbance"]["tones"], "rms_um": doc["benchmark"]["rms_um"],
         "floor_um": doc["floor_um"], "floor_true_um": floor_true,
@@ -116,12 +148,17 @@ def main(argv: list[str] | None = None) -> int:
         "ratio_to_true_floor": ec / floor_true if floor_true > 0 else math.nan,
         "design": {a: {k: doc["design"][a][k] for k in ("crossover_rad_s", "phase_margin_deg",
                                                         "modulus_margin")} for a in "xyz"},
+        "true_margins": true_margins(args.machine, out / "benchmark.yaml"),
         "out": str(out),
     }
     goal_um = case.goal_um(floor_true) if case else GOAL_RATIO * floor_true
     result["goal_um"] = goal_um
+    margins_ok = all(m["ok"] for m in result["true_margins"].values())
+    poles_ok = all(e <= POLE_GOAL_REL for es in result["pole_rel_errors"].values() for e in es)
     ok = (doc["machine_time_s"] <= GOAL_MACHINE_S
-          and (floor_true == 0 and case is None or ec <= goal_um))
+          and (floor_true == 0 and case is None or ec <= goal_um)
+          and (case is None or margins_ok and poles_ok))
+    result["margins_met"], result["poles_met"] = margins_ok, poles_ok
     if args.json:
         print(json.dumps(finite_or_none(result), indent=2))
     else:
@@ -133,8 +170,12 @@ def main(argv: list[str] | None = None) -> int:
             print(f"tone {t['frequency_rad_s']:.4f} rad/s: " + ", ".join(
                 f"{a} {v:.2f}" for a, v in t["amplitude_um"].items()) + " um")
         for a, d in result["design"].items():
+            t = result["true_margins"][a]
             print(f"design {a}: crossover {d['crossover_rad_s']:.0f} rad/s, PM "
-                  f"{d['phase_margin_deg']:.1f} deg, modulus margin {d['modulus_margin']:.2f}")
+                  f"{d['phase_margin_deg']:.1f} deg, modulus margin {d['modulus_margin']:.2f}; "
+                  f"on the true plant: crossover {t['crossover_rad_s']:.0f} rad/s, PM "
+                  f"{t['phase_margin_deg']:.1f} deg, modulus margin {t['modulus_margin']:.2f}, "
+                  f"pole radius {t['pole_radius']:.9f}")
         rms = result["rms_um"]
         print(f"benchmark: Ex {rms['x']:.2f}, Ey {rms['y']:.2f}, Ez {rms['z']:.2f}, "
               f"Ec {ec:.2f} um")
@@ -142,7 +183,10 @@ def main(argv: list[str] | None = None) -> int:
               f"(true machine); Ec / floor {doc['ratio_to_floor']:.3f} / "
               f"{result['ratio_to_true_floor']:.3f}")
         print(f"machine time {doc['machine_time_s']:.1f} s, wall {wall:.0f} s; goal (Ec <= "
-              f"{goal_um:.2f} um, machine time <= {GOAL_MACHINE_S:.0f} s): "
+              f"{goal_um:.2f} um, machine time <= {GOAL_MACHINE_S:.0f} s"
+              + (f", poles within {100 * POLE_GOAL_REL:g} % "
+                 f"({'yes' if poles_ok else 'no'}), margins on the true plant ("
+                 f"{'yes' if margins_ok else 'no'})" if case else "") + "): "
               f"{'met' if ok else 'MISSED'}; results in {out}")
     return 0 if ok else 1
 

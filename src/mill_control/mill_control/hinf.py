@@ -33,6 +33,7 @@ from mill_common.resources import shipped_file
 __all__ = [
     "INPUT_UNITS",
     "LtiAxisController",
+    "conditioning_is_damped",
     "load_controller_file",
     "parse_controller_section",
     "shipped_controller_path",
@@ -45,6 +46,36 @@ _DT_RTOL = 1e-12
 # A feedthrough |D| below this fraction of the controller's peak gain is negligible: the
 # anti-windup then holds the state instead of dividing by D.
 _NEGLIGIBLE_D = 1e-6
+# Conditioning (Hanus) is used where the clamped controller's modes below half the Nyquist
+# frequency have at least this damping ratio (see `conditioning_is_damped`).
+CONDITIONING_MIN_DAMPING = 0.1
+
+
+def conditioning_is_damped(disc: ModalSystem, min_damping: float = CONDITIONING_MIN_DAMPING
+                           ) -> bool:
+    """Whether Hanus conditioning keeps a discrete controller well damped while clamped.
+
+    Fed the realisable error e + (u_clamped - u) / D, the controller's state moves with
+    A - B C / D: its own zeros. A notch's lightly damped zeros (a controller that cancels
+    a structural mode) then ring at the mode while the command is clamped, and a zero in
+    the right half-plane runs away. True when every eigenvalue z of A - B C / D below half
+    the Nyquist frequency (s = ln(z) / dt, |Im s| < pi / (2 dt)) has a damping ratio
+    -Re s / |s| of at least `min_damping` (those above are not judged: the bilinear
+    transform puts a strictly proper controller's zero at infinity at z = -1). False
+    without a feedthrough (D = 0) or without a period.
+    """
+    d = float(disc.d)
+    dt = disc.dt
+    if d == 0.0 or dt is None or disc.order == 0:
+        return d != 0.0 and dt is not None
+    a, b, c, _ = disc.to_ss()
+    z = np.linalg.eigvals(a - b @ c / d).astype(complex)
+    with np.errstate(divide="ignore"):
+        s = np.log(z) / dt
+    low = np.abs(s.imag) < 0.5 * math.pi / dt
+    mag = np.abs(s[low])
+    zeta = np.where(mag > 0, -s[low].real / np.where(mag > 0, mag, 1.0), 1.0)
+    return bool(np.all(np.isfinite(s[low])) and np.all(zeta >= min_damping))
 
 
 # --------------------------------------------------------------------------------------
@@ -180,7 +211,9 @@ class LtiAxisController:
     e_r = e + (u_clamped - u)/D, the error for which the controller would have produced
     exactly the clamped command, so the state stays consistent with what the actuator
     really received. It needs a feedthrough D; if |D| is negligible (below 1e-6 of the
-    controller's peak gain) the state is simply held while clamped.
+    controller's peak gain) the state is simply held while clamped. Where conditioning
+    would leave the clamped controller lightly damped (`conditioning_is_damped`: a notch's
+    zeros), the state moves with the error itself while clamped.
     """
 
     def __init__(self, system: ModalSystem, rate_hz: float, method: str = "tustin",
@@ -213,6 +246,8 @@ class LtiAxisController:
         w = np.logspace(-4, math.log10(math.pi * rate_hz), 400)
         peak = float(np.max(np.abs(disc.freqresp(w)))) if disc.order else abs(d)
         self._d_inv = 1.0 / d if abs(d) > _NEGLIGIBLE_D * peak else None
+        if self._d_inv is not None and not conditioning_is_damped(disc):
+            self._d_inv = 0.0  # clamped, the state moves with the error itself
 
     @property
     def order(self) -> int:

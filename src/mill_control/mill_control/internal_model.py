@@ -14,7 +14,8 @@ circle to radius about 1 - mu/2 (convergence per tick), to first order in mu.
 
 Under the command clamp (w = u_clamped - u_unclamped, V) each term needs anti-windup:
 - h = 0 (integral action) and K itself: conditioning (Hanus): their state moves with the
-  "realisable" error e + w / D, D the controller's feedthrough;
+  "realisable" error e + w / D, D the controller's feedthrough (K itself moves with the
+  error e where that would leave it lightly damped: `hinf.conditioning_is_damped`);
 - h >= 1: a saturation gradient. The bounded command that minimises the error of a
   periodic disturbance satisfies u = clip(u + alpha G* e) (G* the adjoint of the plant):
   the clipped-off part of the command is proportional to the plant-filtered error. With
@@ -35,6 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mill_common.lti import Block, ModalSystem, series
+from mill_control.hinf import conditioning_is_damped
 
 __all__ = ["InternalModelSpec", "ContourModelSpec", "ResonatorBank", "PlugInController",
            "AdaptivePlugInController", "ReferenceCrossCoupling", "design_bank",
@@ -130,7 +132,8 @@ class PlugInController:
         self.controller = ctrl  # K alone (the batch loop steps it as an array)
         self._k = ctrl.stepper()
         d = float(ctrl.d)
-        self._d_inv = 1.0 / d if d != 0.0 else 0.0
+        # K conditioned (Hanus) unless that leaves it lightly damped while clamped
+        self._d_inv = 1.0 / d if d != 0.0 and conditioning_is_damped(ctrl) else 0.0
         self._terms = [(h, c, s, g.real, g.imag, gw.real, gw.imag)
                        for h, c, s, g, gw in bank.terms]
         self._x = [0.0] * (2 * len(self._terms))
