@@ -336,7 +336,7 @@ def design_controllers(idents: Mapping[str, Any], interface: Interface, tones: S
 
     r = rule or DesignRule()
     rate = interface.rate_hz
-    models = {a: design_plant(idents[a].num, idents[a].den, idents[a].band_rad_s[0])
+    models = {a: design_plant(idents[a].num, idents[a].den, *idents[a].band_rad_s)
               for a in AXES}
     model = identified_machine(models, interface, "identified by millctl commission")
     model_file = write_machine_model(model, work / "identified_model.yaml", model.description)

@@ -20,12 +20,17 @@ The crossover, as high as these allow (`crossover_candidates`, rad/s):
 
 `design_plant`: poles the data does not determine (slower than a tenth of the lowest
 excited line: a near-integrator's pole, identified anywhere between 0 and there) are put at
-that bound, so the controller does not cancel a pole at the origin; the model is the same
-over the band.
+that bound, so the controller does not cancel a pole at the origin; poles faster than 3 x
+the highest line (an output-error fit of data no linear model explains, e.g. under
+stick-slip friction, can put an undamped pair anywhere up there, which leaves the
+synthesis ill-conditioned) are dropped with their DC gain kept; the model is the same over
+the band.
 
 `sample_plants`: each pole and zero moved by a normal draw of its standard deviation, at
 least `floor_rel` and at most CAP_REL of its magnitude (a root the data does not determine
-has a standard deviation larger than itself; conjugate pairs together), the gain at the
+has a standard deviation larger than itself; conjugate pairs together, their real part
+relative to the real part: a lightly damped pair's damping moves by that share of
+itself), the gain at the
 band's geometric centre scaled by a normal draw of `floor_rel`. Units: m/V, rad/s.
 """
 
@@ -41,6 +46,7 @@ from numpy.typing import ArrayLike
 from mill_control.synthesis import Weights
 
 CAP_REL = 0.25  # the largest standard deviation of a sampled root, relative to it
+FAST_POLE_RATIO = 3.0  # poles above this x the highest excited line: not determined
 
 __all__ = ["DesignRule", "design_weights", "crossover_candidates", "design_plant",
            "synthesis_plant", "sample_plants", "lightly_damped_modes"]
@@ -113,15 +119,26 @@ def crossover_candidates(limits: dict[str, float], modes_rad_s: Sequence[float],
         w *= r.step
 
 
-def design_plant(num: ArrayLike, den: ArrayLike, band_min_rad_s: float
-                 ) -> tuple[np.ndarray, np.ndarray]:
-    """num/den (descending, m/V) with poles slower than band_min / 10 put at that bound."""
+def design_plant(num: ArrayLike, den: ArrayLike, band_min_rad_s: float,
+                 band_max_rad_s: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """num/den (descending, m/V) with poles slower than band_min / 10 put at that bound and
+    (with `band_max_rad_s`) poles faster than FAST_POLE_RATIO x band_max dropped, the DC
+    gain kept (neither is determined by the data)."""
     lo = band_min_rad_s / 10.0
-    poles = np.roots(np.asarray(den, float))
+    num = np.asarray(num, float)
+    den = np.asarray(den, float)
+    poles = np.roots(den)
     moved = np.array([p if abs(p) >= lo else (-lo if abs(p.imag) == 0 else p * lo / abs(p))
                       for p in poles])
-    return np.asarray(num, float).copy(), np.real(np.poly(moved)) * float(
-        np.asarray(den, float)[0])
+    lead = float(den[0])
+    if band_max_rad_s is not None:
+        fast = np.abs(moved) > FAST_POLE_RATIO * band_max_rad_s
+        n_zeros = len(np.trim_zeros(num, "f")) - 1
+        keep = moved[~fast]
+        if fast.any() and len(keep) > n_zeros:  # stays proper
+            lead *= float(np.real(np.prod(-moved[fast])))  # the dropped poles' DC gain
+            moved = keep
+    return num.copy(), np.real(np.poly(moved)) * lead
 
 
 def synthesis_plant(num: ArrayLike, den: ArrayLike, crossover_rad_s: float,
@@ -160,7 +177,10 @@ def _perturbed(roots: np.ndarray, sigma: np.ndarray, floor_rel: float,
         if abs(r.imag) > 0:
             j = next((k for k in range(len(roots)) if k != i and k not in done
                       and abs(roots[k] - np.conj(r)) <= 1e-9 * max(abs(r), 1.0)), None)
-            q = r + complex(rng.normal(0.0, s), rng.normal(0.0, s))
+            # the real part (the damping) relative to itself: a lightly damped pair's
+            # floor is a share of its damping, not of its frequency
+            sr = min(max(abs(complex(sigma[i])), floor_rel * abs(r.real)), CAP_REL * abs(r.real))
+            q = r + complex(rng.normal(0.0, sr), rng.normal(0.0, s))
             out += [q, np.conj(q)]
             done.add(i)
             if j is not None:
