@@ -5,7 +5,8 @@ Per axis the H-infinity core (`mill_control.synthesis`) with the weights of
 `mill_control.design_rule` (the crossover as high as delay, band, noise and lightly damped
 modes allow, lowered by 0.8 until the margins hold), inside the project's laws as the
 scenarios configure them (`contour_best_disturbed`): the model-inverse feedforward (where
-every identified axis has a relative degree of at most 2: it needs no jerk),
+every identified axis has a relative degree of at most 2 once its structural modes are
+dropped, `feedforward_model`: it needs no jerk),
 integral action and internal models at the measured tones (plug-in K (1 + R), anti-windup
 under the clamp), and with a tone the internal-model cross-coupling on X and Y that turns
 what Z cannot cancel into a lag along the path. Gate, in order: every axis loop K (1 + R)
@@ -46,6 +47,7 @@ from mill_control.design_rule import (
     sample_plants,
     synthesis_plant,
 )
+from mill_control.feedforward import feedforward_model
 from mill_plant.ident_tones import Tone
 from mill_sim.machine_runner import Interface
 
@@ -342,8 +344,8 @@ def design_controllers(idents: Mapping[str, Any], interface: Interface, tones: S
     model_file = write_machine_model(model, work / "identified_model.yaml", model.description)
     w1, harmonics = internal_model_harmonics(tones, noise_m, rate)
     contour = bool(tones)  # the contour model needs a tone
-    feedforward = all(len(np.trim_zeros(np.asarray(d), "f")) - len(np.trim_zeros(
-        np.asarray(n), "f")) <= MAX_FEEDFORWARD_DEGREE for n, d in models.values())
+    feedforward = all(len(d) - len(n) <= MAX_FEEDFORWARD_DEGREE for n, d in (
+        feedforward_model(*m) for m in models.values()))
     if not feedforward:
         log(f"commission: no model-inverse feedforward: an identified axis has a relative "
             f"degree above {MAX_FEEDFORWARD_DEGREE}")

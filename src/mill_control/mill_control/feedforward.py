@@ -26,10 +26,40 @@ from collections.abc import Sequence
 
 import numpy as np
 
-__all__ = ["ModelInverseFeedforward"]
+__all__ = ["ModelInverseFeedforward", "feedforward_model"]
 
 # Coefficients below this fraction of the largest one are rounding residue of the division.
 _REMAINDER_RTOL = 1e-12
+
+
+# A pole pair with a damping ratio below this is a structural mode (see feedforward_model).
+MODE_DAMPING = 0.2
+MAX_RELATIVE_DEGREE = 2
+
+
+def feedforward_model(num: Sequence[float], den: Sequence[float]
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """The model the feedforward inverts: num/den (descending) with its lightly damped pole
+    pairs (damping ratio below MODE_DAMPING; structural modes) dropped, the fastest first and
+    their DC gain kept, while the relative degree is above MAX_RELATIVE_DEGREE (the setpoint
+    carries no jerk). The inverse then follows the rigid body below the modes; a model
+    without such pairs comes back unchanged."""
+    num_a = np.trim_zeros(np.asarray(num, float), "f")
+    den_a = np.trim_zeros(np.asarray(den, float), "f")
+    poles = list(np.roots(den_a)) if len(den_a) > 1 else []
+    lead = float(den_a[0]) if len(den_a) else 0.0
+    while len(poles) - (len(num_a) - 1) > MAX_RELATIVE_DEGREE:
+        modes = [p for p in poles if p.imag > 0 and -p.real / abs(p) < MODE_DAMPING]
+        if not modes:
+            break
+        m = max(modes, key=abs)
+        i = poles.index(m)
+        j = min((k for k in range(len(poles)) if k != i), key=lambda k: abs(poles[k] - np.conj(m)))
+        poles = [p for k, p in enumerate(poles) if k not in (i, j)]
+        lead *= abs(m) ** 2  # (s - m)(s - m*) at s = 0
+    if len(poles) == len(den_a) - 1:
+        return num_a, den_a
+    return num_a, np.real(np.poly(poles)) * lead
 
 
 class ModelInverseFeedforward:

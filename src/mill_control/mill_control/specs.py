@@ -18,7 +18,7 @@ from mill_common.paramschema import INT64_MAX
 from mill_control.axis_law import AxisLaw
 from mill_control.contour import CrossCoupling
 from mill_control.excited import Excited
-from mill_control.feedforward import ModelInverseFeedforward
+from mill_control.feedforward import ModelInverseFeedforward, feedforward_model
 from mill_control.hinf import LtiAxisController, load_controller_file, shipped_controller_path
 from mill_control.internal_model import (
     AdaptivePlugInController,
@@ -393,7 +393,7 @@ def build_axis_law(spec: ControllerSpec, axis: str, rate_hz: float,
     ff = None
     if getattr(spec, "feedforward", None) == "model_inverse":
         m = machine.axes[axis]
-        ff = ModelInverseFeedforward(m.num, m.den, rate_hz)
+        ff = ModelInverseFeedforward(*feedforward_model(m.num, m.den), rate_hz)
     reference = isinstance(spec, HinfSpec) and isinstance(spec.contour, ContourModelSpec)
     return AxisLaw(feedback, ff, reference)
 
