@@ -10,11 +10,13 @@ from mill_control.design_rule import (
     crossover_candidates,
     crossover_limits,
     design_plant,
+    design_weights,
     lightly_damped_modes,
     sample_plants,
     synthesis_plant,
 )
 from mill_control.holding import HoldRule, HoldSearch, StepFigures, step_figures
+from mill_control.synthesis import synthesize
 
 
 def test_step_figures():
@@ -84,3 +86,69 @@ def test_sampled_plants_are_stable_and_spread_as_stated():
     assert np.all(poles.real < 0)
     wn = np.abs(poles[:, 0])
     assert np.std(wn) / np.mean(wn) == pytest.approx(0.02 * np.sqrt(2) / np.sqrt(2), rel=0.3)
+
+
+def test_design_plant_drops_an_undamped_pair_far_above_the_band():
+    """An output-error fit of stick-slip data: an undamped pair at 6.1e5 rad/s on Z."""
+    num = [3480663142.4449453]
+    den = [1.0, 1.1545067978638623, 372020077751.7529, 429499708700.6418, 1804373659635.2932]
+    n, d = design_plant(num, den, 1.18, 785.8)
+    assert len(d) == 3 and max(abs(np.roots(d))) == pytest.approx(2.2, rel=0.05)
+    assert np.polyval(n, 0) / np.polyval(d, 0) == pytest.approx(num[0] / den[-1])
+    assert len(design_plant(num, den, 1.18)[1]) == 5  # without the band's top: kept
+
+
+def test_synthesis_of_a_stick_slip_fit_is_fast_once_its_fast_pair_is_dropped():
+    num = [3480663142.4449453]
+    den = [1.0, 1.1545067978638623, 372020077751.7529, 429499708700.6418, 1804373659635.2932]
+    n, d = synthesis_plant(*design_plant(num, den, 1.18, 785.8), 80.0)
+    res = synthesize([c * 1e6 for c in n], list(d), design_weights(80.0, 10.0),
+                     gamma_factor=1.01, time_limit_s=10.0)
+    assert res.elapsed_s < 5.0 and res.controller.order <= 6
+
+
+def _mode_y() -> tuple[np.ndarray, np.ndarray]:
+    """The shipped Y axis (m/V) in series with a 300 rad/s mode, damping 0.03, unit DC gain."""
+    num = np.array([5.48e5, 1.367e4]) * 1e-6 * 300.0 ** 2
+    den = np.polymul([1, 1.644, 8.198, 0.06571], [1, 2 * 0.03 * 300, 300.0 ** 2])
+    return num, den
+
+
+def test_the_rule_notches_a_mode_above_its_crossover_robustly():
+    """The crossover steps below the mode; the notched loop holds its margins on the model
+    and stays stable on every plant drawn around it (the pair's damping moved by a share
+    of itself, its frequency by 2 %)."""
+    from mill_common.lti import modal_from_tf
+    from mill_control.gate import GateThresholds, check_axis
+    from mill_control.hinf import LtiAxisController
+
+    num, den = design_plant(*_mode_y(), 0.785, 785.0)
+    lim = crossover_limits(lambda w: np.abs(np.polyval(num, 1j * w) / np.polyval(den, 1j * w)),
+                           1000.0, 0, 785.0, 0.0, 10.0)
+    wc = next(crossover_candidates(lim, lightly_damped_modes(np.roots(den), 0.2)))
+    assert wc == pytest.approx(150.0)
+    res = synthesize([c * 1e6 for c in synthesis_plant(num, den, wc)[0]],
+                     list(synthesis_plant(num, den, wc)[1]), design_weights(wc, 10.0),
+                     gamma_factor=1.01)
+    k = LtiAxisController(res.controller_si, 1000.0, "tustin").discrete
+    th = GateThresholds(min_phase_margin_deg=40.0, min_modulus_margin=0.5)
+    assert check_axis(modal_from_tf(num, den).discretize(1e-3, "zoh"), k, th, "y").ok
+    rng = np.random.default_rng(0)
+    loose = GateThresholds(min_gain_margin_db=0.0, min_phase_margin_deg=-np.inf)
+    for nm, dn in sample_plants(num, den, [], [], 10.0, 40, rng):
+        rep = check_axis(modal_from_tf(nm, dn).discretize(1e-3, "zoh"), k, loose, "y")
+        assert rep.axes["y"].pole_radius < 1.0
+
+
+def test_a_sampled_lightly_damped_pair_keeps_its_damping_within_a_share_of_itself():
+    rng = np.random.default_rng(1)
+    mode = -9.0 + 299.86j
+    den = np.poly([mode, np.conj(mode), -1.0])
+    zeta = []
+    for _, d in sample_plants([1.0], den, [], [], 10.0, 200, rng):
+        p = max(np.roots(d), key=lambda r: r.imag)
+        zeta.append(-p.real / abs(p))
+    assert np.mean(zeta) == pytest.approx(0.03, rel=0.02)
+    # 2 % of the real part and 2 % of the frequency (a 2 % floor of |p| on the real part
+    # would spread the damping by 67 % of itself)
+    assert np.std(zeta) / 0.03 == pytest.approx(0.02 * np.sqrt(2), rel=0.3)

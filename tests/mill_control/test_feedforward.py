@@ -66,3 +66,18 @@ def test_refuses_a_model_it_cannot_invert():
         ModelInverseFeedforward([1.0, -2.0], [1.0, 3.0, 2.0], 1000.0)
     with pytest.raises(ValueError, match="jerk"):
         ModelInverseFeedforward([1.0], [1.0, 3.0, 3.0, 1.0], 1000.0)
+
+
+def test_the_feedforward_model_drops_a_structural_mode_above_relative_degree_two():
+    from mill_control.feedforward import feedforward_model
+
+    num = np.array([5.48e5, 1.367e4]) * 1e-6 * 300.0 ** 2
+    den = np.polymul([1, 1.644, 8.198, 0.06571], [1, 2 * 0.03 * 300, 300.0 ** 2])
+    n, d = feedforward_model(num, den)
+    assert len(d) == 4 and np.allclose(np.roots(d), np.roots([1, 1.644, 8.198, 0.06571]))
+    assert np.polyval(n, 0) / np.polyval(d, 0) == pytest.approx(np.polyval(num, 0)
+                                                                / np.polyval(den, 0))
+    ModelInverseFeedforward(n, d, 1000.0)  # relative degree 2: it inverts
+    shipped = load_machine_model().axes["z"]
+    same = feedforward_model(shipped.num, shipped.den)
+    assert np.allclose(same[1], np.trim_zeros(np.asarray(shipped.den, float), "f"))

@@ -193,3 +193,34 @@ def test_unknown_shipped_name():
                        match="unknown controller file .no_such_controllers. \\(shipped: published"):
         shipped_controller_path("no_such_controllers")
     assert shipped_controller_path("published_hinf.yaml").name == "published_hinf.yaml"
+
+
+def _notch(zeta_zero: float) -> LtiAxisController:
+    """A biproper notch at 300 rad/s (zeros of damping `zeta_zero`, poles 0.7), 1 V/um."""
+    from mill_common.lti import modal_from_tf
+
+    w = 300.0
+    k = modal_from_tf([1e6, 2e6 * zeta_zero * w, 1e6 * w * w], [1.0, 2 * 0.7 * w, w * w])
+    return LtiAxisController(k, 1000.0, "tustin", limit_v=1.0, anti_windup=True)
+
+
+def test_conditioning_is_used_only_where_it_leaves_the_controller_damped(published):
+    from mill_control.hinf import conditioning_is_damped
+
+    assert not conditioning_is_damped(_notch(0.03).discrete)  # the notch's zeros ring
+    assert conditioning_is_damped(_notch(0.5).discrete)
+    # the published controllers keep their conditioning (the bilinear zero at -1 aside)
+    assert all(conditioning_is_damped(LtiAxisController(published[a], 1000.0).discrete)
+               for a in "xyz")
+
+
+def test_a_lightly_damped_controller_moves_with_the_error_while_clamped():
+    """Clamped, the notched controller's state moves as without anti-windup; the damped
+    one's is conditioned (another command after the clamp)."""
+    err = np.concatenate([np.full(20, 5e-6), np.zeros(30)])  # 5 V asked of a 1 V clamp
+    for zeta, same in ((0.03, True), (0.5, False)):
+        a, b = _notch(zeta), _notch(zeta)
+        b.anti_windup = False
+        ua = [a.step(e)[0] for e in err]
+        ub = [b.step(e)[0] for e in err]
+        assert np.allclose(ua, ub, atol=1e-12) is same

@@ -22,9 +22,9 @@ the feedback has to remove.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 __all__ = ["ModelInverseFeedforward", "feedforward_model"]
 
@@ -37,8 +37,7 @@ MODE_DAMPING = 0.2
 MAX_RELATIVE_DEGREE = 2
 
 
-def feedforward_model(num: Sequence[float], den: Sequence[float]
-                      ) -> tuple[np.ndarray, np.ndarray]:
+def feedforward_model(num: ArrayLike, den: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     """The model the feedforward inverts: num/den (descending) with its lightly damped pole
     pairs (damping ratio below MODE_DAMPING; structural modes) dropped, the fastest first and
     their DC gain kept, while the relative degree is above MAX_RELATIVE_DEGREE (the setpoint
@@ -67,7 +66,7 @@ class ModelInverseFeedforward:
 
     __slots__ = ("q", "_poles", "_residues", "_phi", "_gamma", "_w", "half_t", "dt", "_a_prev")
 
-    def __init__(self, num: Sequence[float], den: Sequence[float], rate_hz: float) -> None:
+    def __init__(self, num: ArrayLike, den: ArrayLike, rate_hz: float) -> None:
         num_a = np.trim_zeros(np.asarray(num, float), "f")
         den_a = np.trim_zeros(np.asarray(den, float), "f")
         if len(num_a) == 0 or len(den_a) == 0:
