@@ -33,7 +33,7 @@ import numpy as np
 from mill_cli.commission import commission
 from mill_cli.commission_plan import plan_for_budget
 from mill_cli.commission_target import RETURN_BUDGET_S, Target, open_target
-from mill_common.console import finite_or_none
+from mill_common.console import UserError, finite_or_none
 from mill_common.machine import load_machine_model
 from mill_plant.disturbance import Sinusoid, parse_disturbance_text
 from mill_sim.floor import ToneSpec, contour_floor
@@ -136,8 +136,12 @@ def main(argv: list[str] | None = None) -> int:
                     None, args.machine, str(dist))
     plan = plan_for_budget(args.max_machine_time_s,
                            return_s=RETURN_BUDGET_S if args.udp else 0.0)
-    with open_target(target) as machine:
-        doc = commission(machine, plan, str(out), None, target.doc())
+    try:
+        with open_target(target) as machine:
+            doc = commission(machine, plan, str(out), None, target.doc())
+    except UserError as exc:
+        print(f"commissioning stopped: {exc}", file=sys.stderr)
+        return 1
     wall = time.perf_counter() - t0
     if "fault" in doc:
         print(f"commissioning ended by a fault: {doc['fault']}", file=sys.stderr)

@@ -301,6 +301,7 @@ class Disturbance:
 
 
 NOISE_SETTLE_S = 1.0  # the quiet hold's start left out of the noise (s): the hold settles
+NOISE_LOW_RAD_S = 30.0  # the noise is the residual above this (below: drift, friction)
 
 
 def disturbance(quiet: Record, models: Mapping[str, tuple[np.ndarray, np.ndarray]],
@@ -332,6 +333,10 @@ def disturbance(quiet: Record, models: Mapping[str, tuple[np.ndarray, np.ndarray
     tones, rest = fit_tones(d, quiet.rate_hz, known)
     tones = [t for t in tones if max(t.amplitude_m) >= TONE_FLOOR_M]
     settled = rest[min(len(rest) // 2, int(NOISE_SETTLE_S * quiet.rate_hz)):]
-    noise = tuple(float(v) for v in np.sqrt(np.mean(settled ** 2, axis=0)))
+    spec = np.fft.rfft(settled - settled.mean(axis=0), axis=0)
+    w = 2 * math.pi * np.fft.rfftfreq(len(settled), 1.0 / quiet.rate_hz)
+    spec[w < NOISE_LOW_RAD_S] = 0.0  # slower than the loops' band: drift, not noise
+    noise = tuple(float(v) for v in np.sqrt(np.mean(
+        np.fft.irfft(spec, len(settled), axis=0) ** 2, axis=0)))
     return Disturbance(sorted(tones, key=lambda t: -max(t.amplitude_m)), noise,  # type: ignore[arg-type]
                        d)
