@@ -163,11 +163,11 @@ class SimBackend(KnownOutputs, Backend):
 
     Amplifiers disabled: the plant input is 0 V (no motor current), so the axis coasts per
     its own dynamics; with `delay_ticks=1` the delayed command is dropped as well.
-    Brake engaged: the axis stops where it is (its state becomes the rest state at its
-    position, `MachineSim.come_to_rest`) and the plant is not stepped, so the true position
-    is held; the encoder still reads it plus the disturbance of the tick. On release the
-    axis starts from rest there. This is the simplest honest model of a holding brake that
-    the LTI plant allows; it does not model the brake's engagement time.
+    Brake engaged: the plant is not stepped, so the true position is held exactly; the
+    encoder still reads it plus the disturbance of the tick. The brake stops the axis: on
+    release it starts from rest where it was held (its state becomes the rest state at its
+    position, `MachineSim.come_to_rest`). This is the simplest honest model of a holding
+    brake that the LTI plant allows; it does not model the brake's engagement time.
     """
 
     def __init__(self, sim: MachineSim, start_tick: int = 0) -> None:
@@ -200,12 +200,12 @@ class SimBackend(KnownOutputs, Backend):
         self._amps = False
 
     def engage_brake(self) -> None:
-        if not self._brake:  # the brake stops the axis: its momentum is gone on release
-            self.sim.come_to_rest()
         self._brake = True
 
     def release_brake(self) -> None:
         self._require_open()
+        if self._brake:  # the brake stopped the axis: it starts from rest where it was held
+            self.sim.come_to_rest()
         self._brake = False
 
     @property
