@@ -298,8 +298,11 @@ def learn(session: Session, plan: Plan, prior: Any = None) -> Learned:
             f"{', '.join(f'{w:.3g}' for w in probes[a].resonances) or 'none'} rad/s")
     ident_ms, verify_ms = steps.multisines(plan, iface, probes, gains, freqs, prior)
     fe, box = plan.following_error_m, plan.box_m
-    rec_i = run(excitation_experiment("ident", gains, ident_ms, box, fe))
-    rec_v = run(excitation_experiment("verify", gains, verify_ms, box, fe))
+    # on a machine that keeps its state: settled longer before the runs the model comes from
+    rec_i = run(excitation_experiment("ident", gains, ident_ms, box, fe,
+                                      settle_s=plan.ident_settle_s))
+    rec_v = run(excitation_experiment("verify", gains, verify_ms, box, fe,
+                                      settle_s=plan.ident_settle_s))
     rec_q = run(hold_experiment("quiet", gains, plan.quiet_s, iface.rate_hz, box, fe))
     idents, frf = steps.identify_axes(rec_i, rec_v, ident_ms, verify_ms, freqs, plan)
     for a in AXES:

@@ -81,8 +81,8 @@ def step_experiment(name: str, gains: Mapping[str, float], step_m: float, durati
 
 def excitation_experiment(name: str, gains: Mapping[str, float],
                           signals: Mapping[str, Multisine], box_m: float,
-                          following_error_m: float, duration_s: float | None = None
-                          ) -> Experiment:
+                          following_error_m: float, duration_s: float | None = None,
+                          settle_s: float | None = None) -> Experiment:
     """Multisines (one per excited axis, disjoint harmonics of one period) added to the
     commands of P laws holding every axis at the start."""
     first = next(iter(signals.values()))
@@ -103,4 +103,4 @@ def excitation_experiment(name: str, gains: Mapping[str, float],
     if duration_s is not None:
         doc["duration_s"] = float(duration_s)
     return Experiment(name, _text(doc, "commissioning experiment (millctl commission)"), box_m,
-                      _hold_law(gains))
+                      _hold_law(gains), settle_s)

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field, replace
 
 from mill_common.console import UserError
 from mill_control.holding import HoldRule
+from mill_sim.machine_runner import RETURN_SETTLE_S
 
 __all__ = ["Plan", "IDENT_PERIODS_S", "plan_for_budget"]
 
@@ -38,6 +39,8 @@ class Plan:
     benchmark_s: float = 10.6  # the inclined circle's run (as planned at 1.6 mm/s)
     return_s: float = 0.0  # before each experiment on a machine that keeps its state: the
     # return to the start and the settle there (s, a typical figure)
+    ident_settle_s: float = 4.0  # the settle before the identification and verification
+    # runs on such a machine (s): the holding law's slow pull back kept off their low lines
     max_poles: int = 6
     order_tolerance: float = 0.5  # points of the verification fit
     robust_samples: int = 40
@@ -59,7 +62,8 @@ class Plan:
         the ladder's longest)."""
         n = self.hold.rungs if rungs is None else rungs
         experiments = 8 + n  # listen, the rungs, 3 probes, ident, verify, quiet, benchmark
-        return (experiments * self.return_s
+        settles = 2 * (self.ident_settle_s - RETURN_SETTLE_S) if self.return_s else 0.0
+        return (experiments * self.return_s + settles
                 + self.listen_s + n * self.step_s + 3 * self.probe_period_s
                 + self.ident_period_s * (1 + self.ident_repetitions)
                 + self.ident_period_s * (1 + self.verify_repetitions)

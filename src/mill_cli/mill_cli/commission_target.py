@@ -32,7 +32,7 @@ from mill_sim.machine_runner import Machine
 
 __all__ = ["Target", "check_target", "open_target", "RETURN_BUDGET_S"]
 
-RETURN_BUDGET_S = 1.5  # each experiment's return to its start and settle, in the budget (s)
+RETURN_BUDGET_S = 1.0  # each experiment's return to its start and settle, in the budget (s)
 
 
 @dataclass(frozen=True)

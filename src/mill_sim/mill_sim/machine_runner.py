@@ -72,12 +72,14 @@ class Experiment:
 
     `hold_v_per_m`: the P law (V/m per axis) that, on a machine that keeps its state from
     one experiment to the next, first brings the axes to the experiment's start and holds
-    them there to settle (None: the experiment starts wherever the machine is)."""
+    them there to settle (None: the experiment starts wherever the machine is) for
+    `settle_s` (None: the machine's default)."""
 
     name: str
     text: str
     box_m: float | None = None
     hold_v_per_m: Vec3 | None = None
+    settle_s: float | None = None
 
 
 @dataclass
@@ -224,7 +226,8 @@ class BackendMachine:
             return None
         name = f"{experiment.name}_return"
         text = return_text(name, tuple(here), tuple(start), experiment.hold_v_per_m,  # type: ignore[arg-type]
-                           self.settle_s, scn.rate_hz, scn.safety.following_error_m)
+                           self.settle_s if experiment.settle_s is None else experiment.settle_s,
+                           scn.rate_hz, scn.safety.following_error_m)
         back = self._run_scenario(self._scenario(Experiment(name, text)), name, None,
                                   None if bag is None else bag.with_name(bag.name + "_return"))
         self.returns.append(back)
