@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from mill_common.lti import modal_from_tf
+from mill_plant.ident_freq_oe import fit_sampled_frf, zoh_freqresp
 from mill_plant.ident_frf import fit_percent, frf_with_transient
 from mill_plant.ident_mimo import coupling_ratios
 from mill_plant.ident_order import order_search, stable_fit
@@ -86,6 +87,36 @@ def test_the_order_is_the_smallest_within_the_tolerance():
     assert all(c.fit_val_freq_percent < s.best_percent - s.tolerance
                for c in s.candidates if (c.n_poles, c.n_zeros) < (2, 1))
     assert {(c.n_poles, c.n_zeros) for c in s.candidates} >= {(6, 5), (1, 0)}
+
+
+def test_a_slow_pole_zero_pair_below_the_lines_is_kept():
+    """The shipped X's poles times 0.7 (a pole at 0.152 rad/s in the band, a pole at 0.0066
+    and a zero at 0.017 rad/s below the lowest line at 0.39): the pair is kept and the
+    in-band pole is where it is, not moved to take the pair's phase at the low lines."""
+    num, den = [5.1806e-2, 8.848e-4], [1.0, 0.15876, 1.00842e-3]
+    w = np.geomspace(0.3927, 785.4, 24)
+    g = _sampled(num, den, w)
+    rng = np.random.default_rng(1)
+    noisy = g * (1 + 5e-5 * (rng.normal(size=len(w)) + 1j * rng.normal(size=len(w))))
+    s = order_search(w, noisy, g, 1 / RATE)
+    assert (s.chosen.n_poles, s.chosen.n_zeros) == (2, 1)
+    poles = np.roots(s.chosen.den)
+    assert np.min(np.abs(poles + 0.15213)) / 0.15213 < 0.01  # the Levy fit alone: 3.7 %
+    assert s.chosen.fit_val_freq_percent > 99.98
+
+
+def test_the_sampled_fit_is_the_exact_zoh_response():
+    """fit_sampled_frf recovers a plant from its exact sampled FRF up to 0.7 x Nyquist,
+    where G(jw) e^{-jwT/2} is 2.6 % off; zoh_freqresp is the exact ZOH response."""
+    num, den = [5.1806e-2, 8.848e-4], [1.0, 0.15876, 1.00842e-3]
+    w = np.geomspace(0.3927, 2200.0, 30)
+    g = _sampled(num, den, w)
+    assert np.max(np.abs(zoh_freqresp(np.array(num), np.array(den), w, 1 / RATE) / g - 1)) < 1e-9
+    n0, d0 = stable_fit(w, g * np.exp(0.5j * w / RATE), 2, 1)
+    n1, d1 = fit_sampled_frf(w, g, n0, d0, 1 / RATE)
+    assert np.max(np.abs(np.sort(np.roots(d1)) / np.sort(np.roots(den)) - 1)) < 1e-4
+    assert np.max(np.abs(zoh_freqresp(n1, d1, w, 1 / RATE) / g - 1)) < 1e-6
+    assert np.max(np.abs(np.sort(np.roots(d0)) / np.sort(np.roots(den)) - 1)) > 0.01
 
 
 def test_a_lightly_damped_mode_is_kept():

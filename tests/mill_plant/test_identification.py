@@ -299,3 +299,24 @@ def test_multisine_record_round_trip():
     ms = Multisine(100.0, 50, (1, 3), (1.0, 0.5), (0.0, 1.0), repetitions=2)
     rec = Record.from_multisine(ms, np.zeros(150), np.ones(150))
     assert rec.period_ticks == 50 and rec.harmonics == (1, 3) and rec.transient_periods == 1
+
+
+def test_a_record_that_does_not_start_at_rest_needs_the_free_initial_state():
+    """X under its P loop, the record cut 20 s after a 0.5 V step (its slow mode, 0.0095
+    rad/s, far from settled): from rest the poles are biased, with the initial modal state
+    estimated they are not."""
+    num, den, npo, nze, kp, rate, fmin, fmax, nl, tr = AXES["x"]
+    ms = design_multisine(rate, fmin, fmax, nl, repetitions=2, transient_periods=tr,
+                          position_amplitude_m=20e-6, plant=modal_from_tf(num, den),
+                          kp_v_per_m=kp)
+    pre = int(20 * rate)
+    u, y = closed_loop(num, den, kp, np.concatenate([np.full(pre, 0.5), ms.table()]), rate)
+    u, y = u[pre:], y[pre:]
+    true = np.roots(den)
+    errs = {}
+    for init in ("rest", "free"):
+        res = identify(u, y, rate, ms.period_ticks, ms.repetitions, ms.transient_periods,
+                       ms.harmonics, npo, nze, initial_state=init)
+        errs[init] = np.max(np.abs(_match(res.poles, true) - res.poles) / np.abs(true))
+    assert errs["free"] < 1e-4
+    assert errs["rest"] > 0.01

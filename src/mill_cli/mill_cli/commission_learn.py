@@ -284,8 +284,11 @@ def identify_axes(ident_rec: Record, verify_rec: Record, ident: Mapping[str, Mul
         c = search.chosen
         vrec = IdRecord(uv[:, j], yv[:, j], p, vs.repetitions, vs.transient_periods,
                         ms.harmonics)
+        # the record starts where the return and settle left the axis, not at rest: the
+        # initial state is estimated (a slow mode's free response would bias the poles)
         res = identify(ui[:, j], yi[:, j], ms.rate_hz, p, ms.repetitions,
-                       ms.transient_periods, ms.harmonics, c.n_poles, c.n_zeros, verify=vrec)
+                       ms.transient_periods, ms.harmonics, c.n_poles, c.n_zeros, verify=vrec,
+                       initial_state="free")
         out[a] = AxisIdent(search, res)
     return out, frf
 

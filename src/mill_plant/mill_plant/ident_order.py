@@ -2,8 +2,10 @@
 
 For every candidate order (1..max_poles poles, 0..poles-1 zeros: strictly proper), a
 continuous model is fitted to the identification record's FRF at the excited lines
-(`ident_levy`; poles in the right half-plane reflected, so every candidate is stable) and
-scored on the verification record's FRF at the same lines with eq. 2.2 (`fit_percent`).
+(`ident_levy`; poles in the right half-plane reflected, so every candidate is stable), that
+fit refined as a ZOH-driven plant responds (`ident_freq_oe`: the exact sampled response,
+the relative output error) and scored on the verification record's FRF at the same lines
+with eq. 2.2 (`fit_percent`, the model's exact sampled response).
 Chosen: the candidate with the fewest poles (then zeros) whose verification fit is within
 `tolerance` points of the best candidate's.
 
@@ -12,7 +14,10 @@ The frequency-domain verification fit judges every excited line; the time-domain
 model that misses an in-band pole by several percent still scores within a tenth of a
 point (on the shipped X axis: 99.81 against 99.93 %). A lightly damped mode between the
 lines that the experiment placed around it costs a model without it many points, so it is
-kept.
+kept. A slow pole-zero pair below the lowest line (the shipped X's poles times 0.7: a pole
+at 0.0066 and a zero at 0.017 rad/s, the lowest line at 0.39) is seen as a degree or two of
+phase at the low lines: the Levy fit alone placed it unstable (reflected), and the
+candidate without it, its in-band pole moved by 7 % to take that phase, scored best.
 
 Units: rad/s; the FRFs in m/V, sampled (ZOH), as `frf_at_lines` measures them.
 """
@@ -23,6 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mill_plant.ident_freq_oe import fit_sampled_frf, zoh_freqresp
 from mill_plant.ident_frf import fit_percent
 from mill_plant.ident_levy import check_order, fit_tf_frequency
 
@@ -71,16 +77,18 @@ def order_search(w: np.ndarray, g_id: np.ndarray, g_val: np.ndarray, dt: float,
     on the verification FRF `g_val` (both sampled, at the lines w rad/s, period dt s)."""
     w = np.asarray(w, float)
     shift = np.exp(0.5j * w * dt)  # the sampled FRF of a ZOH-driven plant: G(jw) e^{-jwT/2}
-    gi, gv = np.asarray(g_id, complex) * shift, np.asarray(g_val, complex) * shift
+    gi, gv = np.asarray(g_id, complex), np.asarray(g_val, complex)
     found: list[Candidate] = []
     for n in range(1, max_poles + 1):
         for m in range(n):
             try:
                 check_order(n, m, len(w))
-                num, den = stable_fit(w, gi, n, m)
+                num, den = stable_fit(w, gi * shift, n, m)
+                num, den = fit_sampled_frf(w, gi, num, den, dt)
+                with np.errstate(all="ignore"):
+                    model = zoh_freqresp(num, den, w, dt)
             except (ValueError, np.linalg.LinAlgError):
                 continue
-            model = np.polyval(num, 1j * w) / np.polyval(den, 1j * w)
             if not np.all(np.isfinite(model)):
                 continue
             found.append(Candidate(n, m, fit_percent(gv, model), num, den))
