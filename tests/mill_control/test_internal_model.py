@@ -145,3 +145,54 @@ def test_adaptive_band_keeps_every_axis_loop_stable():
                                                        30.0), 10.0).discrete
             plants[a] = plant
         assert closed_loop_radius(plants, ctrls) < 1.0, w
+
+
+def _notched_law(zeta_zero: float) -> PlugInController:
+    """X's plug-in (h = 0, 1) around a K times a notch at 300 rad/s (zeros of damping
+    `zeta_zero`): 0.03 leaves K unconditioned, 0.5 conditioned."""
+    from mill_common.lti import modal_from_tf, series
+
+    w = 300.0
+    notch = modal_from_tf([1.0, 2 * zeta_zero * w, w * w], [1.0, 2 * 0.7 * w, w * w])
+    k = series(notch.discretize(1.0 / RATE, "tustin"), HINF["x"].discretize(1.0 / RATE, "tustin"))
+    bank = design_bank(MACHINE.axes["x"].discrete(RATE), k, 75.0, (0, 1), 0.05, 0.01, 30.0)
+    return PlugInController(k, bank, 10.0)
+
+
+def test_an_unconditioned_law_fades_its_starting_error_in():
+    """With a notch (not conditioned) the law sees e - e_0 (1 + cos(pi k / N)) / 2 over
+    30 ms: a starting error asks no command at tick 0, and the law is the unfaded one fed
+    that error; a conditioned law steps into it."""
+    from mill_control.internal_model import START_FADE_S, start_fade
+
+    n = round(START_FADE_S * RATE)
+    fade = start_fade(n)
+    assert len(fade) == 30 and fade[0] == 1.0 and 0 < fade[-1] < 0.01
+    err = 100e-6 + 1e-6 * np.sin(np.arange(200) * 0.1)
+    law, manual = _notched_law(0.03), _notched_law(0.03)
+    assert law.fade == fade
+    manual.fade = ()
+    u = [law.step(e)[0] for e in err]
+    u_manual = [manual.step(e - (err[0] * fade[k] if k < n else 0.0))[0]
+                for k, e in enumerate(err)]
+    assert u == u_manual and u[0] == 0.0
+    unfaded = _notched_law(0.03)
+    unfaded.fade = ()
+    assert abs(unfaded.step(err[0])[0]) > 0.1
+    assert _notched_law(0.5).fade == ()  # conditioned: no fade
+    law.reset()
+    assert law.step(err[0])[0] == 0.0  # a reset starts the fade again
+
+
+def test_the_batch_bank_fades_as_the_law_does():
+    """LtiLawBank steps three faded plug-in laws bit for bit as the laws step themselves."""
+    from mill_sim.batch_banks import LtiLawBank
+
+    rng = np.random.default_rng(2)
+    err = 50e-6 + 5e-6 * rng.normal(size=(120, 3))
+    laws = [_notched_law(0.03) for _ in range(3)]
+    bank = LtiLawBank([[_notched_law(0.03) for _ in range(3)]])
+    for e in err:
+        u_bank, _ = bank.step(e[:, None].copy(), np.zeros((3, 1)))
+        u_law = [laws[j].step(float(e[j]))[0] for j in range(3)]
+        assert u_bank[:, 0].tolist() == u_law

@@ -23,6 +23,13 @@ Under the command clamp (w = u_clamped - u_unclamped, V) each term needs anti-wi
   optimality condition at harmonic h. alpha = `saturation_gradient` / |G_1|^2 (V^2/m^2).
   Below the clamp w = 0 and the controller is the LTI K (1 + R) that the gate checks.
 
+Where K is not conditioned (a notch: the clamped controller would ring at the mode), the
+error it starts with is faded in over `START_FADE_S` (raised cosine: the law sees
+e_k - e_0 (1 + cos(pi k / N)) / 2 for k < N) instead of stepped into: a step of the error
+saturates the command, the unconditioned K winds up, and the saturated command excites the
+mode that the loop cannot damp (a disturbance's tone is anywhere in its cycle when a run
+starts). Once the fade is over the law is the LTI K (1 + R).
+
 Units: error in m, command in V, frequencies rad/s.
 """
 
@@ -40,10 +47,17 @@ from mill_control.hinf import conditioning_is_damped
 
 __all__ = ["InternalModelSpec", "ContourModelSpec", "ResonatorBank", "PlugInController",
            "AdaptivePlugInController", "ReferenceCrossCoupling", "design_bank",
-           "complementary_sensitivity"]
+           "complementary_sensitivity", "start_fade"]
 
 # Controller and resonators share the period when their dt agree to this (relative).
 _DT_RTOL = 1e-12
+# The start's error faded in over this (s) where K is not conditioned (see the docstring).
+START_FADE_S = 0.03
+
+
+def start_fade(n_ticks: int) -> tuple[float, ...]:
+    """The share of the starting error taken out at ticks 0..n_ticks-1 (1 down to ~0)."""
+    return tuple(0.5 * (1.0 + math.cos(math.pi * k / n_ticks)) for k in range(n_ticks))
 
 
 @dataclass(frozen=True)
@@ -138,6 +152,11 @@ class PlugInController:
                        for h, c, s, g, gw in bank.terms]
         self._x = [0.0] * (2 * len(self._terms))
         self.discrete: ModalSystem = series(bank.system(), ctrl)
+        # not conditioned while clamped: the starting error is faded in
+        self.fade: tuple[float, ...] = (start_fade(round(START_FADE_S / ctrl.dt))
+                                        if self.anti_windup and self._d_inv == 0.0 else ())
+        self._tick = 0
+        self._e0 = 0.0
 
     @property
     def order(self) -> int:
@@ -146,8 +165,16 @@ class PlugInController:
     def reset(self) -> None:
         self._k.reset()
         self._x = [0.0] * len(self._x)
+        self._tick = 0
+        self._e0 = 0.0
 
     def step(self, error_m: float, feedforward_v: float = 0.0) -> tuple[float, bool]:
+        k = self._tick
+        if k < len(self.fade):
+            if k == 0:
+                self._e0 = error_m
+            error_m = error_m - self._e0 * self.fade[k]
+            self._tick = k + 1
         x = self._x
         ein = error_m
         for i in range(len(self._terms)):

@@ -200,6 +200,16 @@ class LtiLawBank:
         self.hold = aw & ~self.correct
         self._any_aw = bool(aw.any())
         self._any_hold = bool(self.hold.any())
+        # the plug-in laws that fade their starting error in (K not conditioned): (3, S, N)
+        n_fade = max((len(law.fade) for row in laws for law in row
+                      if isinstance(law, PlugInController)), default=0)
+        self.fade = np.zeros((3, len(laws), n_fade))
+        for s_i, row in enumerate(laws):
+            for j, law in enumerate(row):
+                if isinstance(law, PlugInController) and law.fade:
+                    self.fade[j, s_i, :len(law.fade)] = law.fade
+        self._tick = 0
+        self._e0 = np.zeros((3, len(laws)))
         self.resonators = None
         self.resonator_w = aw & plug  # the resonators see the clamp only with anti-windup
         self.adaptive: AdaptiveTerms | None = None
@@ -216,6 +226,12 @@ class LtiLawBank:
             self.adaptive.observe(measured)
 
     def step(self, error: np.ndarray, ff: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        k = self._tick
+        if k < self.fade.shape[2]:
+            if k == 0:
+                self._e0 = error.copy()
+            error = error - self._e0 * self.fade[:, :, k]
+            self._tick = k + 1
         res = self.resonators
         e_k = error if res is None else res.add_outputs(error)  # K's input e (1 + R)
         u = self.bank.output(e_k) + ff
