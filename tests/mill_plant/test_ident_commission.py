@@ -103,13 +103,25 @@ def test_a_lightly_damped_mode_is_kept():
         pytest.approx(z, rel=0.05))
 
 
-def test_stable_fit_reflects_unstable_poles():
+def test_stable_fit_is_the_nearest_stable_model_not_a_reflection():
+    """An undetermined slow pole that Levy/SK puts at +0.0129 rad/s (as on X under a
+    40 rad/s tone): the stable fit moves it to about 0 and keeps the phase at the lowest
+    lines (> 99.9 %), where reflecting it to -0.0129 costs six points."""
+    w = np.geomspace(0.4, 700, 30)
+    num, den = 5.7e-2 * np.poly([-0.00366]), np.poly([-0.219, 0.0129])
+    g = np.polyval(num, 1j * w) / np.polyval(den, 1j * w)
+    n, d = stable_fit(w, g, 2, 1)
+    assert np.all(np.roots(d).real < 0) and np.max(np.roots(d).real) > -1e-3
+    model = np.polyval(n, 1j * w) / np.polyval(d, 1j * w)
+    reflected = np.polyval(num, 1j * w) / np.polyval(np.poly([-0.219, -0.0129]), 1j * w)
+    assert fit_percent(g, model) > 99.9 and fit_percent(g, reflected) < 95.0
+    # a pole at +5 has no stable likeness; the stable fit still beats the reflection
     w = np.geomspace(1, 100, 20)
-    g = 1.0 / (1j * w - 5.0)  # an unstable pole at +5
-    num, den = stable_fit(w, g, 1, 0)
-    assert np.all(np.roots(den).real < 0)
-    model = np.polyval(num, 1j * w) / np.polyval(den, 1j * w)
-    assert fit_percent(np.abs(g), np.abs(model)) > 99.0  # the same magnitude
+    g = 1.0 / (1j * w - 5.0)
+    n, d = stable_fit(w, g, 1, 0)
+    assert np.all(np.roots(d).real < 0)
+    assert fit_percent(g, np.polyval(n, 1j * w) / np.polyval(d, 1j * w)) > fit_percent(
+        g, 1.0 / (1j * w + 5.0)) + 50
 
 
 def test_coupling_ratios_are_peak_gain_ratios():

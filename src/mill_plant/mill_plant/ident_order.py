@@ -2,8 +2,9 @@
 
 For every candidate order (1..max_poles poles, 0..poles-1 zeros: strictly proper), a
 continuous model is fitted to the identification record's FRF at the excited lines
-(`ident_levy`; poles in the right half-plane reflected, so every candidate is stable) and
-scored on the verification record's FRF at the same lines with eq. 2.2 (`fit_percent`).
+(`ident_levy`; where that fit has poles in the right half-plane, as an undetermined slow
+pole can, the best stable model instead: `stable_fit`) and scored on the verification
+record's FRF at the same lines with eq. 2.2 (`fit_percent`).
 Chosen: the candidate with the fewest poles (then zeros) whose verification fit is within
 `tolerance` points of the best candidate's.
 
@@ -22,11 +23,15 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.optimize
 
 from mill_plant.ident_frf import fit_percent
-from mill_plant.ident_levy import check_order, fit_tf_frequency
+from mill_plant.ident_levy import check_order, descending_in_s, fit_tf_frequency
+from mill_plant.ident_output_error import LSQ_TOL, POLE_FLOOR_RTOL, StableDenominator
 
-__all__ = ["Candidate", "OrderSearch", "stable_fit", "order_search"]
+__all__ = ["Candidate", "OrderSearch", "stable_fit", "stable_fit_frequency", "order_search"]
+
+_MIN_MAGNITUDE = 1e-300  # m/V: the floor of |g| in the relative weights 1 / |g|
 
 
 @dataclass(frozen=True)
@@ -50,19 +55,59 @@ class OrderSearch:
     tolerance: float
 
 
+def stable_fit_frequency(w: np.ndarray, g: np.ndarray, n_zeros: int, start_poles: np.ndarray,
+                         max_nfev: int = 200) -> tuple[np.ndarray, np.ndarray]:
+    """The stable continuous num/den (descending powers of s) nearest g(jw) in relative
+    error, |g - b/a| / |g| over the lines: Levenberg-Marquardt over a stable denominator
+    (`StableDenominator`, started from `start_poles` reflected into the left half-plane),
+    the numerator eliminated by least squares (variable projection)."""
+    w = np.asarray(w, float)
+    g = np.asarray(g, complex)
+    start = np.asarray(start_poles, complex)
+    w_ref = float(np.sqrt(w.min() * w.max()))
+    s = 1j * w / w_ref
+    wt = 1.0 / np.maximum(np.abs(g), _MIN_MAGNITUDE)
+    vb = s[:, None] ** np.arange(n_zeros + 1)[None, :]
+    denominator = StableDenominator(len(start))
+    floor = POLE_FLOOR_RTOL * max(float(np.min(np.abs(start))), 1e-9) if len(start) else 1e-6
+    bad = np.full(2 * len(w), 1e6)
+
+    def fit(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        a = np.real(np.poly(denominator.poles(theta) / w_ref))  # monic in s / w_ref
+        cols = vb * (wt / np.polyval(a, s))[:, None]
+        m = np.vstack([cols.real, cols.imag])
+        if not np.all(np.isfinite(m)):
+            return np.zeros(n_zeros + 1), bad
+        b = np.linalg.lstsq(m, np.concatenate([(wt * g).real, (wt * g).imag]), rcond=None)[0]
+        r = m @ b - np.concatenate([(wt * g).real, (wt * g).imag])
+        return b, r
+
+    with np.errstate(all="ignore"):
+        theta0 = denominator.from_poles(start, floor)
+        sol = scipy.optimize.least_squares(lambda th: fit(th)[1], theta0, method="lm",
+                                           x_scale="jac", xtol=LSQ_TOL, ftol=LSQ_TOL,
+                                           gtol=LSQ_TOL, max_nfev=max_nfev)
+        theta = sol.x if np.all(np.isfinite(fit(sol.x)[1])) else theta0
+        b = fit(theta)[0]
+    poles = denominator.poles(theta)
+    num = descending_in_s(b, w_ref)
+    den = np.real(np.poly(poles))
+    # b is in s' = s / w_ref over a(s') monic in s': in s, den is scaled by w_ref^n
+    return num * w_ref ** len(poles), den
+
+
 def stable_fit(w: np.ndarray, g: np.ndarray, n_poles: int, n_zeros: int
                ) -> tuple[np.ndarray, np.ndarray]:
     """A stable continuous num/den (descending powers of s) fitted to g(jw): Levy and
-    Sanathanan-Koerner, right-half-plane poles reflected (the magnitude kept, the phase
-    not: such a candidate scores what it is worth)."""
+    Sanathanan-Koerner; where that fit has poles in the right half-plane, the stable model
+    nearest the data (`stable_fit_frequency`, started from those poles reflected)."""
     num, den = fit_tf_frequency(w, g, n_poles, n_zeros)
     poles = np.roots(den)
     if np.all(poles.real < 0):
         return num, den
-    poles = -np.abs(poles.real) + 1j * poles.imag
     poles = np.where(poles.real == 0, -1e-9 * np.maximum(np.abs(poles), 1.0) + 1j * poles.imag,
                      poles)
-    return num, np.real(np.poly(poles))
+    return stable_fit_frequency(w, g, n_zeros, poles)
 
 
 def order_search(w: np.ndarray, g_id: np.ndarray, g_val: np.ndarray, dt: float,

@@ -33,6 +33,9 @@ REAL_RTOL = 1e-12
 # Slowest pole magnitude the parametrisation starts from, relative to the starting model's
 # slowest pole (a pole at 0 has no logarithm): rad/s.
 POLE_FLOOR_RTOL = 1e-3
+# The scaled residual of a denominator whose response is not finite (poles driven to
+# overflow): far above any model's, so the search steps back.
+NONFINITE_RESIDUAL = 1e6
 # Central-difference step of the model output in theta, relative to max(1, |theta_i|).
 JACOBIAN_STEP_RTOL = 1e-6
 # Forward-difference step of the roots in a parameter: this fraction of its 1-sigma, or
@@ -126,8 +129,13 @@ class SeparableModel:
         return np.linalg.lstsq(phi / sc, self.y, rcond=None)[0] / sc
 
     def residuals(self, theta: np.ndarray) -> np.ndarray:
-        """Scaled output error of the best linear part for theta (the variable projection)."""
-        phi = self.design(theta)
+        """Scaled output error of the best linear part for theta (the variable projection);
+        NONFINITE_RESIDUAL everywhere where theta's response is not finite (a non-finite
+        matrix never reaches LAPACK, which would print to stdout)."""
+        with np.errstate(all="ignore"):
+            phi = self.design(theta)
+        if not np.all(np.isfinite(phi)):
+            return np.full(len(self.y), NONFINITE_RESIDUAL)
         return (self.y - phi @ self.linear_part(phi)) / self.y_scale
 
     def roots(self, theta: np.ndarray, beta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -242,11 +250,16 @@ def refine_time_domain(num: ArrayLike, den: ArrayLike, u: Signal, y: Signal,
     denominator = StableDenominator(n_poles)
     model = SeparableModel(segs, denominator, n_zeros, w_ref, 1.0 / rate_hz,
                            initial_state == "free")
+    theta0 = denominator.from_poles(p0, floor)
     sol = scipy.optimize.least_squares(
-        model.residuals, denominator.from_poles(p0, floor), method="lm", x_scale="jac",
+        model.residuals, theta0, method="lm", x_scale="jac",
         xtol=LSQ_TOL, ftol=LSQ_TOL, gtol=LSQ_TOL, max_nfev=max_nfev)
     theta = sol.x
-    phi = model.design(theta)
+    with np.errstate(all="ignore"):
+        phi = model.design(theta)
+    if not np.all(np.isfinite(phi)):  # the search ran off: the start stands
+        theta = theta0
+        phi = model.design(theta)
     beta = model.linear_part(phi)
     r = model.y - phi @ beta
     poles, zeros = model.roots(theta, beta)

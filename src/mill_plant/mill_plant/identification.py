@@ -11,8 +11,9 @@ Steps of `identify`, one module each:
 1. `ident_frf` (`periodic_average`, `frf_at_lines`): the FRF at the excited lines from the DFT
    of the averaged period (exact bins: the lines are integer harmonics of the period).
 2. `ident_levy` (`fit_tf_frequency`): a continuous-time TF fitted to that FRF (Levy, then
-   Sanathanan-Koerner iterations, frequency-scaled, relative-error weights by default) -- the
-   starting model.
+   Sanathanan-Koerner iterations, frequency-scaled, relative-error weights by default; where
+   it has poles in the right half-plane, the nearest stable model, `ident_order.stable_fit`)
+   -- the starting model.
 3. `ident_output_error` (`refine_time_domain`): output-error refinement on the raw record,
    simulated by exact ZOH from rest (`ident_zoh`), with a stable parametrisation; pole and
    zero uncertainties from its Jacobian.
@@ -52,6 +53,7 @@ from mill_plant.ident_frf import (
     periodic_average,
 )
 from mill_plant.ident_levy import check_order, fit_tf_frequency
+from mill_plant.ident_order import stable_fit
 from mill_plant.ident_output_error import TimeFit, refine_time_domain
 from mill_plant.ident_zoh import simulate_zoh
 
@@ -184,7 +186,7 @@ def identify(u: Signal, y: Signal, rate_hz: float, period_ticks: int,
     dt = 1.0 / rate_hz
     w = 2.0 * np.pi * np.asarray(rec.harmonics, float) * rate_hz / rec.period_ticks
     # The sampled FRF of a ZOH-driven strictly proper plant is about G(jw) e^{-jwT/2}.
-    num0, den0 = fit_tf_frequency(w, frf.g * np.exp(0.5j * w * dt), n_poles, n_zeros)
+    num0, den0 = stable_fit(w, frf.g * np.exp(0.5j * w * dt), n_poles, n_zeros)
     tf = refine_time_domain(num0, den0, [a for a, _ in segs], [b for _, b in segs], rate_hz,
                             initial_state=initial_state, w_ref=float(np.sqrt(w.min() * w.max())))
     model = modal_from_tf(tf.num, tf.den)
