@@ -21,6 +21,19 @@ Under the command clamp (w = u_clamped - u_unclamped, V) each term needs anti-wi
   g_w = g / (alpha conj(G_h)) the resonator's equilibrium, g E_h + g_w W_h = 0, is that
   optimality condition at harmonic h. alpha = `saturation_gradient` / |G_1|^2 (V^2/m^2).
   Below the clamp w = 0 and the controller is the LTI K (1 + R) that the gate checks.
+  Under a clamp that holds, w = u_c - K's output - D (e + sum of the resonators' outputs):
+  the resonators feed back on themselves through D, x_{k+1} = (R - D g_w 1') x_k + ...,
+  and where that matrix has a pole outside the unit circle (arg G_h far from arg T_h, a
+  large D) the resonators run away as long as the clamp holds, which keeps it holding.
+  `harmonic_anti_windup`: `gradient` (the above), `conditioning` (g_w = g / D: the
+  resonators move with the realisable error e + w / D, as K does; contracting under the
+  clamp where |arg T_h| < 90 deg, but in a lasting saturation the equilibrium is not the
+  bounded optimum) or `auto` (per axis the gradient where its clamped loop contracts, else
+  conditioning).
+
+Several fundamentals (tones that are not harmonics of one another): the resonators of each
+fundamental's harmonics in one bank (`design_bank`'s `also`), designed alike, alpha from
+the first fundamental; integral action (h = 0) once.
 
 Units: error in m, command in V, frequencies rad/s.
 """
@@ -38,15 +51,18 @@ from mill_common.lti import Block, ModalSystem, series
 
 __all__ = ["InternalModelSpec", "ContourModelSpec", "ResonatorBank", "PlugInController",
            "AdaptivePlugInController", "ReferenceCrossCoupling", "design_bank",
-           "complementary_sensitivity"]
+           "complementary_sensitivity", "clamped_radius", "HARMONIC_ANTI_WINDUP"]
 
 # Controller and resonators share the period when their dt agree to this (relative).
 _DT_RTOL = 1e-12
+# `harmonic_anti_windup`: the resonators' (h >= 1) anti-windup under the clamp
+HARMONIC_ANTI_WINDUP = ("gradient", "conditioning", "auto")
 
 
 @dataclass(frozen=True)
 class InternalModelSpec:
-    """What a scenario states: the disturbance frequency and, per axis, the harmonics."""
+    """What a scenario states: the disturbance frequency and, per axis, the harmonics;
+    `also`: further fundamentals (rad/s), each with its harmonics (>= 1) per axis."""
 
     frequency_rad_s: float  # the fundamental
     harmonics: dict[str, tuple[int, ...]]  # per axis; 0 = integral action
@@ -54,6 +70,17 @@ class InternalModelSpec:
     integral_convergence: float = 0.01  # mu of h = 0
     saturation_gradient: float = 30.0  # alpha |G_1|^2 of the clamp's gradient anti-windup
     adaptive_band_rad_s: tuple[float, float] | None = None  # track the frequency in this band
+    also: tuple[tuple[float, dict[str, tuple[int, ...]]], ...] = ()
+    harmonic_anti_windup: str = "gradient"  # one of HARMONIC_ANTI_WINDUP
+
+    @property
+    def frequencies_rad_s(self) -> tuple[float, ...]:
+        """Every fundamental, the first one first."""
+        return (self.frequency_rad_s, *(w for w, _ in self.also))
+
+    def further(self, axis: str) -> tuple[tuple[float, tuple[int, ...]], ...]:
+        """The further fundamentals of `axis` that have harmonics there."""
+        return tuple((w, hs[axis]) for w, hs in self.also if hs.get(axis))
 
 
 @dataclass(frozen=True)
@@ -81,36 +108,79 @@ def complementary_sensitivity(plant: ModalSystem, ctrl: ModalSystem, w: float) -
     return lw / (1.0 + lw)
 
 
+def clamped_radius(terms: Sequence[tuple[int, float, float, complex, complex]],
+                   d: float) -> float:
+    """The spectral radius of the resonators' loop under a clamp that holds,
+    R - D g_w 1' (see the module docstring): above 1 they run away while it holds."""
+    n = sum(1 if h == 0 else 2 for h, *_ in terms)
+    a = np.zeros((n, n))
+    gw = np.zeros(n)
+    out = np.zeros(n)
+    i = 0
+    for h, c, s, _, w in terms:
+        if h == 0:
+            a[i, i], gw[i], out[i] = 1.0, w.real, 1.0
+            i += 1
+        else:
+            a[i:i + 2, i:i + 2] = [[c, -s], [s, c]]
+            gw[i:i + 2], out[i] = (w.real, w.imag), 1.0
+            i += 2
+    return float(np.max(np.abs(np.linalg.eigvals(a - d * np.outer(gw, out))))) if n else 0.0
+
+
 def design_bank(plant: ModalSystem, ctrl: ModalSystem, frequency_rad_s: float,
                 harmonics: Sequence[int], convergence: float, integral_convergence: float,
-                saturation_gradient: float) -> ResonatorBank:
-    """The resonators of one axis for the discrete plant (ZOH, m/V) and controller (V/m)."""
+                saturation_gradient: float,
+                also: Sequence[tuple[float, Sequence[int]]] = (),
+                harmonic_anti_windup: str = "gradient") -> ResonatorBank:
+    """The resonators of one axis for the discrete plant (ZOH, m/V) and controller (V/m):
+    the harmonics of `frequency_rad_s` and of each further fundamental in `also`
+    ((rad/s, harmonics >= 1) pairs); `harmonic_anti_windup` one of HARMONIC_ANTI_WINDUP."""
     dt = float(ctrl.dt)  # type: ignore[arg-type]
-    if not (math.isfinite(frequency_rad_s) and 0 < frequency_rad_s):
-        raise ValueError(f"internal model: frequency must be positive, got {frequency_rad_s}")
-    top = max([h for h in harmonics], default=0)
-    if top * frequency_rad_s * dt >= math.pi:
-        raise ValueError(f"internal model: harmonic {top} of {frequency_rad_s:g} rad/s is at or "
-                         f"above the Nyquist frequency {math.pi / dt:g} rad/s")
-    if len(set(harmonics)) != len(harmonics) or any(h < 0 for h in harmonics):
-        raise ValueError(f"internal model: harmonics must be distinct integers >= 0, got "
-                         f"{list(harmonics)}")
+    if harmonic_anti_windup not in HARMONIC_ANTI_WINDUP:
+        raise ValueError(f"internal model: harmonic_anti_windup must be one of "
+                         f"{', '.join(HARMONIC_ANTI_WINDUP)}, got {harmonic_anti_windup!r}")
+    models = [(frequency_rad_s, list(harmonics))] + [(w, list(hs)) for w, hs in also]
+    for w1, hs in models:
+        if not (math.isfinite(w1) and 0 < w1):
+            raise ValueError(f"internal model: frequency must be positive, got {w1}")
+        top = max(hs, default=0)
+        if top * w1 * dt >= math.pi:
+            raise ValueError(f"internal model: harmonic {top} of {w1:g} rad/s is at or above "
+                             f"the Nyquist frequency {math.pi / dt:g} rad/s")
+        if len(set(hs)) != len(hs) or any(h < 0 for h in hs):
+            raise ValueError(f"internal model: harmonics must be distinct integers >= 0, got "
+                             f"{list(hs)}")
+    if any(0 in hs for _, hs in models[1:]):
+        raise ValueError("internal model: integral action (harmonic 0) belongs to the first "
+                         "fundamental")
+    lines = sorted(h * w1 for w1, hs in models for h in hs if h)
+    if any(b - a <= 1e-6 * b for a, b in zip(lines, lines[1:])):
+        raise ValueError(f"internal model: two resonators at one frequency "
+                         f"({', '.join(f'{w:g}' for w in lines)} rad/s)")
     d = float(ctrl.d)
     g1 = complex(plant.freqresp(np.array([frequency_rad_s]))[0])
     alpha = saturation_gradient / abs(g1) ** 2
     terms = []
-    for h in sorted(harmonics):
-        theta = h * frequency_rad_s * dt
-        if h == 0:
-            t0 = complementary_sensitivity(plant, ctrl, 0.0).real
-            g = complex(integral_convergence / t0)
-            gw = g / d if d != 0.0 else 0j
-        else:
-            th = complementary_sensitivity(plant, ctrl, h * frequency_rad_s)
-            g = convergence * cmath.exp(1j * (theta - cmath.phase(th))) / abs(th)
-            gh = complex(plant.freqresp(np.array([h * frequency_rad_s]))[0])
-            gw = g / (alpha * gh.conjugate())
-        terms.append((h, math.cos(theta), math.sin(theta), g, gw))
+    conditioned = []
+    for w1, hs in models:
+        for h in sorted(hs):
+            theta = h * w1 * dt
+            if h == 0:
+                t0 = complementary_sensitivity(plant, ctrl, 0.0).real
+                g = complex(integral_convergence / t0)
+                gw = g / d if d != 0.0 else 0j
+            else:
+                th = complementary_sensitivity(plant, ctrl, h * w1)
+                g = convergence * cmath.exp(1j * (theta - cmath.phase(th))) / abs(th)
+                gh = complex(plant.freqresp(np.array([h * w1]))[0])
+                gw = g / (alpha * gh.conjugate())
+            terms.append((h, math.cos(theta), math.sin(theta), g, gw))
+            conditioned.append((h, math.cos(theta), math.sin(theta), g,
+                                g / d if h and d != 0.0 else gw))
+    if harmonic_anti_windup == "conditioning" or (
+            harmonic_anti_windup == "auto" and clamped_radius(terms, d) > 1.0):
+        terms = conditioned
     return ResonatorBank(tuple(terms), dt)
 
 
@@ -261,14 +331,16 @@ class AdaptivePlugInController(PlugInController):
         from mill_control.frequency_tracker import FrequencyTracker
 
         bank = design_bank(plant, ctrl, spec.frequency_rad_s, harmonics, spec.convergence,
-                           spec.integral_convergence, spec.saturation_gradient)
+                           spec.integral_convergence, spec.saturation_gradient,
+                           harmonic_anti_windup=spec.harmonic_anti_windup)
         super().__init__(ctrl, bank, limit_v, anti_windup)
         lo, hi = band_rad_s
         self._grid = [lo + (hi - lo) * i / (self._GRID - 1) for i in range(self._GRID)]
         self._table = [[(h, c, s, g.real, g.imag, gw.real, gw.imag)
                         for h, c, s, g, gw in design_bank(
                             plant, ctrl, w, harmonics, spec.convergence,
-                            spec.integral_convergence, spec.saturation_gradient).terms]
+                            spec.integral_convergence, spec.saturation_gradient,
+                            harmonic_anti_windup=spec.harmonic_anti_windup).terms]
                        for w in self._grid]
         self.tracker = FrequencyTracker(plant, spec.frequency_rad_s, band_rad_s)
         self.frequency_rad_s = spec.frequency_rad_s

@@ -21,6 +21,7 @@ from mill_control.excited import Excited
 from mill_control.feedforward import ModelInverseFeedforward
 from mill_control.hinf import LtiAxisController, load_controller_file, shipped_controller_path
 from mill_control.internal_model import (
+    HARMONIC_ANTI_WINDUP,
     AdaptivePlugInController,
     ContourModelSpec,
     InternalModelSpec,
@@ -241,9 +242,10 @@ def _feedforward(sec: Section) -> str | None:
     return kind
 
 
-def _harmonic_list(sec: Section, key: str, default: list[int]) -> tuple[int, ...]:
+def _harmonic_list(sec: Section, key: str, default: list[int],
+                   name: str | None = None) -> tuple[int, ...]:
     raw = sec.raw(key, default)
-    name = f"{sec.where}.{key}"
+    name = name or f"{sec.where}.{key}"
     if not isinstance(raw, list) or not all(isinstance(h, int) and not isinstance(h, bool)
                                             and 0 <= h <= INT64_MAX for h in raw):
         raise ConfigError(f"{name}: expected a list of integers >= 0 (0 = integral action) "
@@ -253,22 +255,62 @@ def _harmonic_list(sec: Section, key: str, default: list[int]) -> tuple[int, ...
     return tuple(raw)
 
 
+def _frequencies(im: Section) -> list[float]:
+    """`frequency_<unit>`: one fundamental, or a list of them (distinct, > 0), in rad/s."""
+    hit = im._unit_key("frequency", "angular_frequency")
+    if hit is None or not isinstance(im.data[hit[0]], list):
+        return [im.quantity("frequency", "angular_frequency", positive=True)]
+    name = im.key_path(hit[0])
+    freqs = im.quantities("frequency", "angular_frequency")
+    if not freqs:
+        raise ConfigError(f"{name}: expected at least one frequency")
+    for i, w in enumerate(freqs):
+        check_number(f"{name}[{i}]", w, positive=True)
+    if len(set(freqs)) != len(freqs):
+        raise ConfigError(f"{name}: the fundamentals must be distinct, got {freqs}")
+    return freqs
+
+
+def _harmonics_per_fundamental(harm: Section, axis: str, n: int) -> list[tuple[int, ...]]:
+    """One axis' harmonics for each of `n` fundamentals: a list of integers (the harmonics
+    of every fundamental, 0 = integral action once) or one such list per fundamental."""
+    raw = harm.raw(axis, [0, 1])
+    name = f"{harm.where}.{axis}"
+    if isinstance(raw, list) and raw and all(isinstance(r, list) for r in raw):
+        if len(raw) != n:
+            raise ConfigError(f"{name}: expected one list of harmonics per fundamental ({n}), "
+                              f"got {len(raw)}")
+        sub = Section({str(i): r for i, r in enumerate(raw)}, name)
+        per = [_harmonic_list(sub, str(i), [], f"{name}[{i}]") for i in range(n)]
+        if any(0 in hs for hs in per[1:]):
+            raise ConfigError(f"{name}: integral action (0) goes with the first fundamental")
+        return per
+    first = _harmonic_list(harm, axis, [0, 1])
+    return [first] + [tuple(h for h in first if h) for _ in range(n - 1)]
+
+
 def _internal_model(sec: Section) -> InternalModelSpec | None:
     if not sec.has("internal_model") or sec.data["internal_model"] is None:
         sec.raw("internal_model", None)
         return None
     im = sec.section("internal_model")
     d = InternalModelSpec(1.0, {})
-    freq = im.quantity("frequency", "angular_frequency", positive=True)
+    freqs = _frequencies(im)
+    freq = freqs[0]
     harm = im.section("harmonics", {})
-    harmonics = {a: _harmonic_list(harm, a, [0, 1]) for a in AXES}
+    per = {a: _harmonics_per_fundamental(harm, a, len(freqs)) for a in AXES}
     harm.finish()
+    harmonics = {a: per[a][0] for a in AXES}
+    also = tuple((w, {a: per[a][k] for a in AXES}) for k, w in enumerate(freqs) if k)
     band = None
     if im.has("adaptive") and im.data["adaptive"] is not None:
         ad = im.section("adaptive")
         band = (ad.quantity("min_frequency", "angular_frequency", positive=True),
                 ad.quantity("max_frequency", "angular_frequency", positive=True))
         ad.finish()
+        if len(freqs) > 1:
+            raise ConfigError(f"{im.where}.adaptive: tracks one fundamental, not "
+                              f"{len(freqs)}")
         if not band[0] <= freq <= band[1]:
             raise ConfigError(f"{im.where}.adaptive: the band must hold the initial frequency "
                               f"({band[0]:g} <= {freq:g} <= {band[1]:g} rad/s)")
@@ -281,7 +323,9 @@ def _internal_model(sec: Section) -> InternalModelSpec | None:
                                        positive=True, max=1.0),
         saturation_gradient=im.number("saturation_gradient", d.saturation_gradient,
                                       positive=True),
-        adaptive_band_rad_s=band)
+        adaptive_band_rad_s=band, also=also,
+        harmonic_anti_windup=im.string("harmonic_anti_windup", d.harmonic_anti_windup,
+                                       choices=HARMONIC_ANTI_WINDUP))
     im.finish()
     return spec
 
@@ -371,7 +415,7 @@ def build_axis_controller(spec: ControllerSpec, axis: str, rate_hz: float, limit
         lti = LtiAxisController(system, rate_hz, spec.discretization, spec.reduce_above_rad_s,
                                 limit_v, spec.anti_windup)
         im = spec.internal_model
-        if im is None or not im.harmonics[axis]:
+        if im is None or not (im.harmonics[axis] or im.further(axis)):
             return lti
         if machine is None:
             raise ValueError("an internal model is designed on the plant model: pass machine")
@@ -380,7 +424,8 @@ def build_axis_controller(spec: ControllerSpec, axis: str, rate_hz: float, limit
             return AdaptivePlugInController(lti.discrete, plant, im, im.harmonics[axis],
                                             im.adaptive_band_rad_s, limit_v, spec.anti_windup)
         bank = design_bank(plant, lti.discrete, im.frequency_rad_s, im.harmonics[axis],
-                           im.convergence, im.integral_convergence, im.saturation_gradient)
+                           im.convergence, im.integral_convergence, im.saturation_gradient,
+                           im.further(axis), im.harmonic_anti_windup)
         return PlugInController(lti.discrete, bank, limit_v, spec.anti_windup)
     return PidController(spec.axes[axis], rate_hz, limit_v, spec.anti_windup)
 

@@ -48,8 +48,10 @@ def _controller_line(raw: Any) -> str:
         parts.append("+ model-inverse feedforward")
     im = raw.get("internal_model")
     if isinstance(im, dict):
-        parts.append("+ internal model" + (f" {im['frequency_rad_s']:g} rad/s"
-                                           if "frequency_rad_s" in im else " (adaptive)"))
+        w = im.get("frequency_rad_s")
+        ws = w if isinstance(w, list) else [w]
+        parts.append("+ internal model" + (f" {', '.join(f'{v:g}' for v in ws)} rad/s"
+                                           if w is not None else " (adaptive)"))
     if raw.get("contour"):
         c = raw["contour"]
         parts.append("+ cross-coupling" + (f" ({c['type']})" if isinstance(c, dict)
