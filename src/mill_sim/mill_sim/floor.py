@@ -11,9 +11,13 @@ plant inverted on the path, `path_input_v`), solved at `BIAS_POINTS` biases over
 path's range and interpolated (cubic spline). The contour error is the residual normal to
 the path: Ec^2 = sum_i (1 - t_i^2) e_i^2 with t the unit tangent, averaged over the path
 (exact when at most one axis is left with a residual, as when only Z saturates; the cross
-terms of two such axes are left out). Tones that are harmonics of the strongest one share
-its period (their phases as measured); others are solved on their own periods and added in
-quadrature.
+terms of two such axes are left out). Tones share one period where they are harmonics of a
+common fundamental whose period is at most `MAX_COMMON_PERIOD_S` (the strongest tone's, or
+a submultiple of it: 50 and 130 rad/s are harmonics 5 and 13 of 10 rad/s), their phases as
+measured, so the volts their peaks need together count; tones without one are grouped by
+harmonics of the strongest left, each group solved on its own period, the groups added in
+quadrature (an approximation: where each group alone is affordable and together they are
+not, it gives 0).
 
 `examples/disturbance_floor.py` is the shipped case (Z, 100 um at 75 rad/s).
 """
@@ -34,6 +38,8 @@ __all__ = ["BIAS_POINTS", "ToneSpec", "AxisFloor", "Floor", "periodic_pulses",
 
 BIAS_POINTS = 5  # biases over the path's range where the periodic optimum is solved
 _HARMONIC_RTOL = 1e-3  # a tone within this (relative) of k w1 is harmonic k of w1
+BVLS_MAX_STEPS = 256  # periods of more steps are solved by lsq_linear's "trf", not "bvls"
+MAX_COMMON_PERIOD_S = 1.0  # the longest common period of several tones solved as one (s)
 UM = 1e6
 
 
@@ -88,8 +94,11 @@ def periodic_optimum_m(pulses: np.ndarray, disturbance_m: np.ndarray, bias_v: fl
     from scipy.optimize import lsq_linear
 
     d = np.asarray(disturbance_m, float)
-    r = lsq_linear(pulses * UM, -d * UM, bounds=(-limit_v - bias_v, limit_v - bias_v),
-                   method="bvls", tol=1e-12)
+    bounds = (-limit_v - bias_v, limit_v - bias_v)
+    if len(d) <= BVLS_MAX_STEPS:
+        r = lsq_linear(pulses * UM, -d * UM, bounds=bounds, method="bvls", tol=1e-12)
+    else:  # the active set's steps grow with the period: the trust region is far faster
+        r = lsq_linear(pulses * UM, -d * UM, bounds=bounds, method="trf", tol=1e-10)
     res = pulses @ r.x + d
     return float(np.sqrt(np.mean(res * res)))
 
@@ -107,20 +116,37 @@ def path_input_v(model: AxisModel, z_m: np.ndarray, rate_hz: float) -> np.ndarra
     return lfilter(den, num, ahead)
 
 
-def _groups(tones: Sequence[ToneSpec]) -> list[list[tuple[int, ToneSpec]]]:
-    """Tones grouped by a common fundamental: [(harmonic, tone)] per group."""
+def _harmonic(w: float, w0: float) -> int | None:
+    """k when w is within _HARMONIC_RTOL of k w0 (k >= 1), else None."""
+    k = w / w0
+    h = int(round(k))
+    return h if h >= 1 and abs(k - h) <= _HARMONIC_RTOL * h else None
+
+
+def _groups(tones: Sequence[ToneSpec]) -> list[tuple[float, list[tuple[int, ToneSpec]]]]:
+    """Tones grouped by a common fundamental: [(fundamental rad/s, [(harmonic, tone)])]:
+    one group when every tone is a harmonic of the strongest one's frequency divided by
+    some n with a period of at most MAX_COMMON_PERIOD_S, else by harmonics of the
+    strongest left."""
     rest = sorted(tones, key=lambda t: -max(t.amplitude_m))
+    if not rest:
+        return []
+    w1 = rest[0].frequency_rad_s
+    for n in range(1, max(1, int(MAX_COMMON_PERIOD_S * w1 / (2.0 * math.pi))) + 1):
+        ks = [_harmonic(t.frequency_rad_s, w1 / n) for t in rest]
+        if all(k is not None for k in ks):
+            return [(w1 / n, [(int(k), t) for k, t in zip(ks, rest)])]  # type: ignore[arg-type]
     out = []
     while rest:
         w1 = rest[0].frequency_rad_s
         group, left = [], []
         for t in rest:
-            k = t.frequency_rad_s / w1
-            if round(k) >= 1 and abs(k - round(k)) <= _HARMONIC_RTOL * round(k):
-                group.append((int(round(k)), t))
+            k = _harmonic(t.frequency_rad_s, w1)
+            if k is not None:
+                group.append((k, t))
             else:
                 left.append(t)
-        out.append(group)
+        out.append((w1, group))
         rest = left
     return out
 
@@ -143,8 +169,7 @@ def _axis_floor(model: AxisModel, i: int, tones: Sequence[ToneSpec], path_m: np.
     grid = np.linspace(lo, hi, BIAS_POINTS) if hi > lo else np.array([lo])
     sq = np.zeros(len(path_m))
     at_rest = at_extreme = 0.0
-    for group in _groups(mine):
-        w1 = group[0][1].frequency_rad_s
+    for w1, group in _groups(mine):
         period = 2.0 * math.pi / w1
         steps = max(8, int(round(period * rate_hz)))
         tau = np.arange(steps) * period / steps
