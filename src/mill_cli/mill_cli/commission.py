@@ -323,11 +323,12 @@ def _steps(session: Session, plan: Plan, prior: Any, work: Path, final: Path,
         raise UserError(f"commission: design: {exc}") from None
     final_text = benchmark_text(final / "identified_model.yaml", final / "controllers.yaml",
                                 iface.rate_hz, design.fundamental_rad_s, design.harmonics,
-                                design.contour, design.feedforward, dist.tones, dist.noise_m)
+                                design.contour, design.feedforward, dist.tones, dist.noise_m,
+                                also=design.also)
     (work / "benchmark.yaml").write_text(final_text)
     stage_text = benchmark_text(work / "identified_model.yaml", work / "controllers.yaml",
                                 iface.rate_hz, design.fundamental_rad_s, design.harmonics,
-                                design.contour, design.feedforward)
+                                design.contour, design.feedforward, also=design.also)
     bench = run(Experiment("benchmark", without_disturbance(stage_text)), work / "benchmark")
     scn = parse_scenario(stage_text, "benchmark")
     tones = [ToneSpec(t.frequency_rad_s, t.amplitude_m, t.phase_rad) for t in dist.tones]
@@ -359,7 +360,9 @@ def _steps(session: Session, plan: Plan, prior: Any, work: Path, final: Path,
             "noise_um": {a: dist.noise_m[i] * UM for i, a in enumerate(AXES)}},
         "design": {a: _design_doc(design.axes[a]) for a in AXES},
         "internal_model": {"frequency_rad_s": design.fundamental_rad_s,
-                           "harmonics": design.harmonics, "contour": design.contour},
+                           "harmonics": design.harmonics, "contour": design.contour,
+                           "further_fundamentals": [{"frequency_rad_s": w, "harmonics": hs}
+                                                    for w, hs in design.also]},
         "feedforward": design.feedforward,
         "cross_coupled_gate": design.cross_coupled,
         "robust": {"samples": design.samples, "stable_fraction": design.stable_fraction,

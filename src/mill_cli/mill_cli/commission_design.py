@@ -5,18 +5,20 @@ Per axis the H-infinity core (`mill_control.synthesis`) with the weights of
 `mill_control.design_rule` (the crossover as high as delay, band, noise and lightly damped
 modes allow, lowered by 0.8 until the margins hold), inside the project's laws as the
 scenarios configure them (`contour_best_disturbed`): the model-inverse feedforward (where
-every identified axis has a relative degree of at most 2: it needs no jerk),
-integral action and internal models at the measured tones (plug-in K (1 + R), anti-windup
-under the clamp), and with a tone the internal-model cross-coupling on X and Y that turns
-what Z cannot cancel into a lag along the path. Gate, in order: every axis loop K (1 + R)
-on the identified model (phase margin >= 40 deg, modulus margin >= 0.5, the gate's gain
-margin); the benchmark scenario's own gate (`gate_scenario`: every loop, the cross-coupled
-one too, at the project's thresholds and modulus margin >= 0.5; a cross-coupled loop that
-fails gets a slower contour model, down to none); a dry run of the benchmark on the
-identified model under the measured disturbance at four phases of it (no trip: the start's
-transient under the command clamp is nonlinear, which no margin judges); every axis loop
-stable on each plant drawn from the model's uncertainty (their worst margins reported).
-An axis that fails gets its next lower crossover.
+every identified axis has a relative degree of at most 2: it needs no jerk), integral
+action and internal models at the measured tones (plug-in K (1 + R), anti-windup under the
+clamp: per axis the saturation gradient where its resonators contract under a clamp that
+holds, else conditioning; tones that are not harmonics of one another each get their
+fundamental, `internal_models`), and with a tone the internal-model cross-coupling on X and
+Y that turns what Z cannot cancel into a lag along the path. Gate, in order: every axis
+loop K (1 + R) on the identified model (phase margin >= 40 deg, modulus margin >= 0.5, the
+gate's gain margin); the benchmark scenario's own gate (`gate_scenario`: every loop, the
+cross-coupled one too, at the project's thresholds and modulus margin >= 0.5; a
+cross-coupled loop that fails gets a slower contour model, down to none); a dry run of the
+benchmark on the identified model under the measured disturbance at four phases of it (no
+trip: the start's transient under the command clamp is nonlinear, which no margin judges);
+every axis loop stable on each plant drawn from the model's uncertainty (their worst
+margins reported). An axis that fails gets its next lower crossover.
 
 Everything here takes the identified models (and the interface's limits), never the
 machine's model.
@@ -50,11 +52,12 @@ from mill_plant.ident_tones import Tone
 from mill_sim.machine_runner import Interface
 
 __all__ = ["IM_DEFAULTS", "identified_machine", "benchmark_text", "AxisDesign",
-           "DesignResult", "design_controllers", "internal_model_harmonics"]
+           "DesignResult", "design_controllers", "internal_model_harmonics", "internal_models"]
 
 # The internal models' settings (contour_best_disturbed's) and the contour model's (its
 # convergence the ContourModelSpec default, 0.03: faster out of the start transient).
-IM_DEFAULTS = {"convergence": 0.05, "integral_convergence": 0.01, "saturation_gradient": 30}
+IM_DEFAULTS = {"convergence": 0.05, "integral_convergence": 0.01, "saturation_gradient": 30,
+               "harmonic_anti_windup": "auto"}
 CONTOUR_AXES = ("x", "y")
 CONTOUR_DEFAULTS = {"harmonics": [1, 3], "axes": list(CONTOUR_AXES)}
 # the contour model's convergence, first to last tried (0.03: the ContourModelSpec default,
@@ -83,43 +86,66 @@ def identified_machine(models: Mapping[str, tuple[np.ndarray, np.ndarray]],
     return MachineModel(description, axes, "")
 
 
+def internal_models(tones: Sequence[Tone], noise_m: Sequence[float], rate_hz: float
+                    ) -> list[tuple[float, dict[str, list[int]]]]:
+    """The internal model's fundamentals (rad/s) and per axis their harmonics (0 = integral
+    action, with the first): the strongest tone is the first fundamental, each tone at a
+    harmonic of none before it starts the next; a tone counts on an axis where its
+    amplitude is above 3 x the axis' noise. Without a tone, integral action alone."""
+    if not tones:
+        return [(1.0, {a: [0] for a in AXES})]
+    out: list[tuple[float, dict[str, list[int]]]] = []
+    placed: set[int] = set()
+    for n, lead in enumerate(tones):
+        if n in placed:
+            continue
+        w1 = lead.frequency_rad_s
+        hs: dict[str, list[int]] = {a: [0] if not out else [] for a in AXES}
+        for m, t in enumerate(tones):
+            k = t.frequency_rad_s / w1
+            h = int(round(k))
+            if m in placed or h < 1 or abs(k - h) > 1e-3 * h or h * w1 >= math.pi * rate_hz:
+                continue
+            placed.add(m)
+            for i, a in enumerate(AXES):
+                if t.amplitude_m[i] > max(3.0 * noise_m[i], 1e-8) and h not in hs[a]:
+                    hs[a].append(h)
+        if not out or any(hs.values()):
+            out.append((w1, {a: sorted(v) for a, v in hs.items()}))
+    return out
+
+
 def internal_model_harmonics(tones: Sequence[Tone], noise_m: Sequence[float],
                              rate_hz: float) -> tuple[float, dict[str, list[int]]]:
     """(fundamental rad/s, per axis the harmonics: 0 = integral action) of the internal
-    model: the strongest tone and, per axis, each tone at a harmonic of it whose amplitude
-    there is above 3 x the axis' noise; without a tone, integral action alone."""
-    if not tones:
-        return 1.0, {a: [0] for a in AXES}
-    w1 = tones[0].frequency_rad_s
-    out: dict[str, list[int]] = {}
-    for i, a in enumerate(AXES):
-        hs = [0]
-        for t in tones:
-            k = t.frequency_rad_s / w1
-            h = int(round(k))
-            if (h >= 1 and abs(k - h) <= 1e-3 * h and h * w1 < math.pi * rate_hz
-                    and t.amplitude_m[i] > max(3.0 * noise_m[i], 1e-8) and h not in hs):
-                hs.append(h)
-        out[a] = sorted(hs)
-    return w1, out
+    model's first fundamental (`internal_models`)."""
+    return internal_models(tones, noise_m, rate_hz)[0]
 
 
 def benchmark_text(model_file: Path, controller_file: Path, rate_hz: float,
                    fundamental_rad_s: float, harmonics: Mapping[str, list[int]],
                    contour: float | None, feedforward: bool = True, tones: Sequence[Tone] = (),
                    noise_m: Sequence[float] = (0.0, 0.0, 0.0),
-                   rule: DesignRule | None = None) -> str:
+                   rule: DesignRule | None = None,
+                   also: Sequence[tuple[float, Mapping[str, list[int]]]] = ()) -> str:
     """The inclined-circle benchmark with the commissioned controllers (scenario YAML);
     `contour`: the contour model's convergence (None: no contour model); `tones`/`noise_m`:
-    the measured disturbance, for a simulated replay (`millctl run`)."""
+    the measured disturbance, for a simulated replay (`millctl run`); `also`: further
+    fundamentals of the internal model and their harmonics per axis."""
     r = rule or DesignRule()
+    if also:  # several fundamentals: a list, and per axis one list of harmonics each
+        im: dict[str, Any] = {
+            "frequency_rad_s": [float(fundamental_rad_s)] + [float(w) for w, _ in also],
+            "harmonics": {a: [list(harmonics[a])] + [list(hs[a]) for _, hs in also]
+                          for a in AXES}}
+    else:
+        im = {"frequency_rad_s": float(fundamental_rad_s),
+              "harmonics": {a: list(harmonics[a]) for a in AXES}}
     controller: dict[str, Any] = {
         "type": "hinf", "file": str(controller_file), "discretization": "tustin",
         "anti_windup": True,
         "feedforward": {"type": "model_inverse"} if feedforward else None,
-        "internal_model": {"frequency_rad_s": float(fundamental_rad_s),
-                           "harmonics": {a: list(harmonics[a]) for a in AXES},
-                           **IM_DEFAULTS}}
+        "internal_model": {**im, **IM_DEFAULTS}}
     if contour is not None:
         controller["contour"] = {"type": "internal_model", **CONTOUR_DEFAULTS,
                                  "convergence": float(contour)}
@@ -185,6 +211,7 @@ class DesignResult:
     stable_fraction: float
     gate: dict[str, Any]
     cross_coupled: dict[str, Any] | None
+    also: list[tuple[float, dict[str, list[int]]]] = field(default_factory=list)
 
 
 def _robust(scn: Any, models: Mapping[str, Any], idents: Mapping[str, Any], samples: int,
@@ -340,7 +367,7 @@ def design_controllers(idents: Mapping[str, Any], interface: Interface, tones: S
               for a in AXES}
     model = identified_machine(models, interface, "identified by millctl commission")
     model_file = write_machine_model(model, work / "identified_model.yaml", model.description)
-    w1, harmonics = internal_model_harmonics(tones, noise_m, rate)
+    (w1, harmonics), *also = internal_models(tones, noise_m, rate)
     contour = bool(tones)  # the contour model needs a tone
     feedforward = all(len(np.trim_zeros(np.asarray(d), "f")) - len(np.trim_zeros(
         np.asarray(n), "f")) <= MAX_FEEDFORWARD_DEGREE for n, d in models.values())
@@ -369,7 +396,7 @@ def design_controllers(idents: Mapping[str, Any], interface: Interface, tones: S
                               "(millctl commission)")
         cc = convergences[0] if convergences else None
         text = benchmark_text(model_file, ctrl_file, rate, w1, harmonics, cc, feedforward,
-                              rule=r)
+                              rule=r, also=also)
         scen_file.write_text(text)
         scn = parse_scenario(text, "benchmark")
         failed = _axis_loops(scn, models, r)
@@ -404,6 +431,6 @@ def design_controllers(idents: Mapping[str, Any], interface: Interface, tones: S
             scen_file.unlink()
             frac = float(np.mean([stable[a] for a in AXES]))
             return DesignResult(axes, w1, harmonics, cc, feedforward, samples, frac,
-                                figs, figs.get("cross_coupled_axes")), models
+                                figs, figs.get("cross_coupled_axes"), also), models
         pending = failed
     raise ValueError(f"no design passed the gate in {MAX_ATTEMPTS} attempts")
