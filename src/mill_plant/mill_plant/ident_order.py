@@ -72,12 +72,13 @@ def stable_fit_frequency(w: np.ndarray, g: np.ndarray, n_zeros: int, start_poles
     floor = POLE_FLOOR_RTOL * max(float(np.min(np.abs(start))), 1e-9) if len(start) else 1e-6
     bad = np.full(2 * len(w), 1e6)
 
-    def fit(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def fit(theta: np.ndarray) -> tuple[np.ndarray | None, np.ndarray]:
+        """(numerator or None where theta's response is not finite, residual)."""
         a = np.real(np.poly(denominator.poles(theta) / w_ref))  # monic in s / w_ref
         cols = vb * (wt / np.polyval(a, s))[:, None]
         m = np.vstack([cols.real, cols.imag])
         if not np.all(np.isfinite(m)):
-            return np.zeros(n_zeros + 1), bad
+            return None, bad
         b = np.linalg.lstsq(m, np.concatenate([(wt * g).real, (wt * g).imag]), rcond=None)[0]
         r = m @ b - np.concatenate([(wt * g).real, (wt * g).imag])
         return b, r
@@ -87,8 +88,10 @@ def stable_fit_frequency(w: np.ndarray, g: np.ndarray, n_zeros: int, start_poles
         sol = scipy.optimize.least_squares(lambda th: fit(th)[1], theta0, method="lm",
                                            x_scale="jac", xtol=LSQ_TOL, ftol=LSQ_TOL,
                                            gtol=LSQ_TOL, max_nfev=max_nfev)
-        theta = sol.x if np.all(np.isfinite(fit(sol.x)[1])) else theta0
+        theta = sol.x if fit(sol.x)[0] is not None else theta0
         b = fit(theta)[0]
+    if b is None:  # not even the start is finite
+        raise np.linalg.LinAlgError("the stable frequency-domain fit has no finite start")
     poles = denominator.poles(theta)
     num = descending_in_s(b, w_ref)
     den = np.real(np.poly(poles))
@@ -100,14 +103,18 @@ def stable_fit(w: np.ndarray, g: np.ndarray, n_poles: int, n_zeros: int
                ) -> tuple[np.ndarray, np.ndarray]:
     """A stable continuous num/den (descending powers of s) fitted to g(jw): Levy and
     Sanathanan-Koerner; where that fit has poles in the right half-plane, the stable model
-    nearest the data (`stable_fit_frequency`, started from those poles reflected)."""
+    nearest the data (`stable_fit_frequency`, started from those poles reflected), or, where
+    that search has no finite start, those poles reflected (the magnitude kept)."""
     num, den = fit_tf_frequency(w, g, n_poles, n_zeros)
     poles = np.roots(den)
     if np.all(poles.real < 0):
         return num, den
     poles = np.where(poles.real == 0, -1e-9 * np.maximum(np.abs(poles), 1.0) + 1j * poles.imag,
                      poles)
-    return stable_fit_frequency(w, g, n_zeros, poles)
+    try:
+        return stable_fit_frequency(w, g, n_zeros, poles)
+    except np.linalg.LinAlgError:
+        return num, np.real(np.poly(-np.abs(poles.real) + 1j * poles.imag))
 
 
 def order_search(w: np.ndarray, g_id: np.ndarray, g_val: np.ndarray, dt: float,
@@ -125,7 +132,8 @@ def order_search(w: np.ndarray, g_id: np.ndarray, g_val: np.ndarray, dt: float,
                 num, den = stable_fit(w, gi, n, m)
             except (ValueError, np.linalg.LinAlgError):
                 continue
-            model = np.polyval(num, 1j * w) / np.polyval(den, 1j * w)
+            with np.errstate(all="ignore"):  # an overflowing candidate is skipped
+                model = np.polyval(num, 1j * w) / np.polyval(den, 1j * w)
             if not np.all(np.isfinite(model)):
                 continue
             found.append(Candidate(n, m, fit_percent(gv, model), num, den))
