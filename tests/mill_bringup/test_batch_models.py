@@ -49,6 +49,12 @@ CASES = {
     "adaptive": ("contour_adaptive_disturbed", (("harmonics: {x: [0, 1], y: [0, 1], z: [0, 1]}",
                                                  "harmonics: {x: [0, 1], y: [], z: [0, 1]}"),),
                  ""),
+    # two fundamentals (75 and 130 rad/s, a tone at each), the resonators' anti-windup auto
+    "two_fundamentals": ("contour_best_disturbed", (
+        ("    frequency_rad_s: 75      # the spindle", "    frequency_rad_s: [75, 130] #"),
+        ("saturation_gradient: 30\n", "saturation_gradient: 30\n    harmonic_anti_windup: auto\n"),
+        ("disturbance:\n", "disturbance:\n  - {type: sinusoid, amplitude_um: 30, "
+         "frequency_rad_s: 130, axes: [x, y, z]}\n")), ""),
     # PID + feedforward + CC-PID (the correction and the feedforward added to the command)
     "ccpid_ff": ("thesis_ccpid_tuned_disturbed", (("controller:\n", "controller:\n  "
                                                    "feedforward: {type: model_inverse}\n"),),
