@@ -116,11 +116,10 @@ def test_auto_anti_windup_conditions_where_the_gradient_runs_away():
     through K's feedthrough has radius 1.018); `auto` conditions them (radius 0.994) and
     their state stays bounded; on X, where the gradient contracts, `auto` keeps it."""
     plant, k = _axis("y")
-    d = float(k.d)
     grad = design_bank(plant, k, 40.0, (0, 1), 0.05, 0.01, 30.0)
     auto = design_bank(plant, k, 40.0, (0, 1), 0.05, 0.01, 30.0, harmonic_anti_windup="auto")
-    assert clamped_radius(grad.terms, d) == pytest.approx(1.018, abs=1e-3)
-    assert clamped_radius(auto.terms, d) == pytest.approx(0.994, abs=1e-3)
+    assert clamped_radius(grad.terms, k) == pytest.approx(1.018, abs=1e-3)
+    assert clamped_radius(auto.terms, k) == pytest.approx(0.994, abs=1e-3)
     first, second = _clamped_peaks(PlugInController(k, grad, 10.0), 2000)
     assert second > 1.0 and second > 100 * first  # metres: the runaway
     first, second = _clamped_peaks(PlugInController(k, auto, 10.0), 2000)
@@ -128,4 +127,4 @@ def test_auto_anti_windup_conditions_where_the_gradient_runs_away():
     px, kx = _axis("x")
     gx = design_bank(px, kx, 40.0, (0, 1), 0.05, 0.01, 30.0)
     ax = design_bank(px, kx, 40.0, (0, 1), 0.05, 0.01, 30.0, harmonic_anti_windup="auto")
-    assert clamped_radius(gx.terms, float(kx.d)) < 1.0 and ax.terms == gx.terms
+    assert clamped_radius(gx.terms, kx) < 1.0 and ax.terms == gx.terms

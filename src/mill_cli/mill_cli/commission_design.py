@@ -5,20 +5,21 @@ Per axis the H-infinity core (`mill_control.synthesis`) with the weights of
 `mill_control.design_rule` (the crossover as high as delay, band, noise and lightly damped
 modes allow, lowered by 0.8 until the margins hold), inside the project's laws as the
 scenarios configure them (`contour_best_disturbed`): the model-inverse feedforward (where
-every identified axis has a relative degree of at most 2: it needs no jerk), integral
-action and internal models at the measured tones (plug-in K (1 + R), anti-windup under the
-clamp: per axis the saturation gradient where its resonators contract under a clamp that
-holds, else conditioning; tones that are not harmonics of one another each get their
-fundamental, `internal_models`), and with a tone the internal-model cross-coupling on X and
-Y that turns what Z cannot cancel into a lag along the path. Gate, in order: every axis
-loop K (1 + R) on the identified model (phase margin >= 40 deg, modulus margin >= 0.5, the
-gate's gain margin); the benchmark scenario's own gate (`gate_scenario`: every loop, the
-cross-coupled one too, at the project's thresholds and modulus margin >= 0.5; a
-cross-coupled loop that fails gets a slower contour model, down to none); a dry run of the
-benchmark on the identified model under the measured disturbance at four phases of it (no
-trip: the start's transient under the command clamp is nonlinear, which no margin judges);
-every axis loop stable on each plant drawn from the model's uncertainty (their worst
-margins reported). An axis that fails gets its next lower crossover.
+every identified axis has a relative degree of at most 2 once its structural modes are
+dropped, `feedforward_model`: it needs no jerk), integral action and internal models at the
+measured tones (plug-in K (1 + R), anti-windup under the clamp: per axis the resonators'
+saturation gradient where they contract under a clamp that holds, else conditioning; tones
+that are not harmonics of one another each get their fundamental, `internal_models`), and
+with a tone the internal-model cross-coupling on X and Y that turns what Z cannot cancel
+into a lag along the path. Gate, in order: every axis loop K (1 + R) on the identified
+model (phase margin >= 40 deg, modulus margin >= 0.5, the gate's gain margin); the
+benchmark scenario's own gate (`gate_scenario`: every loop, the cross-coupled one too, at
+the project's thresholds and modulus margin >= 0.5; a cross-coupled loop that fails gets a
+slower contour model, down to none); a dry run of the benchmark on the identified model
+under the measured disturbance at four phases of it (no trip: the start's transient under
+the command clamp is nonlinear, which no margin judges); every axis loop stable on each
+plant drawn from the model's uncertainty (their worst margins reported). An axis that fails
+gets its next lower crossover.
 
 Everything here takes the identified models (and the interface's limits), never the
 machine's model.
@@ -48,6 +49,7 @@ from mill_control.design_rule import (
     sample_plants,
     synthesis_plant,
 )
+from mill_control.feedforward import feedforward_model
 from mill_plant.ident_tones import Tone
 from mill_sim.machine_runner import Interface
 
@@ -363,14 +365,14 @@ def design_controllers(idents: Mapping[str, Any], interface: Interface, tones: S
 
     r = rule or DesignRule()
     rate = interface.rate_hz
-    models = {a: design_plant(idents[a].num, idents[a].den, idents[a].band_rad_s[0])
+    models = {a: design_plant(idents[a].num, idents[a].den, *idents[a].band_rad_s)
               for a in AXES}
     model = identified_machine(models, interface, "identified by millctl commission")
     model_file = write_machine_model(model, work / "identified_model.yaml", model.description)
     (w1, harmonics), *also = internal_models(tones, noise_m, rate)
     contour = bool(tones)  # the contour model needs a tone
-    feedforward = all(len(np.trim_zeros(np.asarray(d), "f")) - len(np.trim_zeros(
-        np.asarray(n), "f")) <= MAX_FEEDFORWARD_DEGREE for n, d in models.values())
+    feedforward = all(len(d) - len(n) <= MAX_FEEDFORWARD_DEGREE for n, d in (
+        feedforward_model(*m) for m in models.values()))
     if not feedforward:
         log(f"commission: no model-inverse feedforward: an identified axis has a relative "
             f"degree above {MAX_FEEDFORWARD_DEGREE}")

@@ -14,7 +14,8 @@ circle to radius about 1 - mu/2 (convergence per tick), to first order in mu.
 
 Under the command clamp (w = u_clamped - u_unclamped, V) each term needs anti-windup:
 - h = 0 (integral action) and K itself: conditioning (Hanus): their state moves with the
-  "realisable" error e + w / D, D the controller's feedthrough;
+  "realisable" error e + w / D, D the controller's feedthrough (K itself moves with the
+  error e where that would leave it lightly damped: `hinf.conditioning_is_damped`);
 - h >= 1: a saturation gradient. The bounded command that minimises the error of a
   periodic disturbance satisfies u = clip(u + alpha G* e) (G* the adjoint of the plant):
   the clipped-off part of the command is proportional to the plant-filtered error. With
@@ -29,7 +30,7 @@ Under the command clamp (w = u_clamped - u_unclamped, V) each term needs anti-wi
   resonators move with the realisable error e + w / D, as K does; contracting under the
   clamp where |arg T_h| < 90 deg, but in a lasting saturation the equilibrium is not the
   bounded optimum) or `auto` (per axis the gradient where its clamped loop contracts, else
-  conditioning).
+  conditioning where that loop's radius is smaller: `clamped_radius`).
 
 Several fundamentals (tones that are not harmonics of one another): the resonators of each
 fundamental's harmonics in one bank (`design_bank`'s `also`), designed alike, alpha from
@@ -48,6 +49,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mill_common.lti import Block, ModalSystem, series
+from mill_control.hinf import conditioning_is_damped
 
 __all__ = ["InternalModelSpec", "ContourModelSpec", "ResonatorBank", "PlugInController",
            "AdaptivePlugInController", "ReferenceCrossCoupling", "design_bank",
@@ -109,23 +111,33 @@ def complementary_sensitivity(plant: ModalSystem, ctrl: ModalSystem, w: float) -
 
 
 def clamped_radius(terms: Sequence[tuple[int, float, float, complex, complex]],
-                   d: float) -> float:
-    """The spectral radius of the resonators' loop under a clamp that holds,
-    R - D g_w 1' (see the module docstring): above 1 they run away while it holds."""
+                   ctrl: ModalSystem) -> float:
+    """The spectral radius of the loop under a clamp that holds (see the module docstring):
+    the resonators, R - D g_w 1', and where K is not conditioned (`conditioning_is_damped`
+    false) K's state too, which then moves with e + the resonators' outputs. Above 1 they
+    run away while the clamp holds."""
+    d = float(ctrl.d)
     n = sum(1 if h == 0 else 2 for h, *_ in terms)
-    a = np.zeros((n, n))
+    if not n:
+        return 0.0
+    r = np.zeros((n, n))
     gw = np.zeros(n)
     out = np.zeros(n)
     i = 0
     for h, c, s, _, w in terms:
         if h == 0:
-            a[i, i], gw[i], out[i] = 1.0, w.real, 1.0
+            r[i, i], gw[i], out[i] = 1.0, w.real, 1.0
             i += 1
         else:
-            a[i:i + 2, i:i + 2] = [[c, -s], [s, c]]
+            r[i:i + 2, i:i + 2] = [[c, -s], [s, c]]
             gw[i:i + 2], out[i] = (w.real, w.imag), 1.0
             i += 2
-    return float(np.max(np.abs(np.linalg.eigvals(a - d * np.outer(gw, out))))) if n else 0.0
+    a = r - d * np.outer(gw, out)
+    if d != 0.0 and conditioning_is_damped(ctrl) or ctrl.order == 0:
+        return float(np.max(np.abs(np.linalg.eigvals(a))))
+    ak, bk, ck, _ = ctrl.to_ss()  # K moves with e + 1'x; w = u_c - C x_K - D (e + 1'x)
+    full = np.block([[ak, np.outer(bk[:, 0], out)], [-np.outer(gw, ck[0]), a]])
+    return float(np.max(np.abs(np.linalg.eigvals(full))))
 
 
 def design_bank(plant: ModalSystem, ctrl: ModalSystem, frequency_rad_s: float,
@@ -178,9 +190,12 @@ def design_bank(plant: ModalSystem, ctrl: ModalSystem, frequency_rad_s: float,
             terms.append((h, math.cos(theta), math.sin(theta), g, gw))
             conditioned.append((h, math.cos(theta), math.sin(theta), g,
                                 g / d if h and d != 0.0 else gw))
-    if harmonic_anti_windup == "conditioning" or (
-            harmonic_anti_windup == "auto" and clamped_radius(terms, d) > 1.0):
+    if harmonic_anti_windup == "conditioning":
         terms = conditioned
+    elif harmonic_anti_windup == "auto":
+        grad = clamped_radius(terms, ctrl)
+        if grad > 1.0 and clamped_radius(conditioned, ctrl) < grad:
+            terms = conditioned
     return ResonatorBank(tuple(terms), dt)
 
 
@@ -200,7 +215,8 @@ class PlugInController:
         self.controller = ctrl  # K alone (the batch loop steps it as an array)
         self._k = ctrl.stepper()
         d = float(ctrl.d)
-        self._d_inv = 1.0 / d if d != 0.0 else 0.0
+        # K conditioned (Hanus) unless that leaves it lightly damped while clamped
+        self._d_inv = 1.0 / d if d != 0.0 and conditioning_is_damped(ctrl) else 0.0
         self._terms = [(h, c, s, g.real, g.imag, gw.real, gw.imag)
                        for h, c, s, g, gw in bank.terms]
         self._x = [0.0] * (2 * len(self._terms))
