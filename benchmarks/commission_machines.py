@@ -5,7 +5,9 @@ For each case, `benchmarks/commission.py --case NAME --json` (the full default p
 simulated machine, or with `--udp` the DAQ emulator) gives the commissioned Ec, the true
 machine's floor, the case's goal, the poles' errors and the margins; then the published
 H-infinity controllers (`thesis_hinf`) run the same inclined circle on the true machine
-under the case's disturbance, when the stability gate admits them there. Prints a Markdown
+under the case's disturbance, when the stability gate admits them there, and so do
+controllers synthesised with the source's weights on the identified model (the design step
+of a commissioning with the source's weights). Prints a Markdown
 table (and `--json` the rows); exit status 1 when a case misses its goal.
 
     .venv/bin/python benchmarks/commission_machines.py [--cases a,b] [--udp] [--json]
@@ -30,9 +32,11 @@ HERE = Path(__file__).resolve().parent
 PUBLISHED = HERE.parent / "src" / "mill_bringup" / "scenarios" / "thesis_hinf.yaml"
 
 
-def published_ec(case_name: str, tmp: Path) -> tuple[float | None, str]:
-    """Ec (um) of the published H-infinity controllers on the case's true machine under its
-    disturbance, or None and why (the gate's refusal, or a fault)."""
+def published_ec(case_name: str, tmp: Path, controller_file: str | None = None
+                 ) -> tuple[float | None, str]:
+    """Ec (um) of the published H-infinity controllers (or those of `controller_file`) on
+    the case's true machine under its disturbance, or None and why (the gate's refusal, or
+    a fault)."""
     from mill_common.config import ConfigError
     from mill_sim.metrics import run_metrics
     from mill_sim.offline import simulate
@@ -44,6 +48,8 @@ def published_ec(case_name: str, tmp: Path) -> tuple[float | None, str]:
     doc = yaml.safe_load(PUBLISHED.read_text())
     doc["machine"] = str(model)
     doc["disturbance"] = yaml.safe_load(case.disturbance)
+    if controller_file is not None:
+        doc["controller"]["file"] = controller_file
     try:
         scn = parse_scenario(yaml.safe_dump(doc), f"published on {case_name}")
         gate_scenario(scn)
@@ -54,6 +60,21 @@ def published_ec(case_name: str, tmp: Path) -> tuple[float | None, str]:
     if m["faults"]:
         return None, "fault: " + ", ".join(f["code"] for f in m["faults"])
     return float(m["rms_um"]["contour"]), ""
+
+
+def source_weights_ec(case_name: str, identified: Path, tmp: Path) -> tuple[float | None, str]:
+    """Ec (um) of H-infinity controllers synthesised with the source's weights
+    (`thesis_weights`) on the commissioned identified model, on the true machine: the design
+    step the commissioning had before it derived its weights from the data."""
+    from mill_cli.synth import synthesize_axes
+    from mill_common.machine import load_machine_model
+
+    out = tmp / f"{case_name}_source_weights.yaml"
+    try:
+        synthesize_axes(load_machine_model(identified), "thesis_weights", list("xyz"), out)
+    except (ValueError, TimeoutError) as exc:
+        return None, f"synthesis: {str(exc).splitlines()[0][:60]}"
+    return published_ec(case_name, tmp, str(out))
 
 
 def commissioned(case_name: str, udp: bool) -> dict[str, Any]:
@@ -73,6 +94,10 @@ def _f(v: float | None, digits: int = 2) -> str:
     return "-" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{v:.{digits}f}"
 
 
+def _note(v: float | None, why: str) -> str:
+    return _f(v) if v is not None else (why or "-")
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cases", default=",".join(case_names()))
@@ -84,25 +109,28 @@ def main(argv: list[str] | None = None) -> int:
         for name in args.cases.split(","):
             got = commissioned(name, args.udp)
             pub, why = published_ec(name, Path(tmp))
+            old, old_why = (None, "not commissioned") if "out" not in got else \
+                source_weights_ec(name, Path(got["out"]) / "identified_model.yaml", Path(tmp))
             rows.append({"case": name, "description": get_case(name).description,
-                         "commissioned": got, "published_ec_um": pub, "published_note": why})
+                         "commissioned": got, "published_ec_um": pub, "published_note": why,
+                         "source_weights_ec_um": old, "source_weights_note": old_why})
             print(f"{name}: done", file=sys.stderr)
     if args.json:
         print(json.dumps(rows, indent=2, default=str))
     else:
         print("| machine | Ec commissioned (um) | floor (um) | goal (um) | met | machine "
-              "time (s) | published H-inf Ec (um) |")
-        print("|---|---|---|---|---|---|---|")
+              "time (s) | published H-inf Ec (um) | source weights Ec (um) |")
+        print("|---|---|---|---|---|---|---|---|")
         for row in rows:
             c = row["commissioned"]
+            pub = _note(row["published_ec_um"], row["published_note"])
+            old = _note(row["source_weights_ec_um"], row["source_weights_note"])
             if "error" in c:
-                print(f"| {row['case']} | {c['error']} | | | no | | "
-                      f"{_f(row['published_ec_um'])} {row['published_note']} |")
+                print(f"| {row['case']} | {c['error']} | | | no | | {pub} | {old} |")
                 continue
             print(f"| {row['case']} | {_f(c['rms_um']['contour'])} | {_f(c['floor_true_um'])} "
                   f"| {_f(c.get('goal_um'))} | {'yes' if c['met'] else 'no'} | "
-                  f"{c['machine_time_s']:.1f} | {_f(row['published_ec_um'])}"
-                  f"{' (' + row['published_note'] + ')' if row['published_note'] else ''} |")
+                  f"{c['machine_time_s']:.1f} | {pub} | {old} |")
     return 0 if all(r["commissioned"].get("met") for r in rows) else 1
 
 
