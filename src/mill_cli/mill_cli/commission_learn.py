@@ -255,6 +255,9 @@ class AxisIdent:
 
     search: Any  # mill_plant.ident_order.OrderSearch
     result: Any  # mill_plant.identification.IdentResult
+    linear: np.ndarray | None = None  # the lines whose response is the same at both
+    # amplitudes (mask; `ident_linearity.linear_lines`), the order search's lines
+    frequency_model: bool = False  # the result is the frequency-domain fit of those lines
 
 
 def identify_axes(ident_rec: Record, verify_rec: Record, ident: Mapping[str, Multisine],
@@ -262,6 +265,7 @@ def identify_axes(ident_rec: Record, verify_rec: Record, ident: Mapping[str, Mul
                   ) -> tuple[dict[str, AxisIdent], dict[tuple[str, str], np.ndarray]]:
     """Per axis the order and the model; the 3x3 response at each axis' lines."""
     from mill_plant.ident_frf import frf_at_lines, periodic_average
+    from mill_plant.ident_linearity import choose_order, linear_lines, refit_if_nonlinear
     from mill_plant.ident_mimo import cross_frf
     from mill_plant.ident_order import order_search
     from mill_plant.identification import Record as IdRecord
@@ -278,15 +282,24 @@ def identify_axes(ident_rec: Record, verify_rec: Record, ident: Mapping[str, Mul
     for j, a in enumerate(AXES):
         ms, vs = ident[a], verify[a]
         vav = periodic_average(uv[:, j], yv[:, j], p, vs.repetitions, vs.transient_periods)
-        g_val = frf_at_lines(vav.u_avg, vav.y_avg, ms.harmonics).g
-        search = order_search(ms.frequencies_rad_s, frf[(a, a)], g_val, 1.0 / ms.rate_hz,
+        val = frf_at_lines(vav.u_avg, vav.y_avg, ms.harmonics, vav.u_periods, vav.y_periods)
+        iav = periodic_average(ui[:, j], yi[:, j], p, ms.repetitions, ms.transient_periods)
+        idf = frf_at_lines(iav.u_avg, iav.y_avg, ms.harmonics, iav.u_periods, iav.y_periods)
+        # the lines whose response does not depend on the amplitude (friction's does)
+        lin = linear_lines(frf[(a, a)], val.g, idf.g_var, val.g_var)
+        w = np.asarray(ms.frequencies_rad_s)
+        search = order_search(w[lin], frf[(a, a)][lin], val.g[lin], 1.0 / ms.rate_hz,
                               plan.max_poles, plan.order_tolerance)
-        c = search.chosen
+        c = search.chosen if lin.all() else choose_order(search, w[lin], val.g[lin],
+                                                         1.0 / ms.rate_hz)
         vrec = IdRecord(uv[:, j], yv[:, j], p, vs.repetitions, vs.transient_periods,
                         ms.harmonics)
         res = identify(ui[:, j], yi[:, j], ms.rate_hz, p, ms.repetitions,
                        ms.transient_periods, ms.harmonics, c.n_poles, c.n_zeros, verify=vrec)
-        out[a] = AxisIdent(search, res)
+        res, refit = refit_if_nonlinear(res, lin, val.g, ui[:, j], yi[:, j], uv[:, j],
+                                        yv[:, j], p, ms.repetitions, vs.repetitions,
+                                        ms.transient_periods)
+        out[a] = AxisIdent(search, res, lin, refit)
     return out, frf
 
 
