@@ -42,6 +42,7 @@ from mill_cli.commission_experiments import (
     step_experiment,
 )
 from mill_cli.commission_plan import Plan
+from mill_common.console import log
 from mill_common.contract import AXES
 from mill_common.excitation import (
     Multisine,
@@ -299,6 +300,12 @@ def identify_axes(ident_rec: Record, verify_rec: Record, ident: Mapping[str, Mul
         res, refit = refit_if_nonlinear(res, lin, val.g, ui[:, j], yi[:, j], uv[:, j],
                                         yv[:, j], p, ms.repetitions, vs.repetitions,
                                         ms.transient_periods)
+        if not lin.all():
+            log(f"commission: {a}: {int((~lin).sum())} of {len(lin)} lines respond differently "
+                "at the verification's amplitude (left out of the order search)")
+        if refit:
+            log(f"commission: {a}: the frequency-domain fit of the linear lines replaces the "
+                "output-error model (which fits them worse)")
         out[a] = AxisIdent(search, res, lin, refit)
     return out, frf
 

@@ -9,13 +9,14 @@ lightly damped pair's resonance): friction's describing function depends on the 
 search and of the frequency-domain fit, and the order is the smallest whose relative error
 there is within the distortion left (`choose_order`).
 
-There the time-domain output-error refinement is no better than the data: its cost is
+The time-domain output-error refinement is then no better than the data: its cost is
 dominated by the largest, slowest lines, exactly the ones friction distorts, and it can
 move an in-band pole far (Z's -607 rad/s to -125) or trade it for an undamped pair above
-the band. `refit_if_nonlinear` keeps the refined model only when it fits the FRF at the
-linear lines (relative error) no worse than the frequency-domain fit of those lines; else
-the frequency-domain model is the result, its roots' 1-sigma the difference between the
-models fitted to the two amplitudes' FRFs (what the nonlinearity moves them by).
+the band. `refit_if_nonlinear` keeps the refined model unless the frequency-domain fit of
+the linear lines fits them better by more than half AMPLITUDE_REL (RMS relative error; on
+a linear machine both fit to a fraction of a percent and the refined model stays); then the
+frequency-domain model is the result, its roots' 1-sigma the difference between the models
+fitted to the two amplitudes' FRFs (what the nonlinearity moves them by).
 
 Units: rad/s; FRFs in m/V, sampled (ZOH), as `frf_at_lines` measures them.
 """
@@ -114,15 +115,13 @@ def _time_fit(num: np.ndarray, den: np.ndarray, u: np.ndarray, y: np.ndarray,
 def refit_if_nonlinear(res: IdentResult, mask: np.ndarray, g_val: np.ndarray,
                        u_id: np.ndarray, y_id: np.ndarray, u_val: np.ndarray,
                        y_val: np.ndarray, period_ticks: int, repetitions: int | None,
-                       val_repetitions: int | None, transient: int
-                       ) -> tuple[IdentResult, bool]:
-    """(the result, whether it is the frequency-domain model): with every line linear,
-    `res` unchanged; else the model fitted to the identification FRF at the linear lines
-    when the refined one fits them worse (see the module docstring). u (V), y (m): the
-    records the result was identified and verified on."""
+                       val_repetitions: int | None, transient: int,
+                       tol: float = 0.5 * AMPLITUDE_REL) -> tuple[IdentResult, bool]:
+    """(the result, whether it is the frequency-domain model): `res` unless the model
+    fitted to the identification FRF at the linear lines (`mask`) fits them better by more
+    than `tol` (RMS relative error; see the module docstring). u (V), y (m): the records
+    the result was identified and verified on."""
     mask = np.asarray(mask, bool)
-    if mask.all():
-        return res, False
     n, m = len(res.poles), len(res.zeros)
     w, dt = res.w, 1.0 / res.rate_hz
     shift = np.exp(0.5j * w * dt)  # sampled FRF of a ZOH-driven plant ~ G(jw) e^{-jwT/2}
@@ -130,7 +129,9 @@ def refit_if_nonlinear(res: IdentResult, mask: np.ndarray, g_val: np.ndarray,
     num, den = _minimum_phase_below(*stable_fit(w[mask], g_id[mask], n, m),
                                     float(w[mask].min()) / 3.0)
     model_ct = np.polyval(num, 1j * w) / np.polyval(den, 1j * w)
-    if relative_error(g_id, model_ct, mask) >= relative_error(g_id, res.g_model_ct, mask):
+    e_fd = relative_error(g_id, model_ct, mask)
+    e_oe = relative_error(g_id, res.g_model_ct, mask)
+    if not np.isfinite(e_fd) or (np.isfinite(e_oe) and e_oe <= e_fd + tol):
         return res, False
     vnum, vden = stable_fit(w[mask], (np.asarray(g_val, complex) * shift)[mask], n, m)
     poles, zeros = np.roots(den), np.roots(num)
