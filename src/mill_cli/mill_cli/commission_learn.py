@@ -22,7 +22,10 @@ machine: `run(experiment)` is the only way to the machine (`Session.run` in
   prior model) stands in;
 - `identify_axes`: the 3x3 response (`ident_mimo`), per axis the order
   (`ident_order.order_search`) and the output-error model of that order with its
-  uncertainties (`identification.identify`);
+  uncertainties (`identification.identify`); lines whose response differs between the
+  identification and verification amplitudes (friction) are left out of the order search,
+  and the frequency-domain fit of the other lines replaces an output-error model that fits
+  them worse (`ident_linearity`);
 - `disturbance`: the quiet hold minus the identified model's response to the applied
   command: the tones (frequency, amplitude per axis) and the noise left.
 """
