@@ -291,6 +291,9 @@ def identify_axes(ident_rec: Record, verify_rec: Record, ident: Mapping[str, Mul
         idf = frf_at_lines(iav.u_avg, iav.y_avg, ms.harmonics, iav.u_periods, iav.y_periods)
         # the lines whose response does not depend on the amplitude (friction's does)
         lin = linear_lines(frf[(a, a)], val.g, idf.g_var, val.g_var)
+        if not lin.all():
+            log(f"commission: {a}: {int((~lin).sum())} of {len(lin)} lines respond differently "
+                "at the verification's amplitude (left out of the order search)")
         w = np.asarray(ms.frequencies_rad_s)
         search = order_search(w[lin], frf[(a, a)][lin], val.g[lin], 1.0 / ms.rate_hz,
                               plan.max_poles, plan.order_tolerance)
@@ -303,9 +306,6 @@ def identify_axes(ident_rec: Record, verify_rec: Record, ident: Mapping[str, Mul
         res, refit = refit_if_nonlinear(res, lin, val.g, ui[:, j], yi[:, j], uv[:, j],
                                         yv[:, j], p, ms.repetitions, vs.repetitions,
                                         ms.transient_periods)
-        if not lin.all():
-            log(f"commission: {a}: {int((~lin).sum())} of {len(lin)} lines respond differently "
-                "at the verification's amplitude (left out of the order search)")
         if refit:
             log(f"commission: {a}: the frequency-domain fit of the linear lines replaces the "
                 "output-error model (which fits them worse)")
