@@ -109,3 +109,16 @@ def test_the_frequency_domain_fit_replaces_a_refinement_friction_misleads():
     # a refined model that fits as well is kept
     same, kept = refit_if_nonlinear(out, lin, fv.g, ui, yi, uv, yv, P, 2, 2, 1)
     assert not kept and same is out
+
+
+def test_too_few_linear_lines_for_the_order_keep_the_refined_model():
+    """Six linear lines cannot carry 6 poles and 5 zeros: the output-error model stays."""
+    h = np.unique(np.round(np.geomspace(1, 500, 25)).astype(int))
+    phases = np.random.default_rng(0).uniform(0, 2 * np.pi, len(h))
+    u, y = _run(1.0, h, phases)
+    res = identify(u, y, RATE, P, 2, 1, h, 3, 1)
+    mask = np.zeros(len(h), bool)
+    mask[-MIN_LINEAR_LINES:] = True
+    out, refit = refit_if_nonlinear(replace(res, poles=np.zeros(6), zeros=np.zeros(5)), mask,
+                                    res.g_meas, u, y, u, y, P, 2, 2, 1)
+    assert not refit and out.poles.shape == (6,)

@@ -126,14 +126,17 @@ def refit_if_nonlinear(res: IdentResult, mask: np.ndarray, g_val: np.ndarray,
     w, dt = res.w, 1.0 / res.rate_hz
     shift = np.exp(0.5j * w * dt)  # sampled FRF of a ZOH-driven plant ~ G(jw) e^{-jwT/2}
     g_id = res.g_meas * shift
-    num, den = _minimum_phase_below(*stable_fit(w[mask], g_id[mask], n, m),
-                                    float(w[mask].min()) / 3.0)
+    try:
+        num, den = _minimum_phase_below(*stable_fit(w[mask], g_id[mask], n, m),
+                                        float(w[mask].min()) / 3.0)
+        vnum, vden = stable_fit(w[mask], (np.asarray(g_val, complex) * shift)[mask], n, m)
+    except (ValueError, np.linalg.LinAlgError):  # too few lines for the order: no judge
+        return res, False
     model_ct = np.polyval(num, 1j * w) / np.polyval(den, 1j * w)
     e_fd = relative_error(g_id, model_ct, mask)
     e_oe = relative_error(g_id, res.g_model_ct, mask)
     if not np.isfinite(e_fd) or (np.isfinite(e_oe) and e_oe <= e_fd + tol):
         return res, False
-    vnum, vden = stable_fit(w[mask], (np.asarray(g_val, complex) * shift)[mask], n, m)
     poles, zeros = np.roots(den), np.roots(num)
     g_model = modal_from_tf(num, den).discretize(dt, "zoh").freqresp(w)
     fit_id, y_meas, y_sim = _time_fit(num, den, u_id, y_id, period_ticks, repetitions,
