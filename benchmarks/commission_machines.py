@@ -123,14 +123,14 @@ def main(argv: list[str] | None = None) -> int:
         print("|---|---|---|---|---|---|---|---|")
         for row in rows:
             c = row["commissioned"]
-            pub = _note(row["published_ec_um"], row["published_note"])
-            old = _note(row["source_weights_ec_um"], row["source_weights_note"])
+            pub_text = _note(row["published_ec_um"], row["published_note"])
+            old_text = _note(row["source_weights_ec_um"], row["source_weights_note"])
             if "error" in c:
-                print(f"| {row['case']} | {c['error']} | | | no | | {pub} | {old} |")
+                print(f"| {row['case']} | {c['error']} | | | no | | {pub_text} | {old_text} |")
                 continue
             print(f"| {row['case']} | {_f(c['rms_um']['contour'])} | {_f(c['floor_true_um'])} "
                   f"| {_f(c.get('goal_um'))} | {'yes' if c['met'] else 'no'} | "
-                  f"{c['machine_time_s']:.1f} | {pub} | {old} |")
+                  f"{c['machine_time_s']:.1f} | {pub_text} | {old_text} |")
     return 0 if all(r["commissioned"].get("met") for r in rows) else 1
 
 
