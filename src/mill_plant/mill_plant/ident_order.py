@@ -17,8 +17,9 @@ point (on the shipped X axis: 99.81 against 99.93 %). A lightly damped mode betw
 lines that the experiment placed around it costs a model without it many points, so it is
 kept. A slow pole-zero pair below the lowest line (the shipped X's poles times 0.7: a pole
 at 0.0066 and a zero at 0.017 rad/s, the lowest line at 0.39) is seen as a degree or two of
-phase at the low lines: the Levy fit alone placed it unstable (reflected), and the
-candidate without it, its in-band pole moved by 7 % to take that phase, scored best.
+phase at the low lines; a fit of G(jw) e^{-jwT/2} (2.6 % off the sampled response at 0.7 x
+Nyquist for a plant falling as 1/s) misplaces it, and the in-band pole with it (3 to 5 %
+on that axis), which the refinement on the exact sampled response does not.
 
 Units: rad/s; the FRFs in m/V, sampled (ZOH), as `frf_at_lines` measures them.
 """
