@@ -5,13 +5,14 @@ min over a stable num/den of sum_k |g_k - G_d(w_k)|^2 / |g_k|^2, G_d the exact z
 hold response of num/den at the lines (mode by mode, as `ident_zoh`: r (e^{pT} - 1) / p /
 (e^{jwT} - e^{pT}) per pole). Separable as `ident_output_error`: the denominator is
 `StableDenominator` (Levenberg-Marquardt over its log-coefficients), the numerator the
-linear part (variable projection). Started from the Levy / Sanathanan-Koerner fit.
+linear part (variable projection). Started from `ident_order.stable_fit` (Levy and
+Sanathanan-Koerner, the nearest stable model where that has an unstable pole).
 
 Why not that fit alone: it fits G(jw) e^{-jwT/2} to the sampled FRF, an approximation a few
 percent off at the top lines (2.6 % at 785 rad/s at 1 kHz for a plant falling as 1/s), and
-its fixed point is not the output-error optimum. A slow pole-zero pair below the lowest line
-(seen only as a few tenths of a degree of phase at the low lines) then comes out unstable,
-is reflected, and the candidate that has it scores below one without it.
+the Sanathanan-Koerner fixed point is not the output-error optimum. A slow pole-zero pair
+below the lowest line, seen only as a degree or two of phase at the low lines, comes out
+misplaced, and an in-band pole with it (3 to 5 % on the shipped X's poles times 0.7).
 
 Units: rad/s; s; the FRF in m/V as `frf_at_lines` measures it (sampled).
 """
