@@ -54,7 +54,9 @@ def published_ec(case_name: str, tmp: Path, controller_file: str | None = None
         scn = parse_scenario(yaml.safe_dump(doc), f"published on {case_name}")
         gate_scenario(scn)
     except (ConfigError, ValueError) as exc:
-        return None, f"gate: {str(exc).splitlines()[0][:80]}"
+        text = str(exc).splitlines()[0]
+        radius = text.split("pole radius ")[-1].split()[0] if "pole radius" in text else ""
+        return None, "refused by the gate" + (f" (pole radius {radius})" if radius else "")
     run = simulate(scn).to_run_data()
     m = run_metrics(run, scn.path)
     if m["faults"]:
@@ -98,12 +100,40 @@ def _note(v: float | None, why: str) -> str:
     return _f(v) if v is not None else (why or "-")
 
 
+def _print_table(rows: list[dict[str, Any]]) -> None:
+    print("| machine | Ec commissioned (um) | floor (um) | goal (um) | met | worst PM (deg) "
+          "/ modulus margin on the true plant | machine time (s) | published H-inf Ec "
+          "(um) | source weights Ec (um) |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for row in rows:
+        c = row["commissioned"]
+        pub_text = _note(row["published_ec_um"], row["published_note"])
+        old_text = _note(row["source_weights_ec_um"], row["source_weights_note"])
+        if "error" in c:
+            print(f"| {row['case']} | {c['error']} | | | no | | | {pub_text} | {old_text} |")
+            continue
+        tm = c.get("true_margins", {}).values()
+        margins = (f"{min(m['phase_margin_deg'] for m in tm):.1f} / "
+                   f"{min(m['modulus_margin'] for m in tm):.2f}") if tm else "-"
+        met = "yes" if c["met"] else ("no: poles" if c.get("poles_met") is False
+                                      and c["rms_um"]["contour"] <= c["goal_um"] else "no")
+        print(f"| {row['case']} | {_f(c['rms_um']['contour'])} | {_f(c['floor_true_um'])} "
+              f"| {_f(c.get('goal_um'))} | {met} | {margins} | "
+              f"{c['machine_time_s']:.1f} | {pub_text} | {old_text} |")
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cases", default=",".join(case_names()))
     ap.add_argument("--udp", action="store_true", help="through the DAQ emulator")
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--from-json", default=None, metavar="FILE",
+                    help="print the table of an earlier --json run instead of running")
     args = ap.parse_args(argv)
+    if args.from_json:
+        rows = json.loads(Path(args.from_json).read_text())
+        _print_table(rows)
+        return 0 if all(r["commissioned"].get("met") for r in rows) else 1
     rows = []
     with tempfile.TemporaryDirectory(prefix="cases-") as tmp:
         for name in args.cases.split(","):
@@ -118,19 +148,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         print(json.dumps(rows, indent=2, default=str))
     else:
-        print("| machine | Ec commissioned (um) | floor (um) | goal (um) | met | machine "
-              "time (s) | published H-inf Ec (um) | source weights Ec (um) |")
-        print("|---|---|---|---|---|---|---|---|")
-        for row in rows:
-            c = row["commissioned"]
-            pub_text = _note(row["published_ec_um"], row["published_note"])
-            old_text = _note(row["source_weights_ec_um"], row["source_weights_note"])
-            if "error" in c:
-                print(f"| {row['case']} | {c['error']} | | | no | | {pub_text} | {old_text} |")
-                continue
-            print(f"| {row['case']} | {_f(c['rms_um']['contour'])} | {_f(c['floor_true_um'])} "
-                  f"| {_f(c.get('goal_um'))} | {'yes' if c['met'] else 'no'} | "
-                  f"{c['machine_time_s']:.1f} | {pub_text} | {old_text} |")
+        _print_table(rows)
     return 0 if all(r["commissioned"].get("met") for r in rows) else 1
 
 
