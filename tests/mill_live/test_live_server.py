@@ -72,8 +72,11 @@ def test_a_recorded_run_teed_into_the_server_reaches_a_foxglove_client(bag):
         for e, (_, raw) in zip(got, sent):
             assert e["error"] is None
             assert e["decoded"] == plain(ts.deserialize_cdr(raw, msgtype)), topic
-    # the planned path: the setpoints of the scenario, stamped by tick, frame machine
-    (path,) = client.messages(PLANNED_PATH)
+    # the planned path: the setpoints of the scenario, stamped by tick, frame machine (a
+    # subscription that lands while the path is published may get the latched path twice)
+    paths = client.messages(PLANNED_PATH)
+    assert paths and all(payload(e) == payload(paths[0]) for e in paths), len(paths)
+    path = paths[0]
     assert adv[PLANNED_PATH]["schemaName"] == PATH_TYPE
     assert adv[PLANNED_PATH]["schema"] == definition(PATH_TYPE)
     p = path["decoded"]

@@ -305,7 +305,7 @@ def identify_axes(ident_rec: Record, verify_rec: Record, ident: Mapping[str, Mul
         # initial state is estimated (a slow mode's free response would bias the poles)
         res = identify(ui[:, j], yi[:, j], ms.rate_hz, p, ms.repetitions,
                        ms.transient_periods, ms.harmonics, c.n_poles, c.n_zeros, verify=vrec,
-                       initial_state="free")
+                       initial_state="free", stable_start=True)
         res, refit = refit_if_nonlinear(res, lin, val.g, ui[:, j], yi[:, j], uv[:, j],
                                         yv[:, j], p, ms.repetitions, vs.repetitions,
                                         ms.transient_periods)

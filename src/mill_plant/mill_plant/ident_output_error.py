@@ -257,12 +257,17 @@ def refine_time_domain(num: ArrayLike, den: ArrayLike, u: Signal, y: Signal,
     theta = sol.x
     with np.errstate(all="ignore"):
         phi = model.design(theta)
-    if not np.all(np.isfinite(phi)):  # the search ran off: the start stands
+        finite = bool(np.all(np.isfinite(phi)))
+        if finite:
+            beta = model.linear_part(phi)
+            poles, zeros = model.roots(theta, beta)
+            finite = bool(np.all(np.isfinite(poles)) and np.all(np.isfinite(zeros)))
+    if not finite:  # the search ran off (a pole driven to overflow): the start stands
         theta = theta0
         phi = model.design(theta)
-    beta = model.linear_part(phi)
+        beta = model.linear_part(phi)
+        poles, zeros = model.roots(theta, beta)
     r = model.y - phi @ beta
-    poles, zeros = model.roots(theta, beta)
     pole_sigma, zero_sigma = _root_sigmas(model, theta, beta, r)
     offsets = tuple(float(v) for v in beta[len(beta) - len(segs):])
     return TimeFit(descending_in_s(beta[:model.n_num], w_ref), np.real(np.poly(poles)), poles,

@@ -11,9 +11,9 @@ Steps of `identify`, one module each:
 1. `ident_frf` (`periodic_average`, `frf_at_lines`): the FRF at the excited lines from the DFT
    of the averaged period (exact bins: the lines are integer harmonics of the period).
 2. `ident_levy` (`fit_tf_frequency`): a continuous-time TF fitted to that FRF (Levy, then
-   Sanathanan-Koerner iterations, frequency-scaled, relative-error weights by default; where
-   it has poles in the right half-plane, the nearest stable model, `ident_order.stable_fit`)
-   -- the starting model.
+   Sanathanan-Koerner iterations, frequency-scaled, relative-error weights by default; with
+   `stable_start`, where it has poles in the right half-plane, the nearest stable model,
+   `ident_order.stable_fit`) -- the starting model.
 3. `ident_output_error` (`refine_time_domain`): output-error refinement on the raw record,
    simulated by exact ZOH from rest (`ident_zoh`), with a stable parametrisation; pole and
    zero uncertainties from its Jacobian.
@@ -170,8 +170,12 @@ def identify(u: Signal, y: Signal, rate_hz: float, period_ticks: int,
              repetitions: int | None, transient_periods: int, harmonics: Sequence[int],
              n_poles: int, n_zeros: int,
              verify: Record | tuple[Signal, Signal] | None = None,
-             initial_state: str = "rest") -> IdentResult:
+             initial_state: str = "rest", stable_start: bool = False) -> IdentResult:
     """Identify num/den (m/V) from a periodic record (u in V, y in m, from rest at tick 0).
+
+    The output-error refinement starts from the Levy/SK fit (a pole it puts in the right
+    half-plane reflected by the stable parametrisation) or, with `stable_start`, from the
+    nearest stable model (`ident_order.stable_fit`, as commissioning's order search fits).
 
     u and y may be sequences of segments (repeated runs, each from rest; see Record).
     `verify`: a Record with the same frequencies (or (u, y) with the identification record's
@@ -186,7 +190,8 @@ def identify(u: Signal, y: Signal, rate_hz: float, period_ticks: int,
     dt = 1.0 / rate_hz
     w = 2.0 * np.pi * np.asarray(rec.harmonics, float) * rate_hz / rec.period_ticks
     # The sampled FRF of a ZOH-driven strictly proper plant is about G(jw) e^{-jwT/2}.
-    num0, den0 = stable_fit(w, frf.g * np.exp(0.5j * w * dt), n_poles, n_zeros)
+    fit = stable_fit if stable_start else fit_tf_frequency
+    num0, den0 = fit(w, frf.g * np.exp(0.5j * w * dt), n_poles, n_zeros)
     tf = refine_time_domain(num0, den0, [a for a, _ in segs], [b for _, b in segs], rate_hz,
                             initial_state=initial_state, w_ref=float(np.sqrt(w.min() * w.max())))
     model = modal_from_tf(tf.num, tf.den)
