@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import re
+import signal
+import subprocess
+import time
 from pathlib import Path
 
 import pytest
@@ -87,3 +90,35 @@ def scenario_file(tmp_path: Path):
         return p
 
     return make
+
+
+def _emulator() -> str:
+    from mill_graph.graph import executable_path
+
+    return str(executable_path("mill_plant", "daq_emulator"))
+
+
+@pytest.fixture
+def daq(tmp_path):
+    """A DAQ emulator started by hand (as a user would, with its own model and
+    disturbance), on a free loopback port; yields (process, address)."""
+    procs: list[subprocess.Popen] = []
+
+    def start(*args: str) -> tuple[subprocess.Popen, str]:
+        i = len(procs)
+        port_file, log = tmp_path / f"daq{i}.address", tmp_path / f"daq{i}.log"
+        with open(log, "wb") as fh:
+            procs.append(subprocess.Popen([_emulator(), "--bind", "127.0.0.1:0", "--port-file",
+                                           str(port_file), *args], stdout=fh,
+                                          stderr=subprocess.STDOUT))
+        end = time.monotonic() + 60  # generous: a loaded machine
+        while not port_file.is_file():
+            assert procs[i].poll() is None and time.monotonic() < end, log.read_text()
+            time.sleep(0.02)
+        return procs[i], port_file.read_text().strip()
+
+    yield start
+    for proc in procs:
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+        proc.wait(10)

@@ -319,6 +319,24 @@ def test_a_fault_ends_commissioning_with_the_bag_kept(tmp_path):
     assert [f["code"] for f in summary["faults"]] == ["TRAVEL_LIMIT"]
 
 
+def test_a_daq_at_an_address_is_commissioned_and_a_fault_there_keeps_the_bag(daq, tmp_path):
+    """`--address`: a DAQ emulator started by hand, with its own model and disturbance (a
+    3 mm jump of the X reading 1 s in); commissioning drives it over UDP until the listen
+    experiment leaves the box: exit status 3, the bag kept, the target in the JSON."""
+    _, address = daq("--model", "machine_default", "--rate-hz", "1000", "--disturbance",
+                     "[{type: step, amplitude_um: 3000, time_s: 1, axes: [x]}]")
+    r = millctl("commission", "--plant", "axis_driver", "--backend", "udp", "--address",
+                address, "--out", "out", cwd=tmp_path)
+    assert r.returncode == 3, r.stderr
+    assert "millctl: fault: listen: TRAVEL_LIMIT x" in r.stderr
+    doc = json.loads((tmp_path / "out" / "commission.json").read_text())
+    assert doc["target"] == {"plant": "axis_driver", "backend": "udp", "address": address,
+                             "machine": "machine_default", "disturbance": None}
+    assert doc["fault"]["experiment"] == "listen"
+    assert (tmp_path / "out" / "experiments" / "listen" / "listen.mcap").stat().st_size > 0
+    assert 0.9 < doc["machine_time_s"] < 1.1
+
+
 @pytest.mark.parametrize(("args", "message"), [
     (["--machine", "no_such_machine"], "unknown machine model 'no_such_machine'"),
     (["--disturbance", "missing.yaml"], "--disturbance: no such file: missing.yaml"),

@@ -5,9 +5,7 @@
 from __future__ import annotations
 
 import json
-import signal
 import subprocess
-import time
 from pathlib import Path
 
 import pytest
@@ -19,7 +17,6 @@ from mill_plant.disturbance import DisturbanceTable, parse_disturbance_text
 from mill_plant.udp_backend import UdpBackend
 
 MILLCTL = str(graph.executable_path("mill_bringup", "millctl"))
-EMULATOR = str(graph.executable_path("mill_plant", "daq_emulator"))
 TOPICS = [t.name for t in c.tick_topics(False)] + [c.SCENARIO.name]
 NOISE = "[{type: noise, rms_um: 1, bandwidth_hz: 40}]"
 EXTRA = f"duration_s: 0.3\ndisturbance: {NOISE}\n"  # 300 ticks; the scenarios' seed is 3
@@ -35,32 +32,6 @@ def offline_bag(scn: Path, out: Path) -> Path:
                 cwd=out.parent)
     assert r.returncode == 0, r.stderr
     return out
-
-
-@pytest.fixture
-def daq(tmp_path):
-    """A DAQ emulator started by hand (as a user would, with its own model and
-    disturbance), on a free loopback port; yields (process, address)."""
-    procs: list[subprocess.Popen] = []
-
-    def start(*args: str) -> tuple[subprocess.Popen, str]:
-        i = len(procs)
-        port_file, log = tmp_path / f"daq{i}.address", tmp_path / f"daq{i}.log"
-        with open(log, "wb") as fh:
-            procs.append(subprocess.Popen([EMULATOR, "--bind", "127.0.0.1:0", "--port-file",
-                                           str(port_file), *args], stdout=fh,
-                                          stderr=subprocess.STDOUT))
-        end = time.monotonic() + 60  # generous: a loaded machine
-        while not port_file.is_file():
-            assert procs[i].poll() is None and time.monotonic() < end, log.read_text()
-            time.sleep(0.02)
-        return procs[i], port_file.read_text().strip()
-
-    yield start
-    for proc in procs:
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGINT)
-        proc.wait(10)
 
 
 @pytest.mark.parametrize("backend", ["sim", "udp"])
