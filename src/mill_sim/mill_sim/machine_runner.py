@@ -7,8 +7,10 @@ resolution; no dynamics) and runs an `Experiment` (a scenario text without `mach
 `disturbance:`: those are the machine's) into a bag, returning its `Record` (applied
 commands, encoder readings, setpoints, faults).
 
-Every experiment starts with the machine at rest at its start position (a real machine
-settles under its holding law first), under every trip of the safety supervisor
+On the simulated machine every experiment starts at rest at its start position; a machine
+that keeps its state (behind a backend: a DAQ) is first brought back to the experiment's
+start and settled there by the experiment's holding law (`Experiment.hold_v_per_m`, a
+return of its own with its own bag). Every experiment runs under every trip of the safety supervisor
 (`mill_plant.safety`): the command limits, NaN commands, the following error of the
 scenario's `safety:` section and the travel, narrowed to the experiment's safe box (start
 +- `box_m` on every axis); the simulated machine steps in lockstep with its laws (no
@@ -138,9 +140,11 @@ class BackendMachine:
     an opened backend for one experiment (the `udp` one reaches a DAQ, or the DAQ emulator;
     `start_tick`: the machine's clock), `config` is the drive's configuration as a machine
     model (command limits, encoders, travel; its transfer functions are not used: the
-    experiments' laws take the command limits from it). Each run enables the amplifiers,
-    releases the brake, steps the scenario's role objects over a `MachineSide` with the safe
-    box's limits, and closes the backend."""
+    experiments' laws take the command limits from it; `scn` is None for a session that only
+    reads the encoders). Each run enables the amplifiers, releases the brake, steps the
+    scenario's role objects over a `MachineSide` with the safe box's limits, and closes the
+    backend. `keeps_state`: the machine stays where an experiment left it (a return to the
+    start precedes each experiment with a holding law, settled `settle_s`)."""
 
     def __init__(self, config: MachineModel, backend: Callable[[Any, int], Backend],
                  rate_hz: float = 1000.0, keeps_state: bool = True,
