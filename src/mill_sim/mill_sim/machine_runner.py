@@ -10,8 +10,8 @@ commands, encoder readings, setpoints, faults).
 On the simulated machine every experiment starts at rest at its start position; a machine
 that keeps its state (behind a backend: a DAQ) is first brought back to the experiment's
 start and settled there by the experiment's holding law (`Experiment.hold_v_per_m`, a
-return of its own with its own bag). Every experiment runs under every trip of the safety supervisor
-(`mill_plant.safety`): the command limits, NaN commands, the following error of the
+return of its own with its own bag). Every experiment runs under every trip of the safety
+supervisor (`mill_plant.safety`): the command limits, NaN commands, the following error of the
 scenario's `safety:` section and the travel, narrowed to the experiment's safe box (start
 +- `box_m` on every axis); the simulated machine steps in lockstep with its laws (no
 command is late: a machine in real time adds the watchdog). A fault ends the experiment at
