@@ -279,7 +279,7 @@ def test_shipped_machine_through_the_daq_emulator(tmp_path):
     within 5 % where excited, the wall time stated."""
     (tmp_path / "dist.yaml").write_text(DIST75)
     r = millctl("commission", "--plant", "axis_driver", "--backend", "udp", "--disturbance",
-                "dist.yaml", "--max-machine-time-s", "130", "--out", "out", "--json",
+                "dist.yaml", "--max-machine-time-s", "115", "--out", "out", "--json",
                 cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     doc = json.loads(r.stdout)
@@ -292,7 +292,7 @@ def test_shipped_machine_through_the_daq_emulator(tmp_path):
         assert Path(e["bag"]).is_dir(), e
     assert sum(e["seconds"] for e in doc["experiments"]) == pytest.approx(
         doc["machine_time_s"], abs=1e-9)
-    assert doc["machine_time_s"] <= 130.0 and doc["wall_time_s"] > 0
+    assert doc["machine_time_s"] <= 115.0 and doc["wall_time_s"] > 0
     assert excited_poles_within(SHIPPED, doc["identification"]) == []
     tone = max(doc["disturbance"]["tones"], key=lambda t: t["amplitude_um"]["x"])
     assert tone["frequency_rad_s"] == pytest.approx(75.0, rel=1e-3)
