@@ -349,7 +349,7 @@ def _steps(session: Session, plan: Plan, prior: Any, work: Path, final: Path,
                                 iface.rate_hz, design.fundamental_rad_s, design.harmonics,
                                 design.contour, design.feedforward, also=design.also)
     bench = run(Experiment("benchmark", without_disturbance(stage_text),
-                           hold_v_per_m=tuple(gains[a] for a in AXES)),  # type: ignore[arg-type]
+                           hold_v_per_m=gains),
                 work / "benchmark")
     scn = parse_scenario(stage_text, "benchmark")
     tones = [ToneSpec(t.frequency_rad_s, t.amplitude_m, t.phase_rad) for t in dist.tones]

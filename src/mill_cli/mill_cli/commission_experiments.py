@@ -15,30 +15,14 @@ from collections.abc import Mapping
 
 import yaml
 
-from mill_common.contract import AXES
 from mill_common.excitation import Multisine
-from mill_sim.machine_runner import Experiment
+from mill_sim.machine_runner import Experiment, p_law, p_law_gains
 
 __all__ = ["hold_experiment", "step_experiment", "excitation_experiment"]
 
-N_FILTER = 100.0  # rad/s, the PID's derivative filter (unused by a P law; stated)
-
-
-def _hold_law(gains: Mapping[str, float]) -> tuple[float, float, float]:
-    """The P law that returns the axes to the start before the experiment (V/m)."""
-    return (float(gains["x"]), float(gains["y"]), float(gains["z"]))
-
-
-def _gains(gains: Mapping[str, float]) -> dict:
-    return {a: {"kp": float(gains[a]), "ki": 0.0, "kd": 0.0, "n": N_FILTER} for a in AXES}
-
 
 def _hold(gains: Mapping[str, float]) -> dict:
-    return {"gain_unit": "V/m", **_gains(gains)}
-
-
-def _pid(gains: Mapping[str, float]) -> dict:
-    return {"type": "pid", "gain_unit": "V/m", "axes": _gains(gains), "anti_windup": True}
+    return {"gain_unit": "V/m", **p_law_gains(gains)}
 
 
 def _text(doc: dict, comment: str) -> str:
@@ -56,9 +40,9 @@ def hold_experiment(name: str, gains: Mapping[str, float], duration_s: float, ra
     doc = _base(f"commissioning: {name}, the axes held at the start", rate_hz,
                 following_error_m)
     doc.update({"path": {"type": "hold"}, "duration_s": float(duration_s),
-                "controller": _pid(gains)})
+                "controller": p_law(gains)})
     return Experiment(name, _text(doc, "commissioning experiment (millctl commission)"), box_m,
-                      _hold_law(gains))
+                      gains)
 
 
 def step_experiment(name: str, gains: Mapping[str, float], step_m: float, duration_s: float,
@@ -74,9 +58,9 @@ def step_experiment(name: str, gains: Mapping[str, float], step_m: float, durati
         "limits": {"feed_mm_s": 1e3, "acceleration_mm_s2": 1e5 * max(d, 1e-3),
                    "jerk_mm_s3": 1e8 * max(d, 1e-3)},
         "duration_s": float(duration_s),
-        "controller": _pid(gains)})
+        "controller": p_law(gains)})
     return Experiment(name, _text(doc, "commissioning experiment (millctl commission)"), box_m,
-                      _hold_law(gains))
+                      gains)
 
 
 def excitation_experiment(name: str, gains: Mapping[str, float],
@@ -103,4 +87,4 @@ def excitation_experiment(name: str, gains: Mapping[str, float],
     if duration_s is not None:
         doc["duration_s"] = float(duration_s)
     return Experiment(name, _text(doc, "commissioning experiment (millctl commission)"), box_m,
-                      _hold_law(gains), settle_s)
+                      gains, settle_s)

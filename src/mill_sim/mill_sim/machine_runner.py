@@ -28,7 +28,7 @@ the last one ended).
 from __future__ import annotations
 
 import json
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
@@ -45,7 +45,7 @@ from mill_plant.disturbance import DisturbanceTable, Term, parse_disturbance_tex
 from mill_plant.safety import SafetyLimits
 
 __all__ = ["Interface", "Experiment", "Record", "Machine", "BackendMachine",
-           "SimulatedMachine", "return_text"]
+           "SimulatedMachine", "return_text", "p_law_gains", "p_law"]
 
 Vec3 = tuple[float, float, float]
 
@@ -54,6 +54,20 @@ RETURN_ACCEL_MM_S2 = 20.0
 RETURN_JERK_MM_S3 = 400.0
 RETURN_SETTLE_S = 0.5  # held at the start before the experiment (s)
 RETURN_TOLERANCE_M = 1e-6  # a machine that has not run and reads this near its start stays
+P_LAW_FILTER_RAD_S = 100.0  # the PID's derivative filter of a P law (unused by it; stated)
+
+
+def p_law_gains(gains_v_per_m: Mapping[str, float]) -> dict[str, dict[str, float]]:
+    """The scenario's per-axis PID gains of P laws (`gains_v_per_m`: V/m per axis)."""
+    return {a: {"kp": float(gains_v_per_m[a]), "ki": 0.0, "kd": 0.0, "n": P_LAW_FILTER_RAD_S}
+            for a in AXES}
+
+
+def p_law(gains_v_per_m: Mapping[str, float]) -> dict[str, Any]:
+    """The scenario `controller:` of P laws holding every axis (V/m per axis), anti-windup
+    on."""
+    return {"type": "pid", "gain_unit": "V/m", "axes": p_law_gains(gains_v_per_m),
+            "anti_windup": True}
 
 
 @dataclass(frozen=True)
@@ -80,7 +94,7 @@ class Experiment:
     name: str
     text: str
     box_m: float | None = None
-    hold_v_per_m: Vec3 | None = None
+    hold_v_per_m: Mapping[str, float] | None = None
     settle_s: float | None = None
 
 
@@ -284,7 +298,7 @@ class BackendMachine:
                       run.setpoint.copy(), bag, list(metrics["faults"]), metrics, started_s)
 
 
-def return_text(name: str, here_m: Vec3, start_m: Vec3, gains_v_per_m: Vec3,
+def return_text(name: str, here_m: Vec3, start_m: Vec3, gains_v_per_m: Mapping[str, float],
                 settle_s: float, rate_hz: float, following_error_m: float | None) -> str:
     """The scenario of a return to the start: a line from `here_m` to `start_m` (m) at
     RETURN_FEED_MM_S under P laws (V/m per axis), then `settle_s` of holding there."""
@@ -303,9 +317,7 @@ def return_text(name: str, here_m: Vec3, start_m: Vec3, gains_v_per_m: Vec3,
         "limits": {"feed_mm_s": RETURN_FEED_MM_S, "acceleration_mm_s2": RETURN_ACCEL_MM_S2,
                    "jerk_mm_s3": RETURN_JERK_MM_S3},
         "duration_s": round(move_s + settle_s, 3),
-        "controller": {"type": "pid", "gain_unit": "V/m", "anti_windup": True,
-                       "axes": {a: {"kp": float(g), "ki": 0.0, "kd": 0.0, "n": 100.0}
-                                for a, g in zip(AXES, gains_v_per_m)}}}
+        "controller": p_law(gains_v_per_m)}
     if following_error_m:
         doc["safety"] = {"following_error_mm": following_error_m * 1e3}
     return yaml.safe_dump(doc, sort_keys=False, width=10_000)
