@@ -50,7 +50,7 @@ from mill_control.design_rule import (
     synthesis_plant,
 )
 from mill_control.feedforward import feedforward_model
-from mill_plant.ident_tones import Tone
+from mill_plant.ident_tones import Tone, harmonic_number
 from mill_sim.machine_runner import Interface
 
 __all__ = ["IM_DEFAULTS", "identified_machine", "benchmark_text", "AxisDesign",
@@ -104,9 +104,8 @@ def internal_models(tones: Sequence[Tone], noise_m: Sequence[float], rate_hz: fl
         w1 = lead.frequency_rad_s
         hs: dict[str, list[int]] = {a: [0] if not out else [] for a in AXES}
         for m, t in enumerate(tones):
-            k = t.frequency_rad_s / w1
-            h = int(round(k))
-            if m in placed or h < 1 or abs(k - h) > 1e-3 * h or h * w1 >= math.pi * rate_hz:
+            h = harmonic_number(t.frequency_rad_s, w1)
+            if m in placed or h is None or h * w1 >= math.pi * rate_hz:
                 continue
             placed.add(m)
             for i, a in enumerate(AXES):

@@ -17,7 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Tone", "find_tones", "fit_tones", "line_columns", "smooth_basis"]
+__all__ = ["Tone", "find_tones", "fit_tones", "line_columns", "smooth_basis", "harmonic_number",
+           "HARMONIC_RTOL"]
 
 # A line counts as a tone when its amplitude exceeds this many times the median of its
 # neighbourhood (+-NEIGHBOURS bins) and the absolute floor given to find_tones.
@@ -29,6 +30,14 @@ NOISE_FACTOR = 2.0
 MERGE_BINS = 1.5
 # The lowest tone frequency, in bins of the record (below: drift, not a tone).
 MIN_BIN = 3
+HARMONIC_RTOL = 1e-3  # a frequency within this (relative) of k w0 is harmonic k of w0
+
+
+def harmonic_number(w_rad_s: float, w0_rad_s: float, rtol: float = HARMONIC_RTOL) -> int | None:
+    """k >= 1 when `w_rad_s` is within `rtol` (relative) of k x `w0_rad_s`, else None."""
+    k = w_rad_s / w0_rad_s
+    h = int(round(k))
+    return h if h >= 1 and abs(k - h) <= rtol * h else None
 
 
 @dataclass(frozen=True)

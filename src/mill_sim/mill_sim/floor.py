@@ -32,12 +32,12 @@ import numpy as np
 
 from mill_common.contract import AXES
 from mill_common.machine import AxisModel, MachineModel
+from mill_plant.ident_tones import harmonic_number
 
 __all__ = ["BIAS_POINTS", "ToneSpec", "AxisFloor", "Floor", "periodic_pulses",
            "periodic_optimum_m", "path_input_v", "contour_floor"]
 
 BIAS_POINTS = 5  # biases over the path's range where the periodic optimum is solved
-_HARMONIC_RTOL = 1e-3  # a tone within this (relative) of k w1 is harmonic k of w1
 BVLS_MAX_STEPS = 256  # periods of more steps are solved by lsq_linear's "trf", not "bvls"
 MAX_COMMON_PERIOD_S = 1.0  # the longest common period of several tones solved as one (s)
 UM = 1e6
@@ -116,13 +116,6 @@ def path_input_v(model: AxisModel, z_m: np.ndarray, rate_hz: float) -> np.ndarra
     return lfilter(den, num, ahead)
 
 
-def _harmonic(w: float, w0: float) -> int | None:
-    """k when w is within _HARMONIC_RTOL of k w0 (k >= 1), else None."""
-    k = w / w0
-    h = int(round(k))
-    return h if h >= 1 and abs(k - h) <= _HARMONIC_RTOL * h else None
-
-
 def _groups(tones: Sequence[ToneSpec]) -> list[tuple[float, list[tuple[int, ToneSpec]]]]:
     """Tones grouped by a common fundamental: [(fundamental rad/s, [(harmonic, tone)])]:
     one group when every tone is a harmonic of the strongest one's frequency divided by
@@ -133,7 +126,7 @@ def _groups(tones: Sequence[ToneSpec]) -> list[tuple[float, list[tuple[int, Tone
         return []
     w1 = rest[0].frequency_rad_s
     for n in range(1, max(1, int(MAX_COMMON_PERIOD_S * w1 / (2.0 * math.pi))) + 1):
-        ks = [_harmonic(t.frequency_rad_s, w1 / n) for t in rest]
+        ks = [harmonic_number(t.frequency_rad_s, w1 / n) for t in rest]
         if all(k is not None for k in ks):
             return [(w1 / n, [(int(k), t) for k, t in zip(ks, rest)])]  # type: ignore[arg-type]
     out = []
@@ -141,7 +134,7 @@ def _groups(tones: Sequence[ToneSpec]) -> list[tuple[float, list[tuple[int, Tone
         w1 = rest[0].frequency_rad_s
         group, left = [], []
         for t in rest:
-            k = _harmonic(t.frequency_rad_s, w1)
+            k = harmonic_number(t.frequency_rad_s, w1)
             if k is not None:
                 group.append((k, t))
             else:
