@@ -6,15 +6,17 @@ Runs `millctl commission`'s service (`mill_cli.commission.commission`, the defau
 the machine-time budget) on a simulated machine, then, as the harness that knows the
 machine, prints beside what commissioning found: the true poles and the relative error of
 each identified one inside the excited band, the true tone, and the floor of the true
-machine for the same path and disturbance (`mill_sim.floor`) beside the one commissioning
-computed from its identified model, and the commissioned loops' margins on the true plant
+machine for the same path and disturbance (`mill_sim.floor`, from rest: the tones at their
+phase of the benchmark's start) beside the one commissioning computed from its identified
+model, and the commissioned loops' margins on the true plant
 of each axis (the controllers as the benchmark scenario builds them). Exit status 1 when
 the goal is missed (with --case: also identified poles off by more than 5 % inside the
-band, or a loop on the true plant below PM 40 deg or modulus margin 0.5).
+band, or a loop on the true plant below PM 40 deg or modulus margin 0.5), and when the Ec
+is more than 1 % below the true floor (the floor would not be a bound).
 
     .venv/bin/python benchmarks/commission.py [--case NAME | --machine FILE]
         [--disturbance YAML] [--udp]
-        [--max-machine-time-s 180] [--out DIR] [--json]
+        [--max-machine-time-s 180] [--box-mm 2] [--out DIR] [--json]
 """
 
 from __future__ import annotations
@@ -36,7 +38,7 @@ from mill_cli.commission_target import RETURN_BUDGET_S, Target, open_target
 from mill_common.console import UserError, finite_or_none
 from mill_common.machine import load_machine_model
 from mill_plant.disturbance import Sinusoid, parse_disturbance_text
-from mill_sim.floor import ToneSpec, contour_floor
+from mill_sim.floor import Floor, ToneSpec, contour_floor
 from mill_sim.machine_cases import case_names, get_case, write_case
 from mill_sim.scenario import parse_scenario
 
@@ -46,21 +48,26 @@ GOAL_MACHINE_S = 180.0
 MIN_PHASE_MARGIN_DEG = 40.0  # the margins the goal holds on the true plant
 MIN_MODULUS_MARGIN = 0.5
 POLE_GOAL_REL = 0.05  # identified poles within 5 % where excited
+FLOOR_SLACK = 0.01  # an Ec this far below the true floor counts as the floor's error
 
 
-def true_floor(machine_file: str, disturbance_text: str, benchmark: Path) -> float:
-    """The floor of the true machine (um) on the benchmark's path under its sinusoids."""
+def true_floor(machine_file: str, disturbance_text: str, benchmark: Path,
+               started_s: float) -> Floor:
+    """The floor of the true machine on the benchmark's path under its sinusoids, their
+    phases at the benchmark's start (machine time `started_s`, s: the machine's disturbance
+    runs on its clock)."""
     import yaml
 
     plant = load_machine_model(machine_file)
     terms = parse_disturbance_text(json.dumps(yaml.safe_load(disturbance_text)))
     tones = [ToneSpec(t.frequency_rad_s, tuple(t.amplitude_m if a in t.axes else 0.0
                                                for a in "xyz"),  # type: ignore[arg-type]
-                      (t.phase_rad,) * 3) for t in terms if isinstance(t, Sinusoid)]
+                      (t.phase_rad + t.frequency_rad_s * started_s,) * 3)
+             for t in terms if isinstance(t, Sinusoid)]
     scn = parse_scenario(benchmark.read_text(), "benchmark")
     traj: Any = scn.trajectory
     return contour_floor(plant, np.asarray(traj.position), np.asarray(traj.tangent),
-                         scn.rate_hz, tones).contour_um
+                         scn.rate_hz, tones)
 
 
 def pole_errors(machine_file: str, ident: dict[str, Any]
@@ -119,6 +126,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--disturbance", default=None, help="a YAML list (default 100 um at "
                     "75 rad/s on every axis)")
     ap.add_argument("--max-machine-time-s", type=float, default=GOAL_MACHINE_S)
+    ap.add_argument("--box-mm", type=float, default=2.0,
+                    help="the safe box of every experiment: start +- this (mm)")
     ap.add_argument("--out", default=None, help="output directory (default a temporary one)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
@@ -134,7 +143,7 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     target = Target("axis_driver" if args.udp else "plant_sim", "udp" if args.udp else None,
                     None, args.machine, str(dist))
-    plan = plan_for_budget(args.max_machine_time_s,
+    plan = plan_for_budget(args.max_machine_time_s, args.box_mm * 1e-3,
                            return_s=RETURN_BUDGET_S if args.udp else 0.0)
     try:
         with open_target(target) as machine:
@@ -146,7 +155,9 @@ def main(argv: list[str] | None = None) -> int:
     if "fault" in doc:
         print(f"commissioning ended by a fault: {doc['fault']}", file=sys.stderr)
         return 1
-    floor_true = true_floor(args.machine, dist.read_text(), out / "benchmark.yaml")
+    started = next(e["started_s"] for e in doc["experiments"] if e["name"] == "benchmark")
+    true = true_floor(args.machine, dist.read_text(), out / "benchmark.yaml", started)
+    floor_true = true.from_rest_um
     ec = doc["benchmark"]["rms_um"]["contour"]
     poles, rel = pole_errors(args.machine, doc["identification"])
     result = {
@@ -155,6 +166,7 @@ def main(argv: list[str] | None = None) -> int:
         "orders": {a: doc["identification"][a]["order"] for a in "xyz"},
         "tones": doc["disturbance"]["tones"], "rms_um": doc["benchmark"]["rms_um"],
         "floor_um": doc["floor_um"], "floor_true_um": floor_true,
+        "floor_true_steady_um": true.contour_um,
         "ratio_to_floor": doc["ratio_to_floor"],
         "ratio_to_true_floor": ec / floor_true if floor_true > 0 else math.nan,
         "design": {a: {k: doc["design"][a][k] for k in ("crossover_rad_s", "phase_margin_deg",
@@ -166,7 +178,9 @@ def main(argv: list[str] | None = None) -> int:
     result["goal_um"] = goal_um
     margins_ok = all(m["ok"] for m in result["true_margins"].values())
     poles_ok = all(e <= POLE_GOAL_REL for es in result["pole_rel_errors"].values() for e in es)
-    ok = (doc["machine_time_s"] <= GOAL_MACHINE_S
+    # the floor bounds what any controller reaches: an Ec below it is the floor's error
+    result["below_floor"] = bool(ec < floor_true * (1.0 - FLOOR_SLACK))
+    ok = (not result["below_floor"] and doc["machine_time_s"] <= GOAL_MACHINE_S
           and (floor_true == 0 and case is None or ec <= goal_um)
           and (case is None or margins_ok and poles_ok))
     result["margins_met"], result["poles_met"] = margins_ok, poles_ok
@@ -190,9 +204,13 @@ def main(argv: list[str] | None = None) -> int:
         rms = result["rms_um"]
         print(f"benchmark: Ex {rms['x']:.2f}, Ey {rms['y']:.2f}, Ez {rms['z']:.2f}, "
               f"Ec {ec:.2f} um")
-        print(f"floor: {doc['floor_um']:.2f} um (identified model), {floor_true:.2f} um "
-              f"(true machine); Ec / floor {doc['ratio_to_floor']:.3f} / "
+        print(f"floor from rest: {doc['floor_um']:.2f} um (identified model), "
+              f"{floor_true:.2f} um (true machine; {true.contour_um:.2f} um in steady "
+              f"state); Ec / floor {doc['ratio_to_floor']:.3f} / "
               f"{result['ratio_to_true_floor']:.3f}")
+        if result["below_floor"]:
+            print(f"Ec {ec:.2f} um is below the true machine's floor {floor_true:.2f} um: "
+                  "the floor is not a bound here")
         print(f"machine time {doc['machine_time_s']:.1f} s, wall {wall:.0f} s; goal (Ec <= "
               f"{goal_um:.2f} um, machine time <= {GOAL_MACHINE_S:.0f} s"
               + (f", poles within {100 * POLE_GOAL_REL:g} % "

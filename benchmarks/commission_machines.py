@@ -101,7 +101,8 @@ def _note(v: float | None, why: str) -> str:
 
 
 def _print_table(rows: list[dict[str, Any]]) -> None:
-    print("| machine | Ec commissioned (um) | floor (um) | goal (um) | met | worst PM (deg) "
+    print("| machine | Ec commissioned (um) | floor from rest / steady (um) | goal (um) | met "
+          "| worst PM (deg) "
           "/ modulus margin on the true plant | machine time (s) | published H-inf Ec "
           "(um) | source weights Ec (um) |")
     print("|---|---|---|---|---|---|---|---|---|")
@@ -117,7 +118,8 @@ def _print_table(rows: list[dict[str, Any]]) -> None:
                    f"{min(m['modulus_margin'] for m in tm):.2f}") if tm else "-"
         met = "yes" if c["met"] else ("no: poles" if c.get("poles_met") is False
                                       and c["rms_um"]["contour"] <= c["goal_um"] else "no")
-        print(f"| {row['case']} | {_f(c['rms_um']['contour'])} | {_f(c['floor_true_um'])} "
+        print(f"| {row['case']} | {_f(c['rms_um']['contour'])} | {_f(c['floor_true_um'])} / "
+              f"{_f(c.get('floor_true_steady_um'))} "
               f"| {_f(c.get('goal_um'))} | {met} | {margins} | "
               f"{c['machine_time_s']:.1f} | {pub_text} | {old_text} |")
 

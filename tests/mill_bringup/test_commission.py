@@ -121,7 +121,8 @@ def test_shipped_machine_json_contract_and_outputs(shipped):
     table = _table(doc)  # what the verb prints without --json
     rms = doc["benchmark"]["rms_um"]
     assert (f"Ec {rms['contour']:.3f} um; floor {doc['floor_um']:.3f} um; ratio "
-            f"{doc['ratio_to_floor']:.3f}") in table
+            f"{doc['ratio_to_floor']:.3f} (the floor from rest; {doc['floor_steady_um']:.3f} "
+            "um in steady state)") in table
     assert f"machine time: {doc['machine_time_s']:.1f} s" in table
 
 
@@ -135,7 +136,10 @@ def test_shipped_machine_poles_tone_and_benchmark(shipped):
     assert len(tones) == 1 and tones[0]["frequency_rad_s"] == pytest.approx(75.0, rel=1e-4)
     assert all(v == pytest.approx(100.0, rel=0.02) for v in tones[0]["amplitude_um"].values())
     assert max(doc["disturbance"]["noise_um"].values()) < 0.05  # the 10 nm encoder
-    assert doc["floor_um"] == pytest.approx(5.05, abs=0.1)  # the identified model's floor
+    # the identified model's floor: 5.05 um in steady state; from rest, the tone's phase at
+    # the benchmark's start adds up to 0.13 um (5.03 at a zero crossing, 5.18 at the peak)
+    assert doc["floor_steady_um"] == pytest.approx(5.05, abs=0.1)
+    assert doc["floor_steady_um"] - 0.05 <= doc["floor_um"] <= doc["floor_steady_um"] + 0.2
     assert doc["ratio_to_floor"] == pytest.approx(doc["benchmark"]["rms_um"]["contour"]
                                                   / doc["floor_um"])
     assert doc["ratio_to_floor"] <= 1.3

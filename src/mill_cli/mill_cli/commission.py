@@ -19,7 +19,8 @@ supervisor armed; a fault ends commissioning, its bag kept, exit status 3):
 6. design: H-infinity cores with weights from the identified plants inside the project's
    laws, gated on the model and on plants from its uncertainty (`commission_design`);
 7. verification: the inclined-circle benchmark on the machine, beside the floor of the
-   identified model under the measured disturbance (`mill_sim.floor`).
+   identified model under the measured disturbance, from rest with the tones at their
+   phase of the benchmark's start (`mill_sim.floor`).
 Everything lands in one directory (default `bags/commission/`), moved into place when
 complete: identified_model.yaml, controllers.yaml, benchmark.yaml (`millctl run` replays it
 on the identified model), commission.json, summary.json, report/ (PNG pages) and the
@@ -195,10 +196,11 @@ def _bag(rec: Record) -> Path:
 
 def _experiments_doc(session: Session, root: Path) -> list[dict[str, Any]]:
     """Every experiment and every return to the start before one (on a machine that keeps
-    its state), in the order they ran: name, machine time (s), bag."""
+    its state), in the order they ran: name, machine time it took and at its start (s),
+    bag."""
     returns = [r for r in getattr(session.machine, "returns", [])
                if all(r is not x for x in session.records)]  # a tripped one is in both
-    return [{"name": r.name, "seconds": r.seconds,
+    return [{"name": r.name, "seconds": r.seconds, "started_s": r.started_s,
              "bag": str(root / _bag(r).relative_to(session.bags.parent))}
             for r in sorted([*session.records, *returns], key=lambda r: r.started_s)]
 
@@ -352,17 +354,18 @@ def _steps(session: Session, plan: Plan, prior: Any, work: Path, final: Path,
                            hold_v_per_m=gains),
                 work / "benchmark")
     scn = parse_scenario(stage_text, "benchmark")
-    tones = [ToneSpec(t.frequency_rad_s, t.amplitude_m, t.phase_rad) for t in dist.tones]
+    tones = [ToneSpec(t.frequency_rad_s, t.amplitude_m, t.phase_rad)  # phases at its start
+             for t in dist.tones_at(bench.started_s)]
     traj: Any = scn.trajectory  # a sampled path (not a program)
     floor = contour_floor(scn.machine, np.asarray(traj.position), np.asarray(traj.tangent),
                           scn.rate_hz, tones)
     rms = bench.metrics["rms_um"]
-    ratio = rms["contour"] / floor.contour_um if floor.contour_um > 0 else math.nan
+    ratio = rms["contour"] / floor.from_rest_um if floor.from_rest_um > 0 else math.nan
     ratios = coupling_ratios(frf)
     lines = {a: np.asarray(ms.frequencies_rad_s) for a, ms in ident_ms.items()}
     pages = write_report(work / "report", idents, probes, frf, lines, ratios, dist,
                          iface.rate_hz, _loops(scn, models, idents, 12, plan.seed), design,
-                         read_run(_bag(bench)), floor.contour_um, rms["contour"])
+                         read_run(_bag(bench)), floor.from_rest_um, rms["contour"])
     doc.update({
         "machine_time_s": machine.elapsed_s,
         "experiments": _experiments_doc(session, final),
@@ -391,8 +394,9 @@ def _steps(session: Session, plan: Plan, prior: Any, work: Path, final: Path,
         "benchmark": {"rms_um": rms, "max_um": bench.metrics["max_um"],
                       "saturation_percent": bench.metrics["saturation_percent"],
                       "bag": str(final / "benchmark")},
-        "floor_um": floor.contour_um,
-        "floor_axes_um": {a: floor.axes[a].rms_um for a in AXES},
+        "floor_um": floor.from_rest_um,
+        "floor_axes_um": {a: floor.axes[a].from_rest_rms_um for a in AXES},
+        "floor_steady_um": floor.contour_um,
         "ratio_to_floor": ratio,
         "files": {"identified_model": str(final / "identified_model.yaml"),
                   "controllers": str(final / "controllers.yaml"),

@@ -318,12 +318,21 @@ def identify_axes(ident_rec: Record, verify_rec: Record, ident: Mapping[str, Mul
 
 @dataclass(frozen=True)
 class Disturbance:
-    """The tones (frequency rad/s, amplitude m and phase per axis) and the noise left
-    (RMS m per axis) of the quiet hold, the identified loop's part taken out."""
+    """The tones (frequency rad/s, amplitude m and phase per axis at the hold's first tick)
+    and the noise left (RMS m per axis) of the quiet hold, the identified loop's part taken
+    out."""
 
     tones: list[Tone]
     noise_m: tuple[float, float, float]
     residual: np.ndarray  # (n, 3) m: the disturbance as measured (tones included)
+    started_s: float = 0.0  # the machine's time at the hold's first tick (s)
+
+    def tones_at(self, t_s: float) -> list[Tone]:
+        """The tones with their phases at machine time `t_s` (s)."""
+        dt = t_s - self.started_s
+        return [Tone(t.frequency_rad_s, t.amplitude_m,
+                     tuple(p + t.frequency_rad_s * dt for p in t.phase_rad))  # type: ignore[arg-type]
+                for t in self.tones]
 
 
 NOISE_SETTLE_S = 1.0  # the quiet hold's start left out of the noise (s): the hold settles
@@ -365,4 +374,4 @@ def disturbance(quiet: Record, models: Mapping[str, tuple[np.ndarray, np.ndarray
     noise = tuple(float(v) for v in np.sqrt(np.mean(
         np.fft.irfft(spec, len(settled), axis=0) ** 2, axis=0)))
     return Disturbance(sorted(tones, key=lambda t: -max(t.amplitude_m)), noise,  # type: ignore[arg-type]
-                       d)
+                       d, quiet.started_s)

@@ -147,7 +147,7 @@ def _benchmark_page(plt: Any, run: Any, floor_um: float, rms_um: float, out: Pat
     t = (run.stamps_ns - run.stamps_ns[0]) * 1e-9
     fig, ax = plt.subplots(figsize=(11, 4.5))
     ax.plot(t, run.contour_magnitude * UM, "k", lw=0.5, label=f"Ec (RMS {rms_um:.3g} um)")
-    ax.axhline(floor_um, color="C3", ls="--", label=f"floor (RMS {floor_um:.3g} um)")
+    ax.axhline(floor_um, color="C3", ls="--", label=f"floor from rest (RMS {floor_um:.3g} um)")
     ax.set_xlabel("time [s]")
     ax.set_ylabel("contour error [um]")
     ax.set_title(f"benchmark on the machine: Ec {rms_um:.3g} um, {rms_um / floor_um:.2f} x "

@@ -19,6 +19,18 @@ harmonics of the strongest left, each group solved on its own period, the groups
 quadrature (an approximation: where each group alone is affordable and together they are
 not, it gives 0).
 
+A run starts from rest: the machine still at the path's start and the tones at their phase
+of tick 0, so the first tick's error is the disturbance itself and an axis whose command
+saturates takes some ticks to meet the tone. `Floor.from_rest_um` is the floor of such a
+run: over its first `START_WINDOW_S` the bounded least-squares inputs of the three axes
+together from rest (the plants' pulse responses from rest, lower triangular), minimising
+the exact contour error |(I - t t^T) e|^2 of each tick (a residual along the path is not
+contour error: where the axes' errors are alike, as under one tone on every axis, most of
+it lies along the path), the periodic floor after it. It is the floor a run's Ec is held
+against; `contour_um` is the floor in steady state (the start left out, the same for any
+phase). The two parts differ in the cross terms: where the start's joint solve uses them
+to trade one axis' residual for another's, from rest can come out a little below steady.
+
 `examples/disturbance_floor.py` is the shipped case (Z, 100 um at 75 rad/s).
 """
 
@@ -26,7 +38,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -34,12 +46,15 @@ from mill_common.contract import AXES
 from mill_common.machine import AxisModel, MachineModel
 from mill_plant.ident_tones import harmonic_number
 
-__all__ = ["BIAS_POINTS", "ToneSpec", "AxisFloor", "Floor", "periodic_pulses",
-           "periodic_optimum_m", "path_input_v", "contour_floor"]
+__all__ = ["BIAS_POINTS", "START_WINDOW_S", "ToneSpec", "AxisFloor", "Floor",
+           "periodic_pulses", "periodic_optimum_m", "pulses_from_rest", "start_from_rest_m",
+           "path_input_v", "tone_signal_m", "contour_floor"]
 
 BIAS_POINTS = 5  # biases over the path's range where the periodic optimum is solved
 BVLS_MAX_STEPS = 256  # periods of more steps are solved by lsq_linear's "trf", not "bvls"
 MAX_COMMON_PERIOD_S = 1.0  # the longest common period of several tones solved as one (s)
+START_WINDOW_S = 0.15  # the start of a run solved from rest (s): the tones met by then
+ALONG_WEIGHT = 1e-3  # the start's residual along the path, beside its contour error
 UM = 1e6
 
 
@@ -55,21 +70,24 @@ class ToneSpec:
 @dataclass(frozen=True)
 class AxisFloor:
     """One axis: the volts cancelling its tones would need, the periodic optimum at rest
-    and at the path's largest input (um), that input (V) and the run's RMS (um)."""
+    and at the path's largest input (um), that input (V), the run's RMS in steady state and
+    from rest (um)."""
 
     cancel_v: float
     at_rest_um: float
     at_extreme_um: float
     extreme_bias_v: float
     rms_um: float
+    from_rest_rms_um: float
 
 
 @dataclass(frozen=True)
 class Floor:
-    """The floor of a plant on a path under tones (um)."""
+    """The floor of a plant on a path under tones (um): in steady state and from rest."""
 
     contour_um: float
     axes: dict[str, AxisFloor]
+    from_rest_um: float
 
 
 def periodic_pulses(model: AxisModel, period_s: float, steps: int) -> np.ndarray:
@@ -101,6 +119,67 @@ def periodic_optimum_m(pulses: np.ndarray, disturbance_m: np.ndarray, bias_v: fl
         r = lsq_linear(pulses * UM, -d * UM, bounds=bounds, method="trf", tol=1e-10)
     res = pulses @ r.x + d
     return float(np.sqrt(np.mean(res * res)))
+
+
+def pulses_from_rest(model: AxisModel, rate_hz: float, steps: int) -> np.ndarray:
+    """(steps, steps) m/V: the output at tick k from rest per volt held over tick j <= k
+    (exact ZOH; lower triangular Toeplitz of the Markov parameters, D on the diagonal)."""
+    from scipy.linalg import toeplitz
+
+    a, b, c, dd = model.discrete(rate_hz).to_ss()
+    h = np.empty(steps)
+    h[0] = float(dd[0, 0])
+    x = b[:, 0].copy()
+    for k in range(1, steps):
+        h[k] = float(c[0] @ x)
+        x = a @ x
+    return toeplitz(h, np.zeros(steps))
+
+
+def tone_signal_m(tones: Sequence[ToneSpec], i: int, t_s: np.ndarray) -> np.ndarray:
+    """The tones' sum on axis `i` at times `t_s` (m): amplitude sin(w t + phase)."""
+    d = np.zeros(len(t_s))
+    for t in tones:
+        d += t.amplitude_m[i] * np.sin(t.frequency_rad_s * t_s + t.phase_rad[i])
+    return d
+
+
+def start_from_rest_m(plant: MachineModel, d_m: np.ndarray, bias_v: np.ndarray,
+                      tangent: np.ndarray, rate_hz: float) -> np.ndarray:
+    """The residual y + d per tick and axis ((steps, 3), m) of the first ticks of a run from
+    rest for the bounded inputs of the three axes together that minimise the contour error
+    sum_k |(I - t_k t_k^T)(y_k + d_k)|^2 (`d_m`, `bias_v`, `tangent`: (steps, 3); the bias's
+    own output is the path's). Together, not per axis: a residual along the path is not
+    contour error, so one axis' error can be matched by another's."""
+    from scipy.optimize import lsq_linear
+
+    d = np.asarray(d_m, float)
+    tan = np.asarray(tangent, float)
+    steps = len(d)
+    pulses = [pulses_from_rest(plant.axes[a], rate_hz, steps) for a in AXES]
+    proj = np.eye(3)[None, :, :] - tan[:, :, None] * tan[:, None, :]  # (steps, 3, 3)
+    # rows: the contour error's component i at tick k (block i), then the residual along
+    # the path, weighted ALONG_WEIGHT (the projection alone is singular: any lag along the
+    # path is free; the small weight picks the least of it and leaves Ec as it is);
+    # columns: axis j's input at ticks 0 .. steps - 2 (the last one reaches no tick)
+    m = np.vstack([np.block([[proj[:, i, j][:, None] * pulses[j][:, :-1] for j in range(3)]
+                             for i in range(3)]),
+                   ALONG_WEIGHT * np.hstack([tan[:, j][:, None] * pulses[j][:, :-1]
+                                             for j in range(3)])])
+    target = np.concatenate([*(np.einsum("kl,kl->k", proj[:, i, :], d) for i in range(3)),
+                             ALONG_WEIGHT * np.einsum("kl,kl->k", tan, d)])
+    lo, hi = [], []
+    for j, a in enumerate(AXES):
+        limit = plant.axes[a].command_limit_v
+        b = np.asarray(bias_v, float)[:-1, j]
+        lo.append(np.minimum(-limit - b, 0.0))  # where the path alone needs more than the
+        hi.append(np.maximum(limit - b, 0.0))  # limit, it keeps what it needs
+    # ill-conditioned (the pulses from rest of a slow axis grow like a ramp): the trust
+    # region converges in tens of iterations where bvls' active set takes thousands
+    r = lsq_linear(m * UM, -target * UM, bounds=(np.concatenate(lo), np.concatenate(hi)),
+                   method="trf", tol=1e-12)
+    u = r.x.reshape(3, steps - 1)
+    return np.column_stack([pulses[j][:, :-1] @ u[j] for j in range(3)]) + d
 
 
 def path_input_v(model: AxisModel, z_m: np.ndarray, rate_hz: float) -> np.ndarray:
@@ -145,10 +224,9 @@ def _groups(tones: Sequence[ToneSpec]) -> list[tuple[float, list[tuple[int, Tone
 
 
 def _axis_floor(model: AxisModel, i: int, tones: Sequence[ToneSpec], path_m: np.ndarray,
-                rate_hz: float) -> tuple[AxisFloor, np.ndarray]:
-    """The axis' floor and its residual RMS per tick of the path (m)."""
-    from scipy.interpolate import CubicSpline
-
+                rate_hz: float) -> tuple[AxisFloor, np.ndarray, np.ndarray]:
+    """The axis' steady floor, its residual RMS per tick of the path (m) and the input the
+    path needs (V per tick)."""
     limit = model.command_limit_v
     bias = path_input_v(model, path_m, rate_hz)
     g = model.continuous()
@@ -157,10 +235,22 @@ def _axis_floor(model: AxisModel, i: int, tones: Sequence[ToneSpec], path_m: np.
                  for t in mine)
     extreme = float(np.max(np.abs(bias))) if len(bias) else 0.0
     if not mine or cancel + extreme <= limit:
-        return AxisFloor(cancel, 0.0, 0.0, extreme, 0.0), np.zeros(len(path_m))
+        return AxisFloor(cancel, 0.0, 0.0, extreme, 0.0, 0.0), np.zeros(len(path_m)), bias
+    steady, e = _periodic_floor(model, i, mine, bias, rate_hz, cancel, extreme)
+    return steady, e, bias
+
+
+def _periodic_floor(model: AxisModel, i: int, mine: Sequence[ToneSpec], bias: np.ndarray,
+                    rate_hz: float, cancel: float, extreme: float
+                    ) -> tuple[AxisFloor, np.ndarray]:
+    """The periodic floor of an axis whose tones the command cannot afford (`cancel` V
+    beside the path's `extreme` V): the floor and its residual RMS per tick (m)."""
+    from scipy.interpolate import CubicSpline
+
+    limit = model.command_limit_v
     lo, hi = float(np.min(bias)), float(np.max(bias))
     grid = np.linspace(lo, hi, BIAS_POINTS) if hi > lo else np.array([lo])
-    sq = np.zeros(len(path_m))
+    sq = np.zeros(len(bias))
     at_rest = at_extreme = 0.0
     for w1, group in _groups(mine):
         period = 2.0 * math.pi / w1
@@ -178,19 +268,38 @@ def _axis_floor(model: AxisModel, i: int, tones: Sequence[ToneSpec], path_m: np.
         j = int(np.argmax(np.abs(grid)))
         at_extreme = math.hypot(at_extreme, float(opt[j]))
     rms = float(np.sqrt(np.mean(sq))) * UM
-    return AxisFloor(cancel, at_rest * UM, at_extreme * UM, extreme, rms), np.sqrt(sq)
+    return AxisFloor(cancel, at_rest * UM, at_extreme * UM, extreme, rms, rms), np.sqrt(sq)
+
+
+
 
 
 def contour_floor(plant: MachineModel, position_m: np.ndarray, tangent: np.ndarray,
                   rate_hz: float, tones: Sequence[ToneSpec]) -> Floor:
     """The Ec floor (um) of `plant` on a path (positions and unit tangents per tick, (n, 3))
-    under `tones` (see the module docstring)."""
+    under `tones` (phases at tick 0), in steady state and from rest (see the module
+    docstring)."""
     pos = np.asarray(position_m, float)
     tan = np.asarray(tangent, float)
-    axes: dict[str, AxisFloor] = {}
-    ec2 = np.zeros(len(pos))
+    n = len(pos)
+    steady: dict[str, AxisFloor] = {}
+    e = np.zeros((n, 3))
+    bias = np.zeros((n, 3))
+    ec2 = np.zeros(n)
     for i, a in enumerate(AXES):
-        fl, e = _axis_floor(plant.axes[a], i, tones, pos[:, i], rate_hz)
-        axes[a] = fl
-        ec2 += (1.0 - tan[:, i] ** 2) * e * e
-    return Floor(float(np.sqrt(np.mean(ec2))) * UM, axes)
+        steady[a], e[:, i], bias[:, i] = _axis_floor(plant.axes[a], i, tones, pos[:, i],
+                                                     rate_hz)
+        ec2 += (1.0 - tan[:, i] ** 2) * e[:, i] ** 2
+    start = min(n, max(1, int(math.ceil(START_WINDOW_S * rate_hz))))
+    t = np.arange(start) / rate_hz
+    d = np.column_stack([tone_signal_m(tones, i, t) for i in range(3)])
+    rest = e.copy()
+    ec2_rest = ec2.copy()
+    if np.any(d):
+        rest[:start] = start_from_rest_m(plant, d, bias[:start], tan[:start], rate_hz)
+        r = rest[:start]
+        ec2_rest[:start] = np.sum(r * r, axis=1) - np.einsum("ki,ki->k", r, tan[:start]) ** 2
+    axes = {a: replace(steady[a], from_rest_rms_um=float(np.sqrt(np.mean(rest[:, i] ** 2)))
+                       * UM) for i, a in enumerate(AXES)}
+    return Floor(float(np.sqrt(np.mean(ec2))) * UM, axes,
+                 float(np.sqrt(np.mean(np.maximum(ec2_rest, 0.0)))) * UM)

@@ -84,7 +84,8 @@ def _table(doc: dict[str, Any]) -> str:
     rms = doc["benchmark"]["rms_um"]
     lines.append(f"benchmark: Ex {rms['x']:.3f}, Ey {rms['y']:.3f}, Ez {rms['z']:.3f}, "
                  f"Ec {rms['contour']:.3f} um; floor {doc['floor_um']:.3f} um; ratio "
-                 f"{doc['ratio_to_floor']:.3f}")
+                 f"{doc['ratio_to_floor']:.3f} (the floor from rest; "
+                 f"{doc['floor_steady_um']:.3f} um in steady state)")
     lines.append(f"machine time: {doc['machine_time_s']:.1f} s (wall {doc['wall_time_s']:.1f} "
                  "s, lockstep)")
     return "\n".join(lines)
