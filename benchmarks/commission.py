@@ -11,8 +11,9 @@ phase of the benchmark's start) beside the one commissioning computed from its i
 model, and the commissioned loops' margins on the true plant
 of each axis (the controllers as the benchmark scenario builds them). Exit status 1 when
 the goal is missed (with --case: also identified poles off by more than 5 % inside the
-band, or a loop on the true plant below PM 40 deg or modulus margin 0.5), and when the Ec
-is more than 1 % below the true floor (the floor would not be a bound).
+band, or a loop on the true plant below PM 40 deg or modulus margin 0.5). An Ec more than
+1 % below the true floor is reported (the floor's steady part is the uncoupled problem's,
+above what the axes together reach where two of them keep a residual).
 
     .venv/bin/python benchmarks/commission.py [--case NAME | --machine FILE]
         [--disturbance YAML] [--udp]
@@ -48,7 +49,7 @@ GOAL_MACHINE_S = 180.0
 MIN_PHASE_MARGIN_DEG = 40.0  # the margins the goal holds on the true plant
 MIN_MODULUS_MARGIN = 0.5
 POLE_GOAL_REL = 0.05  # identified poles within 5 % where excited
-FLOOR_SLACK = 0.01  # an Ec this far below the true floor counts as the floor's error
+FLOOR_SLACK = 0.01  # an Ec this far below the true floor is reported as below it
 
 
 def true_floor(machine_file: str, disturbance_text: str, benchmark: Path,
@@ -178,9 +179,10 @@ def main(argv: list[str] | None = None) -> int:
     result["goal_um"] = goal_um
     margins_ok = all(m["ok"] for m in result["true_margins"].values())
     poles_ok = all(e <= POLE_GOAL_REL for es in result["pole_rel_errors"].values() for e in es)
-    # the floor bounds what any controller reaches: an Ec below it is the floor's error
+    # the floor's steady part is the uncoupled problem's: where two axes keep a residual it
+    # is above what the axes together reach, and an Ec can come out below it
     result["below_floor"] = bool(ec < floor_true * (1.0 - FLOOR_SLACK))
-    ok = (not result["below_floor"] and doc["machine_time_s"] <= GOAL_MACHINE_S
+    ok = (doc["machine_time_s"] <= GOAL_MACHINE_S
           and (floor_true == 0 and case is None or ec <= goal_um)
           and (case is None or margins_ok and poles_ok))
     result["margins_met"], result["poles_met"] = margins_ok, poles_ok
@@ -210,7 +212,7 @@ def main(argv: list[str] | None = None) -> int:
               f"{result['ratio_to_true_floor']:.3f}")
         if result["below_floor"]:
             print(f"Ec {ec:.2f} um is below the true machine's floor {floor_true:.2f} um: "
-                  "the floor is not a bound here")
+                  "the uncoupled floor is not a bound here")
         print(f"machine time {doc['machine_time_s']:.1f} s, wall {wall:.0f} s; goal (Ec <= "
               f"{goal_um:.2f} um, machine time <= {GOAL_MACHINE_S:.0f} s"
               + (f", poles within {100 * POLE_GOAL_REL:g} % "

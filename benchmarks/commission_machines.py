@@ -118,6 +118,8 @@ def _print_table(rows: list[dict[str, Any]]) -> None:
                    f"{min(m['modulus_margin'] for m in tm):.2f}") if tm else "-"
         met = "yes" if c["met"] else ("no: poles" if c.get("poles_met") is False
                                       and c["rms_um"]["contour"] <= c["goal_um"] else "no")
+        if c.get("below_floor"):
+            met += " (below the floor)"
         print(f"| {row['case']} | {_f(c['rms_um']['contour'])} | {_f(c['floor_true_um'])} / "
               f"{_f(c.get('floor_true_steady_um'))} "
               f"| {_f(c.get('goal_um'))} | {met} | {margins} | "

@@ -103,3 +103,30 @@ def test_the_start_from_rest_is_the_bounded_optimum(scn):
     assert e_best <= e_descent * (1 + 1e-6) and e_best == pytest.approx(e_descent, rel=1e-4)
     assert np.max(np.abs(u_best)) <= 10.0 + 1e-6
     assert np.sum(np.abs(u_best) > 10.0 - 1e-3) > steps // 2  # saturated most of the start
+
+
+def test_a_structural_mode_leaves_the_path_input_finite(scn):
+    """A mode on Y (300 rad/s, damping 0.03) puts a sampling zero outside the unit circle:
+    the path's input stays bounded and its ZOH response follows the path to within 0.3 um
+    (the zero's phase lag), and the floor is the shipped one's."""
+    from scipy.signal import ss2tf
+
+    from mill_sim.floor import path_input_v
+    from mill_sim.machine_cases import get_case
+
+    machine = get_case("mode_y").model
+    y = machine.axes["y"]
+    zeros = np.roots(np.trim_zeros(ss2tf(*y.discrete(scn.rate_hz).to_ss())[0][0], "f"))
+    assert np.max(np.abs(zeros)) > 1.0
+    path = np.asarray(scn.trajectory.position)[:, 1]
+    u = path_input_v(y, path, scn.rate_hz)
+    a, b, c, _ = y.discrete(scn.rate_hz).to_ss()
+    x, out = np.zeros(a.shape[0]), np.empty(len(u))
+    for k in range(len(u)):
+        out[k] = float(c[0] @ x)
+        x = a @ x + b[:, 0] * u[k]
+    assert np.max(np.abs(u)) == pytest.approx(0.0259, abs=1e-4)
+    assert np.max(np.abs(out - path)) < 0.3e-6
+    f = _floor(scn, machine, [ToneSpec(75.0, (100e-6,) * 3)])
+    assert f.contour_um == pytest.approx(5.05, abs=0.01)
+    assert f.from_rest_um == pytest.approx(5.03, abs=0.02)

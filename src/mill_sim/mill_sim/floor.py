@@ -184,12 +184,20 @@ def start_from_rest_m(plant: MachineModel, d_m: np.ndarray, bias_v: np.ndarray,
 
 def path_input_v(model: AxisModel, z_m: np.ndarray, rate_hz: float) -> np.ndarray:
     """The input (V per tick) whose ZOH response is the path z_m (m per tick): the discrete
-    plant inverted (its zeros are inside the unit circle), the relative degree as ticks of
-    look-ahead."""
+    plant inverted, the relative degree as ticks of look-ahead. A zero on or outside the
+    unit circle (the sampling zeros of a plant of relative degree 3 or more, as with a
+    structural mode) cannot be inverted stably: its factor (q - z) is replaced by its gain
+    at DC, (1 - z), and is one more tick of look-ahead (for a path far slower than the
+    rate, the input it needs is the same to within the zero's phase lag)."""
     from scipy.signal import lfilter, ss2tf
 
     num, den = ss2tf(*model.discrete(rate_hz).to_ss())
     num = np.trim_zeros(num[0], "f")
+    zeros = np.roots(num)
+    outside = zeros[np.abs(zeros) >= 1.0]
+    if len(outside):
+        inside = zeros[np.abs(zeros) < 1.0]
+        num = np.real(num[0] * np.prod(1.0 - outside) * np.poly(inside))
     lag = len(den) - len(num)
     ahead = np.concatenate([z_m[lag:], np.full(lag, z_m[-1])])
     return lfilter(den, num, ahead)
