@@ -5,9 +5,9 @@ disturbance it runs under, both unknown to commissioning (the harness that runs 
 the only one that knows them). The set covers what a user's machine differs in: gains and
 poles moved by 30 % either way, a lightly damped structural mode, stick-slip friction,
 +-6 V amplifiers, a tone at another frequency, two tones, measurement noise. Each case
-states its goal: Ec within `ratio` x the floor of the true machine, or within the floor
-plus `margin_um` where the floor is below `small_floor_um` (an internal model converges
-from rest).
+states its goal: Ec within `ratio` x the floor of the true machine (of the benchmark's run
+from rest, `mill_sim.floor.Floor.from_rest_um`), or within the floor plus `margin_um` where
+the floor is below `small_floor_um` (an internal model converges from rest).
 
 Poles and zeros are moved by scaling time: G'(s) = g G(s / f) moves every root by the
 factor f and multiplies the DC gain by g.
