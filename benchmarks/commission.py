@@ -38,8 +38,8 @@ from mill_cli.commission_plan import plan_for_budget
 from mill_cli.commission_target import RETURN_BUDGET_S, Target, open_target
 from mill_common.console import UserError, finite_or_none
 from mill_common.machine import load_machine_model
-from mill_plant.disturbance import Sinusoid, parse_disturbance_text
-from mill_sim.floor import Floor, ToneSpec, contour_floor
+from mill_plant.disturbance import parse_disturbance_text
+from mill_sim.floor import Floor, contour_floor, tones_of_terms
 from mill_sim.machine_cases import case_names, get_case, write_case
 from mill_sim.scenario import parse_scenario
 
@@ -61,10 +61,7 @@ def true_floor(machine_file: str, disturbance_text: str, benchmark: Path,
 
     plant = load_machine_model(machine_file)
     terms = parse_disturbance_text(json.dumps(yaml.safe_load(disturbance_text)))
-    tones = [ToneSpec(t.frequency_rad_s, tuple(t.amplitude_m if a in t.axes else 0.0
-                                               for a in "xyz"),  # type: ignore[arg-type]
-                      (t.phase_rad + t.frequency_rad_s * started_s,) * 3)
-             for t in terms if isinstance(t, Sinusoid)]
+    tones = tones_of_terms(terms, started_s)
     scn = parse_scenario(benchmark.read_text(), "benchmark")
     traj: Any = scn.trajectory
     return contour_floor(plant, np.asarray(traj.position), np.asarray(traj.tangent),

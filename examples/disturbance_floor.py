@@ -11,8 +11,8 @@ exactly, so the contour error is Z's residual normal to the path: Ec^2 = (1 - t_
 with t the unit tangent, averaged over the path (the path turns once in 10 s, the
 disturbance 120 times: each point of the path sees a periodic steady state). The
 computation is `mill_sim.floor.contour_floor`, the general floor (any machine model, any
-tones) that `millctl commission` reports beside its benchmark; this script is its shipped
-case.
+tones) that `millctl floor` prints for any scenario and `millctl commission` reports beside
+its benchmark; this script is its shipped case.
 
     .venv/bin/python examples/disturbance_floor.py [--samples 200] [--spread 0.2] [--seed 0]
 

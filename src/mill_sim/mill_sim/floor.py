@@ -48,7 +48,8 @@ from mill_plant.ident_tones import harmonic_number
 
 __all__ = ["BIAS_POINTS", "START_WINDOW_S", "ToneSpec", "AxisFloor", "Floor",
            "periodic_pulses", "periodic_optimum_m", "pulses_from_rest", "start_from_rest_m",
-           "path_input_v", "tone_signal_m", "contour_floor"]
+           "path_input_v", "tone_signal_m", "contour_floor", "tones_of_terms",
+           "path_arrays"]
 
 BIAS_POINTS = 5  # biases over the path's range where the periodic optimum is solved
 BVLS_MAX_STEPS = 256  # periods of more steps are solved by lsq_linear's "trf", not "bvls"
@@ -311,3 +312,27 @@ def contour_floor(plant: MachineModel, position_m: np.ndarray, tangent: np.ndarr
                        * UM) for i, a in enumerate(AXES)}
     return Floor(float(np.sqrt(np.mean(ec2))) * UM, axes,
                  float(np.sqrt(np.mean(np.maximum(ec2_rest, 0.0)))) * UM)
+
+
+def tones_of_terms(terms: Sequence[object], shift_s: float = 0.0) -> list[ToneSpec]:
+    """The sinusoids among disturbance terms (`mill_plant.disturbance`) as tones, each on
+    the axes it names, its phase advanced by `shift_s` (s) of its frequency (the phase at
+    machine time `shift_s`); the other terms (noise, steps, ramps, cutting) are not tones."""
+    from mill_plant.disturbance import Sinusoid
+
+    return [ToneSpec(t.frequency_rad_s,
+                     tuple(t.amplitude_m if a in t.axes else 0.0 for a in AXES),  # type: ignore[arg-type]
+                     (t.phase_rad + t.frequency_rad_s * shift_s,) * 3)
+            for t in terms if isinstance(t, Sinusoid)]
+
+
+def path_arrays(trajectory: object, n_ticks: int) -> tuple[np.ndarray, np.ndarray]:
+    """A scenario trajectory's setpoint positions (m) and unit tangents per tick, (n, 3)
+    each: a sampled path's own, or a part program's sampled at ticks 0 .. n_ticks - 1."""
+    from mill_trajectory.streaming import ProgramTrajectory
+
+    if isinstance(trajectory, ProgramTrajectory):
+        pos, _, _, tan, _ = trajectory.sample(np.arange(n_ticks))
+        return np.asarray(pos), np.asarray(tan)
+    return (np.asarray(trajectory.position),  # type: ignore[attr-defined]
+            np.asarray(trajectory.tangent))  # type: ignore[attr-defined]
