@@ -358,3 +358,26 @@ def test_bad_input_gives_one_line(tmp_path, args, message):
     assert r.returncode == 2
     assert message in r.stderr.strip().splitlines()[-1] and "Traceback" not in r.stderr
     assert not (tmp_path / "out").exists()
+
+
+def test_stick_slip_friction_found_and_taken_out(tmp_path):
+    """On the stick_slip machine (0.05 V static, 0.03 V Coulomb on every axis) the two
+    amplitudes' lines disagree; the friction that reconciles them is found on every axis
+    (sliding within 5 %), taken out of the input, and the poles it hid are identified
+    (Y's pair at 2.9 rad/s, whose lines get 0.02 V each, below the static level)."""
+    from mill_cli.commission import Session, _ident_doc, learn, simulated_machine
+    from mill_cli.commission_plan import plan_for_budget
+    from mill_sim.machine_cases import get_case, write_case
+
+    model, dist = write_case(get_case("stick_slip"), tmp_path)
+    plan = plan_for_budget(100)
+    got = learn(Session(simulated_machine(str(model), str(dist)), plan, tmp_path / "bags"),
+                plan)
+    for a in "xyz":
+        f = got.idents[a].friction
+        assert f is not None and f.kept, a
+        assert f.coulomb_v == pytest.approx(0.03, rel=0.05), a
+        assert f.mismatch < 0.1 * f.mismatch_without, a
+    ident = {a: _ident_doc(got.idents[a]) for a in "xyz"}
+    assert ident["y"]["friction"]["taken_out"] is True
+    assert excited_poles_within(SHIPPED, ident) == []

@@ -15,7 +15,8 @@ supervisor armed; a fault ends commissioning, its bag kept, exit status 3):
 4. identification: multisines on all three axes at once, interleaved lines shaped from the
    probe (the 3x3 response), repetitions averaged; a verification run;
 5. quiet hold: the disturbance (tones, noise) and the identification of every axis: the
-   order from the data, poles and zeros with uncertainties (`commission_learn`);
+   order from the data, poles and zeros with uncertainties, dry friction where the two
+   amplitudes disagree (`commission_learn`);
 6. design: H-infinity cores with weights from the identified plants inside the project's
    laws, gated on the model and on plants from its uncertainty (`commission_design`);
 7. verification: the inclined-circle benchmark on the machine, beside the floor of the
@@ -161,7 +162,18 @@ def _ident_doc(ax: Any) -> dict[str, Any]:
         "order_search": [{"poles": c.n_poles, "zeros": c.n_zeros,
                           "fit_val_freq_percent": c.fit_val_freq_percent}
                          for c in search.candidates],
+        "friction": _friction_doc(ax.friction),
     }
+
+
+def _friction_doc(f: Any) -> dict[str, Any] | None:
+    """The dry friction estimated where the two amplitudes' lines disagreed (None where
+    they agreed): the levels (V), the disagreement with and without it, and whether the
+    model was identified with it taken out."""
+    if f is None:
+        return None
+    return {"static_v": f.static_v, "coulomb_v": f.coulomb_v, "mismatch": f.mismatch,
+            "mismatch_without": f.mismatch_without, "taken_out": f.kept}
 
 
 def _loops(scn: Any, models: Mapping[str, Any], idents: Mapping[str, Any], n: int,
@@ -306,7 +318,8 @@ def learn(session: Session, plan: Plan, prior: Any = None) -> Learned:
     rec_v = run(excitation_experiment("verify", gains, verify_ms, box, fe,
                                       settle_s=plan.ident_settle_s))
     rec_q = run(hold_experiment("quiet", gains, plan.quiet_s, iface.rate_hz, box, fe))
-    idents, frf = steps.identify_axes(rec_i, rec_v, ident_ms, verify_ms, freqs, plan)
+    idents, frf = steps.identify_axes(rec_i, rec_v, ident_ms, verify_ms, freqs, plan,
+                                      iface.encoder_resolution_m)
     for a in AXES:
         r = idents[a].result
         log(f"commission: {a}: {len(r.poles)} poles, {len(r.zeros)} zeros, verification fit "

@@ -262,13 +262,66 @@ class AxisIdent:
     linear: np.ndarray | None = None  # the lines whose response is the same at both
     # amplitudes (mask; `ident_linearity.linear_lines`), the order search's lines
     frequency_model: bool = False  # the result is the frequency-domain fit of those lines
+    friction: Any = None  # mill_plant.ident_friction.FrictionFit where the lines disagreed
+
+
+def _friction(u: tuple[np.ndarray, np.ndarray], raw: tuple[np.ndarray, np.ndarray],
+              y: tuple[np.ndarray, np.ndarray], v: tuple[np.ndarray, np.ndarray],
+              ms: Multisine, vs: Multisine, stuck_m_s: float) -> Any:
+    """An axis' dry friction from its identification and verification records (tone-free
+    commands `u`, the commands as applied `raw`, tone-free positions `y`, the plant's
+    velocities `v`, each (ident, verify); standing below `stuck_m_s`): the levels whose
+    effective inputs make the two amplitudes' FRFs agree (`mill_plant.ident_friction`)."""
+    from mill_plant.ident_friction import estimate_friction
+
+    def frf(k: int, sig: Multisine, static_v: float, coulomb_v: float) -> np.ndarray:
+        ue = _without_friction(u[k], raw[k], v[k], static_v, coulomb_v, stuck_m_s)
+        return np.asarray(_line_frf(ue, y[k], ms, sig).g)
+
+    def mismatch(static_v: float, coulomb_v: float) -> float:
+        gi, gv = frf(0, ms, static_v, coulomb_v), frf(1, vs, static_v, coulomb_v)
+        return float(np.sqrt(np.mean(np.abs(gv / gi - 1.0) ** 2)))
+
+    return estimate_friction(mismatch)
+
+
+def _line_frf(u: np.ndarray, y: np.ndarray, ms: Multisine, sig: Multisine) -> Any:
+    """The FRF at `ms`'s lines of a record run with `sig`'s repetitions (LineFrf, m/V)."""
+    from mill_plant.ident_frf import frf_at_lines, periodic_average
+
+    av = periodic_average(u, y, ms.period_ticks, sig.repetitions, sig.transient_periods)
+    return frf_at_lines(av.u_avg, av.y_avg, ms.harmonics, av.u_periods, av.y_periods)
+
+
+def _without_friction(u: np.ndarray, raw: np.ndarray, v: np.ndarray, static_v: float,
+                      coulomb_v: float, stuck_m_s: float) -> np.ndarray:
+    """The tone-free command `u` less the friction (V): friction acts on the command as
+    applied (`raw`) at the plant's velocity `v` (m/s)."""
+    from mill_plant.ident_friction import effective_input
+
+    return u - (raw - effective_input(raw, v, static_v, coulomb_v, stuck_m_s))
+
+
+def _plant_velocity(y: np.ndarray, u: np.ndarray, raw: np.ndarray, model: Any,
+                    rate_hz: float) -> np.ndarray:
+    """The plant's velocity (m/s) from its tone-free position `y` (m): the tones' removal
+    also took the plant's response to the command's part at their frequencies (`raw - u`,
+    the holding law's answer to the disturbance), put back through `model` (num, den)."""
+    from mill_plant.ident_friction import backward_velocity
+    from mill_plant.ident_zoh import simulate_zoh
+
+    return backward_velocity(y + simulate_zoh(model.num, model.den, raw - u, rate_hz), rate_hz)
 
 
 def identify_axes(ident_rec: Record, verify_rec: Record, ident: Mapping[str, Multisine],
-                  verify: Mapping[str, Multisine], freqs: list[float], plan: Plan
+                  verify: Mapping[str, Multisine], freqs: list[float], plan: Plan,
+                  encoder_m: tuple[float, float, float] = (1e-8, 1e-8, 1e-8)
                   ) -> tuple[dict[str, AxisIdent], dict[tuple[str, str], np.ndarray]]:
-    """Per axis the order and the model; the 3x3 response at each axis' lines."""
-    from mill_plant.ident_frf import frf_at_lines, periodic_average
+    """Per axis the order and the model; the 3x3 response at each axis' lines. Where an
+    axis' lines respond differently at the two amplitudes, its dry friction is estimated
+    and, where it explains the difference, the model is identified from the input that
+    reaches the plant (the command less the friction; standing: a velocity below half an
+    encoder count (`encoder_m`, m) per tick)."""
     from mill_plant.ident_linearity import choose_order, linear_lines, refit_if_nonlinear
     from mill_plant.ident_mimo import cross_frf
     from mill_plant.ident_order import order_search
@@ -285,12 +338,35 @@ def identify_axes(ident_rec: Record, verify_rec: Record, ident: Mapping[str, Mul
     out = {}
     for j, a in enumerate(AXES):
         ms, vs = ident[a], verify[a]
-        vav = periodic_average(uv[:, j], yv[:, j], p, vs.repetitions, vs.transient_periods)
-        val = frf_at_lines(vav.u_avg, vav.y_avg, ms.harmonics, vav.u_periods, vav.y_periods)
-        iav = periodic_average(ui[:, j], yi[:, j], p, ms.repetitions, ms.transient_periods)
-        idf = frf_at_lines(iav.u_avg, iav.y_avg, ms.harmonics, iav.u_periods, iav.y_periods)
+        val = _line_frf(uv[:, j], yv[:, j], ms, vs)
+        idf = _line_frf(ui[:, j], yi[:, j], ms, ms)
         # the lines whose response does not depend on the amplitude (friction's does)
         lin = linear_lines(frf[(a, a)], val.g, idf.g_var, val.g_var)
+        fric = None
+        if not lin.all():
+            stuck = 0.5 * encoder_m[j] * ms.rate_hz  # half a count per tick (m/s)
+            raw = (ident_rec.effort[:, j], verify_rec.effort[:, j])
+            w = np.asarray(ms.frequencies_rad_s)
+            first_model = order_search(w[lin], frf[(a, a)][lin], val.g[lin], 1.0 / ms.rate_hz,
+                                       plan.max_poles, plan.order_tolerance).chosen
+            vel = (_plant_velocity(yi[:, j], ui[:, j], raw[0], first_model, ms.rate_hz),
+                   _plant_velocity(yv[:, j], uv[:, j], raw[1], first_model, ms.rate_hz))
+            fric = _friction((ui[:, j], uv[:, j]), raw, (yi[:, j], yv[:, j]), vel, ms, vs,
+                             stuck)
+            if fric.kept:
+                log(f"commission: {a}: dry friction {fric.coulomb_v * 1e3:.1f} mV sliding, "
+                    f"{fric.static_v * 1e3:.1f} mV standing: the lines' disagreement "
+                    f"{fric.mismatch_without:.3f} -> {fric.mismatch:.3f} with it taken out")
+                ui, uv = ui.copy(), uv.copy()
+                ui[:, j] = _without_friction(ui[:, j], raw[0], vel[0], fric.static_v,
+                                             fric.coulomb_v, stuck)
+                uv[:, j] = _without_friction(uv[:, j], raw[1], vel[1], fric.static_v,
+                                             fric.coulomb_v, stuck)
+                frf.update(cross_frf(ui, yi, p, first.repetitions, first.transient_periods,
+                                     lines))
+                val = _line_frf(uv[:, j], yv[:, j], ms, vs)
+                idf = _line_frf(ui[:, j], yi[:, j], ms, ms)
+                lin = linear_lines(frf[(a, a)], val.g, idf.g_var, val.g_var)
         if not lin.all():
             log(f"commission: {a}: {int((~lin).sum())} of {len(lin)} lines respond differently "
                 "at the verification's amplitude (left out of the order search)")
@@ -312,7 +388,7 @@ def identify_axes(ident_rec: Record, verify_rec: Record, ident: Mapping[str, Mul
         if refit:
             log(f"commission: {a}: the frequency-domain fit of the linear lines replaces the "
                 "output-error model (which fits them worse)")
-        out[a] = AxisIdent(search, res, lin, refit)
+        out[a] = AxisIdent(search, res, lin, refit, fric)
     return out, frf
 
 

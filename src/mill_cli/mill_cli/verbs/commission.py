@@ -69,6 +69,11 @@ def _table(doc: dict[str, Any]) -> str:
         lines.append(f"axis {a}: {d['order']['poles']} poles, {d['order']['zeros']} zeros "
                      f"(poles {poles} rad/s); verification fit {d['fit_val_percent']:.2f} % "
                      f"(time), {d['fit_val_freq_percent']:.2f} % (frequency)")
+        f = d.get("friction")
+        if f and f["taken_out"]:
+            lines.append(f"axis {a}: dry friction {1e3 * f['coulomb_v']:.1f} mV sliding, "
+                         f"{1e3 * f['static_v']:.1f} mV standing (taken out of the "
+                         "identification)")
     for t in doc["disturbance"]["tones"]:
         amp = ", ".join(f"{a} {v:.3g}" for a, v in t["amplitude_um"].items())
         lines.append(f"tone {t['frequency_rad_s']:.3f} rad/s: {amp} um")
