@@ -381,3 +381,17 @@ def test_stick_slip_friction_found_and_taken_out(tmp_path):
     ident = {a: _ident_doc(got.idents[a]) for a in "xyz"}
     assert ident["y"]["friction"]["taken_out"] is True
     assert excited_poles_within(SHIPPED, ident) == []
+    # the identified model file states the friction (the benchmark's replay has it)
+    from mill_cli.commission import _model_friction
+    from mill_cli.commission_design import identified_machine
+    from mill_common.machine import load_machine_model, write_machine_model
+
+    machine = simulated_machine(str(model), str(dist))
+    fric = _model_friction(got.idents, machine.interface)
+    models = {a: (got.idents[a].result.num, got.idents[a].result.den) for a in "xyz"}
+    out = write_machine_model(identified_machine(models, machine.interface, "id", fric),
+                              tmp_path / "identified.yaml", "id")
+    back = load_machine_model(out).axes["y"].friction  # the file states um/s
+    assert (back.static_v, back.coulomb_v) == (fric["y"].static_v, fric["y"].coulomb_v)
+    assert back.stuck_velocity_m_s == pytest.approx(fric["y"].stuck_velocity_m_s, rel=1e-12)
+    assert back.stuck_velocity_m_s == pytest.approx(5e-6)  # half a 10 nm count per 1 ms

@@ -166,6 +166,20 @@ def _ident_doc(ax: Any) -> dict[str, Any]:
     }
 
 
+def _model_friction(idents: Mapping[str, Any], iface: Any) -> dict[str, Any]:
+    """The friction taken out of each axis' identification, as the machine model states it
+    (standing: below half an encoder count per tick, as it was estimated)."""
+    from mill_common.machine import Friction
+
+    out: dict[str, Any] = {}
+    for i, a in enumerate(AXES):
+        f = idents[a].friction
+        out[a] = (Friction(f.static_v, f.coulomb_v,
+                           0.5 * iface.encoder_resolution_m[i] * iface.rate_hz)
+                  if f is not None and f.kept else None)
+    return out
+
+
 def _friction_doc(f: Any) -> dict[str, Any] | None:
     """The dry friction estimated where the two amplitudes' lines disagreed (None where
     they agreed): the levels (V), the disagreement with and without it, and whether the
@@ -352,7 +366,8 @@ def _steps(session: Session, plan: Plan, prior: Any, work: Path, final: Path,
     try:
         design, models = design_controllers({a: idents[a].result for a in AXES}, iface,
                                             dist.tones, dist.noise_m, work,
-                                            plan.robust_samples, plan.seed)
+                                            plan.robust_samples, plan.seed,
+                                            friction=_model_friction(idents, iface))
     except (ValueError, TimeoutError) as exc:  # no design passed; a synthesis over its time
         raise UserError(f"commission: design: {exc}") from None
     final_text = benchmark_text(final / "identified_model.yaml", final / "controllers.yaml",

@@ -38,7 +38,7 @@ import yaml
 
 from mill_common.console import log
 from mill_common.contract import AXES
-from mill_common.machine import AxisModel, MachineModel, write_machine_model
+from mill_common.machine import AxisModel, Friction, MachineModel, write_machine_model
 from mill_control.design_rule import (
     DesignRule,
     crossover_candidates,
@@ -76,15 +76,17 @@ MAX_ATTEMPTS = 12
 
 
 def identified_machine(models: Mapping[str, tuple[np.ndarray, np.ndarray]],
-                       interface: Interface, description: str) -> MachineModel:
+                       interface: Interface, description: str,
+                       friction: Mapping[str, Friction | None] | None = None) -> MachineModel:
     """A machine model of the identified axes (num/den in m/V) with the interface's command
-    limits, encoders and travel."""
+    limits, encoders and travel, and the friction identified per axis (None: none)."""
     axes = {}
     for i, a in enumerate(AXES):
         num, den = models[a]
         axes[a] = AxisModel(a, tuple(float(c) for c in num), tuple(float(c) for c in den),
                             interface.command_limit_v[i], interface.encoder_resolution_m[i],
-                            interface.travel_min_m[i], interface.travel_max_m[i])
+                            interface.travel_min_m[i], interface.travel_max_m[i],
+                            (friction or {}).get(a))
     return MachineModel(description, axes, "")
 
 
@@ -353,10 +355,12 @@ def _axis_loops(scn: Any, models: Mapping[str, tuple[np.ndarray, np.ndarray]],
 
 def design_controllers(idents: Mapping[str, Any], interface: Interface, tones: Sequence[Tone],
                        noise_m: Sequence[float], work: Path, samples: int, seed: int,
-                       delay_ticks: int = 0, rule: DesignRule | None = None
+                       delay_ticks: int = 0, rule: DesignRule | None = None,
+                       friction: Mapping[str, Friction | None] | None = None
                        ) -> tuple[DesignResult, dict[str, tuple[np.ndarray, np.ndarray]]]:
-    """Design every axis (see the module docstring) into `work` (identified_model.yaml,
-    controllers.yaml, a benchmark scenario); returns the result and the design models."""
+    """Design every axis (see the module docstring) into `work` (identified_model.yaml with
+    the identified `friction`, controllers.yaml, a benchmark scenario); returns the result
+    and the design models."""
     from mill_control.gate import GateError
     from mill_control.synthesis import write_controller_file
     from mill_sim.scenario import parse_scenario
@@ -366,7 +370,7 @@ def design_controllers(idents: Mapping[str, Any], interface: Interface, tones: S
     rate = interface.rate_hz
     models = {a: design_plant(idents[a].num, idents[a].den, *idents[a].band_rad_s)
               for a in AXES}
-    model = identified_machine(models, interface, "identified by millctl commission")
+    model = identified_machine(models, interface, "identified by millctl commission", friction)
     model_file = write_machine_model(model, work / "identified_model.yaml", model.description)
     (w1, harmonics), *also = internal_models(tones, noise_m, rate)
     contour = bool(tones)  # the contour model needs a tone
