@@ -85,7 +85,8 @@ def plant_floor(scn: Scenario, plant: MachineModel) -> Floor:
     amp = tuple(dist.amplitude_m if a in dist.axes else 0.0 for a in "xyz")
     tone = general.ToneSpec(dist.frequency_rad_s, amp, (dist.phase_rad,) * 3)  # type: ignore[arg-type]
     f = general.contour_floor(plant, np.asarray(scn.trajectory.position),
-                              np.asarray(scn.trajectory.tangent), scn.rate_hz, [tone])
+                              np.asarray(scn.trajectory.tangent), scn.rate_hz, [tone],
+                              from_rest=False)  # the steady floor: what this script prints
     z = f.axes["z"]
     return Floor(z.at_rest_um, z.at_extreme_um, z.extreme_bias_v, z.rms_um, f.contour_um,
                  z.cancel_v)

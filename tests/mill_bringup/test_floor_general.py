@@ -130,3 +130,14 @@ def test_a_structural_mode_leaves_the_path_input_finite(scn):
     f = _floor(scn, machine, [ToneSpec(75.0, (100e-6,) * 3)])
     assert f.contour_um == pytest.approx(5.05, abs=0.01)
     assert f.from_rest_um == pytest.approx(5.03, abs=0.02)
+
+
+def test_the_steady_floor_alone(scn):
+    """from_rest=False: the same steady floor, the from-rest figures not computed (NaN)."""
+    tone = [ToneSpec(75.0, (100e-6,) * 3)]
+    both = _floor(scn, scn.machine, tone)
+    steady = contour_floor(scn.machine, np.asarray(scn.trajectory.position),
+                           np.asarray(scn.trajectory.tangent), scn.rate_hz, tone,
+                           from_rest=False)
+    assert steady.contour_um == both.contour_um
+    assert np.isnan(steady.from_rest_um) and np.isnan(steady.axes["z"].from_rest_rms_um)

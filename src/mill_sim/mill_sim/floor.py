@@ -284,10 +284,10 @@ def _periodic_floor(model: AxisModel, i: int, mine: Sequence[ToneSpec], bias: np
 
 
 def contour_floor(plant: MachineModel, position_m: np.ndarray, tangent: np.ndarray,
-                  rate_hz: float, tones: Sequence[ToneSpec]) -> Floor:
+                  rate_hz: float, tones: Sequence[ToneSpec], from_rest: bool = True) -> Floor:
     """The Ec floor (um) of `plant` on a path (positions and unit tangents per tick, (n, 3))
     under `tones` (phases at tick 0), in steady state and from rest (see the module
-    docstring)."""
+    docstring; `from_rest=False`: the steady floor alone, the from-rest figures NaN)."""
     pos = np.asarray(position_m, float)
     tan = np.asarray(tangent, float)
     n = len(pos)
@@ -304,7 +304,9 @@ def contour_floor(plant: MachineModel, position_m: np.ndarray, tangent: np.ndarr
     d = np.column_stack([tone_signal_m(tones, i, t) for i in range(3)])
     rest = e.copy()
     ec2_rest = ec2.copy()
-    if np.any(d):
+    if not from_rest:
+        rest[:], ec2_rest[:] = math.nan, math.nan
+    elif np.any(d):
         rest[:start] = start_from_rest_m(plant, d, bias[:start], tan[:start], rate_hz)
         r = rest[:start]
         ec2_rest[:start] = np.sum(r * r, axis=1) - np.einsum("ki,ki->k", r, tan[:start]) ** 2
