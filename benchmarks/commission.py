@@ -39,7 +39,7 @@ from mill_cli.commission_target import RETURN_BUDGET_S, Target, open_target
 from mill_common.console import UserError, finite_or_none
 from mill_common.machine import load_machine_model
 from mill_plant.disturbance import parse_disturbance_text
-from mill_sim.floor import Floor, contour_floor, tones_of_terms
+from mill_sim.floor import Floor, contour_floor, path_arrays, tones_of_terms
 from mill_sim.machine_cases import case_names, get_case, write_case
 from mill_sim.scenario import parse_scenario
 
@@ -63,9 +63,7 @@ def true_floor(machine_file: str, disturbance_text: str, benchmark: Path,
     terms = parse_disturbance_text(json.dumps(yaml.safe_load(disturbance_text)))
     tones = tones_of_terms(terms, started_s)
     scn = parse_scenario(benchmark.read_text(), "benchmark")
-    traj: Any = scn.trajectory
-    return contour_floor(plant, np.asarray(traj.position), np.asarray(traj.tangent),
-                         scn.rate_hz, tones)
+    return contour_floor(plant, *path_arrays(scn.trajectory, scn.n_ticks), scn.rate_hz, tones)
 
 
 def pole_errors(machine_file: str, ident: dict[str, Any]

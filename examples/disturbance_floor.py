@@ -81,11 +81,9 @@ def periodic_optimum_m(pulses: np.ndarray, amplitude_m: float, bias_v: float,
 def plant_floor(scn: Scenario, plant: MachineModel) -> Floor:
     """The floor of `plant` on the scenario's path and Z disturbance (mill_sim.floor's
     general floor, with the scenario's sinusoid as the one tone)."""
-    dist = z_sinusoid(scn)
-    amp = tuple(dist.amplitude_m if a in dist.axes else 0.0 for a in "xyz")
-    tone = general.ToneSpec(dist.frequency_rad_s, amp, (dist.phase_rad,) * 3)  # type: ignore[arg-type]
-    f = general.contour_floor(plant, np.asarray(scn.trajectory.position),
-                              np.asarray(scn.trajectory.tangent), scn.rate_hz, [tone],
+    pos, tan = general.path_arrays(scn.trajectory, scn.n_ticks)
+    f = general.contour_floor(plant, pos, tan, scn.rate_hz,
+                              general.tones_of_terms([z_sinusoid(scn)]),
                               from_rest=False)  # the steady floor: what this script prints
     z = f.axes["z"]
     return Floor(z.at_rest_um, z.at_extreme_um, z.extreme_bias_v, z.rms_um, f.contour_um,

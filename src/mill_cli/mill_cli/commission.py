@@ -170,12 +170,13 @@ def _model_friction(idents: Mapping[str, Any], iface: Any) -> dict[str, Any]:
     """The friction taken out of each axis' identification, as the machine model states it
     (standing: below half an encoder count per tick, as it was estimated)."""
     from mill_common.machine import Friction
+    from mill_plant.ident_friction import standing_velocity_m_s
 
     out: dict[str, Any] = {}
     for i, a in enumerate(AXES):
         f = idents[a].friction
         out[a] = (Friction(f.static_v, f.coulomb_v,
-                           0.5 * iface.encoder_resolution_m[i] * iface.rate_hz)
+                           standing_velocity_m_s(iface.encoder_resolution_m[i], iface.rate_hz))
                   if f is not None and f.kept else None)
     return out
 
@@ -350,7 +351,7 @@ def _steps(session: Session, plan: Plan, prior: Any, work: Path, final: Path,
     from mill_cli.commission_design import benchmark_text, design_controllers, without_disturbance
     from mill_cli.commission_report import write_report
     from mill_plant.ident_mimo import coupling_ratios
-    from mill_sim.floor import ToneSpec, contour_floor
+    from mill_sim.floor import ToneSpec, contour_floor, path_arrays
     from mill_sim.scenario import parse_scenario
 
     machine = session.machine
@@ -384,9 +385,8 @@ def _steps(session: Session, plan: Plan, prior: Any, work: Path, final: Path,
     scn = parse_scenario(stage_text, "benchmark")
     tones = [ToneSpec(t.frequency_rad_s, t.amplitude_m, t.phase_rad)  # phases at its start
              for t in dist.tones_at(bench.started_s)]
-    traj: Any = scn.trajectory  # a sampled path (not a program)
-    floor = contour_floor(scn.machine, np.asarray(traj.position), np.asarray(traj.tangent),
-                          scn.rate_hz, tones)
+    floor = contour_floor(scn.machine, *path_arrays(scn.trajectory, scn.n_ticks), scn.rate_hz,
+                          tones)
     rms = bench.metrics["rms_um"]
     ratio = rms["contour"] / floor.from_rest_um if floor.from_rest_um > 0 else math.nan
     ratios = coupling_ratios(frf)

@@ -262,8 +262,8 @@ def _dry_runs(text: str, model: MachineModel, tones: Sequence[Tone], noise_m: Se
     bench = Experiment("dry run", without_disturbance(text))
     failed: set[str] = set()
     for shift in DRY_RUN_PHASES_DEG:
-        terms = [_shifted(t, math.radians(shift) * t.frequency_rad_s / tones[0].
-                               frequency_rad_s) for t in tones]
+        terms = [t.advanced(math.radians(shift) * t.frequency_rad_s / tones[0].frequency_rad_s)
+                 for t in tones]
         machine = SimulatedMachine(model, _terms(terms, noise_m, rate_hz), rate_hz=rate_hz)
         try:
             rec = machine.run(bench, None)
@@ -276,12 +276,6 @@ def _dry_runs(text: str, model: MachineModel, tones: Sequence[Tone], noise_m: Se
             log(f"commission: dry run at {shift:g} deg trips axis {', '.join(sorted(failed))}")
             return failed
     return failed
-
-
-def _shifted(t: Tone, shift_rad: float) -> Tone:
-    """The tone advanced by `shift_rad` on every axis."""
-    return Tone(t.frequency_rad_s, t.amplitude_m,
-                tuple(p + shift_rad for p in t.phase_rad))  # type: ignore[arg-type]
 
 
 def _terms(tones: Sequence[Tone], noise_m: Sequence[float], rate_hz: float) -> list[Any]:

@@ -276,7 +276,7 @@ def _friction(u: tuple[np.ndarray, np.ndarray], raw: tuple[np.ndarray, np.ndarra
 
     def frf(k: int, sig: Multisine, static_v: float, coulomb_v: float) -> np.ndarray:
         ue = _without_friction(u[k], raw[k], v[k], static_v, coulomb_v, stuck_m_s)
-        return np.asarray(_line_frf(ue, y[k], ms, sig).g)
+        return np.asarray(_line_frf(ue, y[k], ms, sig, variance=False).g)
 
     def mismatch(static_v: float, coulomb_v: float) -> float:
         gi, gv = frf(0, ms, static_v, coulomb_v), frf(1, vs, static_v, coulomb_v)
@@ -285,11 +285,15 @@ def _friction(u: tuple[np.ndarray, np.ndarray], raw: tuple[np.ndarray, np.ndarra
     return estimate_friction(mismatch)
 
 
-def _line_frf(u: np.ndarray, y: np.ndarray, ms: Multisine, sig: Multisine) -> Any:
-    """The FRF at `ms`'s lines of a record run with `sig`'s repetitions (LineFrf, m/V)."""
+def _line_frf(u: np.ndarray, y: np.ndarray, ms: Multisine, sig: Multisine,
+              variance: bool = True) -> Any:
+    """The FRF at `ms`'s lines of a record run with `sig`'s repetitions (LineFrf, m/V; with
+    `variance`, the lines' variance from the single periods)."""
     from mill_plant.ident_frf import frf_at_lines, periodic_average
 
     av = periodic_average(u, y, ms.period_ticks, sig.repetitions, sig.transient_periods)
+    if not variance:
+        return frf_at_lines(av.u_avg, av.y_avg, ms.harmonics)
     return frf_at_lines(av.u_avg, av.y_avg, ms.harmonics, av.u_periods, av.y_periods)
 
 
@@ -322,6 +326,7 @@ def identify_axes(ident_rec: Record, verify_rec: Record, ident: Mapping[str, Mul
     and, where it explains the difference, the model is identified from the input that
     reaches the plant (the command less the friction; standing: a velocity below half an
     encoder count (`encoder_m`, m) per tick)."""
+    from mill_plant.ident_friction import standing_velocity_m_s
     from mill_plant.ident_linearity import choose_order, linear_lines, refit_if_nonlinear
     from mill_plant.ident_mimo import cross_frf
     from mill_plant.ident_order import order_search
@@ -342,15 +347,15 @@ def identify_axes(ident_rec: Record, verify_rec: Record, ident: Mapping[str, Mul
         idf = _line_frf(ui[:, j], yi[:, j], ms, ms)
         # the lines whose response does not depend on the amplitude (friction's does)
         lin = linear_lines(frf[(a, a)], val.g, idf.g_var, val.g_var)
+        w = np.asarray(ms.frequencies_rad_s)
+        search = order_search(w[lin], frf[(a, a)][lin], val.g[lin], 1.0 / ms.rate_hz,
+                              plan.max_poles, plan.order_tolerance)
         fric = None
         if not lin.all():
-            stuck = 0.5 * encoder_m[j] * ms.rate_hz  # half a count per tick (m/s)
+            stuck = standing_velocity_m_s(encoder_m[j], ms.rate_hz)
             raw = (ident_rec.effort[:, j], verify_rec.effort[:, j])
-            w = np.asarray(ms.frequencies_rad_s)
-            first_model = order_search(w[lin], frf[(a, a)][lin], val.g[lin], 1.0 / ms.rate_hz,
-                                       plan.max_poles, plan.order_tolerance).chosen
-            vel = (_plant_velocity(yi[:, j], ui[:, j], raw[0], first_model, ms.rate_hz),
-                   _plant_velocity(yv[:, j], uv[:, j], raw[1], first_model, ms.rate_hz))
+            vel = (_plant_velocity(yi[:, j], ui[:, j], raw[0], search.chosen, ms.rate_hz),
+                   _plant_velocity(yv[:, j], uv[:, j], raw[1], search.chosen, ms.rate_hz))
             fric = _friction((ui[:, j], uv[:, j]), raw, (yi[:, j], yv[:, j]), vel, ms, vs,
                              stuck)
             if fric.kept:
@@ -367,12 +372,11 @@ def identify_axes(ident_rec: Record, verify_rec: Record, ident: Mapping[str, Mul
                 val = _line_frf(uv[:, j], yv[:, j], ms, vs)
                 idf = _line_frf(ui[:, j], yi[:, j], ms, ms)
                 lin = linear_lines(frf[(a, a)], val.g, idf.g_var, val.g_var)
+                search = order_search(w[lin], frf[(a, a)][lin], val.g[lin], 1.0 / ms.rate_hz,
+                                      plan.max_poles, plan.order_tolerance)
         if not lin.all():
             log(f"commission: {a}: {int((~lin).sum())} of {len(lin)} lines respond differently "
                 "at the verification's amplitude (left out of the order search)")
-        w = np.asarray(ms.frequencies_rad_s)
-        search = order_search(w[lin], frf[(a, a)][lin], val.g[lin], 1.0 / ms.rate_hz,
-                              plan.max_poles, plan.order_tolerance)
         c = search.chosen if lin.all() else choose_order(search, w[lin], val.g[lin],
                                                          1.0 / ms.rate_hz)
         vrec = IdRecord(uv[:, j], yv[:, j], p, vs.repetitions, vs.transient_periods,
@@ -405,10 +409,7 @@ class Disturbance:
 
     def tones_at(self, t_s: float) -> list[Tone]:
         """The tones with their phases at machine time `t_s` (s)."""
-        dt = t_s - self.started_s
-        return [Tone(t.frequency_rad_s, t.amplitude_m,
-                     tuple(p + t.frequency_rad_s * dt for p in t.phase_rad))  # type: ignore[arg-type]
-                for t in self.tones]
+        return [t.advanced(t.frequency_rad_s * (t_s - self.started_s)) for t in self.tones]
 
 
 NOISE_SETTLE_S = 1.0  # the quiet hold's start left out of the noise (s): the hold settles

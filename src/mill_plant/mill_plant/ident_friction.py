@@ -27,7 +27,8 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = ["COULOMB_GRID_V", "STATIC_RATIOS", "KEEP_FRACTION", "FrictionFit",
-           "effective_input", "backward_velocity", "estimate_friction"]
+           "standing_velocity_m_s", "effective_input", "backward_velocity",
+           "estimate_friction"]
 
 COULOMB_GRID_V = tuple(float(v) for v in np.geomspace(1e-3, 1.0, 31))  # the search grid
 STATIC_RATIOS = (1.0, 1.5, 2.0, 3.0)  # static level / Coulomb level tried
@@ -48,6 +49,12 @@ class FrictionFit:
     @property
     def kept(self) -> bool:
         return self.coulomb_v > 0.0 and self.mismatch <= KEEP_FRACTION * self.mismatch_without
+
+
+def standing_velocity_m_s(encoder_m: float, rate_hz: float) -> float:
+    """The velocity (m/s) below which an axis counts as standing: half an encoder count per
+    tick (the encoder's difference cannot tell slower motion from none)."""
+    return 0.5 * float(encoder_m) * float(rate_hz)
 
 
 def backward_velocity(y_m: np.ndarray, rate_hz: float) -> np.ndarray:

@@ -49,6 +49,11 @@ class Tone:
     amplitude_m: tuple[float, float, float]
     phase_rad: tuple[float, float, float]
 
+    def advanced(self, shift_rad: float) -> Tone:
+        """The tone with every axis' phase advanced by `shift_rad` (rad)."""
+        return Tone(self.frequency_rad_s, self.amplitude_m,
+                    tuple(p + shift_rad for p in self.phase_rad))  # type: ignore[arg-type]
+
 
 def _columns(t: np.ndarray, freqs: Sequence[float]) -> np.ndarray:
     cols = []

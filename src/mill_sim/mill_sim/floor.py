@@ -280,9 +280,6 @@ def _periodic_floor(model: AxisModel, i: int, mine: Sequence[ToneSpec], bias: np
     return AxisFloor(cancel, at_rest * UM, at_extreme * UM, extreme, rms, rms), np.sqrt(sq)
 
 
-
-
-
 def contour_floor(plant: MachineModel, position_m: np.ndarray, tangent: np.ndarray,
                   rate_hz: float, tones: Sequence[ToneSpec], from_rest: bool = True) -> Floor:
     """The Ec floor (um) of `plant` on a path (positions and unit tangents per tick, (n, 3))
@@ -299,17 +296,19 @@ def contour_floor(plant: MachineModel, position_m: np.ndarray, tangent: np.ndarr
         steady[a], e[:, i], bias[:, i] = _axis_floor(plant.axes[a], i, tones, pos[:, i],
                                                      rate_hz)
         ec2 += (1.0 - tan[:, i] ** 2) * e[:, i] ** 2
-    start = min(n, max(1, int(math.ceil(START_WINDOW_S * rate_hz))))
-    t = np.arange(start) / rate_hz
-    d = np.column_stack([tone_signal_m(tones, i, t) for i in range(3)])
     rest = e.copy()
     ec2_rest = ec2.copy()
     if not from_rest:
         rest[:], ec2_rest[:] = math.nan, math.nan
-    elif np.any(d):
-        rest[:start] = start_from_rest_m(plant, d, bias[:start], tan[:start], rate_hz)
-        r = rest[:start]
-        ec2_rest[:start] = np.sum(r * r, axis=1) - np.einsum("ki,ki->k", r, tan[:start]) ** 2
+    else:
+        start = min(n, max(1, int(math.ceil(START_WINDOW_S * rate_hz))))
+        t = np.arange(start) / rate_hz
+        d = np.column_stack([tone_signal_m(tones, i, t) for i in range(3)])
+        if np.any(d):
+            rest[:start] = start_from_rest_m(plant, d, bias[:start], tan[:start], rate_hz)
+            r = rest[:start]
+            ec2_rest[:start] = (np.sum(r * r, axis=1)
+                                - np.einsum("ki,ki->k", r, tan[:start]) ** 2)
     axes = {a: replace(steady[a], from_rest_rms_um=float(np.sqrt(np.mean(rest[:, i] ** 2)))
                        * UM) for i, a in enumerate(AXES)}
     return Floor(float(np.sqrt(np.mean(ec2))) * UM, axes,
